@@ -1,0 +1,135 @@
+//! armctl-dynamics: the equations of motion of serial robot arms.
+//!
+//! The plant is `M(q) q'' + C(q, q') q' + G(q) + F(q') = tau` with `q` the joint positions (n), `M` the joint-space
+//! inertia (n x n, symmetric positive definite), `C` the Christoffel-consistent Coriolis matrix (so that
+//! `Mdot - 2C` is skew-symmetric), `G` the generalized gravity and `F` joint friction.
+//!
+//! Every model implements [`Dynamics`]: an immutable model (`Send + Sync`, shared across threads) plus a
+//! per-thread [`Dynamics::Workspace`] created once and reused, so that hot loops never allocate.
+//! The closed-form thesis arm is [`planar2::Planar2`].
+#![warn(missing_docs)]
+
+pub mod planar2;
+
+use nalgebra::{SMatrix, SVector, Vector3};
+
+/// Joint-space vector of `N` entries.
+pub type VecN<const N: usize> = SVector<f64, N>;
+/// Joint-space `N x N` matrix.
+pub type MatN<const N: usize> = SMatrix<f64, N, N>;
+
+/// Errors of model construction and kinematics.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DynamicsError {
+    /// A physical parameter is out of its valid range.
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// Parameter name as it appears in scenario files.
+        name: String,
+        /// The offending value.
+        value: f64,
+        /// Why it is rejected.
+        reason: String,
+    },
+    /// A Cartesian point is outside the reachable workspace.
+    #[error("point ({y:.6}, {z:.6}) m is out of reach: its distance {distance:.6} m from the base is outside [{min:.6}, {max:.6}] m")]
+    Unreachable {
+        /// First coordinate of the point in the arm's plane.
+        y: f64,
+        /// Second coordinate of the point in the arm's plane.
+        z: f64,
+        /// Distance of the point from the shoulder.
+        distance: f64,
+        /// Smallest reachable distance `|l1 - l2|`.
+        min: f64,
+        /// Largest reachable distance `l1 + l2`.
+        max: f64,
+    },
+}
+
+/// Kind of a joint, as needed by analyses that only hold for some joint types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about an axis (revolute or continuous).
+    Revolute,
+    /// Translation along an axis.
+    Prismatic,
+}
+
+/// Equations of motion of an `N`-joint arm.
+///
+/// All quantities are in SI units, in the joint order of the model. Implementations must provide the
+/// Christoffel-consistent Coriolis matrix: `Mdot(q, v) = C(q, v) + C(q, v)^T` and `C(q, x) y = C(q, y) x`.
+pub trait Dynamics<const N: usize>: Send + Sync {
+    /// Per-thread scratch space used by the algorithms (`()` for closed-form models).
+    type Workspace: Send;
+
+    /// A fresh workspace for this model (allocates; call once per thread).
+    fn workspace(&self) -> Self::Workspace;
+
+    /// A short name of the model (for reports).
+    fn name(&self) -> &str;
+
+    /// Joint kinds, in joint order.
+    fn joint_kinds(&self) -> [JointKind; N];
+
+    /// Joint-space inertia `M(q)` (N x N, symmetric positive definite).
+    fn mass_matrix(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> MatN<N>;
+
+    /// Christoffel-consistent Coriolis matrix `C(q, v)`: `C_kj = sum_i c_ijk(q) v_i` with
+    /// `c_ijk = (d_i m_kj + d_j m_ki - d_k m_ij) / 2`.
+    fn coriolis_matrix(&self, ws: &mut Self::Workspace, q: &VecN<N>, v: &VecN<N>) -> MatN<N>;
+
+    /// Generalized gravity `G(q) = dU/dq` (N).
+    fn gravity(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> VecN<N>;
+
+    /// Joint friction torque `F(v)` (N), opposing the motion; zero for a frictionless model.
+    fn friction(&self, v: &VecN<N>) -> VecN<N>;
+
+    /// Potential energy `U(q)` with `dU/dq = G(q)` (J).
+    fn potential_energy(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> f64;
+
+    /// World position of the tool point (end effector) (m).
+    fn tip_position(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> Vector3<f64>;
+
+    /// Nonlinear effects `C(q, v) v + G(q)` (N).
+    fn nonlinear_effects(&self, ws: &mut Self::Workspace, q: &VecN<N>, v: &VecN<N>) -> VecN<N> {
+        self.coriolis_matrix(ws, q, v) * v + self.gravity(ws, q)
+    }
+
+    /// Inverse dynamics `tau = M(q) a + C(q, v) v + G(q) + F(v)` (N).
+    fn inverse_dynamics(
+        &self,
+        ws: &mut Self::Workspace,
+        q: &VecN<N>,
+        v: &VecN<N>,
+        a: &VecN<N>,
+    ) -> VecN<N> {
+        self.mass_matrix(ws, q) * a + self.nonlinear_effects(ws, q, v) + self.friction(v)
+    }
+
+    /// Forward dynamics `a = M(q)^-1 (tau - C(q, v) v - G(q) - F(v))` (N).
+    ///
+    /// Returns a vector of NaN if `M(q)` is not positive definite (only possible for an invalid model);
+    /// the simulator reports non-finite states as errors.
+    fn forward_dynamics(
+        &self,
+        ws: &mut Self::Workspace,
+        q: &VecN<N>,
+        v: &VecN<N>,
+        tau: &VecN<N>,
+    ) -> VecN<N> {
+        let m = self.mass_matrix(ws, q);
+        let rhs = tau - self.nonlinear_effects(ws, q, v) - self.friction(v);
+        match m.cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => VecN::<N>::from_element(f64::NAN),
+        }
+    }
+
+    /// Kinetic energy `v^T M(q) v / 2` (J).
+    fn kinetic_energy(&self, ws: &mut Self::Workspace, q: &VecN<N>, v: &VecN<N>) -> f64 {
+        0.5 * v.dot(&(self.mass_matrix(ws, q) * v))
+    }
+}

@@ -1,0 +1,385 @@
+//! The planar 2-link elbow arm in closed form (the thesis arm, Table 5.1).
+//!
+//! Geometry: the arm moves in the world y-z plane, gravity acts along -z. `q1` is measured from the horizontal
+//! y axis, `q2` is the elbow angle relative to link 1. With `c1 = cos q1`, `c12 = cos(q1 + q2)` and so on:
+//!
+//! * tip: `y = l1 c1 + l2 c12`, `z = l1 s1 + l2 s12`;
+//! * inertia: `M = [[p1 + 2 p2 c2, p3 + p2 c2], [p3 + p2 c2, p3]]` with
+//!   `p1 = m1 lc1^2 + m2 (l1^2 + lc2^2) + I1 + I2`, `p2 = m2 l1 lc2`, `p3 = m2 lc2^2 + I2`;
+//! * Coriolis (Christoffel): `C = p2 s2 [[-v2, -(v1 + v2)], [v1, 0]]`;
+//! * gravity: `G = g [(m1 lc1 + m2 l1) c1 + m2 lc2 c12, m2 lc2 c12]`.
+//!
+//! This is both the fast path for the thesis scenario and the test oracle for the general engine.
+
+use crate::{Dynamics, DynamicsError, JointKind, MatN, VecN};
+use nalgebra::{Matrix2, Vector2, Vector3};
+use serde::Deserialize;
+
+/// Physical parameters of the planar 2-link arm (SI units). Defaults: the thesis's Table 5.1.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Planar2Params {
+    /// Length of link 1 (m).
+    pub l1: f64,
+    /// Length of link 2 (m).
+    pub l2: f64,
+    /// Distance from joint 1 to the centre of mass of link 1 (m).
+    pub lc1: f64,
+    /// Distance from joint 2 to the centre of mass of link 2 (m).
+    pub lc2: f64,
+    /// Mass of link 1 (kg).
+    pub m1: f64,
+    /// Mass of link 2 (kg).
+    pub m2: f64,
+    /// Moment of inertia of link 1 about its centre of mass, normal to the plane (kg m^2).
+    pub i1: f64,
+    /// Moment of inertia of link 2 about its centre of mass, normal to the plane (kg m^2).
+    pub i2: f64,
+    /// Gravitational acceleration, acting along -z (m/s^2).
+    pub g: f64,
+    /// Viscous friction coefficients per joint (N m s/rad).
+    pub viscous: [f64; 2],
+    /// Coulomb friction levels per joint (N m).
+    pub coulomb: [f64; 2],
+    /// Velocity scale of the smooth Coulomb model `Fc tanh(v / eps)` (rad/s); 0 selects the exact `Fc sign(v)`.
+    pub coulomb_smoothing: f64,
+}
+
+impl Default for Planar2Params {
+    fn default() -> Self {
+        Self {
+            l1: 0.25,
+            l2: 0.16,
+            lc1: 0.2,
+            lc2: 0.14,
+            m1: 9.5,
+            m2: 5.0,
+            i1: 4.3e-3,
+            i2: 6.1e-3,
+            g: 9.8,
+            viscous: [0.0; 2],
+            coulomb: [0.0; 2],
+            coulomb_smoothing: 0.0,
+        }
+    }
+}
+
+/// Which of the two inverse-kinematics solutions to take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ElbowBranch {
+    /// `q2 > 0` (the thesis's branch).
+    #[default]
+    ElbowDown,
+    /// `q2 < 0`.
+    ElbowUp,
+}
+
+/// The closed-form planar 2-link arm, validated once at construction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planar2 {
+    params: Planar2Params,
+    p1: f64,
+    p2: f64,
+    p3: f64,
+    g1: f64,
+    g2: f64,
+}
+
+fn check(name: &str, value: f64, ok: bool, reason: &str) -> Result<(), DynamicsError> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(DynamicsError::InvalidParameter {
+            name: name.to_string(),
+            value,
+            reason: reason.to_string(),
+        })
+    }
+}
+
+impl Planar2 {
+    /// Builds the model from physical parameters.
+    ///
+    /// # Errors
+    /// [`DynamicsError::InvalidParameter`] when a length or mass is not positive, an inertia or friction
+    /// coefficient is negative, a value is not finite, or `M(q)` would be singular for some `q`.
+    pub fn new(params: Planar2Params) -> Result<Self, DynamicsError> {
+        let p = &params;
+        check("l1", p.l1, p.l1 > 0.0, "must be positive")?;
+        check("l2", p.l2, p.l2 > 0.0, "must be positive")?;
+        check("lc1", p.lc1, p.lc1 >= 0.0, "must be non-negative")?;
+        check("lc2", p.lc2, p.lc2 >= 0.0, "must be non-negative")?;
+        check("m1", p.m1, p.m1 > 0.0, "must be positive")?;
+        check("m2", p.m2, p.m2 > 0.0, "must be positive")?;
+        check("i1", p.i1, p.i1 >= 0.0, "must be non-negative")?;
+        check("i2", p.i2, p.i2 >= 0.0, "must be non-negative")?;
+        check("g", p.g, true, "must be finite")?;
+        for j in 0..2 {
+            check(
+                &format!("viscous[{j}]"),
+                p.viscous[j],
+                p.viscous[j] >= 0.0,
+                "must be non-negative",
+            )?;
+            check(
+                &format!("coulomb[{j}]"),
+                p.coulomb[j],
+                p.coulomb[j] >= 0.0,
+                "must be non-negative",
+            )?;
+        }
+        check(
+            "coulomb_smoothing",
+            p.coulomb_smoothing,
+            p.coulomb_smoothing >= 0.0,
+            "must be non-negative",
+        )?;
+        let p1 = p.m1 * p.lc1 * p.lc1 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2) + p.i1 + p.i2;
+        let p2 = p.m2 * p.l1 * p.lc2;
+        let p3 = p.m2 * p.lc2 * p.lc2 + p.i2;
+        // det M = p3 (p1 - p3) - p2^2 cos^2 q2, smallest at |cos q2| = 1.
+        let det_min = p3 * (p1 - p3) - p2 * p2;
+        if !(p3 > 0.0 && det_min > 1e-12 * p1 * p1) {
+            return Err(DynamicsError::InvalidParameter {
+                name: "i2".into(),
+                value: p.i2,
+                reason: format!(
+                    "the inertia matrix is singular at cos q2 = +-1 (det = {det_min:.3e}); give the links rotational inertia or offset centres of mass"
+                ),
+            });
+        }
+        Ok(Self {
+            g1: p.g * (p.m1 * p.lc1 + p.m2 * p.l1),
+            g2: p.g * p.m2 * p.lc2,
+            p1,
+            p2,
+            p3,
+            params,
+        })
+    }
+
+    /// The thesis arm (Table 5.1) without friction.
+    pub fn thesis() -> Self {
+        Self::new(Planar2Params::default()).expect("Table 5.1 parameters are valid")
+    }
+
+    /// The parameters the model was built from.
+    pub fn params(&self) -> &Planar2Params {
+        &self.params
+    }
+
+    /// Lumped inertia parameters `(p1, p2, p3)` of the module docs (kg m^2).
+    pub fn inertia_parameters(&self) -> (f64, f64, f64) {
+        (self.p1, self.p2, self.p3)
+    }
+
+    /// Lumped gravity parameters `(g (m1 lc1 + m2 l1), g m2 lc2)` (N m).
+    pub fn gravity_parameters(&self) -> (f64, f64) {
+        (self.g1, self.g2)
+    }
+
+    /// `M(q)` (2 x 2); depends on `q2` only.
+    #[inline]
+    pub fn mass(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        let c2 = q[1].cos();
+        let m12 = self.p3 + self.p2 * c2;
+        Matrix2::new(self.p1 + 2.0 * self.p2 * c2, m12, m12, self.p3)
+    }
+
+    /// `M(q)^-1` in closed form (2 x 2).
+    #[inline]
+    pub fn inverse_mass(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        let c2 = q[1].cos();
+        let m11 = self.p1 + 2.0 * self.p2 * c2;
+        let m12 = self.p3 + self.p2 * c2;
+        let inv_det = 1.0 / (m11 * self.p3 - m12 * m12);
+        Matrix2::new(
+            self.p3 * inv_det,
+            -m12 * inv_det,
+            -m12 * inv_det,
+            m11 * inv_det,
+        )
+    }
+
+    /// `C(q, v)` (2 x 2), Christoffel-consistent.
+    #[inline]
+    pub fn coriolis(&self, q: &Vector2<f64>, v: &Vector2<f64>) -> Matrix2<f64> {
+        let h = self.p2 * q[1].sin();
+        Matrix2::new(-h * v[1], -h * (v[0] + v[1]), h * v[0], 0.0)
+    }
+
+    /// `dM/dt` along `v` (2 x 2).
+    pub fn mass_dot(&self, q: &Vector2<f64>, v: &Vector2<f64>) -> Matrix2<f64> {
+        let d = -self.p2 * q[1].sin() * v[1];
+        Matrix2::new(2.0 * d, d, d, 0.0)
+    }
+
+    /// `G(q)` (2).
+    #[inline]
+    pub fn gravity_vector(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        let c12 = (q[0] + q[1]).cos();
+        let g2 = self.g2 * c12;
+        Vector2::new(self.g1 * q[0].cos() + g2, g2)
+    }
+
+    /// Friction torque `viscous * v + coulomb * sgn(v)` per joint (2).
+    #[inline]
+    pub fn friction_torque(&self, v: &Vector2<f64>) -> Vector2<f64> {
+        let p = &self.params;
+        let mut f = Vector2::zeros();
+        for j in 0..2 {
+            let coulomb = if p.coulomb[j] == 0.0 {
+                0.0
+            } else if p.coulomb_smoothing > 0.0 {
+                p.coulomb[j] * (v[j] / p.coulomb_smoothing).tanh()
+            } else if v[j] > 0.0 {
+                p.coulomb[j]
+            } else if v[j] < 0.0 {
+                -p.coulomb[j]
+            } else {
+                0.0
+            };
+            f[j] = p.viscous[j] * v[j] + coulomb;
+        }
+        f
+    }
+
+    /// Forward dynamics `M^-1 (tau - C v - G - F)` with the closed-form inverse (2).
+    #[inline]
+    pub fn acceleration(&self, q: &Vector2<f64>, v: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        let (s2, c2) = q[1].sin_cos();
+        let c12 = (q[0] + q[1]).cos();
+        let h = self.p2 * s2;
+        // C v = h [-(2 v1 v2 + v2^2), v1^2]
+        let cv0 = -h * (2.0 * v[0] * v[1] + v[1] * v[1]);
+        let cv1 = h * v[0] * v[0];
+        let g2 = self.g2 * c12;
+        let g1 = self.g1 * q[0].cos() + g2;
+        let f = self.friction_torque(v);
+        let r0 = tau[0] - cv0 - g1 - f[0];
+        let r1 = tau[1] - cv1 - g2 - f[1];
+        let m11 = self.p1 + 2.0 * self.p2 * c2;
+        let m12 = self.p3 + self.p2 * c2;
+        let inv_det = 1.0 / (m11 * self.p3 - m12 * m12);
+        Vector2::new(
+            (self.p3 * r0 - m12 * r1) * inv_det,
+            (m11 * r1 - m12 * r0) * inv_det,
+        )
+    }
+
+    /// Elbow and tip positions `(y, z)` in the arm's plane (m).
+    pub fn forward_kinematics(&self, q: &Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
+        let (s1, c1) = q[0].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let elbow = Vector2::new(self.params.l1 * c1, self.params.l1 * s1);
+        let tip = elbow + Vector2::new(self.params.l2 * c12, self.params.l2 * s12);
+        (elbow, tip)
+    }
+
+    /// Tip Jacobian `d(y, z)/dq` (2 x 2).
+    pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
+        let (l1, l2) = (self.params.l1, self.params.l2);
+        let (s1, c1) = q[0].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        Matrix2::new(
+            -l1 * s1 - l2 * s12,
+            -l2 * s12,
+            l1 * c1 + l2 * c12,
+            l2 * c12,
+        )
+    }
+
+    /// `dJ/dt v`, the velocity-product term of the tip acceleration (2).
+    pub fn jacobian_dot_times_v(&self, q: &Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {
+        let (l1, l2) = (self.params.l1, self.params.l2);
+        let (s1, c1) = q[0].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        let w12 = v[0] + v[1];
+        Vector2::new(
+            -l1 * c1 * v[0] * v[0] - l2 * c12 * w12 * w12,
+            -l1 * s1 * v[0] * v[0] - l2 * s12 * w12 * w12,
+        )
+    }
+
+    /// Analytic inverse kinematics of the tip: the joint angles that put the tip at `(y, z)`.
+    ///
+    /// `cos q2 = (r^2 - l1^2 - l2^2) / (2 l1 l2)`, `q2 = +-acos(.)` by `branch`,
+    /// `q1 = atan2(z, y) - atan2(l2 sin q2, l1 + l2 cos q2)`.
+    ///
+    /// # Errors
+    /// [`DynamicsError::Unreachable`] when `r = |(y, z)|` is outside `[|l1 - l2|, l1 + l2]`.
+    pub fn inverse_kinematics(
+        &self,
+        point: &Vector2<f64>,
+        branch: ElbowBranch,
+    ) -> Result<Vector2<f64>, DynamicsError> {
+        let (l1, l2) = (self.params.l1, self.params.l2);
+        let r = point.norm();
+        let (min, max) = ((l1 - l2).abs(), l1 + l2);
+        if !(r >= min && r <= max) {
+            return Err(DynamicsError::Unreachable {
+                y: point[0],
+                z: point[1],
+                distance: r,
+                min,
+                max,
+            });
+        }
+        let c2 = ((r * r - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+        let mut q2 = c2.acos();
+        if branch == ElbowBranch::ElbowUp {
+            q2 = -q2;
+        }
+        let q1 = point[1].atan2(point[0]) - (l2 * q2.sin()).atan2(l1 + l2 * q2.cos());
+        Ok(Vector2::new(q1, q2))
+    }
+}
+
+impl Dynamics<2> for Planar2 {
+    type Workspace = ();
+
+    fn workspace(&self) -> Self::Workspace {}
+
+    fn name(&self) -> &str {
+        "planar2"
+    }
+
+    fn joint_kinds(&self) -> [JointKind; 2] {
+        [JointKind::Revolute; 2]
+    }
+
+    fn mass_matrix(&self, _: &mut (), q: &VecN<2>) -> MatN<2> {
+        self.mass(q)
+    }
+
+    fn coriolis_matrix(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>) -> MatN<2> {
+        self.coriolis(q, v)
+    }
+
+    fn gravity(&self, _: &mut (), q: &VecN<2>) -> VecN<2> {
+        self.gravity_vector(q)
+    }
+
+    fn friction(&self, v: &VecN<2>) -> VecN<2> {
+        self.friction_torque(v)
+    }
+
+    fn potential_energy(&self, _: &mut (), q: &VecN<2>) -> f64 {
+        // U = g1 sin q1 + g2 sin(q1 + q2), so dU/dq = G.
+        self.g1 * q[0].sin() + self.g2 * (q[0] + q[1]).sin()
+    }
+
+    fn tip_position(&self, _: &mut (), q: &VecN<2>) -> Vector3<f64> {
+        let (_, tip) = self.forward_kinematics(q);
+        Vector3::new(0.0, tip[0], tip[1])
+    }
+
+    fn nonlinear_effects(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>) -> VecN<2> {
+        self.coriolis(q, v) * v + self.gravity_vector(q)
+    }
+
+    fn forward_dynamics(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>, tau: &VecN<2>) -> VecN<2> {
+        self.acceleration(q, v, tau)
+    }
+}
