@@ -3,6 +3,7 @@
 
 use armctl_control::{ControlLaw, Controller, Gains, RefSample};
 use armctl_dynamics::planar2::Planar2;
+use armctl_dynamics::Dynamics;
 use nalgebra::Vector2;
 
 const TOL: f64 = 1e-10;
@@ -29,7 +30,7 @@ fn every_law_matches_its_hand_computed_torque() {
     ];
     for (law, tau) in expected {
         let c = Controller { law, gains };
-        let got = c.torque(&arm, &mut (), &q, &v, &r);
+        let got = c.torque(&arm, &mut arm.workspace(), &q, &v, &r);
         for j in 0..2 {
             assert!(
                 (got[j] - tau[j]).abs() < TOL * (1.0 + tau[j].abs()),

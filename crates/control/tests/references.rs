@@ -170,3 +170,50 @@ fn sinusoid_and_quintic_derivatives_are_exact() {
     assert!(start.q.norm() < TOL && start.v.norm() < TOL);
     assert!(Quintic::new(Vector2::zeros(), Vector2::zeros(), 0.0, 0.0).is_err());
 }
+
+#[test]
+fn tabulated_circle_matches_the_exact_reference() {
+    use armctl_control::reference::Tabulated;
+    // Interpolation error bounds at 1 ms spacing; measured maxima: 4e-15 rad, 7e-12 rad/s, 5e-8 rad/s^2.
+    const Q_TOL: f64 = 1e-13;
+    const V_TOL: f64 = 1e-10;
+    const A_TOL: f64 = 1e-6;
+    for branch in [ElbowBranch::ElbowDown, ElbowBranch::ElbowUp] {
+        let exact = thesis_circle(branch);
+        let table = Tabulated::new(Box::new(thesis_circle(branch)), 0.0, 5.0, 1e-3).unwrap();
+        let (mut eq, mut ev, mut ea) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..20011 {
+            let t = k as f64 * 2.4991e-4;
+            let (a, b) = (exact.sample(t), table.sample(t));
+            eq = eq.max((a.q - b.q).amax());
+            ev = ev.max((a.v - b.v).amax());
+            ea = ea.max((a.a - b.a).amax());
+        }
+        assert!(eq < Q_TOL && ev < V_TOL && ea < A_TOL, "{branch:?}: {eq:e} {ev:e} {ea:e}");
+    }
+}
+
+#[test]
+fn tabulated_winding_circle_carries_the_per_turn_drift() {
+    use armctl_control::reference::Tabulated;
+    let arm = Planar2::new(Planar2Params {
+        l1: 0.2,
+        l2: 0.2,
+        ..Planar2Params::default()
+    })
+    .unwrap();
+    let params = CircleParams {
+        center: [0.05, 0.0],
+        radius: 0.2,
+        frequency_hz: 1.0,
+        phase: 0.3,
+        branch: ElbowBranch::ElbowDown,
+    };
+    let exact = PlanarCircle::new(arm.clone(), params.clone()).unwrap();
+    let table = Tabulated::new(Box::new(PlanarCircle::new(arm, params).unwrap()), 0.0, 3.0, 1e-3).unwrap();
+    for k in 0..3000 {
+        let t = k as f64 * 1.0003e-3;
+        let (a, b) = (exact.sample(t), table.sample(t));
+        assert!((a.q - b.q).amax() < 1e-9, "t = {t}: {} vs {}", a.q, b.q);
+    }
+}

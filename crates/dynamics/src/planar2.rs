@@ -75,6 +75,69 @@ pub enum ElbowBranch {
     ElbowUp,
 }
 
+/// Sines and cosines of a configuration: `q1`, `q2` and `q1 + q2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trig {
+    /// `sin q1`.
+    pub s1: f64,
+    /// `cos q1`.
+    pub c1: f64,
+    /// `sin q2`.
+    pub s2: f64,
+    /// `cos q2`.
+    pub c2: f64,
+    /// `sin(q1 + q2)`.
+    pub s12: f64,
+    /// `cos(q1 + q2)`.
+    pub c12: f64,
+}
+
+impl Trig {
+    /// Two `sin_cos` calls; `q1 + q2` by the addition formulas.
+    #[inline]
+    pub fn new(q: &Vector2<f64>) -> Self {
+        let (s1, c1) = q[0].sin_cos();
+        let (s2, c2) = q[1].sin_cos();
+        Self {
+            s1,
+            c1,
+            s2,
+            c2,
+            s12: s1 * c2 + c1 * s2,
+            c12: c1 * c2 - s1 * s2,
+        }
+    }
+}
+
+/// Workspace of [`Planar2`]: the trigonometry of the last configuration seen, so that the controller's and the
+/// plant's evaluations at the same `q` share it. Keyed by the exact value of `q`, so it never goes stale.
+#[derive(Debug, Clone, Copy)]
+pub struct Planar2Workspace {
+    key: [f64; 2],
+    trig: Trig,
+}
+
+impl Default for Planar2Workspace {
+    fn default() -> Self {
+        Self {
+            key: [f64::NAN; 2],
+            trig: Trig::new(&Vector2::zeros()),
+        }
+    }
+}
+
+impl Planar2Workspace {
+    /// The trigonometry of `q`, computed only when `q` differs from the last call's.
+    #[inline]
+    pub fn trig(&mut self, q: &Vector2<f64>) -> Trig {
+        if self.key[0] != q[0] || self.key[1] != q[1] {
+            self.key = [q[0], q[1]];
+            self.trig = Trig::new(q);
+        }
+        self.trig
+    }
+}
+
 /// The closed-form planar 2-link arm, validated once at construction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Planar2 {
@@ -182,7 +245,12 @@ impl Planar2 {
     /// `M(q)` (2 x 2); depends on `q2` only.
     #[inline]
     pub fn mass(&self, q: &Vector2<f64>) -> Matrix2<f64> {
-        let c2 = q[1].cos();
+        self.mass_from_cos(q[1].cos())
+    }
+
+    /// `M` from `cos q2`.
+    #[inline]
+    pub fn mass_from_cos(&self, c2: f64) -> Matrix2<f64> {
         let m12 = self.p3 + self.p2 * c2;
         Matrix2::new(self.p1 + 2.0 * self.p2 * c2, m12, m12, self.p3)
     }
@@ -205,7 +273,13 @@ impl Planar2 {
     /// `C(q, v)` (2 x 2), Christoffel-consistent.
     #[inline]
     pub fn coriolis(&self, q: &Vector2<f64>, v: &Vector2<f64>) -> Matrix2<f64> {
-        let h = self.p2 * q[1].sin();
+        self.coriolis_from_sin(q[1].sin(), v)
+    }
+
+    /// `C` from `sin q2` and `v`.
+    #[inline]
+    pub fn coriolis_from_sin(&self, s2: f64, v: &Vector2<f64>) -> Matrix2<f64> {
+        let h = self.p2 * s2;
         Matrix2::new(-h * v[1], -h * (v[0] + v[1]), h * v[0], 0.0)
     }
 
@@ -218,9 +292,14 @@ impl Planar2 {
     /// `G(q)` (2).
     #[inline]
     pub fn gravity_vector(&self, q: &Vector2<f64>) -> Vector2<f64> {
-        let c12 = (q[0] + q[1]).cos();
-        let g2 = self.g2 * c12;
-        Vector2::new(self.g1 * q[0].cos() + g2, g2)
+        self.gravity_from(&Trig::new(q))
+    }
+
+    /// `G` from the configuration's trigonometry.
+    #[inline]
+    pub fn gravity_from(&self, tr: &Trig) -> Vector2<f64> {
+        let g2 = self.g2 * tr.c12;
+        Vector2::new(self.g1 * tr.c1 + g2, g2)
     }
 
     /// Friction torque `viscous * v + coulomb * sgn(v)` per joint (2).
@@ -248,14 +327,19 @@ impl Planar2 {
     /// Forward dynamics `M^-1 (tau - C v - G - F)` with the closed-form inverse (2).
     #[inline]
     pub fn acceleration(&self, q: &Vector2<f64>, v: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
-        let (s2, c2) = q[1].sin_cos();
-        let c12 = (q[0] + q[1]).cos();
-        let h = self.p2 * s2;
+        self.acceleration_from(&Trig::new(q), v, tau)
+    }
+
+    /// Forward dynamics from the configuration's trigonometry.
+    #[inline]
+    pub fn acceleration_from(&self, tr: &Trig, v: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+        let c2 = tr.c2;
+        let h = self.p2 * tr.s2;
         // C v = h [-(2 v1 v2 + v2^2), v1^2]
         let cv0 = -h * (2.0 * v[0] * v[1] + v[1] * v[1]);
         let cv1 = h * v[0] * v[0];
-        let g2 = self.g2 * c12;
-        let g1 = self.g1 * q[0].cos() + g2;
+        let g2 = self.g2 * tr.c12;
+        let g1 = self.g1 * tr.c1 + g2;
         let f = self.friction_torque(v);
         let r0 = tau[0] - cv0 - g1 - f[0];
         let r1 = tau[1] - cv1 - g2 - f[1];
@@ -270,10 +354,14 @@ impl Planar2 {
 
     /// Elbow and tip positions `(y, z)` in the arm's plane (m).
     pub fn forward_kinematics(&self, q: &Vector2<f64>) -> (Vector2<f64>, Vector2<f64>) {
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
-        let elbow = Vector2::new(self.params.l1 * c1, self.params.l1 * s1);
-        let tip = elbow + Vector2::new(self.params.l2 * c12, self.params.l2 * s12);
+        self.forward_kinematics_from(&Trig::new(q))
+    }
+
+    /// Elbow and tip positions from the configuration's trigonometry.
+    #[inline]
+    pub fn forward_kinematics_from(&self, tr: &Trig) -> (Vector2<f64>, Vector2<f64>) {
+        let elbow = Vector2::new(self.params.l1 * tr.c1, self.params.l1 * tr.s1);
+        let tip = elbow + Vector2::new(self.params.l2 * tr.c12, self.params.l2 * tr.s12);
         (elbow, tip)
     }
 
@@ -337,9 +425,11 @@ impl Planar2 {
 }
 
 impl Dynamics<2> for Planar2 {
-    type Workspace = ();
+    type Workspace = Planar2Workspace;
 
-    fn workspace(&self) -> Self::Workspace {}
+    fn workspace(&self) -> Self::Workspace {
+        Planar2Workspace::default()
+    }
 
     fn name(&self) -> &str {
         "planar2"
@@ -349,37 +439,52 @@ impl Dynamics<2> for Planar2 {
         [JointKind::Revolute; 2]
     }
 
-    fn mass_matrix(&self, _: &mut (), q: &VecN<2>) -> MatN<2> {
-        self.mass(q)
+    #[inline]
+    fn mass_matrix(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> MatN<2> {
+        self.mass_from_cos(ws.trig(q).c2)
     }
 
-    fn coriolis_matrix(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>) -> MatN<2> {
-        self.coriolis(q, v)
+    #[inline]
+    fn coriolis_matrix(&self, ws: &mut Planar2Workspace, q: &VecN<2>, v: &VecN<2>) -> MatN<2> {
+        self.coriolis_from_sin(ws.trig(q).s2, v)
     }
 
-    fn gravity(&self, _: &mut (), q: &VecN<2>) -> VecN<2> {
-        self.gravity_vector(q)
+    #[inline]
+    fn gravity(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> VecN<2> {
+        self.gravity_from(&ws.trig(q))
     }
 
+    #[inline]
     fn friction(&self, v: &VecN<2>) -> VecN<2> {
         self.friction_torque(v)
     }
 
-    fn potential_energy(&self, _: &mut (), q: &VecN<2>) -> f64 {
+    fn potential_energy(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> f64 {
         // U = g1 sin q1 + g2 sin(q1 + q2), so dU/dq = G.
-        self.g1 * q[0].sin() + self.g2 * (q[0] + q[1]).sin()
+        let tr = ws.trig(q);
+        self.g1 * tr.s1 + self.g2 * tr.s12
     }
 
-    fn tip_position(&self, _: &mut (), q: &VecN<2>) -> Vector3<f64> {
-        let (_, tip) = self.forward_kinematics(q);
+    #[inline]
+    fn tip_position(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> Vector3<f64> {
+        let (_, tip) = self.forward_kinematics_from(&ws.trig(q));
         Vector3::new(0.0, tip[0], tip[1])
     }
 
-    fn nonlinear_effects(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>) -> VecN<2> {
-        self.coriolis(q, v) * v + self.gravity_vector(q)
+    #[inline]
+    fn nonlinear_effects(&self, ws: &mut Planar2Workspace, q: &VecN<2>, v: &VecN<2>) -> VecN<2> {
+        let tr = ws.trig(q);
+        self.coriolis_from_sin(tr.s2, v) * v + self.gravity_from(&tr)
     }
 
-    fn forward_dynamics(&self, _: &mut (), q: &VecN<2>, v: &VecN<2>, tau: &VecN<2>) -> VecN<2> {
-        self.acceleration(q, v, tau)
+    #[inline]
+    fn forward_dynamics(
+        &self,
+        ws: &mut Planar2Workspace,
+        q: &VecN<2>,
+        v: &VecN<2>,
+        tau: &VecN<2>,
+    ) -> VecN<2> {
+        self.acceleration_from(&ws.trig(q), v, tau)
     }
 }

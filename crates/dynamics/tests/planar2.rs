@@ -82,8 +82,8 @@ fn gravity_is_the_gradient_of_the_potential() {
         for j in 0..2 {
             let mut dq = Vector2::zeros();
             dq[j] = FD_STEP;
-            let fd = (arm.potential_energy(&mut (), &(q + dq))
-                - arm.potential_energy(&mut (), &(q - dq)))
+            let fd = (arm.potential_energy(&mut arm.workspace(), &(q + dq))
+                - arm.potential_energy(&mut arm.workspace(), &(q - dq)))
                 / (2.0 * FD_STEP);
             assert!((fd - g[j]).abs() < FD_TOL, "joint {j}: {fd} vs {}", g[j]);
         }
@@ -103,12 +103,12 @@ fn forward_dynamics_inverts_inverse_dynamics_with_friction() {
     for _ in 0..100 {
         let (q, v) = random_state(&mut rng);
         let a = Vector2::new(rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0));
-        let tau = arm.inverse_dynamics(&mut (), &q, &v, &a);
+        let tau = arm.inverse_dynamics(&mut arm.workspace(), &q, &v, &a);
         let back = arm.acceleration(&q, &v, &tau);
         assert!((back - a).norm() < 1e-9 * (1.0 + a.norm()));
         // The generic Cholesky path agrees with the closed-form inverse.
         let m = arm.mass(&q);
-        let rhs = tau - arm.nonlinear_effects(&mut (), &q, &v) - arm.friction_torque(&v);
+        let rhs = tau - arm.nonlinear_effects(&mut arm.workspace(), &q, &v) - arm.friction_torque(&v);
         let chol = m.cholesky().unwrap().solve(&rhs);
         assert!((chol - back).norm() < 1e-9 * (1.0 + a.norm()));
     }

@@ -11,7 +11,6 @@ use super::joint::fmt_vec;
 use super::{RefSample, Reference};
 use crate::ControlError;
 use armctl_dynamics::planar2::{ElbowBranch, Planar2};
-use armctl_dynamics::DynamicsError;
 use nalgebra::Vector2;
 use serde::Deserialize;
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -43,6 +42,9 @@ pub struct PlanarCircle {
     arm: Planar2,
     params: CircleParams,
     min_sin_q2: f64,
+    base_inside: bool,
+    center_angle: f64,
+    center_dir: Vector2<f64>,
 }
 
 impl PlanarCircle {
@@ -74,8 +76,12 @@ impl PlanarCircle {
                 reason: "the circle passes through the shoulder joint (a singular point)".into(),
             });
         }
+        let c = Vector2::from(params.center);
         Ok(Self {
             arm,
+            base_inside: d < params.radius,
+            center_angle: c[1].atan2(c[0]),
+            center_dir: if d > 0.0 { c / d } else { Vector2::new(1.0, 0.0) },
             params,
             min_sin_q2: DEFAULT_MIN_SIN_Q2,
         })
@@ -99,58 +105,97 @@ impl PlanarCircle {
     /// Desired tip position, velocity and acceleration at `t`.
     pub fn cartesian(&self, t: f64) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
         let w = TAU * self.params.frequency_hz;
-        let r = self.params.radius;
         let (s, c) = self.phase_at(t).sin_cos();
-        let p = Vector2::from(self.params.center) + Vector2::new(r * s, r * c);
+        Self::cartesian_from(&self.params, w, (s, c))
+    }
+
+    #[inline]
+    fn cartesian_from(
+        params: &CircleParams,
+        w: f64,
+        (s, c): (f64, f64),
+    ) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
+        let r = params.radius;
+        let p = Vector2::from(params.center) + Vector2::new(r * s, r * c);
         let dp = Vector2::new(r * w * c, -r * w * s);
         let ddp = Vector2::new(-r * w * w * s, -r * w * w * c);
         (p, dp, ddp)
     }
 
-    /// Polar angle of the point at phase `phi`, continuous in `phi`.
-    fn continuous_polar_angle(&self, phi: f64, p: &Vector2<f64>) -> f64 {
-        let c = Vector2::from(self.params.center);
-        let d = c.norm();
-        if d > self.params.radius {
-            // Base outside the circle: p . c_hat > 0, so the angle from c_hat stays in (-pi/2, pi/2).
-            let theta_c = c[1].atan2(c[0]);
-            let ch = c / d;
-            let cross = ch[0] * p[1] - ch[1] * p[0];
-            theta_c + cross.atan2(ch.dot(p))
+    /// `q1 = psi(p) - beta`, continuous in time, with one `atan2`.
+    ///
+    /// `psi` is the polar angle of `p`, measured from a moving axis `a` with `p . a > 0`, so that the angle from
+    /// the axis lies in (-pi/2, pi/2): the centre's direction when the base is outside the circle, the circle's
+    /// own direction `u = (sin phi, cos phi)` (angle `pi/2 - phi`) when it is inside. `beta`, the angle of
+    /// `(kb, sb) = (l1 + l2 cos q2, l2 sin q2)`, lies in (0, pi) (elbow down) or (-pi, 0) (elbow up), so the
+    /// difference of the two angles is known to within one branch cut, which is undone explicitly.
+    fn joint1_angle(&self, phi: f64, (sp, cp): (f64, f64), p: &Vector2<f64>, kb: f64, sb: f64) -> f64 {
+        let (base, ax) = if self.base_inside {
+            (FRAC_PI_2 - phi, Vector2::new(sp, cp))
         } else {
-            // Base inside: p . u > 0 with u = (sin phi, cos phi), whose angle is pi/2 - phi.
-            let u = Vector2::new(phi.sin(), phi.cos());
-            let cross = u[0] * p[1] - u[1] * p[0];
-            FRAC_PI_2 - phi + cross.atan2(u.dot(p))
+            (self.center_angle, self.center_dir)
+        };
+        // a = (p . ax, ax x p): p in the axis frame; then rotate by -beta: a * conj(b).
+        let (ax_dot, ax_cross) = (ax.dot(p), ax[0] * p[1] - ax[1] * p[0]);
+        let x = ax_dot * kb + ax_cross * sb;
+        let y = ax_cross * kb - ax_dot * sb;
+        let mut d = y.atan2(x);
+        if self.params.branch == ElbowBranch::ElbowDown {
+            if d > FRAC_PI_2 {
+                d -= TAU;
+            }
+        } else if d < -FRAC_PI_2 {
+            d += TAU;
         }
-    }
-
-    fn joint_position(&self, t: f64, p: &Vector2<f64>) -> Result<Vector2<f64>, DynamicsError> {
-        let q = self.arm.inverse_kinematics(p, self.params.branch)?;
-        let l1 = self.arm.params().l1;
-        let l2 = self.arm.params().l2;
-        let psi = self.continuous_polar_angle(self.phase_at(t), p);
-        let q1 = psi - (l2 * q[1].sin()).atan2(l1 + l2 * q[1].cos());
-        Ok(Vector2::new(q1, q[1]))
+        base + d
     }
 }
 
 impl Reference<2> for PlanarCircle {
+    /// Closed form with one `sin_cos` and three `atan2`: `cos q2` from the law of cosines, `sin q2` by the branch,
+    /// `(cos q1, sin q1)` by rotating `p / r` back by the elbow angle, the Jacobian from `p` and the elbow point.
+    #[inline]
     fn sample(&self, t: f64) -> RefSample<2> {
-        let (p, dp, ddp) = self.cartesian(t);
-        let q = match self.joint_position(t, &p) {
-            Ok(q) => q,
-            // Only reachable if `validate` was skipped; NaN is caught by the simulator's state check.
-            Err(_) => Vector2::repeat(f64::NAN),
+        let phi = self.phase_at(t);
+        let sc = phi.sin_cos();
+        let (p, dp, ddp) = Self::cartesian_from(&self.params, TAU * self.params.frequency_hz, sc);
+        let (l1, l2) = (self.arm.params().l1, self.arm.params().l2);
+        let r2 = p.norm_squared();
+        let r = r2.sqrt();
+        let c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+        // Outside the workspace the square root is NaN, which the simulator reports; `validate` prevents it.
+        let mut s2 = (1.0 - c2 * c2).sqrt();
+        if self.params.branch == ElbowBranch::ElbowUp {
+            s2 = -s2;
+        }
+        let q2 = s2.atan2(c2);
+        // Elbow offset angle beta: (cos, sin) = (l1 + l2 c2, l2 s2) / r.
+        let (kb, sb) = (l1 + l2 * c2, l2 * s2);
+        let q1 = self.joint1_angle(phi, sc, &p, kb, sb);
+        let (cb, snb) = (kb / r, sb / r);
+        let (y, z) = (p[0] / r, p[1] / r);
+        let c1 = y * cb + z * snb;
+        let s1 = z * cb - y * snb;
+        let c12 = (p[0] - l1 * c1) / l2;
+        let s12 = (p[1] - l1 * s1) / l2;
+        // J = [[-z, -l2 s12], [y, l2 c12]], det J = l1 l2 sin q2.
+        let det = l1 * l2 * s2;
+        let (j11, j12, j21, j22) = (-p[1], -l2 * s12, p[0], l2 * c12);
+        let solve = |b: Vector2<f64>| {
+            Vector2::new((j22 * b[0] - j12 * b[1]) / det, (j11 * b[1] - j21 * b[0]) / det)
         };
-        let jinv = self
-            .arm
-            .jacobian(&q)
-            .try_inverse()
-            .unwrap_or_else(|| nalgebra::Matrix2::repeat(f64::NAN));
-        let v = jinv * dp;
-        let a = jinv * (ddp - self.arm.jacobian_dot_times_v(&q, &v));
-        RefSample { q, v, a }
+        let v = solve(dp);
+        let w12 = v[0] + v[1];
+        let jdot_v = Vector2::new(
+            -l1 * c1 * v[0] * v[0] - l2 * c12 * w12 * w12,
+            -l1 * s1 * v[0] * v[0] - l2 * s12 * w12 * w12,
+        );
+        let a = solve(ddp - jdot_v);
+        RefSample {
+            q: Vector2::new(q1, q2),
+            v,
+            a,
+        }
     }
 
     fn describe(&self) -> String {
@@ -164,31 +209,61 @@ impl Reference<2> for PlanarCircle {
         )
     }
 
+    /// Exact check: `|p_d(t)|^2 = d^2 + R^2 + 2 R d cos(phi - phi_c)` takes its extremes at the arc's ends or at
+    /// `phi = phi_c + k pi`, so the candidates decide whether the arc stays where `|sin q2| >= min_sin_q2`.
+    /// On failure the first bad time is located by dense sampling.
     fn validate(&self, t0: f64, t1: f64) -> Result<(), ControlError> {
-        // Dense sampling (4000 samples a turn, at least 4000 in all) of reach and |sin q2|.
-        let turns = (self.params.frequency_hz.abs() * (t1 - t0)).max(1.0);
-        let count = (4000.0 * turns).ceil() as usize;
-        for k in 0..=count {
-            let t = t0 + (t1 - t0) * k as f64 / count as f64;
-            let (p, _, _) = self.cartesian(t);
-            let q = self
-                .arm
-                .inverse_kinematics(&p, self.params.branch)
-                .map_err(|source| ControlError::Unreachable { t, source })?;
-            let sin_q2 = q[1].sin().abs();
-            if sin_q2 < self.min_sin_q2 {
-                let (l1, l2) = (self.arm.params().l1, self.arm.params().l2);
-                return Err(ControlError::Singular {
-                    t,
-                    y: p[0],
-                    z: p[1],
-                    det_j: l1 * l2 * sin_q2,
-                    sin_q2,
-                    limit: self.min_sin_q2,
-                });
+        let (l1, l2) = (self.arm.params().l1, self.arm.params().l2);
+        let ok = |p: &Vector2<f64>| {
+            let c2 = (p.norm_squared() - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+            c2.abs() <= 1.0 && (1.0 - c2 * c2).max(0.0).sqrt() >= self.min_sin_q2
+        };
+        let w = TAU * self.params.frequency_hz;
+        let c = Vector2::from(self.params.center);
+        let phi_c = c[0].atan2(c[1]);
+        let mut bad_times: Vec<f64> = Vec::new();
+        for t in [t0, t1] {
+            if !ok(&self.cartesian(t).0) {
+                bad_times.push(t);
             }
         }
-        Ok(())
+        if w != 0.0 {
+            let (pa, pb) = (self.phase_at(t0), self.phase_at(t1));
+            let (lo, hi) = (pa.min(pb), pa.max(pb));
+            let mut k = ((lo - phi_c) / std::f64::consts::PI).ceil();
+            while phi_c + k * std::f64::consts::PI <= hi {
+                let phi = phi_c + k * std::f64::consts::PI;
+                let t = (phi - self.params.phase) / w;
+                if !ok(&self.cartesian(t).0) {
+                    bad_times.push(t);
+                }
+                k += 1.0;
+            }
+        }
+        let Some(&first_candidate) = bad_times.iter().min_by(|a, b| a.total_cmp(b)) else {
+            return Ok(());
+        };
+        // Locate the first bad sample (4000 a turn), falling back on the exact candidate.
+        let turns = (self.params.frequency_hz.abs() * (t1 - t0)).max(1.0);
+        let count = (4000.0 * turns).ceil() as usize;
+        let t_bad = (0..=count)
+            .map(|k| t0 + (t1 - t0) * k as f64 / count as f64)
+            .find(|&t| t <= first_candidate && !ok(&self.cartesian(t).0))
+            .unwrap_or(first_candidate);
+        let (p, _, _) = self.cartesian(t_bad);
+        let q = self
+            .arm
+            .inverse_kinematics(&p, self.params.branch)
+            .map_err(|source| ControlError::Unreachable { t: t_bad, source })?;
+        let sin_q2 = q[1].sin().abs();
+        Err(ControlError::Singular {
+            t: t_bad,
+            y: p[0],
+            z: p[1],
+            det_j: l1 * l2 * sin_q2,
+            sin_q2,
+            limit: self.min_sin_q2,
+        })
     }
 
     fn period(&self) -> Option<f64> {

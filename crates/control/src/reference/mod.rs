@@ -2,9 +2,11 @@
 
 mod circle;
 mod joint;
+mod table;
 
 pub use circle::{CircleParams, PlanarCircle};
 pub use joint::{JointSetPoint, JointSinusoid, Quintic};
+pub use table::Tabulated;
 
 use crate::ControlError;
 use armctl_dynamics::VecN;

@@ -1,0 +1,186 @@
+//! A reference tabulated on a uniform time grid and interpolated by quintic Hermite polynomials.
+//!
+//! At every node the wrapped reference is evaluated exactly (`q_d`, `q_d'`, `q_d''`); on each interval the unique
+//! quintic matching those six values per joint is used. The interpolant is C^2 and its error is
+//! `O(h^6 max |q_d^(6)|)` in position (`h^5`, `h^4` in velocity and acceleration); at the default spacing it sits far
+//! below integrator tolerances (measured in the tests). It costs about 20 multiply-adds per joint and is built
+//! once, so that an expensive reference (inverse kinematics) is evaluated only at the nodes and shared by every run
+//! of a sweep.
+//!
+//! A periodic reference is tabulated over one period and repeated, adding the exact per-period drift
+//! `q_d(t0 + T) - q_d(t0)` (non-zero when a joint winds around, e.g. a circle around the base).
+
+use super::{RefSample, Reference};
+use crate::ControlError;
+use armctl_dynamics::VecN;
+
+/// Quintic Hermite tabulation of another reference (see the module docs).
+pub struct Tabulated<const N: usize> {
+    inner: Box<dyn Reference<N>>,
+    t0: f64,
+    h: f64,
+    intervals: usize,
+    /// Per interval and joint: the six coefficients in the local variable `s = (t - t_k) / h`.
+    coeffs: Vec<[[f64; 6]; N]>,
+    period: Option<f64>,
+    inv_period: f64,
+    inv_h: f64,
+    drift: VecN<N>,
+    t_end: f64,
+}
+
+/// `floor(x)` without a libm call (the baseline x86-64 target has no rounding instruction).
+#[inline]
+fn fast_floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+impl<const N: usize> Tabulated<N> {
+    /// Tabulates `inner` on `[t0, t1]` with a node spacing of at most `max_spacing`; a periodic reference is
+    /// tabulated over one period starting at `t0` and holds for all times after `t0`.
+    ///
+    /// # Errors
+    /// [`ControlError::Parameter`] for a non-positive spacing or an empty interval, and any error of
+    /// `inner.validate(t0, t1)` (checked before tabulating).
+    pub fn new(
+        inner: Box<dyn Reference<N>>,
+        t0: f64,
+        t1: f64,
+        max_spacing: f64,
+    ) -> Result<Self, ControlError> {
+        if !(max_spacing > 0.0 && max_spacing.is_finite()) {
+            return Err(ControlError::Parameter {
+                key: "simulation.reference_table_dt".into(),
+                reason: format!("must be positive, got {max_spacing}"),
+            });
+        }
+        if !(t1 > t0) {
+            return Err(ControlError::Parameter {
+                key: "simulation.t_end".into(),
+                reason: "the tabulated interval is empty".into(),
+            });
+        }
+        inner.validate(t0, t1)?;
+        let period = inner.period().filter(|&p| p < t1 - t0);
+        let span = period.unwrap_or(t1 - t0);
+        let intervals = (span / max_spacing).ceil().max(1.0) as usize;
+        let h = span / intervals as f64;
+        let nodes: Vec<RefSample<N>> = (0..=intervals)
+            .map(|k| inner.sample(t0 + k as f64 * h))
+            .collect();
+        let mut coeffs = Vec::with_capacity(intervals);
+        for k in 0..intervals {
+            let (a, b) = (&nodes[k], &nodes[k + 1]);
+            let mut c = [[0.0; 6]; N];
+            for j in 0..N {
+                c[j] = quintic_hermite(
+                    [a.q[j], a.v[j] * h, a.a[j] * h * h],
+                    [b.q[j], b.v[j] * h, b.a[j] * h * h],
+                );
+            }
+            coeffs.push(c);
+        }
+        let drift = match period {
+            Some(_) => nodes[intervals].q - nodes[0].q,
+            None => VecN::zeros(),
+        };
+        Ok(Self {
+            inner,
+            t0,
+            h,
+            intervals,
+            coeffs,
+            inv_period: period.map_or(0.0, |p| 1.0 / p),
+            inv_h: 1.0 / h,
+            period,
+            drift,
+            t_end: t1,
+        })
+    }
+
+    /// The node spacing (s).
+    pub fn spacing(&self) -> f64 {
+        self.h
+    }
+
+    /// The wrapped (exact) reference.
+    pub fn inner(&self) -> &dyn Reference<N> {
+        self.inner.as_ref()
+    }
+}
+
+/// Coefficients of `p(s) = sum c_i s^i` on [0, 1] with `p, p', p''` equal to `a` at 0 and `b` at 1
+/// (derivatives already scaled to the unit interval).
+fn quintic_hermite(a: [f64; 3], b: [f64; 3]) -> [f64; 6] {
+    let (c0, c1, c2) = (a[0], a[1], 0.5 * a[2]);
+    // Remaining conditions at s = 1 for c3, c4, c5.
+    let r0 = b[0] - (c0 + c1 + c2);
+    let r1 = b[1] - (c1 + 2.0 * c2);
+    let r2 = b[2] - 2.0 * c2;
+    let c3 = 10.0 * r0 - 4.0 * r1 + 0.5 * r2;
+    let c4 = -15.0 * r0 + 7.0 * r1 - r2;
+    let c5 = 6.0 * r0 - 3.0 * r1 + 0.5 * r2;
+    [c0, c1, c2, c3, c4, c5]
+}
+
+impl<const N: usize> Reference<N> for Tabulated<N> {
+    #[inline]
+    fn sample(&self, t: f64) -> RefSample<N> {
+        let mut local = t - self.t0;
+        let mut shift = 0.0;
+        if let Some(p) = self.period {
+            let turns = fast_floor(local * self.inv_period);
+            local -= turns * p;
+            shift = turns;
+        } else if t > self.t_end + self.h || t < self.t0 - self.h {
+            // Outside the table: fall back on the exact reference.
+            return self.inner.sample(t);
+        }
+        let x = local * self.inv_h;
+        // `as usize` saturates negative values at 0.
+        let k = (x as usize).min(self.intervals - 1);
+        let s = x - k as f64;
+        let c = &self.coeffs[k];
+        let (inv_h, inv_h2) = (self.inv_h, self.inv_h * self.inv_h);
+        let mut out = RefSample {
+            q: VecN::zeros(),
+            v: VecN::zeros(),
+            a: VecN::zeros(),
+        };
+        for j in 0..N {
+            let cj = &c[j];
+            let q = cj[0] + s * (cj[1] + s * (cj[2] + s * (cj[3] + s * (cj[4] + s * cj[5]))));
+            let dq = cj[1] + s * (2.0 * cj[2] + s * (3.0 * cj[3] + s * (4.0 * cj[4] + s * 5.0 * cj[5])));
+            let ddq = 2.0 * cj[2] + s * (6.0 * cj[3] + s * (12.0 * cj[4] + s * 20.0 * cj[5]));
+            out.q[j] = q + shift * self.drift[j];
+            out.v[j] = dq * inv_h;
+            out.a[j] = ddq * inv_h2;
+        }
+        out
+    }
+
+    fn is_set_point(&self) -> bool {
+        self.inner.is_set_point()
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "{} (tabulated every {:.3e} s, quintic Hermite)",
+            self.inner.describe(),
+            self.h
+        )
+    }
+
+    fn validate(&self, t0: f64, t1: f64) -> Result<(), ControlError> {
+        self.inner.validate(t0, t1)
+    }
+
+    fn period(&self) -> Option<f64> {
+        self.inner.period()
+    }
+}

@@ -1,0 +1,508 @@
+//! The closed loop `M(q) q'' + C(q, q') q' + G(q) + F(q') = tau(t, q, q')` and its simulation.
+//!
+//! The controller is either continuous (evaluated inside the right-hand side) or sampled at a fixed period with a
+//! zero-order hold, in which case integration restarts at every sample instant. Samples are recorded on a fixed
+//! grid `t_j = j * record_dt` (plus `t_end`), by dense output (Dormand-Prince) or by landing on the grid (RK4).
+//! Every accepted step is checked: a non-finite state or one beyond the blow-up limit stops the run with
+//! [`SimError::Diverged`].
+
+use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeSystem, OdeStats};
+use crate::trajectory::Trajectory;
+use crate::SimError;
+use armctl_control::lyapunov::thesis_v;
+use armctl_control::{Controller, RefSample, Reference};
+use armctl_dynamics::{Dynamics, VecN};
+
+/// Joint positions and velocities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmState<const N: usize> {
+    /// `q` (rad).
+    pub q: VecN<N>,
+    /// `q'` (rad/s).
+    pub v: VecN<N>,
+}
+
+impl<const N: usize> ArmState<N> {
+    /// The state as one list, `q` then `q'`.
+    pub fn to_vec(&self) -> Vec<f64> {
+        self.q.iter().chain(self.v.iter()).copied().collect()
+    }
+}
+
+impl<const N: usize> OdeState for ArmState<N> {
+    #[inline]
+    fn add_scaled(&self, h: f64, k: &Self) -> Self {
+        Self {
+            q: self.q + k.q * h,
+            v: self.v + k.v * h,
+        }
+    }
+
+    #[inline]
+    fn scale(&self, s: f64) -> Self {
+        Self {
+            q: self.q * s,
+            v: self.v * s,
+        }
+    }
+
+    #[inline]
+    fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
+        let mut sum = 0.0;
+        for j in 0..N {
+            let sq = atol + rtol * y0.q[j].abs().max(y1.q[j].abs());
+            let sv = atol + rtol * y0.v[j].abs().max(y1.v[j].abs());
+            sum += (err.q[j] / sq).powi(2) + (err.v[j] / sv).powi(2);
+        }
+        (sum / (2 * N) as f64).sqrt()
+    }
+
+    #[inline]
+    fn is_finite(&self) -> bool {
+        self.q.iter().chain(self.v.iter()).all(|x| x.is_finite())
+    }
+
+    #[inline]
+    fn max_abs(&self) -> f64 {
+        self.q.amax().max(self.v.amax())
+    }
+}
+
+/// The integration method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Integrator {
+    /// Classic Runge-Kutta 4 with step at most `dt` (s); steps land on every record and sample instant.
+    Rk4 {
+        /// Largest step (s).
+        dt: f64,
+    },
+    /// Adaptive Dormand-Prince 5(4) with dense output.
+    Dopri5 {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// Largest step (s).
+        h_max: f64,
+    },
+}
+
+impl Integrator {
+    /// The default: Dormand-Prince 5(4) at `rtol = 1e-8`, `atol = 1e-10`.
+    pub const DEFAULT: Integrator = Integrator::Dopri5 {
+        rtol: 1e-8,
+        atol: 1e-10,
+        h_max: f64::INFINITY,
+    };
+}
+
+/// When the controller acts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControlTiming {
+    /// Evaluated continuously, inside the right-hand side.
+    Continuous,
+    /// Sampled every `period` seconds, torque held constant in between (zero-order hold).
+    Sampled {
+        /// Sample period (s).
+        period: f64,
+    },
+}
+
+/// Settings of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Horizon: the run covers `[0, t_end]` (s).
+    pub t_end: f64,
+    /// Recording interval (s).
+    pub record_dt: f64,
+    /// Integration method.
+    pub integrator: Integrator,
+    /// Continuous or sampled control.
+    pub timing: ControlTiming,
+    /// A state component beyond this magnitude (rad or rad/s) is a divergence.
+    pub blowup_limit: f64,
+    /// `alpha` of the recorded Lyapunov function.
+    pub lyapunov_alpha: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            t_end: 5.0,
+            record_dt: 1e-3,
+            integrator: Integrator::DEFAULT,
+            timing: ControlTiming::Continuous,
+            blowup_limit: 1e6,
+            lyapunov_alpha: armctl_control::lyapunov::DEFAULT_ALPHA,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidConfig`] naming the key of the first invalid setting.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |key: &str, reason: String| {
+            Err(SimError::InvalidConfig {
+                key: key.into(),
+                reason,
+            })
+        };
+        let pos = |x: f64| x > 0.0 && x.is_finite();
+        if !pos(self.t_end) {
+            return bad("simulation.t_end", format!("must be positive, got {}", self.t_end));
+        }
+        if !pos(self.record_dt) || self.record_dt > self.t_end {
+            return bad(
+                "simulation.record_dt",
+                format!("must be positive and at most t_end, got {}", self.record_dt),
+            );
+        }
+        if self.t_end / self.record_dt > 1e8 {
+            return bad("simulation.record_dt", "more than 1e8 samples would be recorded".into());
+        }
+        match self.integrator {
+            Integrator::Rk4 { dt } => {
+                if !pos(dt) {
+                    return bad("simulation.dt", format!("must be positive, got {dt}"));
+                }
+                if self.t_end / dt > 1e9 {
+                    return bad("simulation.dt", "more than 1e9 steps".into());
+                }
+            }
+            Integrator::Dopri5 { rtol, atol, h_max } => {
+                if !(rtol > 0.0 && rtol < 1.0) {
+                    return bad("simulation.rtol", format!("must be in (0, 1), got {rtol}"));
+                }
+                if !(atol > 0.0 && atol.is_finite()) {
+                    return bad("simulation.atol", format!("must be positive, got {atol}"));
+                }
+                if !(h_max > 0.0) {
+                    return bad("simulation.h_max", format!("must be positive, got {h_max}"));
+                }
+            }
+        }
+        if let ControlTiming::Sampled { period } = self.timing {
+            if !pos(period) || period > self.t_end {
+                return bad(
+                    "simulation.control_rate_hz",
+                    format!("the sample period must be positive and at most t_end, got {period} s"),
+                );
+            }
+        }
+        if !(self.lyapunov_alpha > 0.0) {
+            return bad("simulation.lyapunov_alpha", "must be positive".into());
+        }
+        if !(self.blowup_limit > 0.0) {
+            return bad("simulation.blowup_limit", "must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// Number of recorded samples: `t_j = j record_dt` for `t_j < t_end`, then `t_end`.
+    pub fn record_count(&self) -> usize {
+        (self.t_end / self.record_dt - 1e-9).ceil() as usize + 1
+    }
+
+    fn record_time(&self, j: usize) -> f64 {
+        (j as f64 * self.record_dt).min(self.t_end)
+    }
+}
+
+/// The three blocks of the loop: plant, controller (with its own model of the arm) and reference.
+///
+/// `R` is the reference type: a concrete type lets the compiler inline it; `dyn Reference<N>` works too.
+pub struct ClosedLoop<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized = dyn Reference<N>> {
+    /// The simulated arm.
+    pub plant: &'a D,
+    /// The controller's model of the arm (the plant itself for an exact model).
+    pub model: &'a D,
+    /// Control law and gains.
+    pub controller: Controller<N>,
+    /// The desired trajectory.
+    pub reference: &'a R,
+}
+
+/// Counters of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimStats {
+    /// Integrator counters.
+    pub ode: OdeStats,
+    /// Recorded samples.
+    pub samples: usize,
+    /// Control updates (sample instants; 0 for continuous control).
+    pub control_updates: usize,
+}
+
+struct Rhs<'a, 'b, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> {
+    sys: &'b ClosedLoop<'a, N, D, R>,
+    plant_ws: D::Workspace,
+    model_ws: D::Workspace,
+    /// The controller's model is the plant itself: one workspace serves both (its caches then hit).
+    shared_model: bool,
+    held: Option<VecN<N>>,
+    /// The last reference sample and its time (Dormand-Prince evaluates stages 6 and 7 at one time).
+    last_ref: (f64, RefSample<N>),
+}
+
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Rhs<'_, '_, N, D, R> {
+    #[inline]
+    fn reference(&mut self, t: f64) -> RefSample<N> {
+        if self.last_ref.0 != t {
+            self.last_ref = (t, self.sys.reference.sample(t));
+        }
+        self.last_ref.1
+    }
+
+    #[inline]
+    fn torque(&mut self, t: f64, x: &ArmState<N>) -> VecN<N> {
+        let r = self.reference(t);
+        let ws = if self.shared_model {
+            &mut self.plant_ws
+        } else {
+            &mut self.model_ws
+        };
+        self.sys.controller.torque(self.sys.model, ws, &x.q, &x.v, &r)
+    }
+}
+
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> OdeSystem<ArmState<N>>
+    for Rhs<'_, '_, N, D, R>
+{
+    #[inline]
+    fn derivative(&mut self, t: f64, x: &ArmState<N>) -> ArmState<N> {
+        let tau = match self.held {
+            Some(u) => u,
+            None => self.torque(t, x),
+        };
+        let a = self
+            .sys
+            .plant
+            .forward_dynamics(&mut self.plant_ws, &x.q, &x.v, &tau);
+        ArmState { q: x.v, v: a }
+    }
+}
+
+struct Recorder<'a, 'b, 'c, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> {
+    sys: &'b ClosedLoop<'a, N, D, R>,
+    cfg: &'b SimConfig,
+    plant_ws: D::Workspace,
+    model_ws: D::Workspace,
+    out: &'c mut Trajectory,
+    next: usize,
+    count: usize,
+}
+
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, '_, N, D, R> {
+    fn next_time(&self) -> Option<f64> {
+        (self.next < self.count).then(|| self.cfg.record_time(self.next))
+    }
+
+    /// Records every grid time `<= t_limit` (or `< t_limit` when not inclusive) from the state function.
+    fn record_until(
+        &mut self,
+        t_limit: f64,
+        inclusive: bool,
+        held: Option<VecN<N>>,
+        state_at: impl Fn(f64) -> ArmState<N>,
+    ) -> Result<(), SimError> {
+        let eps = 1e-9 * self.cfg.record_dt;
+        while let Some(t) = self.next_time() {
+            let due = if inclusive {
+                t <= t_limit + eps
+            } else {
+                t < t_limit - eps
+            };
+            if !due {
+                break;
+            }
+            let x = state_at(t);
+            self.push(t, &x, held)?;
+            self.next += 1;
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, t: f64, x: &ArmState<N>, held: Option<VecN<N>>) -> Result<(), SimError> {
+        let r: RefSample<N> = self.sys.reference.sample(t);
+        let tau = match held {
+            Some(u) => u,
+            None => {
+                let ws = if std::ptr::eq(self.sys.plant, self.sys.model) {
+                    &mut self.plant_ws
+                } else {
+                    &mut self.model_ws
+                };
+                self.sys.controller.torque(self.sys.model, ws, &x.q, &x.v, &r)
+            }
+        };
+        let plant = self.sys.plant;
+        let mass = plant.mass_matrix(&mut self.plant_ws, &x.q);
+        let lyap = thesis_v(
+            &self.sys.controller.gains.kp,
+            &mass,
+            &(x.q - r.q),
+            &(x.v - r.v),
+            self.cfg.lyapunov_alpha,
+        );
+        if !(x.is_finite() && tau.iter().all(|u| u.is_finite()) && lyap.is_finite()) {
+            return Err(SimError::Diverged {
+                t,
+                state: x.to_vec(),
+                reason: "the state, the torque or the reference is not finite".into(),
+            });
+        }
+        let tip = plant.tip_position(&mut self.plant_ws, &x.q);
+        let tip_ref = plant.tip_position(&mut self.plant_ws, &r.q);
+        let o = &mut *self.out;
+        o.t.push(t);
+        o.q.extend_from_slice(x.q.as_slice());
+        o.q_ref.extend_from_slice(r.q.as_slice());
+        o.v.extend_from_slice(x.v.as_slice());
+        o.v_ref.extend_from_slice(r.v.as_slice());
+        o.tau.extend_from_slice(tau.as_slice());
+        o.tip.push([tip[0], tip[1], tip[2]]);
+        o.tip_ref.push([tip_ref[0], tip_ref[1], tip_ref[2]]);
+        o.lyapunov.push(lyap);
+        Ok(())
+    }
+}
+
+fn check_state<const N: usize>(t: f64, x: &ArmState<N>, limit: f64) -> Result<(), SimError> {
+    if !x.is_finite() {
+        return Err(SimError::Diverged {
+            t,
+            state: x.to_vec(),
+            reason: "the state is not finite".into(),
+        });
+    }
+    if x.max_abs() > limit {
+        return Err(SimError::Diverged {
+            t,
+            state: x.to_vec(),
+            reason: format!("|state| exceeds the blow-up limit {limit:e}"),
+        });
+    }
+    Ok(())
+}
+
+/// Simulates `sys` from `x0` at `t = 0` over `[0, cfg.t_end]`, recording into `out` (reset first; its allocation is
+/// reused, so repeated runs do not allocate once it is large enough).
+///
+/// # Errors
+/// [`SimError::InvalidConfig`] for bad settings, [`SimError::Reference`] when the reference is not defined on the
+/// horizon (checked before the run starts), [`SimError::Diverged`] naming the time and state of a blow-up, and
+/// [`SimError::Ode`] when the adaptive integrator fails.
+pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
+    sys: &ClosedLoop<'_, N, D, R>,
+    x0: ArmState<N>,
+    cfg: &SimConfig,
+    out: &mut Trajectory,
+) -> Result<SimStats, SimError> {
+    cfg.validate()?;
+    sys.reference.validate(0.0, cfg.t_end)?;
+    check_state(0.0, &x0, cfg.blowup_limit)?;
+    let count = cfg.record_count();
+    out.reset(N, count);
+    let mut rhs = Rhs {
+        sys,
+        plant_ws: sys.plant.workspace(),
+        model_ws: sys.model.workspace(),
+        shared_model: std::ptr::eq(sys.plant, sys.model),
+        held: None,
+        last_ref: (f64::NAN, sys.reference.sample(0.0)),
+    };
+    let mut rec = Recorder {
+        sys,
+        cfg,
+        plant_ws: sys.plant.workspace(),
+        model_ws: sys.model.workspace(),
+        out,
+        next: 0,
+        count,
+    };
+    let mut stats = SimStats::default();
+    let mut dopri = match cfg.integrator {
+        Integrator::Dopri5 { rtol, atol, h_max } => Some(Dopri5::new(Dopri5Options {
+            rtol,
+            atol,
+            h_max,
+            ..Dopri5Options::default()
+        })),
+        Integrator::Rk4 { .. } => None,
+    };
+    let period = match cfg.timing {
+        ControlTiming::Continuous => cfg.t_end,
+        ControlTiming::Sampled { period } => period,
+    };
+    let sampled = matches!(cfg.timing, ControlTiming::Sampled { .. });
+    let segments = (cfg.t_end / period - 1e-9).ceil().max(1.0) as usize;
+    let mut x = x0;
+    for k in 0..segments {
+        let t0 = k as f64 * period;
+        let t1 = if k + 1 == segments {
+            cfg.t_end
+        } else {
+            (k + 1) as f64 * period
+        };
+        rhs.held = if sampled {
+            stats.control_updates += 1;
+            Some(rhs.torque(t0, &x))
+        } else {
+            None
+        };
+        let held = rhs.held;
+        let x_start = x;
+        rec.record_until(t0, true, held, |_| x_start)?;
+        match (&mut dopri, cfg.integrator) {
+            (Some(ode), _) => {
+                let limit = cfg.blowup_limit;
+                x = ode.integrate(&mut rhs, t0, x, t1, |step: &DenseStep<ArmState<N>>| {
+                    let t_end = step.t_end();
+                    check_state(t_end, &step.eval(t_end), limit)?;
+                    rec.record_until(t_end, false, held, |t| step.eval(t))
+                })?;
+            }
+            (None, Integrator::Rk4 { dt }) => {
+                let mut t = t0;
+                while t < t1 {
+                    // The next stop: a record instant inside the segment, or its end.
+                    let stop = rec
+                        .next_time()
+                        .filter(|&tr| tr > t + 1e-12 && tr < t1 - 1e-12)
+                        .unwrap_or(t1);
+                    let steps = ((stop - t) / dt - 1e-9).ceil().max(1.0) as usize;
+                    let h = (stop - t) / steps as f64;
+                    for i in 0..steps {
+                        let ti = t + i as f64 * h;
+                        x = rk4_step(&mut rhs, ti, &x, h);
+                        check_state(ti + h, &x, cfg.blowup_limit)?;
+                    }
+                    stats.ode.accepted += steps;
+                    stats.ode.rhs_evals += 4 * steps;
+                    t = stop;
+                    if t < t1 {
+                        let xs = x;
+                        rec.record_until(t, true, held, |_| xs)?;
+                    }
+                }
+            }
+            (None, Integrator::Dopri5 { .. }) => unreachable!("a Dormand-Prince run always has its integrator"),
+        }
+    }
+    // The final sample: a fresh control update at t_end for sampled control.
+    let held_end = if sampled {
+        Some(rhs.torque(cfg.t_end, &x))
+    } else {
+        None
+    };
+    let x_end = x;
+    rec.record_until(cfg.t_end, true, held_end, |_| x_end)?;
+    if let Some(ode) = &dopri {
+        stats.ode = ode.stats;
+    }
+    stats.samples = rec.out.len();
+    Ok(stats)
+}

@@ -1,0 +1,49 @@
+//! armctl-sim: closed-loop simulation of a robot arm under a joint-space controller.
+//!
+//! * [`ode`]: RK4 and adaptive Dormand-Prince 5(4) with dense output.
+//! * [`closed_loop`]: plant + controller + reference, continuous or sampled (zero-order hold) control,
+//!   the recorder, divergence detection.
+//! * [`trajectory`]: the recorded samples (columnar, preallocated).
+//! * [`metrics`]: settling times, steady-state band, peak torques.
+//! * [`scenario`]: TOML scenario files (the thesis scenario is [`scenario::THESIS_TOML`]).
+#![warn(missing_docs)]
+
+pub mod closed_loop;
+pub mod metrics;
+pub mod ode;
+pub mod scenario;
+pub mod trajectory;
+
+pub use closed_loop::{simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats};
+pub use metrics::Metrics;
+pub use trajectory::Trajectory;
+
+/// Errors of a simulation run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A simulation setting is invalid.
+    #[error("invalid setting `{key}`: {reason}")]
+    InvalidConfig {
+        /// The scenario key (`simulation.dt`, ...).
+        key: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+    /// The state or torque became non-finite or exceeded the blow-up limit.
+    #[error("simulation diverged at t = {t:.6} s: {reason}; state (q then q') = {state:?}")]
+    Diverged {
+        /// Time of the first bad sample.
+        t: f64,
+        /// The state there (q then q').
+        state: Vec<f64>,
+        /// What went wrong.
+        reason: String,
+    },
+    /// The integrator failed.
+    #[error(transparent)]
+    Ode(#[from] ode::OdeError),
+    /// The reference is not defined over the horizon.
+    #[error(transparent)]
+    Reference(#[from] armctl_control::ControlError),
+}

@@ -1,0 +1,404 @@
+//! Explicit ODE integrators for `y' = f(t, y)`: fixed-step classic Runge-Kutta 4 and adaptive Dormand-Prince
+//! 5(4) with Hairer's step-size control and the 4th-order continuous extension (dense output).
+//!
+//! The integrators are generic over [`OdeState`] (a small fixed-size vector type), never allocate, and report every
+//! accepted Dormand-Prince step as a [`DenseStep`] that can be evaluated anywhere inside the step.
+
+/// A state vector the integrators can combine.
+pub trait OdeState: Copy {
+    /// `self + h k`.
+    fn add_scaled(&self, h: f64, k: &Self) -> Self;
+    /// `s self`.
+    fn scale(&self, s: f64) -> Self;
+    /// Hairer's error norm `sqrt(mean_i (err_i / (atol + rtol max(|y0_i|, |y1_i|)))^2)`.
+    fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64;
+    /// Whether every component is finite.
+    fn is_finite(&self) -> bool;
+    /// Largest absolute component.
+    fn max_abs(&self) -> f64;
+}
+
+/// The right-hand side `f(t, y)`; `&mut self` so that it can own scratch space.
+pub trait OdeSystem<S> {
+    /// `y' = f(t, y)`.
+    fn derivative(&mut self, t: f64, y: &S) -> S;
+}
+
+/// Errors of the adaptive integrator.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum OdeError {
+    /// The step size fell below the smallest allowed step.
+    #[error("step size {h:.3e} s fell below the minimum at t = {t:.9} s (the solution is too stiff or not finite)")]
+    StepSizeUnderflow {
+        /// Time reached.
+        t: f64,
+        /// The rejected step size.
+        h: f64,
+    },
+    /// Too many steps in one call.
+    #[error("more than {max_steps} steps needed before t = {t:.9} s")]
+    TooManySteps {
+        /// Time reached.
+        t: f64,
+        /// The limit.
+        max_steps: usize,
+    },
+}
+
+/// `x^p` for `x > 0` to about 1e-4 relative, without libm: used only to choose step sizes, where the accuracy of
+/// the factor does not matter (acceptance is decided by the exact error norm).
+#[inline]
+fn approx_powf(x: f64, p: f64) -> f64 {
+    if !(x > 0.0 && x.is_finite()) {
+        return if x == 0.0 { 0.0 } else { f64::INFINITY };
+    }
+    // log2 x = e + log2(m), m in [1, 2).
+    let bits = x.to_bits();
+    let e = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    // log2(m) on [1, 2): atanh series in u = (m - 1) / (m + 1), |u| <= 1/3.
+    let u = (m - 1.0) / (m + 1.0);
+    let u2 = u * u;
+    let ln_m = 2.0 * u * (1.0 + u2 * (1.0 / 3.0 + u2 * (1.0 / 5.0 + u2 * (1.0 / 7.0 + u2 / 9.0))));
+    let y = p * (e as f64 + ln_m * std::f64::consts::LOG2_E);
+    // 2^y = 2^k 2^f, f in [0, 1).
+    let trunc = y as i64 as f64;
+    let k = if trunc > y { trunc - 1.0 } else { trunc };
+    let f = (y - k) * std::f64::consts::LN_2;
+    let exp_f = 1.0 + f * (1.0 + f * (0.5 + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f / 720.0)))));
+    let k = k.clamp(-1000.0, 1000.0) as i64;
+    exp_f * f64::from_bits(((k + 1023) as u64) << 52)
+}
+
+/// One classic Runge-Kutta 4 step of size `h` from `(t, y)`.
+#[inline]
+pub fn rk4_step<S: OdeState, F: OdeSystem<S>>(sys: &mut F, t: f64, y: &S, h: f64) -> S {
+    let k1 = sys.derivative(t, y);
+    let k2 = sys.derivative(t + 0.5 * h, &y.add_scaled(0.5 * h, &k1));
+    let k3 = sys.derivative(t + 0.5 * h, &y.add_scaled(0.5 * h, &k2));
+    let k4 = sys.derivative(t + h, &y.add_scaled(h, &k3));
+    y.add_scaled(h / 6.0, &k1)
+        .add_scaled(h / 3.0, &k2)
+        .add_scaled(h / 3.0, &k3)
+        .add_scaled(h / 6.0, &k4)
+}
+
+/// Tolerances and limits of [`Dopri5`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dopri5Options {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// Largest step (s); `f64::INFINITY` for none.
+    pub h_max: f64,
+    /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
+    pub h_min: f64,
+    /// Largest number of attempted steps in one [`Dopri5::integrate`] call.
+    pub max_steps: usize,
+}
+
+impl Default for Dopri5Options {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-8,
+            atol: 1e-10,
+            h_max: f64::INFINITY,
+            h_min: 1e-12,
+            max_steps: 10_000_000,
+        }
+    }
+}
+
+/// An accepted Dormand-Prince step `[t, t + h]` with its continuous extension.
+#[derive(Debug, Clone, Copy)]
+pub struct DenseStep<S> {
+    /// Start of the step.
+    pub t: f64,
+    /// Step size.
+    pub h: f64,
+    rcont: [S; 5],
+}
+
+impl<S: OdeState> DenseStep<S> {
+    /// End of the step.
+    pub fn t_end(&self) -> f64 {
+        self.t + self.h
+    }
+
+    /// The 4th-order interpolant at time `t` in `[self.t, self.t + self.h]`.
+    #[inline]
+    pub fn eval(&self, t: f64) -> S {
+        let th = (t - self.t) / self.h;
+        let th1 = 1.0 - th;
+        let [r1, r2, r3, r4, r5] = &self.rcont;
+        let a = r4.add_scaled(th1, r5);
+        let b = r3.add_scaled(th, &a);
+        let c = r2.add_scaled(th1, &b);
+        r1.add_scaled(th, &c)
+    }
+}
+
+/// Counters of an integration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OdeStats {
+    /// Accepted steps.
+    pub accepted: usize,
+    /// Rejected steps.
+    pub rejected: usize,
+    /// Evaluations of the right-hand side.
+    pub rhs_evals: usize,
+}
+
+/// Adaptive Dormand-Prince 5(4) integrator (Hairer, Norsett and Wanner, `DOPRI5`).
+#[derive(Debug, Clone)]
+pub struct Dopri5 {
+    opts: Dopri5Options,
+    h: Option<f64>,
+    facold: f64,
+    /// Counters since creation.
+    pub stats: OdeStats,
+}
+
+// Butcher tableau.
+const C2: f64 = 1.0 / 5.0;
+const C3: f64 = 3.0 / 10.0;
+const C4: f64 = 4.0 / 5.0;
+const C5: f64 = 8.0 / 9.0;
+const A21: f64 = 1.0 / 5.0;
+const A31: f64 = 3.0 / 40.0;
+const A32: f64 = 9.0 / 40.0;
+const A41: f64 = 44.0 / 45.0;
+const A42: f64 = -56.0 / 15.0;
+const A43: f64 = 32.0 / 9.0;
+const A51: f64 = 19372.0 / 6561.0;
+const A52: f64 = -25360.0 / 2187.0;
+const A53: f64 = 64448.0 / 6561.0;
+const A54: f64 = -212.0 / 729.0;
+const A61: f64 = 9017.0 / 3168.0;
+const A62: f64 = -355.0 / 33.0;
+const A63: f64 = 46732.0 / 5247.0;
+const A64: f64 = 49.0 / 176.0;
+const A65: f64 = -5103.0 / 18656.0;
+const A71: f64 = 35.0 / 384.0;
+const A73: f64 = 500.0 / 1113.0;
+const A74: f64 = 125.0 / 192.0;
+const A75: f64 = -2187.0 / 6784.0;
+const A76: f64 = 11.0 / 84.0;
+// Error coefficients (5th minus 4th order weights).
+const E1: f64 = 71.0 / 57600.0;
+const E3: f64 = -71.0 / 16695.0;
+const E4: f64 = 71.0 / 1920.0;
+const E5: f64 = -17253.0 / 339200.0;
+const E6: f64 = 22.0 / 525.0;
+const E7: f64 = -1.0 / 40.0;
+// Dense output.
+const D1: f64 = -12715105075.0 / 11282082432.0;
+const D3: f64 = 87487479700.0 / 32700410799.0;
+const D4: f64 = -10690763975.0 / 1880347072.0;
+const D5: f64 = 701980252875.0 / 199316789632.0;
+const D6: f64 = -1453857185.0 / 822651844.0;
+const D7: f64 = 69997945.0 / 29380423.0;
+// Step-size control (Hairer's defaults).
+const SAFE: f64 = 0.9;
+const FAC_MIN: f64 = 0.2;
+const FAC_MAX: f64 = 10.0;
+const BETA: f64 = 0.04;
+
+impl Dopri5 {
+    /// A new integrator; the first step size is chosen automatically.
+    pub fn new(opts: Dopri5Options) -> Self {
+        Self {
+            opts,
+            h: None,
+            facold: 1e-4,
+            stats: OdeStats::default(),
+        }
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &Dopri5Options {
+        &self.opts
+    }
+
+    fn initial_step<S: OdeState, F: OdeSystem<S>>(&mut self, sys: &mut F, t: f64, y: &S, f0: &S, span: f64) -> f64 {
+        let (rtol, atol) = (self.opts.rtol, self.opts.atol);
+        let d0 = S::error_norm(y, y, y, rtol, atol);
+        let d1 = S::error_norm(f0, y, y, rtol, atol);
+        let h0 = if d0 < 1e-10 || d1 < 1e-10 { 1e-6 } else { 0.01 * d0 / d1 };
+        let h0 = h0.min(span).min(self.opts.h_max);
+        let y1 = y.add_scaled(h0, f0);
+        let f1 = sys.derivative(t + h0, &y1);
+        self.stats.rhs_evals += 1;
+        let d2 = S::error_norm(&f1.add_scaled(-1.0, f0), y, y, rtol, atol) / h0;
+        let dm = d1.max(d2);
+        let h1 = if dm <= 1e-15 || !dm.is_finite() {
+            (h0 * 1e-3).max(1e-6)
+        } else {
+            (0.01 / dm).powf(0.2)
+        };
+        (100.0 * h0).min(h1).min(self.opts.h_max).min(span)
+    }
+
+    /// Integrates from `(t0, y0)` to `t1 > t0`, calling `on_step` after every accepted step, and returns `y(t1)`.
+    ///
+    /// The derivative is evaluated afresh at `t0` (call this once per segment of a piecewise-defined right-hand
+    /// side, e.g. between zero-order-hold samples); the step size carries over between calls.
+    ///
+    /// # Errors
+    /// [`OdeError`] when the step size underflows or the step limit is hit; any error of `on_step` stops the
+    /// integration and is returned.
+    pub fn integrate<S, F, E>(
+        &mut self,
+        sys: &mut F,
+        t0: f64,
+        y0: S,
+        t1: f64,
+        mut on_step: impl FnMut(&DenseStep<S>) -> Result<(), E>,
+    ) -> Result<S, E>
+    where
+        S: OdeState,
+        F: OdeSystem<S>,
+        E: From<OdeError>,
+    {
+        let (rtol, atol) = (self.opts.rtol, self.opts.atol);
+        let mut t = t0;
+        let mut y = y0;
+        let mut k1 = sys.derivative(t, &y);
+        self.stats.rhs_evals += 1;
+        let span = t1 - t0;
+        let mut h = match self.h {
+            Some(h) => h.min(self.opts.h_max),
+            None => self.initial_step(sys, t, &y, &k1, span),
+        };
+        let mut last_rejected = false;
+        let mut steps = 0usize;
+        while t < t1 {
+            steps += 1;
+            if steps > self.opts.max_steps {
+                return Err(OdeError::TooManySteps {
+                    t,
+                    max_steps: self.opts.max_steps,
+                }
+                .into());
+            }
+            // Land exactly on t1 (stretch the last step by up to 1 % to avoid a sliver).
+            let remaining = t1 - t;
+            let h_full = h;
+            let last = h >= remaining * 0.99;
+            if last {
+                h = remaining;
+            }
+            let k2 = sys.derivative(t + C2 * h, &y.add_scaled(h * A21, &k1));
+            let k3 = sys.derivative(
+                t + C3 * h,
+                &y.add_scaled(h * A31, &k1).add_scaled(h * A32, &k2),
+            );
+            let k4 = sys.derivative(
+                t + C4 * h,
+                &y.add_scaled(h * A41, &k1)
+                    .add_scaled(h * A42, &k2)
+                    .add_scaled(h * A43, &k3),
+            );
+            let k5 = sys.derivative(
+                t + C5 * h,
+                &y.add_scaled(h * A51, &k1)
+                    .add_scaled(h * A52, &k2)
+                    .add_scaled(h * A53, &k3)
+                    .add_scaled(h * A54, &k4),
+            );
+            let t_new = if last { t1 } else { t + h };
+            let k6 = sys.derivative(
+                t_new,
+                &y.add_scaled(h * A61, &k1)
+                    .add_scaled(h * A62, &k2)
+                    .add_scaled(h * A63, &k3)
+                    .add_scaled(h * A64, &k4)
+                    .add_scaled(h * A65, &k5),
+            );
+            let y_new = y
+                .add_scaled(h * A71, &k1)
+                .add_scaled(h * A73, &k3)
+                .add_scaled(h * A74, &k4)
+                .add_scaled(h * A75, &k5)
+                .add_scaled(h * A76, &k6);
+            let k7 = sys.derivative(t_new, &y_new);
+            self.stats.rhs_evals += 6;
+            let err_vec = k1
+                .scale(h * E1)
+                .add_scaled(h * E3, &k3)
+                .add_scaled(h * E4, &k4)
+                .add_scaled(h * E5, &k5)
+                .add_scaled(h * E6, &k6)
+                .add_scaled(h * E7, &k7);
+            let mut err = S::error_norm(&err_vec, &y, &y_new, rtol, atol);
+            if !err.is_finite() || !y_new.is_finite() {
+                err = f64::INFINITY;
+            }
+            let fac11 = approx_powf(err, 0.2 - BETA * 0.75);
+            if err <= 1.0 {
+                // Accept.
+                let r2 = y_new.add_scaled(-1.0, &y);
+                let r3 = k1.scale(h).add_scaled(-1.0, &r2);
+                let r4 = r2.add_scaled(-h, &k7).add_scaled(-1.0, &r3);
+                let r5 = k1
+                    .scale(h * D1)
+                    .add_scaled(h * D3, &k3)
+                    .add_scaled(h * D4, &k4)
+                    .add_scaled(h * D5, &k5)
+                    .add_scaled(h * D6, &k6)
+                    .add_scaled(h * D7, &k7);
+                let step = DenseStep {
+                    t,
+                    h: t_new - t,
+                    rcont: [y, r2, r3, r4, r5],
+                };
+                self.stats.accepted += 1;
+                on_step(&step)?;
+                let fac = (fac11 / approx_powf(self.facold, BETA) / SAFE).clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
+                let mut h_new = (h / fac).min(self.opts.h_max);
+                if last_rejected {
+                    h_new = h_new.min(h);
+                }
+                self.facold = err.max(1e-4);
+                last_rejected = false;
+                t = t_new;
+                y = y_new;
+                k1 = k7;
+                // A step cut short to land on t1 says little about the next segment's step.
+                self.h = Some(if last { h_new.max(h_full).min(self.opts.h_max) } else { h_new });
+                h = h_new;
+            } else {
+                self.stats.rejected += 1;
+                let shrink = if err.is_finite() {
+                    (fac11 / SAFE).min(1.0 / FAC_MIN)
+                } else {
+                    10.0
+                };
+                h /= shrink;
+                last_rejected = true;
+                if h < self.opts.h_min {
+                    return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                }
+            }
+        }
+        Ok(y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::approx_powf;
+
+    #[test]
+    fn approx_powf_is_accurate_to_1e_minus_4() {
+        const TOL: f64 = 1e-4;
+        for &x in &[1e-12, 3.7e-5, 0.01, 0.5, 1.0, 1.9, 7.0, 1e3, 1e9] {
+            for &p in &[0.2, 0.17, 0.04, -0.2] {
+                let (a, b) = (approx_powf(x, p), x.powf(p));
+                assert!((a - b).abs() <= TOL * b, "{x}^{p}: {a} vs {b}");
+            }
+        }
+    }
+}
