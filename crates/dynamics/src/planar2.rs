@@ -13,7 +13,7 @@
 
 use crate::{Dynamics, DynamicsError, JointKind, MatN, VecN};
 use nalgebra::{Matrix2, Vector2, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the planar 2-link arm (SI units). Defaults: the thesis's Table 5.1.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -65,7 +65,7 @@ impl Default for Planar2Params {
 }
 
 /// Which of the two inverse-kinematics solutions to take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum ElbowBranch {
     /// `q2 > 0` (the thesis's branch).

@@ -1,0 +1,727 @@
+//! Scenario files (TOML): robot, reference, controller and gains, initial state, integrator and horizon.
+//!
+//! Every table rejects unknown keys; vector lengths are checked against the number of joints, and every error names
+//! its key. The built-in thesis scenario is [`THESIS_TOML`]. A parsed [`Scenario`] is plain data that callers
+//! may edit (command-line overrides) before [`Scenario::build`] turns it into a runnable [`Setup`].
+
+use crate::closed_loop::{simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats};
+use crate::metrics::{Metrics, DEFAULT_STEADY_FRACTION};
+use crate::trajectory::Trajectory;
+use crate::SimError;
+use armctl_control::reference::{
+    CircleParams, JointSetPoint, JointSinusoid, PlanarCircle, Quintic, Tabulated,
+};
+use armctl_control::{ControlError, ControlLaw, Controller, Gains, Reference};
+use armctl_dynamics::planar2::{ElbowBranch, Planar2, Planar2Params};
+use armctl_dynamics::{DynamicsError, MatN, VecN};
+use serde::{Deserialize, Serialize};
+
+/// The thesis scenario (`scenarios/thesis.toml`), embedded in the binary.
+pub const THESIS_TOML: &str = include_str!("../../../scenarios/thesis.toml");
+
+/// Errors of reading or building a scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The TOML does not parse or does not match the schema (the message names the key and line).
+    #[error("{0}")]
+    Parse(String),
+    /// A key has an invalid value.
+    #[error("`{key}`: {reason}")]
+    Invalid {
+        /// The key, as `table.key`.
+        key: String,
+        /// Why it is rejected.
+        reason: String,
+    },
+    /// The robot model is invalid.
+    #[error("robot: {0}")]
+    Robot(#[from] DynamicsError),
+    /// The controller or reference is invalid.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    /// A simulation setting is invalid.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+}
+
+fn invalid(key: &str, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.to_string(),
+        reason: reason.into(),
+    }
+}
+
+/// A scenario as written in the file.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name; also the default output folder `out/<name>/`.
+    pub name: String,
+    /// One line of description.
+    #[serde(default)]
+    pub description: String,
+    /// The arm.
+    pub robot: RobotSection,
+    /// The desired trajectory.
+    pub reference: ReferenceSection,
+    /// Control law and gains.
+    pub controller: ControllerSection,
+    /// Initial state (default: at rest at q = 0).
+    #[serde(default)]
+    pub initial: InitialSection,
+    /// Integrator, horizon, recording.
+    #[serde(default)]
+    pub simulation: SimulationSection,
+}
+
+/// `[robot]`: the model and its parameters (planar2: any of the physical parameters, defaults Table 5.1).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// `"planar2"` (the closed-form 2-link arm; the default).
+    #[serde(default)]
+    pub model: Option<String>,
+    /// Link 1 length (m).
+    pub l1: Option<f64>,
+    /// Link 2 length (m).
+    pub l2: Option<f64>,
+    /// Centre of mass of link 1 from joint 1 (m).
+    pub lc1: Option<f64>,
+    /// Centre of mass of link 2 from joint 2 (m).
+    pub lc2: Option<f64>,
+    /// Mass of link 1 (kg).
+    pub m1: Option<f64>,
+    /// Mass of link 2 (kg).
+    pub m2: Option<f64>,
+    /// Inertia of link 1 about its centre of mass (kg m^2).
+    pub i1: Option<f64>,
+    /// Inertia of link 2 about its centre of mass (kg m^2).
+    pub i2: Option<f64>,
+    /// Gravity (m/s^2, along -z).
+    pub g: Option<f64>,
+    /// Viscous friction per joint (N m s/rad).
+    pub viscous: Option<Vec<f64>>,
+    /// Coulomb friction per joint (N m).
+    pub coulomb: Option<Vec<f64>>,
+    /// Smoothing velocity of the Coulomb model (rad/s; 0 = exact sign).
+    pub coulomb_smoothing: Option<f64>,
+}
+
+/// `[reference]`, selected by `type`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ReferenceSection {
+    /// A Cartesian circle through the analytic inverse kinematics (planar2).
+    Circle {
+        /// Centre (y, z) (m).
+        center: [f64; 2],
+        /// Radius (m).
+        radius: f64,
+        /// Turns per second.
+        frequency_hz: f64,
+        /// Phase at t = 0 (rad).
+        #[serde(default)]
+        phase: f64,
+        /// `"elbow-down"` (q2 > 0, default) or `"elbow-up"`.
+        #[serde(default)]
+        branch: ElbowBranch,
+    },
+    /// A constant joint target.
+    SetPoint {
+        /// Target (rad).
+        q: Vec<f64>,
+    },
+    /// Per-joint sinusoids.
+    Sinusoid {
+        /// Offsets (rad).
+        offset: Vec<f64>,
+        /// Amplitudes (rad).
+        amplitude: Vec<f64>,
+        /// Frequencies (Hz).
+        frequency_hz: Vec<f64>,
+        /// Phases (rad); default zeros.
+        #[serde(default)]
+        phase: Option<Vec<f64>>,
+    },
+    /// A quintic point-to-point move.
+    Quintic {
+        /// Start (rad); default: the initial `q`.
+        #[serde(default)]
+        start: Option<Vec<f64>>,
+        /// Goal (rad).
+        goal: Vec<f64>,
+        /// Start time (s), default 0.
+        #[serde(default)]
+        t_start: f64,
+        /// Duration (s).
+        duration: f64,
+    },
+}
+
+/// A gain given as a list (the diagonal) or a list of rows (a full matrix).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum GainSpec {
+    /// `Kp = diag(values)`.
+    Diagonal(Vec<f64>),
+    /// Full matrix, row by row.
+    Full(Vec<Vec<f64>>),
+}
+
+impl<'de> Deserialize<'de> for GainSpec {
+    fn deserialize<De: serde::Deserializer<'de>>(d: De) -> Result<Self, De::Error> {
+        use serde::de::Error;
+        let value = toml::Value::deserialize(d)?;
+        let arr = value
+            .as_array()
+            .ok_or_else(|| De::Error::custom("expected a list of numbers (diagonal) or of rows"))?;
+        let num = |v: &toml::Value| {
+            v.as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .ok_or_else(|| De::Error::custom("gain entries must be numbers"))
+        };
+        if arr.iter().all(|v| v.is_array()) && !arr.is_empty() {
+            let rows = arr
+                .iter()
+                .map(|row| row.as_array().unwrap().iter().map(num).collect::<Result<Vec<_>, _>>())
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(GainSpec::Full(rows))
+        } else {
+            Ok(GainSpec::Diagonal(arr.iter().map(num).collect::<Result<Vec<_>, _>>()?))
+        }
+    }
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// The control law (`pd`, `pd-gravity`, `pd-gravity-tracking`, ...).
+    #[serde(rename = "type")]
+    pub law: ControlLaw,
+    /// Proportional gain.
+    pub kp: GainSpec,
+    /// Derivative gain.
+    pub kd: GainSpec,
+}
+
+/// `[initial]`.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSection {
+    /// Initial positions (rad); default zeros.
+    pub q: Option<Vec<f64>>,
+    /// Initial velocities (rad/s); default zeros.
+    pub v: Option<Vec<f64>>,
+    /// Start exactly on the reference: `q(0) = q_d(0)`, `q'(0) = q_d'(0)` (excludes `q` and `v`).
+    #[serde(default)]
+    pub on_reference: bool,
+}
+
+/// `[simulation]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSection {
+    /// Horizon (s).
+    pub t_end: f64,
+    /// `"dopri5"` (adaptive, default) or `"rk4"` (fixed step).
+    pub integrator: String,
+    /// Dormand-Prince relative tolerance.
+    pub rtol: f64,
+    /// Dormand-Prince absolute tolerance.
+    pub atol: f64,
+    /// Largest Dormand-Prince step (s); default unlimited.
+    pub h_max: Option<f64>,
+    /// RK4 step (s).
+    pub dt: f64,
+    /// Recording interval (s).
+    pub record_dt: f64,
+    /// Control sample rate (Hz) with zero-order hold; absent = continuous control.
+    pub control_rate_hz: Option<f64>,
+    /// Tabulate the reference at `reference_table_dt` and interpolate (quintic Hermite); `false` evaluates it
+    /// exactly at every stage.
+    pub reference_table: bool,
+    /// Node spacing of the reference table (s).
+    pub reference_table_dt: f64,
+    /// Fraction of the horizon, at its end, used for the steady-state metrics.
+    pub steady_fraction: f64,
+    /// `alpha` of the recorded Lyapunov function.
+    pub lyapunov_alpha: f64,
+    /// Divergence threshold on |q|, |q'|.
+    pub blowup_limit: f64,
+}
+
+impl Default for SimulationSection {
+    fn default() -> Self {
+        Self {
+            t_end: 5.0,
+            integrator: "dopri5".into(),
+            rtol: 1e-5,
+            atol: 1e-7,
+            h_max: None,
+            dt: 1e-4,
+            record_dt: 1e-3,
+            control_rate_hz: None,
+            reference_table: true,
+            reference_table_dt: 1e-3,
+            steady_fraction: DEFAULT_STEADY_FRACTION,
+            lyapunov_alpha: armctl_control::lyapunov::DEFAULT_ALPHA,
+            blowup_limit: 1e6,
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses a scenario; `source` (a file name) prefixes the error message.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Parse`] with the key, line and column of the first problem.
+    pub fn from_toml(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Parse(format!("{source}: {e}")))
+    }
+
+    /// The built-in thesis scenario.
+    pub fn thesis() -> Self {
+        Self::from_toml(THESIS_TOML, "scenarios/thesis.toml").expect("the embedded scenario parses")
+    }
+
+    /// Number of joints of the scenario's robot.
+    pub fn dof(&self) -> usize {
+        2
+    }
+
+    /// Resolves and validates everything into a runnable setup.
+    ///
+    /// # Errors
+    /// [`ScenarioError`] naming the key of the first invalid value.
+    pub fn build(&self) -> Result<Setup, ScenarioError> {
+        match self.robot.model.as_deref().unwrap_or("planar2") {
+            "planar2" => Ok(Setup::Planar2(self.build_planar2()?)),
+            other => Err(invalid(
+                "robot.model",
+                format!("unknown model `{other}`; expected `planar2`"),
+            )),
+        }
+    }
+
+    fn build_planar2(&self) -> Result<ArmSetup<2, Planar2>, ScenarioError> {
+        let r = &self.robot;
+        let d = Planar2Params::default();
+        let params = Planar2Params {
+            l1: r.l1.unwrap_or(d.l1),
+            l2: r.l2.unwrap_or(d.l2),
+            lc1: r.lc1.unwrap_or(d.lc1),
+            lc2: r.lc2.unwrap_or(d.lc2),
+            m1: r.m1.unwrap_or(d.m1),
+            m2: r.m2.unwrap_or(d.m2),
+            i1: r.i1.unwrap_or(d.i1),
+            i2: r.i2.unwrap_or(d.i2),
+            g: r.g.unwrap_or(d.g),
+            viscous: match &r.viscous {
+                Some(v) => vec_n::<2>("robot.viscous", v)?.into(),
+                None => d.viscous,
+            },
+            coulomb: match &r.coulomb {
+                Some(v) => vec_n::<2>("robot.coulomb", v)?.into(),
+                None => d.coulomb,
+            },
+            coulomb_smoothing: r.coulomb_smoothing.unwrap_or(d.coulomb_smoothing),
+        };
+        let arm = Planar2::new(params)?;
+        let exact: Box<dyn Reference<2>> = match &self.reference {
+            ReferenceSection::Circle {
+                center,
+                radius,
+                frequency_hz,
+                phase,
+                branch,
+            } => Box::new(PlanarCircle::new(
+                arm.clone(),
+                CircleParams {
+                    center: *center,
+                    radius: *radius,
+                    frequency_hz: *frequency_hz,
+                    phase: *phase,
+                    branch: *branch,
+                },
+            )?),
+            other => self.joint_reference::<2>(other)?,
+        };
+        self.finish(arm.clone(), arm, exact)
+    }
+
+    fn joint_reference<const N: usize>(
+        &self,
+        section: &ReferenceSection,
+    ) -> Result<Box<dyn Reference<N>>, ScenarioError> {
+        Ok(match section {
+            ReferenceSection::Circle { .. } => {
+                return Err(invalid(
+                    "reference.type",
+                    "`circle` needs a planar 2-link robot (model = \"planar2\")",
+                ))
+            }
+            ReferenceSection::SetPoint { q } => Box::new(JointSetPoint {
+                target: vec_n::<N>("reference.q", q)?,
+            }),
+            ReferenceSection::Sinusoid {
+                offset,
+                amplitude,
+                frequency_hz,
+                phase,
+            } => Box::new(JointSinusoid::new(
+                vec_n::<N>("reference.offset", offset)?,
+                vec_n::<N>("reference.amplitude", amplitude)?,
+                vec_n::<N>("reference.frequency_hz", frequency_hz)?,
+                match phase {
+                    Some(p) => vec_n::<N>("reference.phase", p)?,
+                    None => VecN::zeros(),
+                },
+            )?),
+            ReferenceSection::Quintic {
+                start,
+                goal,
+                t_start,
+                duration,
+            } => {
+                let start = match (start, &self.initial.q) {
+                    (Some(s), _) => vec_n::<N>("reference.start", s)?,
+                    (None, Some(q)) => vec_n::<N>("initial.q", q)?,
+                    (None, None) => VecN::zeros(),
+                };
+                Box::new(Quintic::new(
+                    start,
+                    vec_n::<N>("reference.goal", goal)?,
+                    *t_start,
+                    *duration,
+                )?)
+            }
+        })
+    }
+
+    fn sim_config(&self) -> Result<SimConfig, ScenarioError> {
+        let s = &self.simulation;
+        let integrator = match s.integrator.as_str() {
+            "dopri5" => Integrator::Dopri5 {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
+            "rk4" => Integrator::Rk4 { dt: s.dt },
+            other => {
+                return Err(invalid(
+                    "simulation.integrator",
+                    format!("unknown integrator `{other}`; expected `dopri5` or `rk4`"),
+                ))
+            }
+        };
+        let timing = match s.control_rate_hz {
+            None => ControlTiming::Continuous,
+            Some(hz) if hz > 0.0 && hz.is_finite() => ControlTiming::Sampled { period: 1.0 / hz },
+            Some(hz) => {
+                return Err(invalid(
+                    "simulation.control_rate_hz",
+                    format!("must be positive, got {hz}"),
+                ))
+            }
+        };
+        if !(s.steady_fraction > 0.0 && s.steady_fraction <= 1.0) {
+            return Err(invalid(
+                "simulation.steady_fraction",
+                format!("must be in (0, 1], got {}", s.steady_fraction),
+            ));
+        }
+        let cfg = SimConfig {
+            t_end: s.t_end,
+            record_dt: s.record_dt,
+            integrator,
+            timing,
+            blowup_limit: s.blowup_limit,
+            lyapunov_alpha: s.lyapunov_alpha,
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    fn finish<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+        &self,
+        plant: D,
+        model: D,
+        exact: Box<dyn Reference<N>>,
+    ) -> Result<ArmSetup<N, D>, ScenarioError> {
+        let cfg = self.sim_config()?;
+        let gains = Gains::new(
+            mat_n::<N>("controller.kp", &self.controller.kp)?,
+            mat_n::<N>("controller.kd", &self.controller.kd)?,
+        )?;
+        exact.validate(0.0, cfg.t_end)?;
+        let x0 = if self.initial.on_reference {
+            if self.initial.q.is_some() || self.initial.v.is_some() {
+                return Err(invalid(
+                    "initial.on_reference",
+                    "cannot be combined with `initial.q` or `initial.v`",
+                ));
+            }
+            let r = exact.sample(0.0);
+            ArmState { q: r.q, v: r.v }
+        } else {
+            ArmState {
+                q: match &self.initial.q {
+                    Some(q) => vec_n::<N>("initial.q", q)?,
+                    None => VecN::zeros(),
+                },
+                v: match &self.initial.v {
+                    Some(v) => vec_n::<N>("initial.v", v)?,
+                    None => VecN::zeros(),
+                },
+            }
+        };
+        let description = exact.describe();
+        let reference: Box<dyn Reference<N>> = if self.simulation.reference_table && !exact.is_set_point() {
+            Box::new(Tabulated::new(
+                exact,
+                0.0,
+                cfg.t_end,
+                self.simulation.reference_table_dt,
+            )?)
+        } else {
+            exact
+        };
+        Ok(ArmSetup {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            reference_description: description,
+            plant,
+            model,
+            controller: Controller {
+                law: self.controller.law,
+                gains,
+            },
+            reference,
+            x0,
+            cfg,
+            steady_fraction: self.simulation.steady_fraction,
+        })
+    }
+}
+
+fn vec_n<const N: usize>(key: &str, v: &[f64]) -> Result<VecN<N>, ScenarioError> {
+    if v.len() != N {
+        return Err(invalid(
+            key,
+            format!("expected {N} entries (one per joint), got {}", v.len()),
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(invalid(key, format!("entry {} is not finite", i + 1)));
+    }
+    Ok(VecN::from_column_slice(v))
+}
+
+fn mat_n<const N: usize>(key: &str, g: &GainSpec) -> Result<MatN<N>, ScenarioError> {
+    match g {
+        GainSpec::Diagonal(d) => Ok(MatN::from_diagonal(&vec_n::<N>(key, d)?)),
+        GainSpec::Full(rows) => {
+            if rows.len() != N || rows.iter().any(|r| r.len() != N) {
+                return Err(invalid(key, format!("expected a {N} x {N} matrix (a list of {N} rows of {N})")));
+            }
+            let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+            if flat.iter().any(|x| !x.is_finite()) {
+                return Err(invalid(key, "entries must be finite"));
+            }
+            Ok(MatN::from_row_slice(&flat))
+        }
+    }
+}
+
+/// A runnable scenario, by robot type (the joint count is fixed at compile time inside).
+pub enum Setup {
+    /// The closed-form planar 2-link arm.
+    Planar2(ArmSetup<2, Planar2>),
+}
+
+/// Everything one run needs.
+pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
+    /// Scenario name.
+    pub name: String,
+    /// Scenario description.
+    pub description: String,
+    /// The exact reference's description.
+    pub reference_description: String,
+    /// The simulated arm.
+    pub plant: D,
+    /// The controller's model of the arm.
+    pub model: D,
+    /// Control law and gains.
+    pub controller: Controller<N>,
+    /// The reference used in the loop (tabulated unless disabled).
+    pub reference: Box<dyn Reference<N>>,
+    /// Initial state.
+    pub x0: ArmState<N>,
+    /// Simulation settings.
+    pub cfg: SimConfig,
+    /// Steady window fraction for the metrics.
+    pub steady_fraction: f64,
+}
+
+impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
+    /// Runs the simulation into `out` (its allocation is reused).
+    ///
+    /// # Errors
+    /// Any [`SimError`] of [`simulate`].
+    pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        let sys = ClosedLoop {
+            plant: &self.plant,
+            model: if std::ptr::eq(&self.plant, &self.model) {
+                &self.plant
+            } else {
+                &self.model
+            },
+            controller: self.controller,
+            reference: self.reference.as_ref(),
+        };
+        simulate(&sys, self.x0, &self.cfg, out)
+    }
+}
+
+/// The result of one run, independent of the joint count.
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// The recorded samples.
+    pub trajectory: Trajectory,
+    /// Metrics of the run.
+    pub metrics: Metrics,
+    /// Solver counters.
+    pub stats: SimStats,
+    /// What was run.
+    pub info: RunInfo,
+}
+
+/// A description of a run, for reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunInfo {
+    /// Scenario name.
+    pub scenario: String,
+    /// Robot model name.
+    pub robot: String,
+    /// Reference description.
+    pub reference: String,
+    /// Control law name.
+    pub controller: String,
+    /// The law as a formula.
+    pub law: String,
+    /// `Kp`, row by row.
+    pub kp: Vec<Vec<f64>>,
+    /// `Kd`, row by row.
+    pub kd: Vec<Vec<f64>>,
+    /// Integrator and tolerances.
+    pub integrator: String,
+    /// Control timing.
+    pub control: String,
+    /// Horizon (s).
+    pub t_end: f64,
+    /// Initial `q`.
+    pub q0: Vec<f64>,
+    /// Initial `q'`.
+    pub v0: Vec<f64>,
+}
+
+fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
+    (0..N).map(|i| (0..N).map(|j| m[(i, j)]).collect()).collect()
+}
+
+impl Setup {
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        match self {
+            Setup::Planar2(_) => 2,
+        }
+    }
+
+    /// The closed-form 2-link arm, when that is the robot.
+    pub fn planar2(&self) -> Option<&Planar2> {
+        match self {
+            Setup::Planar2(s) => Some(&s.plant),
+        }
+    }
+
+    /// Simulates into `out` and returns the solver counters (the benchmark entry point: no metrics, no I/O).
+    ///
+    /// # Errors
+    /// Any [`SimError`].
+    pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        match self {
+            Setup::Planar2(s) => s.simulate_into(out),
+        }
+    }
+
+    /// Runs the scenario and computes its metrics.
+    ///
+    /// # Errors
+    /// Any [`SimError`].
+    pub fn run(&self) -> Result<RunOutput, SimError> {
+        let mut trajectory = Trajectory::default();
+        let stats = self.simulate_into(&mut trajectory)?;
+        let metrics = Metrics::compute(&trajectory, self.steady_fraction())
+            .expect("a successful run records at least one sample");
+        Ok(RunOutput {
+            trajectory,
+            metrics,
+            stats,
+            info: self.info(),
+        })
+    }
+
+    /// Fraction of the horizon used for steady-state metrics.
+    pub fn steady_fraction(&self) -> f64 {
+        match self {
+            Setup::Planar2(s) => s.steady_fraction,
+        }
+    }
+
+    /// The simulation settings.
+    pub fn config(&self) -> &SimConfig {
+        match self {
+            Setup::Planar2(s) => &s.cfg,
+        }
+    }
+
+    /// A description of the run.
+    pub fn info(&self) -> RunInfo {
+        match self {
+            Setup::Planar2(s) => info_of(s),
+        }
+    }
+}
+
+fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) -> RunInfo {
+    RunInfo {
+        scenario: s.name.clone(),
+        robot: s.plant.name().to_string(),
+        reference: s.reference_description.clone(),
+        controller: s.controller.law.name().to_string(),
+        law: s.controller.law.formula().to_string(),
+        kp: rows(&s.controller.gains.kp),
+        kd: rows(&s.controller.gains.kd),
+        integrator: match s.cfg.integrator {
+            Integrator::Dopri5 { rtol, atol, h_max } => {
+                if h_max.is_finite() {
+                    format!("dopri5 (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
+                } else {
+                    format!("dopri5 (rtol {rtol:e}, atol {atol:e})")
+                }
+            }
+            Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
+        },
+        control: match s.cfg.timing {
+            ControlTiming::Continuous => "continuous".into(),
+            ControlTiming::Sampled { period } => {
+                format!("sampled at {} Hz, zero-order hold", 1.0 / period)
+            }
+        },
+        t_end: s.cfg.t_end,
+        q0: s.x0.q.iter().copied().collect(),
+        v0: s.x0.v.iter().copied().collect(),
+    }
+}

@@ -13,7 +13,7 @@ pub mod pd_gravity_tracking;
 use crate::reference::RefSample;
 use crate::ControlError;
 use armctl_dynamics::{Dynamics, MatN, VecN};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
@@ -81,7 +81,7 @@ fn check_spd<const N: usize>(key: &str, m: &MatN<N>) -> Result<(), ControlError>
 }
 
 /// The classic joint-space control laws.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControlLaw {
     /// [`pd`]: `tau = -Kp e - Kd e'`.

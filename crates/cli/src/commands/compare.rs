@@ -1,0 +1,127 @@
+//! `armctl compare`: several controllers on one scenario, one table, overlaid plots.
+
+use super::run::{write_outputs, SolverInfo};
+use crate::args::CompareArgs;
+use crate::settings;
+use crate::table::{num, opt_time, Table};
+use anyhow::{Context, Result};
+use armctl_control::ControlLaw;
+use armctl_report::files::{write_atomic, write_json};
+use armctl_report::plots::compare_figures;
+use armctl_sim::metrics::Metrics;
+use armctl_sim::scenario::RunInfo;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Serialize)]
+struct Entry {
+    controller: String,
+    metrics: Metrics,
+    run: RunInfo,
+    solver: SolverInfo,
+}
+
+/// `armctl compare`.
+pub fn compare(args: CompareArgs) -> Result<ExitCode> {
+    let base = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
+    let laws: Vec<ControlLaw> = match &args.controllers {
+        None => ControlLaw::ALL.to_vec(),
+        Some(list) => list
+            .split(',')
+            .map(|s| s.trim().parse::<ControlLaw>().map_err(|e| anyhow::anyhow!("`--controllers`: {e}")))
+            .collect::<Result<_>>()?,
+    };
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&base.name).join("compare"));
+    let mut entries = Vec::new();
+    let mut trajectories = Vec::new();
+    for law in &laws {
+        let mut sc = base.clone();
+        sc.controller.law = *law;
+        let setup = sc
+            .build()
+            .with_context(|| format!("scenario `{}` with `{law}` is invalid", sc.name))?;
+        let start = Instant::now();
+        let out = setup
+            .run()
+            .with_context(|| format!("scenario `{}` with `{law}` failed", sc.name))?;
+        let wall = start.elapsed().as_secs_f64();
+        write_outputs(&setup, &out, wall, &dir.join(law.name()), false)?;
+        entries.push(Entry {
+            controller: law.name().to_string(),
+            metrics: out.metrics.clone(),
+            run: out.info.clone(),
+            solver: SolverInfo::new(&out.stats, wall),
+        });
+        trajectories.push((law.name().to_string(), out.trajectory, setup.planar2().is_some()));
+    }
+    // Rank by the steady-state rms error.
+    let mut order: Vec<usize> = (0..entries.len()).collect();
+    order.sort_by(|&a, &b| {
+        entries[a]
+            .metrics
+            .steady
+            .rms_error_norm_rad
+            .total_cmp(&entries[b].metrics.steady.rms_error_norm_rad)
+    });
+    let mut table = Table::new(&[
+        "rank",
+        "controller",
+        "settle 0.05 rad",
+        "settle 0.001 rad",
+        "steady rms |e| (rad)",
+        "steady max |e| (rad)",
+        "max |tau| (N m)",
+        "steps",
+    ]);
+    let mut csv = String::from(
+        "rank,controller,settling_0.05_s,settling_0.001_s,steady_rms_error_norm_rad,steady_max_error_norm_rad,max_abs_torque_nm,steps\n",
+    );
+    for (rank, &k) in order.iter().enumerate() {
+        let e = &entries[k];
+        let m = &e.metrics;
+        let tau = m.max_abs_torque_nm.iter().copied().fold(0.0, f64::max);
+        table.row(vec![
+            format!("{}", rank + 1),
+            e.controller.clone(),
+            opt_time(m.settling_time_s["0.05"]),
+            opt_time(m.settling_time_s["0.001"]),
+            num(m.steady.rms_error_norm_rad),
+            num(m.steady.max_error_norm_rad),
+            num(tau),
+            format!("{}", e.solver.steps),
+        ]);
+        let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{}",
+            rank + 1,
+            e.controller,
+            opt(m.settling_time_s["0.05"]),
+            opt(m.settling_time_s["0.001"]),
+            m.steady.rms_error_norm_rad,
+            m.steady.max_error_norm_rad,
+            tau,
+            e.solver.steps
+        );
+    }
+    write_atomic(&dir.join("compare.csv"), csv.as_bytes())?;
+    write_json(&dir.join("compare.json"), &entries)?;
+    if !args.no_figures {
+        let runs: Vec<(String, &armctl_sim::Trajectory)> =
+            trajectories.iter().map(|(n, t, _)| (n.clone(), t)).collect();
+        let planar = trajectories.iter().all(|(_, _, p)| *p);
+        compare_figures(&runs, &dir, planar)?;
+    }
+    if !args.quiet {
+        println!("scenario {}: {} controllers, ranked by steady rms |e|\n", base.name, laws.len());
+        print!("{}", table.render());
+        println!("\nwrote compare.csv, compare.json, figures and one folder per controller to {}/", dir.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,29 @@
+//! One file per subcommand.
+
+mod bench;
+mod compare;
+mod run;
+
+use crate::args::{BenchCommand, Cli, Command};
+use anyhow::Result;
+use std::process::ExitCode;
+
+/// Runs the parsed command.
+pub fn dispatch(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Run(a) => run::run(a),
+        Command::Compare(a) => compare::compare(a),
+        Command::Bench { what } => match what {
+            BenchCommand::Sim(a) => bench::sim(a),
+        },
+        Command::Scenario { name } => {
+            let text = crate::settings::BUILTIN
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| *t)
+                .ok_or_else(|| anyhow::anyhow!("no built-in scenario `{name}` (built-in: thesis)"))?;
+            print!("{text}");
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -1,0 +1,113 @@
+//! Resolves a scenario argument and the command-line overrides into a [`Scenario`], in one place.
+
+use crate::args::Overrides;
+use anyhow::{bail, Context, Result};
+use armctl_sim::scenario::{GainSpec, Scenario, THESIS_TOML};
+use std::path::Path;
+
+/// Built-in scenarios: name and TOML.
+pub const BUILTIN: &[(&str, &str)] = &[("thesis", THESIS_TOML)];
+
+/// Loads the scenario named by `arg` (a file, or a built-in name; `None` = the thesis scenario).
+pub fn load(arg: Option<&str>) -> Result<Scenario> {
+    let arg = arg.unwrap_or("thesis");
+    let path = Path::new(arg);
+    if path.exists() {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read scenario `{arg}`"))?;
+        return Ok(Scenario::from_toml(&text, arg)?);
+    }
+    if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == arg) {
+        return Ok(Scenario::from_toml(text, &format!("built-in scenario `{name}`"))?);
+    }
+    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    bail!("no scenario file `{arg}`, and no built-in scenario of that name (built-in: {})", names.join(", "))
+}
+
+fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|s| {
+            let s = s.trim();
+            s.parse::<f64>()
+                .with_context(|| format!("`{flag}`: `{s}` is not a number (expected a comma-separated list)"))
+        })
+        .collect()
+}
+
+fn parse_gain(flag: &str, text: &str) -> Result<GainSpec> {
+    if text.contains(';') {
+        Ok(GainSpec::Full(
+            text.split(';').map(|row| parse_list(flag, row)).collect::<Result<_>>()?,
+        ))
+    } else {
+        Ok(GainSpec::Diagonal(parse_list(flag, text)?))
+    }
+}
+
+/// Applies the overrides to `sc` (destructured, so that no flag can be silently ignored).
+pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
+    let Overrides {
+        controller,
+        kp,
+        kd,
+        q0,
+        v0,
+        t_end,
+        integrator,
+        rtol,
+        atol,
+        dt,
+        record_dt,
+        control_rate,
+        exact_reference,
+    } = o;
+    if let Some(c) = controller {
+        sc.controller.law = c.parse().map_err(|e: String| anyhow::anyhow!("`--controller`: {e}"))?;
+    }
+    if let Some(k) = kp {
+        sc.controller.kp = parse_gain("--kp", k)?;
+    }
+    if let Some(k) = kd {
+        sc.controller.kd = parse_gain("--kd", k)?;
+    }
+    if let Some(q) = q0 {
+        sc.initial.q = Some(parse_list("--q0", q)?);
+        sc.initial.on_reference = false;
+    }
+    if let Some(v) = v0 {
+        sc.initial.v = Some(parse_list("--v0", v)?);
+        sc.initial.on_reference = false;
+    }
+    let s = &mut sc.simulation;
+    if let Some(x) = t_end {
+        s.t_end = *x;
+    }
+    if let Some(x) = integrator {
+        s.integrator = x.clone();
+    }
+    if let Some(x) = rtol {
+        s.rtol = *x;
+    }
+    if let Some(x) = atol {
+        s.atol = *x;
+    }
+    if let Some(x) = dt {
+        s.dt = *x;
+    }
+    if let Some(x) = record_dt {
+        s.record_dt = *x;
+    }
+    if let Some(x) = control_rate {
+        s.control_rate_hz = Some(*x);
+    }
+    if *exact_reference {
+        s.reference_table = false;
+    }
+    Ok(())
+}
+
+/// Loads, applies the overrides, and returns the scenario.
+pub fn resolve(arg: Option<&str>, o: &Overrides) -> Result<Scenario> {
+    let mut sc = load(arg)?;
+    apply(&mut sc, o)?;
+    Ok(sc)
+}

@@ -1,0 +1,42 @@
+//! armctl-report: everything a run writes to disk, from plain data.
+//!
+//! * [`files`]: atomic writes (temporary file in the same folder, then rename), `trajectory.csv`, `metrics.json`.
+//! * [`plots`]: PNG and SVG figures (fonts embedded, no system fonts needed).
+//!
+//! This crate never prints; callers decide what to tell the user.
+#![warn(missing_docs)]
+
+pub mod files;
+pub mod plots;
+
+use std::path::PathBuf;
+
+/// Errors of writing outputs.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReportError {
+    /// A file could not be written.
+    #[error("cannot write `{}`: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error("cannot draw `{}`: {message}", path.display())]
+    Plot {
+        /// The figure file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// Data that would be written is not finite.
+    #[error("refusing to write `{}`: {what} is not finite", path.display())]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The offending value.
+        what: String,
+    },
+}
