@@ -1,0 +1,366 @@
+//! Closed-loop behaviour: accuracy of the default run against a tight reference solution, the thesis metrics,
+//! energy conservation, set-point convergence with a non-increasing V1, sampled control, divergence detection.
+
+use armctl_control::lyapunov::set_point_v1;
+use armctl_control::reference::JointSetPoint;
+use armctl_control::{ControlLaw, Controller, Gains, RefSample, Reference};
+use armctl_dynamics::planar2::{Planar2, Planar2Params};
+use armctl_dynamics::Dynamics;
+use armctl_sim::scenario::Scenario;
+use armctl_sim::{
+    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, Metrics, SimConfig, SimError, Trajectory,
+};
+use nalgebra::Vector2;
+
+/// Required agreement of the default run with the tight solution (rad).
+const DEFAULT_ACCURACY: f64 = 1e-6;
+
+fn tight() -> Integrator {
+    Integrator::Dopri5 {
+        rtol: 1e-10,
+        atol: 1e-12,
+        h_max: f64::INFINITY,
+    }
+}
+
+fn max_dev(a: &Trajectory, b: &Trajectory) -> f64 {
+    assert_eq!(a.t, b.t);
+    a.q.iter().zip(&b.q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn default_thesis_run_matches_a_tight_exact_solution_to_1e_6_rad() {
+    let sc = Scenario::thesis();
+    let default = sc.build().unwrap().run().unwrap();
+    let mut exact = sc.clone();
+    exact.simulation.reference_table = false;
+    exact.simulation.rtol = 1e-10;
+    exact.simulation.atol = 1e-12;
+    let reference = exact.build().unwrap().run().unwrap();
+    let dev = max_dev(&default.trajectory, &reference.trajectory);
+    assert!(dev < DEFAULT_ACCURACY, "default run deviates by {dev:e} rad");
+}
+
+#[test]
+fn every_controller_default_run_matches_the_tight_solution() {
+    for law in ControlLaw::ALL {
+        let mut sc = Scenario::thesis();
+        sc.controller.law = law;
+        let default = sc.build().unwrap().run().unwrap();
+        sc.simulation.reference_table = false;
+        sc.simulation.rtol = 1e-10;
+        sc.simulation.atol = 1e-12;
+        let reference = sc.build().unwrap().run().unwrap();
+        let dev = max_dev(&default.trajectory, &reference.trajectory);
+        assert!(dev < DEFAULT_ACCURACY, "{law}: {dev:e} rad");
+    }
+}
+
+#[test]
+fn thesis_metrics_show_a_band_not_convergence() {
+    let out = Scenario::thesis().build().unwrap().run().unwrap();
+    let m = &out.metrics;
+    // theory.md §10.3 / §12: the periodic orbit has max |e| = 0.02164 rad, max |e'| = 0.25964 rad/s.
+    assert!((m.steady.max_error_norm_rad - 0.02164).abs() < 2e-4, "{}", m.steady.max_error_norm_rad);
+    assert!(
+        (m.steady.max_velocity_error_norm_rad_s - 0.25964).abs() < 2e-3,
+        "{}",
+        m.steady.max_velocity_error_norm_rad_s
+    );
+    // The thesis reports 0.65 s for the error "tending to zero"; it is the 0.05 rad settling time.
+    let t05 = m.settling_time_s["0.05"].unwrap();
+    assert!((0.62..0.68).contains(&t05), "settling 0.05: {t05}");
+    // It never gets below 0.01 rad: a band, not zero.
+    assert_eq!(m.settling_time_s["0.01"], None);
+    assert_eq!(m.settling_time_s["0.0001"], None);
+    // V(0) of theory.md §10.3, initial state A.
+    assert!((out.trajectory.lyapunov[0] - 541.7).abs() < 0.1, "{}", out.trajectory.lyapunov[0]);
+    assert_eq!(out.trajectory.len(), 5001);
+}
+
+#[test]
+fn feedforward_controllers_converge_to_about_1e_5_rad() {
+    for law in [ControlLaw::PdFeedforward, ControlLaw::PdComputedFeedforward, ControlLaw::ComputedTorque] {
+        let mut sc = Scenario::thesis();
+        sc.controller.law = law;
+        let m = sc.build().unwrap().run().unwrap().metrics;
+        assert!(m.steady.rms_error_norm_rad < 2e-5, "{law}: {}", m.steady.rms_error_norm_rad);
+        assert!(m.final_error_norm_rad < 1e-6, "{law}: {}", m.final_error_norm_rad);
+        assert!(m.settling_time_s["0.0001"].is_some(), "{law}");
+    }
+}
+
+#[test]
+fn passive_arm_conserves_energy() {
+    // The plant alone with zero torque (no controller: every law needs positive gains).
+    use armctl_sim::ode::{rk4_step, Dopri5, Dopri5Options, OdeError, OdeSystem};
+    struct Passive(Planar2);
+    impl OdeSystem<ArmState<2>> for Passive {
+        fn derivative(&mut self, _t: f64, x: &ArmState<2>) -> ArmState<2> {
+            ArmState {
+                q: x.v,
+                v: self.0.acceleration(&x.q, &x.v, &Vector2::zeros()),
+            }
+        }
+    }
+    let arm = Planar2::thesis();
+    let energy = |x: &ArmState<2>| {
+        let mut ws = arm.workspace();
+        arm.kinetic_energy(&mut ws, &x.q, &x.v) + arm.potential_energy(&mut ws, &x.q)
+    };
+    let x0 = ArmState {
+        q: Vector2::new(0.3, 1.0),
+        v: Vector2::new(2.0, -3.0),
+    };
+    let e0 = energy(&x0);
+    let mut sys = Passive(arm.clone());
+    let mut ode = Dopri5::new(Dopri5Options {
+        rtol: 1e-11,
+        atol: 1e-12,
+        ..Dopri5Options::default()
+    });
+    let mut worst = 0.0f64;
+    let x1 = ode
+        .integrate(&mut sys, 0.0, x0, 10.0, |s| {
+            worst = worst.max((energy(&s.eval(s.t_end())) - e0).abs());
+            Ok::<(), OdeError>(())
+        })
+        .unwrap();
+    assert!(worst < 1e-8 * e0.abs().max(1.0), "DOPRI5 energy drift {worst:e}");
+    assert!((energy(&x1) - e0).abs() < 1e-8 * e0.abs().max(1.0));
+    // RK4 at 0.1 ms: bounded drift.
+    let mut x = x0;
+    let mut drift = 0.0f64;
+    for k in 0..100_000 {
+        x = rk4_step(&mut sys, k as f64 * 1e-4, &x, 1e-4);
+        drift = drift.max((energy(&x) - e0).abs());
+    }
+    assert!(drift < 1e-7 * e0.abs().max(1.0), "RK4 energy drift {drift:e}");
+}
+
+#[test]
+fn set_point_pd_gravity_converges_with_v1_non_increasing() {
+    let arm = Planar2::thesis();
+    let target = Vector2::new(0.8, 0.6);
+    let reference = JointSetPoint { target };
+    let gains = Gains::diagonal(&Vector2::new(100.0, 80.0), &Vector2::new(12.0, 8.0)).unwrap();
+    let sys = ClosedLoop {
+        plant: &arm,
+        model: &arm,
+        controller: Controller {
+            law: ControlLaw::PdGravity,
+            gains,
+        },
+        reference: &reference as &dyn Reference<2>,
+    };
+    let x0 = ArmState {
+        q: Vector2::new(-0.5, 1.5),
+        v: Vector2::new(1.0, -1.0),
+    };
+    let cfg = SimConfig {
+        t_end: 10.0,
+        integrator: tight(),
+        ..SimConfig::default()
+    };
+    let mut traj = Trajectory::default();
+    simulate(&sys, x0, &cfg, &mut traj).unwrap();
+    let mut ws = arm.workspace();
+    let mut prev = f64::INFINITY;
+    for i in 0..traj.len() {
+        let q = Vector2::from_column_slice(traj.q_at(i));
+        let v = Vector2::from_column_slice(traj.v_at(i));
+        let v1 = set_point_v1(&gains.kp, &arm.mass_matrix(&mut ws, &q), &(q - target), &v);
+        assert!(v1 <= prev + 1e-9 * prev.max(1.0), "V1 increased at t = {}: {v1} > {prev}", traj.t[i]);
+        prev = v1;
+    }
+    let m = Metrics::compute(&traj, 0.2).unwrap();
+    assert!(m.final_error_norm_rad < 1e-6, "{}", m.final_error_norm_rad);
+}
+
+#[test]
+fn plain_pd_leaves_the_gravity_offset_at_a_set_point() {
+    let arm = Planar2::thesis();
+    let target = Vector2::new(0.3, 0.4);
+    let reference = JointSetPoint { target };
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = ClosedLoop {
+        plant: &arm,
+        model: &arm,
+        controller: Controller {
+            law: ControlLaw::Pd,
+            gains,
+        },
+        reference: &reference as &dyn Reference<2>,
+    };
+    let cfg = SimConfig {
+        t_end: 20.0,
+        ..SimConfig::default()
+    };
+    let mut traj = Trajectory::default();
+    simulate(&sys, ArmState { q: target, v: Vector2::zeros() }, &cfg, &mut traj).unwrap();
+    // Equilibrium: Kp e = -G(q*+e); check the final residual of that equation.
+    let last = traj.len() - 1;
+    let q = Vector2::from_column_slice(traj.q_at(last));
+    let residual = gains.kp * (q - target) + arm.gravity_vector(&q);
+    assert!(residual.norm() < 1e-6, "residual {residual}");
+    assert!((q - target).norm() > 0.01, "PD alone should sag under gravity");
+}
+
+#[test]
+fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
+    let sc = Scenario::thesis();
+    let continuous = sc.build().unwrap().run().unwrap();
+    let at = |hz: f64| {
+        let mut s = sc.clone();
+        s.simulation.control_rate_hz = Some(hz);
+        s.build().unwrap().run().unwrap()
+    };
+    let (slow, fast) = (at(2_000.0), at(20_000.0));
+    assert_eq!(fast.stats.control_updates, 100_000);
+    let d_slow = max_dev(&slow.trajectory, &continuous.trajectory);
+    let d_fast = max_dev(&fast.trajectory, &continuous.trajectory);
+    // Zero-order hold is first order in the period: ten times the rate, about a tenth of the deviation.
+    assert!(d_fast < d_slow / 5.0 && d_slow < 0.05, "2 kHz {d_slow:e}, 20 kHz {d_fast:e}");
+    // The held torque is constant between samples: at 250 Hz, four 1 ms records share one torque.
+    let mut s250 = sc.clone();
+    s250.simulation.control_rate_hz = Some(250.0);
+    s250.controller.kp = armctl_sim::scenario::GainSpec::Diagonal(vec![20.0, 15.0]);
+    s250.controller.kd = armctl_sim::scenario::GainSpec::Diagonal(vec![2.0, 1.5]);
+    let held = s250.build().unwrap().run().unwrap().trajectory;
+    for i in 0..4 {
+        assert_eq!(held.tau_at(i), held.tau_at(0), "torque changed inside a 4 ms hold");
+    }
+    assert_ne!(held.tau_at(4), held.tau_at(0));
+    // RK4 and DOPRI5 agree under sampling.
+    let mut rk = sc.clone();
+    rk.simulation.control_rate_hz = Some(2_000.0);
+    rk.simulation.integrator = "rk4".into();
+    rk.simulation.dt = 1e-4;
+    let rk = rk.build().unwrap().run().unwrap();
+    let d = max_dev(&rk.trajectory, &slow.trajectory);
+    assert!(d < 1e-6, "rk4 vs dopri5 under ZOH: {d:e}");
+}
+
+#[test]
+fn sampling_the_thesis_gains_at_1_khz_destabilises_the_loop() {
+    // The fast closed-loop mode is about Kd / M ~ 1900 1/s, so a 1 ms zero-order hold is too slow for it
+    // (discrete damping needs roughly (Kd / M) T < 2); at 1.5 kHz the band of the continuous loop returns.
+    let sc = Scenario::thesis();
+    let at = |hz: f64| {
+        let mut s = sc.clone();
+        s.simulation.control_rate_hz = Some(hz);
+        s.build().unwrap().run().unwrap().metrics.steady.max_error_norm_rad
+    };
+    assert!(at(1_000.0) > 1.0);
+    assert!((at(1_500.0) - 0.02164).abs() < 1e-3);
+}
+
+/// A reference whose sample goes non-finite after t = 0.5 s.
+struct Broken;
+impl Reference<2> for Broken {
+    fn sample(&self, t: f64) -> RefSample<2> {
+        let bad = if t > 0.5 { f64::NAN } else { 0.0 };
+        RefSample {
+            q: Vector2::repeat(bad),
+            v: Vector2::zeros(),
+            a: Vector2::zeros(),
+        }
+    }
+    fn describe(&self) -> String {
+        "broken".into()
+    }
+}
+
+#[test]
+fn non_finite_states_stop_the_run_with_time_and_state() {
+    let arm = Planar2::thesis();
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = ClosedLoop {
+        plant: &arm,
+        model: &arm,
+        controller: Controller {
+            law: ControlLaw::PdGravityTracking,
+            gains,
+        },
+        reference: &Broken as &dyn Reference<2>,
+    };
+    let mut traj = Trajectory::default();
+    for integrator in [Integrator::DEFAULT, Integrator::Rk4 { dt: 1e-4 }] {
+        let cfg = SimConfig {
+            integrator,
+            ..SimConfig::default()
+        };
+        let err = simulate(&sys, ArmState { q: Vector2::zeros(), v: Vector2::zeros() }, &cfg, &mut traj)
+            .unwrap_err();
+        match &err {
+            SimError::Diverged { t, state, .. } => {
+                assert!(*t > 0.49 && *t < 0.52, "t = {t}");
+                assert_eq!(state.len(), 4);
+            }
+            SimError::Ode(_) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+        assert!(err.to_string().contains("t = 0.5"), "{err}");
+    }
+}
+
+#[test]
+fn unstable_loop_is_reported_as_a_blow_up() {
+    // Nearly no feedback: the arm falls from near the vertical and swings past a low blow-up limit.
+    let arm = Planar2::new(Planar2Params::default()).unwrap();
+    let reference = JointSetPoint { target: Vector2::new(1.5, 0.0) };
+    let gains = Gains::diagonal(&Vector2::new(1e-3, 1e-3), &Vector2::new(1e-4, 1e-4)).unwrap();
+    let sys = ClosedLoop {
+        plant: &arm,
+        model: &arm,
+        controller: Controller {
+            law: ControlLaw::Pd,
+            gains,
+        },
+        reference: &reference as &dyn Reference<2>,
+    };
+    let cfg = SimConfig {
+        blowup_limit: 3.0,
+        ..SimConfig::default()
+    };
+    let mut traj = Trajectory::default();
+    let err = simulate(&sys, ArmState { q: Vector2::new(1.5, 0.0), v: Vector2::zeros() }, &cfg, &mut traj)
+        .unwrap_err();
+    assert!(matches!(err, SimError::Diverged { .. }), "{err:?}");
+    assert!(err.to_string().contains("blow-up limit"), "{err}");
+}
+
+#[test]
+fn invalid_settings_name_their_key() {
+    let arm = Planar2::thesis();
+    let reference = JointSetPoint { target: Vector2::zeros() };
+    let gains = Gains::diagonal(&Vector2::new(1.0, 1.0), &Vector2::new(1.0, 1.0)).unwrap();
+    let sys = ClosedLoop {
+        plant: &arm,
+        model: &arm,
+        controller: Controller { law: ControlLaw::Pd, gains },
+        reference: &reference as &dyn Reference<2>,
+    };
+    let x0 = ArmState { q: Vector2::zeros(), v: Vector2::zeros() };
+    let mut traj = Trajectory::default();
+    let cases = [
+        (SimConfig { t_end: -1.0, ..SimConfig::default() }, "simulation.t_end"),
+        (SimConfig { record_dt: 0.0, ..SimConfig::default() }, "simulation.record_dt"),
+        (SimConfig { integrator: Integrator::Rk4 { dt: 0.0 }, ..SimConfig::default() }, "simulation.dt"),
+        (
+            SimConfig { timing: ControlTiming::Sampled { period: -1.0 }, ..SimConfig::default() },
+            "simulation.control_rate_hz",
+        ),
+        (
+            SimConfig {
+                integrator: Integrator::Dopri5 { rtol: 0.0, atol: 1e-9, h_max: 1.0 },
+                ..SimConfig::default()
+            },
+            "simulation.rtol",
+        ),
+    ];
+    for (cfg, key) in cases {
+        let err = simulate(&sys, x0, &cfg, &mut traj).unwrap_err();
+        assert!(err.to_string().contains(key), "{key}: {err}");
+    }
+}
