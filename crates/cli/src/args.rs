@@ -60,25 +60,25 @@ pub struct Overrides {
     #[arg(long, allow_hyphen_values = true)]
     pub v0: Option<String>,
     /// Horizon (s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub t_end: Option<f64>,
     /// Integrator: dopri5 (adaptive) or rk4 (fixed step).
     #[arg(long)]
     pub integrator: Option<String>,
     /// Dormand-Prince relative tolerance.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub rtol: Option<f64>,
     /// Dormand-Prince absolute tolerance.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub atol: Option<f64>,
     /// RK4 step (s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub dt: Option<f64>,
     /// Recording interval (s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub record_dt: Option<f64>,
     /// Sample the controller at this rate (Hz) with zero-order hold.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub control_rate: Option<f64>,
     /// Evaluate the reference exactly at every integrator stage instead of the (interpolated) table.
     #[arg(long)]

@@ -3,6 +3,9 @@
 //! `main` parses the arguments ([`args`]), resolves the scenario and the command-line overrides in one place
 //! ([`settings`]) and dispatches to one file per subcommand ([`commands`]).
 #![warn(missing_docs)]
+// `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
+// several arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 mod args;
 mod commands;

@@ -13,22 +13,30 @@ pub fn load(arg: Option<&str>) -> Result<Scenario> {
     let arg = arg.unwrap_or("thesis");
     let path = Path::new(arg);
     if path.exists() {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read scenario `{arg}`"))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read scenario `{arg}`"))?;
         return Ok(Scenario::from_toml(&text, arg)?);
     }
     if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == arg) {
-        return Ok(Scenario::from_toml(text, &format!("built-in scenario `{name}`"))?);
+        return Ok(Scenario::from_toml(
+            text,
+            &format!("built-in scenario `{name}`"),
+        )?);
     }
     let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-    bail!("no scenario file `{arg}`, and no built-in scenario of that name (built-in: {})", names.join(", "))
+    bail!(
+        "no scenario file `{arg}`, and no built-in scenario of that name (built-in: {})",
+        names.join(", ")
+    )
 }
 
 fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {
     text.split(',')
         .map(|s| {
             let s = s.trim();
-            s.parse::<f64>()
-                .with_context(|| format!("`{flag}`: `{s}` is not a number (expected a comma-separated list)"))
+            s.parse::<f64>().with_context(|| {
+                format!("`{flag}`: `{s}` is not a number (expected a comma-separated list)")
+            })
         })
         .collect()
 }
@@ -36,7 +44,9 @@ fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {
 fn parse_gain(flag: &str, text: &str) -> Result<GainSpec> {
     if text.contains(';') {
         Ok(GainSpec::Full(
-            text.split(';').map(|row| parse_list(flag, row)).collect::<Result<_>>()?,
+            text.split(';')
+                .map(|row| parse_list(flag, row))
+                .collect::<Result<_>>()?,
         ))
     } else {
         Ok(GainSpec::Diagonal(parse_list(flag, text)?))
@@ -61,7 +71,9 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
         exact_reference,
     } = o;
     if let Some(c) = controller {
-        sc.controller.law = c.parse().map_err(|e: String| anyhow::anyhow!("`--controller`: {e}"))?;
+        sc.controller.law = c
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("`--controller`: {e}"))?;
     }
     if let Some(k) = kp {
         sc.controller.kp = parse_gain("--kp", k)?;

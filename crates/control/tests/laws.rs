@@ -21,12 +21,30 @@ fn every_law_matches_its_hand_computed_torque() {
     };
     let expected = [
         (ControlLaw::Pd, [66.0, -12.0]),
-        (ControlLaw::PdGravity, [88.37758090041305, -18.338197681719592]),
-        (ControlLaw::PdGravityTracking, [102.37758090041305, -6.338197681719592]),
-        (ControlLaw::PdDesiredGravity, [101.91645757623952, -6.338197681719593]),
-        (ControlLaw::PdFeedforward, [103.2313138275141, -6.182942744003662]),
-        (ControlLaw::PdComputedFeedforward, [102.77239880389291, -6.176330525670048]),
-        (ControlLaw::ComputedTorque, [107.26990863251939, 21.57621383521525]),
+        (
+            ControlLaw::PdGravity,
+            [88.37758090041305, -18.338197681719592],
+        ),
+        (
+            ControlLaw::PdGravityTracking,
+            [102.37758090041305, -6.338197681719592],
+        ),
+        (
+            ControlLaw::PdDesiredGravity,
+            [101.91645757623952, -6.338197681719593],
+        ),
+        (
+            ControlLaw::PdFeedforward,
+            [103.2313138275141, -6.182942744003662],
+        ),
+        (
+            ControlLaw::PdComputedFeedforward,
+            [102.77239880389291, -6.176330525670048],
+        ),
+        (
+            ControlLaw::ComputedTorque,
+            [107.26990863251939, 21.57621383521525],
+        ),
     ];
     for (law, tau) in expected {
         let c = Controller { law, gains };
@@ -57,7 +75,10 @@ fn law_names_round_trip_and_unknown_names_list_the_choices() {
 fn non_positive_or_asymmetric_gains_are_rejected_by_key() {
     let err = Gains::diagonal(&Vector2::new(800.0, 0.0), &Vector2::new(140.0, 120.0)).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("controller.kp") && msg.contains("joint 2"), "{msg}");
+    assert!(
+        msg.contains("controller.kp") && msg.contains("joint 2"),
+        "{msg}"
+    );
     let err = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(-1.0, 120.0)).unwrap_err();
     assert!(err.to_string().contains("controller.kd"), "{err}");
     let asym = nalgebra::Matrix2::new(800.0, 10.0, 0.0, 600.0);

@@ -30,8 +30,16 @@ fn check_derivatives<R: Reference<2>>(r: &R, times: &[f64], scale: f64) {
         let (sp, sm) = (r.sample(t + FD_STEP), r.sample(t - FD_STEP));
         let dq = (sp.q - sm.q) / (2.0 * FD_STEP);
         let dv = (sp.v - sm.v) / (2.0 * FD_STEP);
-        assert!((dq - s.v).norm() < FD_TOL * scale, "q_d' at t = {t}: {dq} vs {}", s.v);
-        assert!((dv - s.a).norm() < FD_TOL * scale * 10.0, "q_d'' at t = {t}: {dv} vs {}", s.a);
+        assert!(
+            (dq - s.v).norm() < FD_TOL * scale,
+            "q_d' at t = {t}: {dq} vs {}",
+            s.v
+        );
+        assert!(
+            (dv - s.a).norm() < FD_TOL * scale * 10.0,
+            "q_d'' at t = {t}: {dv} vs {}",
+            s.a
+        );
     }
 }
 
@@ -65,7 +73,10 @@ fn circle_elbow_down_range_matches_theory_section_10() {
         lo = lo.min(q2);
         hi = hi.max(q2);
     }
-    assert!((lo - 1.0479).abs() < 1e-4 && (hi - 2.1667).abs() < 1e-4, "[{lo}, {hi}]");
+    assert!(
+        (lo - 1.0479).abs() < 1e-4 && (hi - 2.1667).abs() < 1e-4,
+        "[{lo}, {hi}]"
+    );
 }
 
 #[test]
@@ -103,7 +114,10 @@ fn circle_around_the_base_keeps_q1_continuous() {
         prev = q1;
     }
     let wound = c.sample(1.0).q[0] - c.sample(0.0).q[0];
-    assert!((wound + std::f64::consts::TAU).abs() < 1e-9, "wound {wound}");
+    assert!(
+        (wound + std::f64::consts::TAU).abs() < 1e-9,
+        "wound {wound}"
+    );
 }
 
 #[test]
@@ -125,7 +139,10 @@ fn out_of_reach_circle_is_an_error_naming_time_and_point() {
         other => panic!("expected Unreachable, got {other:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.contains("out of reach at t = ") && msg.contains("point ("), "{msg}");
+    assert!(
+        msg.contains("out of reach at t = ") && msg.contains("point ("),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -165,7 +182,9 @@ fn sinusoid_and_quintic_derivatives_are_exact() {
     let inside: Vec<f64> = (0..30).map(|k| 0.51 + k as f64 * 0.049).collect();
     check_derivatives(&qn, &inside, 10.0);
     let end = qn.sample(2.0);
-    assert!((end.q - Vector2::new(1.0, -0.5)).norm() < TOL && end.v.norm() < TOL && end.a.norm() < TOL);
+    assert!(
+        (end.q - Vector2::new(1.0, -0.5)).norm() < TOL && end.v.norm() < TOL && end.a.norm() < TOL
+    );
     let start = qn.sample(0.0);
     assert!(start.q.norm() < TOL && start.v.norm() < TOL);
     assert!(Quintic::new(Vector2::zeros(), Vector2::zeros(), 0.0, 0.0).is_err());
@@ -189,7 +208,10 @@ fn tabulated_circle_matches_the_exact_reference() {
             ev = ev.max((a.v - b.v).amax());
             ea = ea.max((a.a - b.a).amax());
         }
-        assert!(eq < Q_TOL && ev < V_TOL && ea < A_TOL, "{branch:?}: {eq:e} {ev:e} {ea:e}");
+        assert!(
+            eq < Q_TOL && ev < V_TOL && ea < A_TOL,
+            "{branch:?}: {eq:e} {ev:e} {ea:e}"
+        );
     }
 }
 
@@ -210,7 +232,13 @@ fn tabulated_winding_circle_carries_the_per_turn_drift() {
         branch: ElbowBranch::ElbowDown,
     };
     let exact = PlanarCircle::new(arm.clone(), params.clone()).unwrap();
-    let table = Tabulated::new(Box::new(PlanarCircle::new(arm, params).unwrap()), 0.0, 3.0, 1e-3).unwrap();
+    let table = Tabulated::new(
+        Box::new(PlanarCircle::new(arm, params).unwrap()),
+        0.0,
+        3.0,
+        1e-3,
+    )
+    .unwrap();
     for k in 0..3000 {
         let t = k as f64 * 1.0003e-3;
         let (a, b) = (exact.sample(t), table.sample(t));

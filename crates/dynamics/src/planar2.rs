@@ -96,8 +96,8 @@ impl Trig {
     /// Two `sin_cos` calls; `q1 + q2` by the addition formulas.
     #[inline]
     pub fn new(q: &Vector2<f64>) -> Self {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
+        let (s1, c1) = crate::trig::sin_cos(q[0]);
+        let (s2, c2) = crate::trig::sin_cos(q[1]);
         Self {
             s1,
             c1,
@@ -326,13 +326,23 @@ impl Planar2 {
 
     /// Forward dynamics `M^-1 (tau - C v - G - F)` with the closed-form inverse (2).
     #[inline]
-    pub fn acceleration(&self, q: &Vector2<f64>, v: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+    pub fn acceleration(
+        &self,
+        q: &Vector2<f64>,
+        v: &Vector2<f64>,
+        tau: &Vector2<f64>,
+    ) -> Vector2<f64> {
         self.acceleration_from(&Trig::new(q), v, tau)
     }
 
     /// Forward dynamics from the configuration's trigonometry.
     #[inline]
-    pub fn acceleration_from(&self, tr: &Trig, v: &Vector2<f64>, tau: &Vector2<f64>) -> Vector2<f64> {
+    pub fn acceleration_from(
+        &self,
+        tr: &Trig,
+        v: &Vector2<f64>,
+        tau: &Vector2<f64>,
+    ) -> Vector2<f64> {
         let c2 = tr.c2;
         let h = self.p2 * tr.s2;
         // C v = h [-(2 v1 v2 + v2^2), v1^2]
@@ -368,20 +378,15 @@ impl Planar2 {
     /// Tip Jacobian `d(y, z)/dq` (2 x 2).
     pub fn jacobian(&self, q: &Vector2<f64>) -> Matrix2<f64> {
         let (l1, l2) = (self.params.l1, self.params.l2);
-        let (s1, c1) = q[0].sin_cos();
+        let (s1, c1) = crate::trig::sin_cos(q[0]);
         let (s12, c12) = (q[0] + q[1]).sin_cos();
-        Matrix2::new(
-            -l1 * s1 - l2 * s12,
-            -l2 * s12,
-            l1 * c1 + l2 * c12,
-            l2 * c12,
-        )
+        Matrix2::new(-l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12)
     }
 
     /// `dJ/dt v`, the velocity-product term of the tip acceleration (2).
     pub fn jacobian_dot_times_v(&self, q: &Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {
         let (l1, l2) = (self.params.l1, self.params.l2);
-        let (s1, c1) = q[0].sin_cos();
+        let (s1, c1) = crate::trig::sin_cos(q[0]);
         let (s12, c12) = (q[0] + q[1]).sin_cos();
         let w12 = v[0] + v[1];
         Vector2::new(

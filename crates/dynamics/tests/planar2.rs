@@ -108,7 +108,8 @@ fn forward_dynamics_inverts_inverse_dynamics_with_friction() {
         assert!((back - a).norm() < 1e-9 * (1.0 + a.norm()));
         // The generic Cholesky path agrees with the closed-form inverse.
         let m = arm.mass(&q);
-        let rhs = tau - arm.nonlinear_effects(&mut arm.workspace(), &q, &v) - arm.friction_torque(&v);
+        let rhs =
+            tau - arm.nonlinear_effects(&mut arm.workspace(), &q, &v) - arm.friction_torque(&v);
         let chol = m.cholesky().unwrap().solve(&rhs);
         assert!((chol - back).norm() < 1e-9 * (1.0 + a.norm()));
     }
@@ -128,8 +129,8 @@ fn jacobian_and_its_derivative_match_finite_differences() {
                 / (2.0 * FD_STEP);
             assert!((fd - j.column(k)).norm() < FD_TOL);
         }
-        let jdot_fd = (arm.jacobian(&(q + v * FD_STEP)) - arm.jacobian(&(q - v * FD_STEP)))
-            / (2.0 * FD_STEP);
+        let jdot_fd =
+            (arm.jacobian(&(q + v * FD_STEP)) - arm.jacobian(&(q - v * FD_STEP))) / (2.0 * FD_STEP);
         assert!((jdot_fd * v - arm.jacobian_dot_times_v(&q, &v)).norm() < 1e-5);
     }
 }
@@ -144,7 +145,11 @@ fn inverse_kinematics_round_trips_on_both_branches() {
             let q = arm.inverse_kinematics(&p, branch).unwrap();
             assert_eq!(q[1] > 0.0, branch == ElbowBranch::ElbowDown);
             let tip = arm.forward_kinematics(&q).1;
-            assert!((tip - p).norm() < TOL, "FK(IK(p)) off by {}", (tip - p).norm());
+            assert!(
+                (tip - p).norm() < TOL,
+                "FK(IK(p)) off by {}",
+                (tip - p).norm()
+            );
         }
     }
 }

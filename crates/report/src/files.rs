@@ -39,7 +39,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
 
 /// A temporary sibling of `path`: `.<name>.<pid>.tmp<ext>` (keep `ext` when a writer infers the format from it).
 pub fn temp_path(path: &Path, ext: &str) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp{ext}", std::process::id()))
 }
 
@@ -73,7 +76,11 @@ pub fn trajectory_header(n: usize, tip: TipColumns) -> String {
 /// # Errors
 /// [`ReportError::NonFinite`] if any value is NaN or infinite (the simulator never records one; this guards
 /// the file format).
-pub fn trajectory_csv(traj: &Trajectory, tip: TipColumns, path: &Path) -> Result<String, ReportError> {
+pub fn trajectory_csv(
+    traj: &Trajectory,
+    tip: TipColumns,
+    path: &Path,
+) -> Result<String, ReportError> {
     let n = traj.n;
     let mut s = String::with_capacity(traj.len() * (20 * (7 * n + 7)) + 256);
     s.push_str(&trajectory_header(n, tip));

@@ -83,7 +83,14 @@ impl Chart {
     }
 
     /// Adds a line.
-    pub fn line(mut self, label: &str, x: Vec<f64>, y: Vec<f64>, color: usize, dashed: bool) -> Self {
+    pub fn line(
+        mut self,
+        label: &str,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        color: usize,
+        dashed: bool,
+    ) -> Self {
         self.series.push(Series {
             label: label.into(),
             x,
@@ -115,18 +122,30 @@ fn ranges(chart: &Chart) -> ((f64, f64), (f64, f64)) {
         xr = (0.0, 1.0);
     }
     if !yr.0.is_finite() {
-        yr = if chart.log_y { (1e-3, 1.0) } else { (-1.0, 1.0) };
+        yr = if chart.log_y {
+            (1e-3, 1.0)
+        } else {
+            (-1.0, 1.0)
+        };
     }
     let widen = |(a, b): (f64, f64), log: bool| -> (f64, f64) {
         if log {
-            let (a, b) = if b <= a * 1.0001 { (a / 2.0, b * 2.0) } else { (a, b) };
+            let (a, b) = if b <= a * 1.0001 {
+                (a / 2.0, b * 2.0)
+            } else {
+                (a, b)
+            };
             (a / 1.5, b * 1.5)
         } else {
             let span = if b > a { b - a } else { a.abs().max(1e-9) };
             (a - 0.05 * span, b + 0.05 * span)
         }
     };
-    let mut x = if chart.equal_aspect { widen(xr, false) } else { xr };
+    let mut x = if chart.equal_aspect {
+        widen(xr, false)
+    } else {
+        xr
+    };
     let mut y = widen(yr, chart.log_y);
     if chart.equal_aspect {
         let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
@@ -137,7 +156,31 @@ fn ranges(chart: &Chart) -> ((f64, f64), (f64, f64)) {
     (x, y)
 }
 
-fn draw_on<DB, Y>(root: &DrawingArea<DB, Shift>, chart: &Chart, x: (f64, f64), y: Y) -> Result<(), String>
+/// Axis tick text: `1e-5` style on log axes, up to 6 significant digits (and a clean `0`) on linear ones.
+fn tick_label(v: f64, log: bool, span: f64) -> String {
+    if log {
+        let e = v.log10().round();
+        if (v / 10f64.powf(e) - 1.0).abs() < 1e-6 {
+            return format!("1e{}", e as i32);
+        }
+        return format!("{v:.1e}");
+    }
+    if v.abs() <= 1e-9 * span.abs().max(f64::MIN_POSITIVE) {
+        return "0".into();
+    }
+    if v.abs() >= 1e5 || v.abs() < 1e-4 {
+        return format!("{v:.2e}");
+    }
+    let s = format!("{v:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+fn draw_on<DB, Y>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &Chart,
+    x: (f64, f64),
+    y: Y,
+) -> Result<(), String>
 where
     DB: DrawingBackend,
     Y: AsRangedCoord<Value = f64>,
@@ -152,7 +195,12 @@ where
         .y_label_area_size(72)
         .build_cartesian_2d(x.0..x.1, y)
         .map_err(e)?;
+    let (log, xspan) = (chart.log_y, x.1 - x.0);
+    let yr = ranges(chart).1;
+    let yspan = yr.1 - yr.0;
     ctx.configure_mesh()
+        .x_label_formatter(&|v| tick_label(*v, false, xspan))
+        .y_label_formatter(&|v| tick_label(*v, log, yspan))
         .x_desc(&chart.x_label)
         .y_desc(&chart.y_label)
         .label_style(("sans-serif", 14))
@@ -162,28 +210,36 @@ where
         .map_err(e)?;
     for (g, label) in &chart.guides {
         let style = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
-        ctx.draw_series(DashedLineSeries::new(vec![(x.0, *g), (x.1, *g)], 3, 5, style))
-            .map_err(e)?
-            .label(label.as_str())
-            .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 20, py)], style));
+        ctx.draw_series(DashedLineSeries::new(
+            vec![(x.0, *g), (x.1, *g)],
+            3,
+            5,
+            style,
+        ))
+        .map_err(e)?
+        .label(label.as_str())
+        .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 20, py)], style));
     }
     for s in &chart.series {
         let color = PALETTE[s.color % PALETTE.len()];
         let style = ShapeStyle::from(&color).stroke_width(2);
         let floor = if chart.log_y {
-            s.y.iter().copied().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min)
+            s.y.iter()
+                .copied()
+                .filter(|v| *v > 0.0)
+                .fold(f64::INFINITY, f64::min)
         } else {
             f64::NEG_INFINITY
         };
-        let pts: Vec<(f64, f64)> = s
-            .x
-            .iter()
-            .zip(&s.y)
-            .filter(|(a, b)| a.is_finite() && b.is_finite())
-            .map(|(&a, &b)| (a, if chart.log_y { b.max(floor) } else { b }))
-            .collect();
+        let pts: Vec<(f64, f64)> =
+            s.x.iter()
+                .zip(&s.y)
+                .filter(|(a, b)| a.is_finite() && b.is_finite())
+                .map(|(&a, &b)| (a, if chart.log_y { b.max(floor) } else { b }))
+                .collect();
         let anno = if s.dashed {
-            ctx.draw_series(DashedLineSeries::new(pts, 8, 5, style)).map_err(e)?
+            ctx.draw_series(DashedLineSeries::new(pts, 8, 5, style))
+                .map_err(e)?
         } else {
             ctx.draw_series(LineSeries::new(pts, style)).map_err(e)?
         };
@@ -194,13 +250,16 @@ where
         .position(SeriesLabelPosition::UpperRight)
         .label_font(("sans-serif", 14))
         .border_style(RGBColor(180, 180, 180))
-        .background_style(WHITE.mix(0.85))
+        .background_style(WHITE.mix(0.7))
         .draw()
         .map_err(e)?;
     root.present().map_err(e)
 }
 
-fn draw_chart<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, chart: &Chart) -> Result<(), String> {
+fn draw_chart<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    chart: &Chart,
+) -> Result<(), String> {
     let (x, y) = ranges(chart);
     if chart.log_y {
         draw_on(&root, chart, x, (y.0..y.1).log_scale())
@@ -213,7 +272,11 @@ fn draw_chart<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, chart: &Chart) -
 ///
 /// # Errors
 /// [`ReportError::Plot`] or [`ReportError::Io`] naming the file.
-pub fn save_chart(chart: &Chart, stem: &Path, size: (u32, u32)) -> Result<Vec<PathBuf>, ReportError> {
+pub fn save_chart(
+    chart: &Chart,
+    stem: &Path,
+    size: (u32, u32),
+) -> Result<Vec<PathBuf>, ReportError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
@@ -229,7 +292,10 @@ pub fn save_chart(chart: &Chart, stem: &Path, size: (u32, u32)) -> Result<Vec<Pa
     };
     // PNG: the bitmap backend infers the format from the extension, so the temporary file keeps it.
     let tmp_png = temp_path(&png, ".png");
-    let drawn = draw_chart(BitMapBackend::new(&tmp_png, size).into_drawing_area(), chart);
+    let drawn = draw_chart(
+        BitMapBackend::new(&tmp_png, size).into_drawing_area(),
+        chart,
+    );
     if let Err(m) = drawn {
         let _ = std::fs::remove_file(&tmp_png);
         return Err(plot_err(&png, m));
@@ -239,8 +305,11 @@ pub fn save_chart(chart: &Chart, stem: &Path, size: (u32, u32)) -> Result<Vec<Pa
         source,
     })?;
     let mut text = String::new();
-    draw_chart(SVGBackend::with_string(&mut text, size).into_drawing_area(), chart)
-        .map_err(|m| plot_err(&svg, m))?;
+    draw_chart(
+        SVGBackend::with_string(&mut text, size).into_drawing_area(),
+        chart,
+    )
+    .map_err(|m| plot_err(&svg, m))?;
     write_atomic(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }
@@ -260,15 +329,29 @@ fn column(traj: &Trajectory, f: impl Fn(usize) -> f64) -> Vec<f64> {
 ///
 /// # Errors
 /// [`ReportError`] naming the first file that fails.
-pub fn run_figures(traj: &Trajectory, dir: &Path, planar: bool) -> Result<Vec<PathBuf>, ReportError> {
+pub fn run_figures(
+    traj: &Trajectory,
+    dir: &Path,
+    planar: bool,
+) -> Result<Vec<PathBuf>, ReportError> {
     let n = traj.n;
     let t = traj.t.clone();
     let mut files = Vec::new();
     let mut errors = Chart::new("Tracking errors e = q - q_d", "time (s)", "error (rad)");
-    let mut speed = Chart::new("Speed errors e' = q' - q_d'", "time (s)", "speed error (rad/s)");
+    let mut speed = Chart::new(
+        "Speed errors e' = q' - q_d'",
+        "time (s)",
+        "speed error (rad/s)",
+    );
     let mut torques = Chart::new("Joint torques", "time (s)", "torque (N m)");
     for j in 0..n {
-        errors = errors.line(&format!("e{}", j + 1), t.clone(), column(traj, |i| traj.error(i, j)), j, false);
+        errors = errors.line(
+            &format!("e{}", j + 1),
+            t.clone(),
+            column(traj, |i| traj.error(i, j)),
+            j,
+            false,
+        );
         speed = speed.line(
             &format!("e'{}", j + 1),
             t.clone(),
@@ -276,31 +359,103 @@ pub fn run_figures(traj: &Trajectory, dir: &Path, planar: bool) -> Result<Vec<Pa
             j,
             false,
         );
-        torques = torques.line(&format!("tau{}", j + 1), t.clone(), column(traj, |i| traj.tau_at(i)[j]), j, false);
-        let q = Chart::new(&format!("Joint {} position", j + 1), "time (s)", &format!("q{} (rad)", j + 1))
-            .line(&format!("q{}", j + 1), t.clone(), column(traj, |i| traj.q_at(i)[j]), 0, false)
-            .line(&format!("q_d{}", j + 1), t.clone(), column(traj, |i| traj.q_ref_at(i)[j]), 1, true);
-        files.extend(save_chart(&q, &dir.join(format!("q{}", j + 1)), TIME_CHART)?);
-        let dq = Chart::new(&format!("Joint {} velocity", j + 1), "time (s)", &format!("q{}' (rad/s)", j + 1))
-            .line(&format!("q{}'", j + 1), t.clone(), column(traj, |i| traj.v_at(i)[j]), 0, false)
-            .line(&format!("q_d{}'", j + 1), t.clone(), column(traj, |i| traj.v_ref_at(i)[j]), 1, true);
-        files.extend(save_chart(&dq, &dir.join(format!("dq{}", j + 1)), TIME_CHART)?);
+        torques = torques.line(
+            &format!("tau{}", j + 1),
+            t.clone(),
+            column(traj, |i| traj.tau_at(i)[j]),
+            j,
+            false,
+        );
+        let q = Chart::new(
+            &format!("Joint {} position", j + 1),
+            "time (s)",
+            &format!("q{} (rad)", j + 1),
+        )
+        .line(
+            &format!("q{}", j + 1),
+            t.clone(),
+            column(traj, |i| traj.q_at(i)[j]),
+            0,
+            false,
+        )
+        .line(
+            &format!("q_d{}", j + 1),
+            t.clone(),
+            column(traj, |i| traj.q_ref_at(i)[j]),
+            1,
+            true,
+        );
+        files.extend(save_chart(
+            &q,
+            &dir.join(format!("q{}", j + 1)),
+            TIME_CHART,
+        )?);
+        let dq = Chart::new(
+            &format!("Joint {} velocity", j + 1),
+            "time (s)",
+            &format!("q{}' (rad/s)", j + 1),
+        )
+        .line(
+            &format!("q{}'", j + 1),
+            t.clone(),
+            column(traj, |i| traj.v_at(i)[j]),
+            0,
+            false,
+        )
+        .line(
+            &format!("q_d{}'", j + 1),
+            t.clone(),
+            column(traj, |i| traj.v_ref_at(i)[j]),
+            1,
+            true,
+        );
+        files.extend(save_chart(
+            &dq,
+            &dir.join(format!("dq{}", j + 1)),
+            TIME_CHART,
+        )?);
     }
-    files.extend(save_chart(&errors, &dir.join("tracking_errors"), TIME_CHART)?);
+    files.extend(save_chart(
+        &errors,
+        &dir.join("tracking_errors"),
+        TIME_CHART,
+    )?);
     files.extend(save_chart(&speed, &dir.join("speed_errors"), TIME_CHART)?);
     files.extend(save_chart(&torques, &dir.join("torques"), TIME_CHART)?);
-    let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "|e| (rad)")
-        .line("|e|", t.clone(), column(traj, |i| traj.error_norm(i)), 0, false);
+    let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "|e| (rad)").line(
+        "|e|",
+        t.clone(),
+        column(traj, |i| traj.error_norm(i)),
+        0,
+        false,
+    );
     norm.log_y = true;
     files.extend(save_chart(&norm, &dir.join("error_norm"), TIME_CHART)?);
-    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V")
-        .line("V (eq. 4.3.7)", t.clone(), traj.lyapunov.clone(), 4, false);
+    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V").line(
+        "V (eq. 4.3.7)",
+        t.clone(),
+        traj.lyapunov.clone(),
+        4,
+        false,
+    );
     v.log_y = true;
     files.extend(save_chart(&v, &dir.join("lyapunov"), TIME_CHART)?);
     if planar {
         let mut path = Chart::new("End-effector path in the y-z plane", "y (m)", "z (m)")
-            .line("desired", column(traj, |i| traj.tip_ref[i][1]), column(traj, |i| traj.tip_ref[i][2]), 1, true)
-            .line("actual", column(traj, |i| traj.tip[i][1]), column(traj, |i| traj.tip[i][2]), 0, false);
+            .line(
+                "desired",
+                column(traj, |i| traj.tip_ref[i][1]),
+                column(traj, |i| traj.tip_ref[i][2]),
+                1,
+                true,
+            )
+            .line(
+                "actual",
+                column(traj, |i| traj.tip[i][1]),
+                column(traj, |i| traj.tip[i][2]),
+                0,
+                false,
+            );
         path.equal_aspect = true;
         files.extend(save_chart(&path, &dir.join("path"), PATH_CHART)?);
     }
@@ -312,9 +467,17 @@ pub fn run_figures(traj: &Trajectory, dir: &Path, planar: bool) -> Result<Vec<Pa
 ///
 /// # Errors
 /// [`ReportError`] naming the first file that fails.
-pub fn compare_figures(runs: &[(String, &Trajectory)], dir: &Path, planar: bool) -> Result<Vec<PathBuf>, ReportError> {
+pub fn compare_figures(
+    runs: &[(String, &Trajectory)],
+    dir: &Path,
+    planar: bool,
+) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
-    let mut norm = Chart::new("Tracking error norm |e| (log scale)", "time (s)", "|e| (rad)");
+    let mut norm = Chart::new(
+        "Tracking error norm |e| (log scale)",
+        "time (s)",
+        "|e| (rad)",
+    );
     norm.log_y = true;
     let mut tau = Chart::new("Torque norm |tau|", "time (s)", "|tau| (N m)");
     let mut path = Chart::new("End-effector paths in the y-z plane", "y (m)", "z (m)");
@@ -329,12 +492,30 @@ pub fn compare_figures(runs: &[(String, &Trajectory)], dir: &Path, planar: bool)
         );
     }
     for (k, (name, traj)) in runs.iter().enumerate() {
-        norm = norm.line(name, traj.t.clone(), column(traj, |i| traj.error_norm(i)), k, false);
-        let tn = column(traj, |i| traj.tau_at(i).iter().map(|x| x * x).sum::<f64>().sqrt());
+        norm = norm.line(
+            name,
+            traj.t.clone(),
+            column(traj, |i| traj.error_norm(i)),
+            k,
+            false,
+        );
+        let tn = column(traj, |i| {
+            traj.tau_at(i).iter().map(|x| x * x).sum::<f64>().sqrt()
+        });
         tau = tau.line(name, traj.t.clone(), tn, k, false);
-        path = path.line(name, column(traj, |i| traj.tip[i][1]), column(traj, |i| traj.tip[i][2]), k, false);
+        path = path.line(
+            name,
+            column(traj, |i| traj.tip[i][1]),
+            column(traj, |i| traj.tip[i][2]),
+            k,
+            false,
+        );
     }
-    files.extend(save_chart(&norm, &dir.join("compare_error_norm"), TIME_CHART)?);
+    files.extend(save_chart(
+        &norm,
+        &dir.join("compare_error_norm"),
+        TIME_CHART,
+    )?);
     files.extend(save_chart(&tau, &dir.join("compare_torques"), TIME_CHART)?);
     if planar {
         files.extend(save_chart(&path, &dir.join("compare_path"), PATH_CHART)?);

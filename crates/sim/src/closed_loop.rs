@@ -6,7 +6,7 @@
 //! Every accepted step is checked: a non-finite state or one beyond the blow-up limit stops the run with
 //! [`SimError::Diverged`].
 
-use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeSystem, OdeStats};
+use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
 use crate::trajectory::Trajectory;
 use crate::SimError;
 use armctl_control::lyapunov::thesis_v;
@@ -152,7 +152,10 @@ impl SimConfig {
         };
         let pos = |x: f64| x > 0.0 && x.is_finite();
         if !pos(self.t_end) {
-            return bad("simulation.t_end", format!("must be positive, got {}", self.t_end));
+            return bad(
+                "simulation.t_end",
+                format!("must be positive, got {}", self.t_end),
+            );
         }
         if !pos(self.record_dt) || self.record_dt > self.t_end {
             return bad(
@@ -161,7 +164,10 @@ impl SimConfig {
             );
         }
         if self.t_end / self.record_dt > 1e8 {
-            return bad("simulation.record_dt", "more than 1e8 samples would be recorded".into());
+            return bad(
+                "simulation.record_dt",
+                "more than 1e8 samples would be recorded".into(),
+            );
         }
         match self.integrator {
             Integrator::Rk4 { dt } => {
@@ -214,7 +220,12 @@ impl SimConfig {
 /// The three blocks of the loop: plant, controller (with its own model of the arm) and reference.
 ///
 /// `R` is the reference type: a concrete type lets the compiler inline it; `dyn Reference<N>` works too.
-pub struct ClosedLoop<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized = dyn Reference<N>> {
+pub struct ClosedLoop<
+    'a,
+    const N: usize,
+    D: Dynamics<N>,
+    R: Reference<N> + ?Sized = dyn Reference<N>,
+> {
     /// The simulated arm.
     pub plant: &'a D,
     /// The controller's model of the arm (the plant itself for an exact model).
@@ -264,7 +275,9 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Rhs<'_, '_, N, D,
         } else {
             &mut self.model_ws
         };
-        self.sys.controller.torque(self.sys.model, ws, &x.q, &x.v, &r)
+        self.sys
+            .controller
+            .torque(self.sys.model, ws, &x.q, &x.v, &r)
     }
 }
 
@@ -335,7 +348,9 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, 
                 } else {
                     &mut self.model_ws
                 };
-                self.sys.controller.torque(self.sys.model, ws, &x.q, &x.v, &r)
+                self.sys
+                    .controller
+                    .torque(self.sys.model, ws, &x.q, &x.v, &r)
             }
         };
         let plant = self.sys.plant;
@@ -489,7 +504,9 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
                     }
                 }
             }
-            (None, Integrator::Dopri5 { .. }) => unreachable!("a Dormand-Prince run always has its integrator"),
+            (None, Integrator::Dopri5 { .. }) => {
+                unreachable!("a Dormand-Prince run always has its integrator")
+            }
         }
     }
     // The final sample: a fresh control update at t_end for sampled control.

@@ -7,6 +7,9 @@
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`scenario`]: TOML scenario files (the thesis scenario is [`scenario::THESIS_TOML`]).
 #![warn(missing_docs)]
+// `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
+// several arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod closed_loop;
 pub mod metrics;
@@ -14,7 +17,9 @@ pub mod ode;
 pub mod scenario;
 pub mod trajectory;
 
-pub use closed_loop::{simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats};
+pub use closed_loop::{
+    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
+};
 pub use metrics::Metrics;
 pub use trajectory::Trajectory;
 

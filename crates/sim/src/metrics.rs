@@ -57,7 +57,11 @@ pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
         Some(i) if i + 1 == n => None,
         Some(i) => {
             let (m0, m1) = (traj.max_abs_error(i), traj.max_abs_error(i + 1));
-            let frac = if m0 > m1 { (m0 - threshold) / (m0 - m1) } else { 0.0 };
+            let frac = if m0 > m1 {
+                (m0 - threshold) / (m0 - m1)
+            } else {
+                0.0
+            };
             Some(traj.t[i] + frac * (traj.t[i + 1] - traj.t[i]))
         }
     }
@@ -88,7 +92,8 @@ impl Metrics {
         let mut max_abs_error_rad = vec![0.0f64; n];
         let mut max_abs_torque_nm = vec![0.0f64; n];
         let mut steady_max = vec![0.0f64; n];
-        let (mut sum_sq, mut count, mut max_norm, mut max_vel, mut max_cart) = (0.0, 0usize, 0.0f64, 0.0f64, 0.0f64);
+        let (mut sum_sq, mut count, mut max_norm, mut max_vel, mut max_cart) =
+            (0.0, 0usize, 0.0f64, 0.0f64, 0.0f64);
         for i in 0..len {
             let in_window = traj.t[i] >= start - 1e-12;
             for j in 0..n {

@@ -66,7 +66,9 @@ fn approx_powf(x: f64, p: f64) -> f64 {
     let trunc = y as i64 as f64;
     let k = if trunc > y { trunc - 1.0 } else { trunc };
     let f = (y - k) * std::f64::consts::LN_2;
-    let exp_f = 1.0 + f * (1.0 + f * (0.5 + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f / 720.0)))));
+    let exp_f = 1.0
+        + f * (1.0
+            + f * (0.5 + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f / 720.0)))));
     let k = k.clamp(-1000.0, 1000.0) as i64;
     exp_f * f64::from_bits(((k + 1023) as u64) << 52)
 }
@@ -222,11 +224,22 @@ impl Dopri5 {
         &self.opts
     }
 
-    fn initial_step<S: OdeState, F: OdeSystem<S>>(&mut self, sys: &mut F, t: f64, y: &S, f0: &S, span: f64) -> f64 {
+    fn initial_step<S: OdeState, F: OdeSystem<S>>(
+        &mut self,
+        sys: &mut F,
+        t: f64,
+        y: &S,
+        f0: &S,
+        span: f64,
+    ) -> f64 {
         let (rtol, atol) = (self.opts.rtol, self.opts.atol);
         let d0 = S::error_norm(y, y, y, rtol, atol);
         let d1 = S::error_norm(f0, y, y, rtol, atol);
-        let h0 = if d0 < 1e-10 || d1 < 1e-10 { 1e-6 } else { 0.01 * d0 / d1 };
+        let h0 = if d0 < 1e-10 || d1 < 1e-10 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
         let h0 = h0.min(span).min(self.opts.h_max);
         let y1 = y.add_scaled(h0, f0);
         let f1 = sys.derivative(t + h0, &y1);
@@ -356,7 +369,8 @@ impl Dopri5 {
                 };
                 self.stats.accepted += 1;
                 on_step(&step)?;
-                let fac = (fac11 / approx_powf(self.facold, BETA) / SAFE).clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
+                let fac = (fac11 / approx_powf(self.facold, BETA) / SAFE)
+                    .clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
                 let mut h_new = (h / fac).min(self.opts.h_max);
                 if last_rejected {
                     h_new = h_new.min(h);
@@ -367,7 +381,11 @@ impl Dopri5 {
                 y = y_new;
                 k1 = k7;
                 // A step cut short to land on t1 says little about the next segment's step.
-                self.h = Some(if last { h_new.max(h_full).min(self.opts.h_max) } else { h_new });
+                self.h = Some(if last {
+                    h_new.max(h_full).min(self.opts.h_max)
+                } else {
+                    h_new
+                });
                 h = h_new;
             } else {
                 self.stats.rejected += 1;

@@ -4,7 +4,9 @@
 //! its key. The built-in thesis scenario is [`THESIS_TOML`]. A parsed [`Scenario`] is plain data that callers
 //! may edit (command-line overrides) before [`Scenario::build`] turns it into a runnable [`Setup`].
 
-use crate::closed_loop::{simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats};
+use crate::closed_loop::{
+    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
+};
 use crate::metrics::{Metrics, DEFAULT_STEADY_FRACTION};
 use crate::trajectory::Trajectory;
 use crate::SimError;
@@ -184,11 +186,19 @@ impl<'de> Deserialize<'de> for GainSpec {
         if arr.iter().all(|v| v.is_array()) && !arr.is_empty() {
             let rows = arr
                 .iter()
-                .map(|row| row.as_array().unwrap().iter().map(num).collect::<Result<Vec<_>, _>>())
+                .map(|row| {
+                    row.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(num)
+                        .collect::<Result<Vec<_>, _>>()
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             Ok(GainSpec::Full(rows))
         } else {
-            Ok(GainSpec::Diagonal(arr.iter().map(num).collect::<Result<Vec<_>, _>>()?))
+            Ok(GainSpec::Diagonal(
+                arr.iter().map(num).collect::<Result<Vec<_>, _>>()?,
+            ))
         }
     }
 }
@@ -348,7 +358,7 @@ impl Scenario {
             )?),
             other => self.joint_reference::<2>(other)?,
         };
-        self.finish(arm.clone(), arm, exact)
+        self.finish(arm, None, exact)
     }
 
     fn joint_reference<const N: usize>(
@@ -447,7 +457,7 @@ impl Scenario {
     fn finish<const N: usize, D: armctl_dynamics::Dynamics<N>>(
         &self,
         plant: D,
-        model: D,
+        model: Option<D>,
         exact: Box<dyn Reference<N>>,
     ) -> Result<ArmSetup<N, D>, ScenarioError> {
         let cfg = self.sim_config()?;
@@ -478,15 +488,15 @@ impl Scenario {
             }
         };
         let description = exact.describe();
-        let reference: Box<dyn Reference<N>> = if self.simulation.reference_table && !exact.is_set_point() {
-            Box::new(Tabulated::new(
+        let reference = if self.simulation.reference_table && !exact.is_set_point() {
+            LoopReference::Table(Tabulated::new(
                 exact,
                 0.0,
                 cfg.t_end,
                 self.simulation.reference_table_dt,
             )?)
         } else {
-            exact
+            LoopReference::Exact(exact)
         };
         Ok(ArmSetup {
             name: self.name.clone(),
@@ -524,13 +534,63 @@ fn mat_n<const N: usize>(key: &str, g: &GainSpec) -> Result<MatN<N>, ScenarioErr
         GainSpec::Diagonal(d) => Ok(MatN::from_diagonal(&vec_n::<N>(key, d)?)),
         GainSpec::Full(rows) => {
             if rows.len() != N || rows.iter().any(|r| r.len() != N) {
-                return Err(invalid(key, format!("expected a {N} x {N} matrix (a list of {N} rows of {N})")));
+                return Err(invalid(
+                    key,
+                    format!("expected a {N} x {N} matrix (a list of {N} rows of {N})"),
+                ));
             }
             let flat: Vec<f64> = rows.iter().flatten().copied().collect();
             if flat.iter().any(|x| !x.is_finite()) {
                 return Err(invalid(key, "entries must be finite"));
             }
             Ok(MatN::from_row_slice(&flat))
+        }
+    }
+}
+
+/// The reference as the loop sees it: a concrete type, so that the table's interpolation inlines into the
+/// right-hand side.
+pub enum LoopReference<const N: usize> {
+    /// Tabulated (quintic Hermite between exact nodes).
+    Table(Tabulated<N>),
+    /// Evaluated exactly at every call.
+    Exact(Box<dyn Reference<N>>),
+}
+
+impl<const N: usize> Reference<N> for LoopReference<N> {
+    #[inline]
+    fn sample(&self, t: f64) -> armctl_control::RefSample<N> {
+        match self {
+            LoopReference::Table(r) => r.sample(t),
+            LoopReference::Exact(r) => r.sample(t),
+        }
+    }
+
+    fn is_set_point(&self) -> bool {
+        match self {
+            LoopReference::Table(r) => r.is_set_point(),
+            LoopReference::Exact(r) => r.is_set_point(),
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            LoopReference::Table(r) => r.describe(),
+            LoopReference::Exact(r) => r.describe(),
+        }
+    }
+
+    fn validate(&self, t0: f64, t1: f64) -> Result<(), ControlError> {
+        match self {
+            LoopReference::Table(r) => r.validate(t0, t1),
+            LoopReference::Exact(r) => r.validate(t0, t1),
+        }
+    }
+
+    fn period(&self) -> Option<f64> {
+        match self {
+            LoopReference::Table(r) => r.period(),
+            LoopReference::Exact(r) => r.period(),
         }
     }
 }
@@ -551,12 +611,12 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub reference_description: String,
     /// The simulated arm.
     pub plant: D,
-    /// The controller's model of the arm.
-    pub model: D,
+    /// The controller's model of the arm; `None`: the plant itself (an exact model).
+    pub model: Option<D>,
     /// Control law and gains.
     pub controller: Controller<N>,
     /// The reference used in the loop (tabulated unless disabled).
-    pub reference: Box<dyn Reference<N>>,
+    pub reference: LoopReference<N>,
     /// Initial state.
     pub x0: ArmState<N>,
     /// Simulation settings.
@@ -573,13 +633,9 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
         let sys = ClosedLoop {
             plant: &self.plant,
-            model: if std::ptr::eq(&self.plant, &self.model) {
-                &self.plant
-            } else {
-                &self.model
-            },
+            model: self.model.as_ref().unwrap_or(&self.plant),
             controller: self.controller,
-            reference: self.reference.as_ref(),
+            reference: &self.reference,
         };
         simulate(&sys, self.x0, &self.cfg, out)
     }
@@ -628,7 +684,9 @@ pub struct RunInfo {
 }
 
 fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
-    (0..N).map(|i| (0..N).map(|j| m[(i, j)]).collect()).collect()
+    (0..N)
+        .map(|i| (0..N).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 impl Setup {

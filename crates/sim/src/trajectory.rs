@@ -111,12 +111,17 @@ impl Trajectory {
 
     /// `max_j |e_j|` at sample `i`.
     pub fn max_abs_error(&self, i: usize) -> f64 {
-        (0..self.n).map(|j| self.error(i, j).abs()).fold(0.0, f64::max)
+        (0..self.n)
+            .map(|j| self.error(i, j).abs())
+            .fold(0.0, f64::max)
     }
 
     /// `|e|` (Euclidean) at sample `i`.
     pub fn error_norm(&self, i: usize) -> f64 {
-        (0..self.n).map(|j| self.error(i, j).powi(2)).sum::<f64>().sqrt()
+        (0..self.n)
+            .map(|j| self.error(i, j).powi(2))
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// `|e'|` (Euclidean) at sample `i`.

@@ -8,7 +8,8 @@ use armctl_dynamics::planar2::{Planar2, Planar2Params};
 use armctl_dynamics::Dynamics;
 use armctl_sim::scenario::Scenario;
 use armctl_sim::{
-    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, Metrics, SimConfig, SimError, Trajectory,
+    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, Metrics, SimConfig, SimError,
+    Trajectory,
 };
 use nalgebra::Vector2;
 
@@ -25,7 +26,10 @@ fn tight() -> Integrator {
 
 fn max_dev(a: &Trajectory, b: &Trajectory) -> f64 {
     assert_eq!(a.t, b.t);
-    a.q.iter().zip(&b.q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.q.iter()
+        .zip(&b.q)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -38,7 +42,10 @@ fn default_thesis_run_matches_a_tight_exact_solution_to_1e_6_rad() {
     exact.simulation.atol = 1e-12;
     let reference = exact.build().unwrap().run().unwrap();
     let dev = max_dev(&default.trajectory, &reference.trajectory);
-    assert!(dev < DEFAULT_ACCURACY, "default run deviates by {dev:e} rad");
+    assert!(
+        dev < DEFAULT_ACCURACY,
+        "default run deviates by {dev:e} rad"
+    );
 }
 
 #[test]
@@ -61,7 +68,11 @@ fn thesis_metrics_show_a_band_not_convergence() {
     let out = Scenario::thesis().build().unwrap().run().unwrap();
     let m = &out.metrics;
     // theory.md §10.3 / §12: the periodic orbit has max |e| = 0.02164 rad, max |e'| = 0.25964 rad/s.
-    assert!((m.steady.max_error_norm_rad - 0.02164).abs() < 2e-4, "{}", m.steady.max_error_norm_rad);
+    assert!(
+        (m.steady.max_error_norm_rad - 0.02164).abs() < 2e-4,
+        "{}",
+        m.steady.max_error_norm_rad
+    );
     assert!(
         (m.steady.max_velocity_error_norm_rad_s - 0.25964).abs() < 2e-3,
         "{}",
@@ -74,18 +85,34 @@ fn thesis_metrics_show_a_band_not_convergence() {
     assert_eq!(m.settling_time_s["0.01"], None);
     assert_eq!(m.settling_time_s["0.0001"], None);
     // V(0) of theory.md §10.3, initial state A.
-    assert!((out.trajectory.lyapunov[0] - 541.7).abs() < 0.1, "{}", out.trajectory.lyapunov[0]);
+    assert!(
+        (out.trajectory.lyapunov[0] - 541.7).abs() < 0.1,
+        "{}",
+        out.trajectory.lyapunov[0]
+    );
     assert_eq!(out.trajectory.len(), 5001);
 }
 
 #[test]
 fn feedforward_controllers_converge_to_about_1e_5_rad() {
-    for law in [ControlLaw::PdFeedforward, ControlLaw::PdComputedFeedforward, ControlLaw::ComputedTorque] {
+    for law in [
+        ControlLaw::PdFeedforward,
+        ControlLaw::PdComputedFeedforward,
+        ControlLaw::ComputedTorque,
+    ] {
         let mut sc = Scenario::thesis();
         sc.controller.law = law;
         let m = sc.build().unwrap().run().unwrap().metrics;
-        assert!(m.steady.rms_error_norm_rad < 2e-5, "{law}: {}", m.steady.rms_error_norm_rad);
-        assert!(m.final_error_norm_rad < 1e-6, "{law}: {}", m.final_error_norm_rad);
+        assert!(
+            m.steady.rms_error_norm_rad < 2e-5,
+            "{law}: {}",
+            m.steady.rms_error_norm_rad
+        );
+        assert!(
+            m.final_error_norm_rad < 1e-6,
+            "{law}: {}",
+            m.final_error_norm_rad
+        );
         assert!(m.settling_time_s["0.0001"].is_some(), "{law}");
     }
 }
@@ -126,7 +153,10 @@ fn passive_arm_conserves_energy() {
             Ok::<(), OdeError>(())
         })
         .unwrap();
-    assert!(worst < 1e-8 * e0.abs().max(1.0), "DOPRI5 energy drift {worst:e}");
+    assert!(
+        worst < 1e-8 * e0.abs().max(1.0),
+        "DOPRI5 energy drift {worst:e}"
+    );
     assert!((energy(&x1) - e0).abs() < 1e-8 * e0.abs().max(1.0));
     // RK4 at 0.1 ms: bounded drift.
     let mut x = x0;
@@ -135,7 +165,10 @@ fn passive_arm_conserves_energy() {
         x = rk4_step(&mut sys, k as f64 * 1e-4, &x, 1e-4);
         drift = drift.max((energy(&x) - e0).abs());
     }
-    assert!(drift < 1e-7 * e0.abs().max(1.0), "RK4 energy drift {drift:e}");
+    assert!(
+        drift < 1e-7 * e0.abs().max(1.0),
+        "RK4 energy drift {drift:e}"
+    );
 }
 
 #[test]
@@ -170,7 +203,11 @@ fn set_point_pd_gravity_converges_with_v1_non_increasing() {
         let q = Vector2::from_column_slice(traj.q_at(i));
         let v = Vector2::from_column_slice(traj.v_at(i));
         let v1 = set_point_v1(&gains.kp, &arm.mass_matrix(&mut ws, &q), &(q - target), &v);
-        assert!(v1 <= prev + 1e-9 * prev.max(1.0), "V1 increased at t = {}: {v1} > {prev}", traj.t[i]);
+        assert!(
+            v1 <= prev + 1e-9 * prev.max(1.0),
+            "V1 increased at t = {}: {v1} > {prev}",
+            traj.t[i]
+        );
         prev = v1;
     }
     let m = Metrics::compute(&traj, 0.2).unwrap();
@@ -197,13 +234,25 @@ fn plain_pd_leaves_the_gravity_offset_at_a_set_point() {
         ..SimConfig::default()
     };
     let mut traj = Trajectory::default();
-    simulate(&sys, ArmState { q: target, v: Vector2::zeros() }, &cfg, &mut traj).unwrap();
+    simulate(
+        &sys,
+        ArmState {
+            q: target,
+            v: Vector2::zeros(),
+        },
+        &cfg,
+        &mut traj,
+    )
+    .unwrap();
     // Equilibrium: Kp e = -G(q*+e); check the final residual of that equation.
     let last = traj.len() - 1;
     let q = Vector2::from_column_slice(traj.q_at(last));
     let residual = gains.kp * (q - target) + arm.gravity_vector(&q);
     assert!(residual.norm() < 1e-6, "residual {residual}");
-    assert!((q - target).norm() > 0.01, "PD alone should sag under gravity");
+    assert!(
+        (q - target).norm() > 0.01,
+        "PD alone should sag under gravity"
+    );
 }
 
 #[test]
@@ -220,7 +269,10 @@ fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
     let d_slow = max_dev(&slow.trajectory, &continuous.trajectory);
     let d_fast = max_dev(&fast.trajectory, &continuous.trajectory);
     // Zero-order hold is first order in the period: ten times the rate, about a tenth of the deviation.
-    assert!(d_fast < d_slow / 5.0 && d_slow < 0.05, "2 kHz {d_slow:e}, 20 kHz {d_fast:e}");
+    assert!(
+        d_fast < d_slow / 5.0 && d_slow < 0.05,
+        "2 kHz {d_slow:e}, 20 kHz {d_fast:e}"
+    );
     // The held torque is constant between samples: at 250 Hz, four 1 ms records share one torque.
     let mut s250 = sc.clone();
     s250.simulation.control_rate_hz = Some(250.0);
@@ -228,7 +280,11 @@ fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
     s250.controller.kd = armctl_sim::scenario::GainSpec::Diagonal(vec![2.0, 1.5]);
     let held = s250.build().unwrap().run().unwrap().trajectory;
     for i in 0..4 {
-        assert_eq!(held.tau_at(i), held.tau_at(0), "torque changed inside a 4 ms hold");
+        assert_eq!(
+            held.tau_at(i),
+            held.tau_at(0),
+            "torque changed inside a 4 ms hold"
+        );
     }
     assert_ne!(held.tau_at(4), held.tau_at(0));
     // RK4 and DOPRI5 agree under sampling.
@@ -249,7 +305,13 @@ fn sampling_the_thesis_gains_at_1_khz_destabilises_the_loop() {
     let at = |hz: f64| {
         let mut s = sc.clone();
         s.simulation.control_rate_hz = Some(hz);
-        s.build().unwrap().run().unwrap().metrics.steady.max_error_norm_rad
+        s.build()
+            .unwrap()
+            .run()
+            .unwrap()
+            .metrics
+            .steady
+            .max_error_norm_rad
     };
     assert!(at(1_000.0) > 1.0);
     assert!((at(1_500.0) - 0.02164).abs() < 1e-3);
@@ -290,8 +352,16 @@ fn non_finite_states_stop_the_run_with_time_and_state() {
             integrator,
             ..SimConfig::default()
         };
-        let err = simulate(&sys, ArmState { q: Vector2::zeros(), v: Vector2::zeros() }, &cfg, &mut traj)
-            .unwrap_err();
+        let err = simulate(
+            &sys,
+            ArmState {
+                q: Vector2::zeros(),
+                v: Vector2::zeros(),
+            },
+            &cfg,
+            &mut traj,
+        )
+        .unwrap_err();
         match &err {
             SimError::Diverged { t, state, .. } => {
                 assert!(*t > 0.49 && *t < 0.52, "t = {t}");
@@ -308,7 +378,9 @@ fn non_finite_states_stop_the_run_with_time_and_state() {
 fn unstable_loop_is_reported_as_a_blow_up() {
     // Nearly no feedback: the arm falls from near the vertical and swings past a low blow-up limit.
     let arm = Planar2::new(Planar2Params::default()).unwrap();
-    let reference = JointSetPoint { target: Vector2::new(1.5, 0.0) };
+    let reference = JointSetPoint {
+        target: Vector2::new(1.5, 0.0),
+    };
     let gains = Gains::diagonal(&Vector2::new(1e-3, 1e-3), &Vector2::new(1e-4, 1e-4)).unwrap();
     let sys = ClosedLoop {
         plant: &arm,
@@ -324,8 +396,16 @@ fn unstable_loop_is_reported_as_a_blow_up() {
         ..SimConfig::default()
     };
     let mut traj = Trajectory::default();
-    let err = simulate(&sys, ArmState { q: Vector2::new(1.5, 0.0), v: Vector2::zeros() }, &cfg, &mut traj)
-        .unwrap_err();
+    let err = simulate(
+        &sys,
+        ArmState {
+            q: Vector2::new(1.5, 0.0),
+            v: Vector2::zeros(),
+        },
+        &cfg,
+        &mut traj,
+    )
+    .unwrap_err();
     assert!(matches!(err, SimError::Diverged { .. }), "{err:?}");
     assert!(err.to_string().contains("blow-up limit"), "{err}");
 }
@@ -333,27 +413,60 @@ fn unstable_loop_is_reported_as_a_blow_up() {
 #[test]
 fn invalid_settings_name_their_key() {
     let arm = Planar2::thesis();
-    let reference = JointSetPoint { target: Vector2::zeros() };
+    let reference = JointSetPoint {
+        target: Vector2::zeros(),
+    };
     let gains = Gains::diagonal(&Vector2::new(1.0, 1.0), &Vector2::new(1.0, 1.0)).unwrap();
     let sys = ClosedLoop {
         plant: &arm,
         model: &arm,
-        controller: Controller { law: ControlLaw::Pd, gains },
+        controller: Controller {
+            law: ControlLaw::Pd,
+            gains,
+        },
         reference: &reference as &dyn Reference<2>,
     };
-    let x0 = ArmState { q: Vector2::zeros(), v: Vector2::zeros() };
+    let x0 = ArmState {
+        q: Vector2::zeros(),
+        v: Vector2::zeros(),
+    };
     let mut traj = Trajectory::default();
     let cases = [
-        (SimConfig { t_end: -1.0, ..SimConfig::default() }, "simulation.t_end"),
-        (SimConfig { record_dt: 0.0, ..SimConfig::default() }, "simulation.record_dt"),
-        (SimConfig { integrator: Integrator::Rk4 { dt: 0.0 }, ..SimConfig::default() }, "simulation.dt"),
         (
-            SimConfig { timing: ControlTiming::Sampled { period: -1.0 }, ..SimConfig::default() },
+            SimConfig {
+                t_end: -1.0,
+                ..SimConfig::default()
+            },
+            "simulation.t_end",
+        ),
+        (
+            SimConfig {
+                record_dt: 0.0,
+                ..SimConfig::default()
+            },
+            "simulation.record_dt",
+        ),
+        (
+            SimConfig {
+                integrator: Integrator::Rk4 { dt: 0.0 },
+                ..SimConfig::default()
+            },
+            "simulation.dt",
+        ),
+        (
+            SimConfig {
+                timing: ControlTiming::Sampled { period: -1.0 },
+                ..SimConfig::default()
+            },
             "simulation.control_rate_hz",
         ),
         (
             SimConfig {
-                integrator: Integrator::Dopri5 { rtol: 0.0, atol: 1e-9, h_max: 1.0 },
+                integrator: Integrator::Dopri5 {
+                    rtol: 0.0,
+                    atol: 1e-9,
+                    h_max: 1.0,
+                },
                 ..SimConfig::default()
             },
             "simulation.rtol",

@@ -45,7 +45,9 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
         bail!("`--runs` must be at least 1");
     }
     let sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
-    let setup = sc.build().with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    let setup = sc
+        .build()
+        .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
     let mut traj = Trajectory::default();
     // Warm-up (also sizes the trajectory buffers, so the timed runs do not allocate).
     let warm = (args.runs / 10).clamp(1, 20);

@@ -31,7 +31,11 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         None => ControlLaw::ALL.to_vec(),
         Some(list) => list
             .split(',')
-            .map(|s| s.trim().parse::<ControlLaw>().map_err(|e| anyhow::anyhow!("`--controllers`: {e}")))
+            .map(|s| {
+                s.trim()
+                    .parse::<ControlLaw>()
+                    .map_err(|e| anyhow::anyhow!("`--controllers`: {e}"))
+            })
             .collect::<Result<_>>()?,
     };
     let dir = args
@@ -58,7 +62,11 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             run: out.info.clone(),
             solver: SolverInfo::new(&out.stats, wall),
         });
-        trajectories.push((law.name().to_string(), out.trajectory, setup.planar2().is_some()));
+        trajectories.push((
+            law.name().to_string(),
+            out.trajectory,
+            setup.planar2().is_some(),
+        ));
     }
     // Rank by the steady-state rms error.
     let mut order: Vec<usize> = (0..entries.len()).collect();
@@ -113,15 +121,24 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
     write_atomic(&dir.join("compare.csv"), csv.as_bytes())?;
     write_json(&dir.join("compare.json"), &entries)?;
     if !args.no_figures {
-        let runs: Vec<(String, &armctl_sim::Trajectory)> =
-            trajectories.iter().map(|(n, t, _)| (n.clone(), t)).collect();
+        let runs: Vec<(String, &armctl_sim::Trajectory)> = trajectories
+            .iter()
+            .map(|(n, t, _)| (n.clone(), t))
+            .collect();
         let planar = trajectories.iter().all(|(_, _, p)| *p);
         compare_figures(&runs, &dir, planar)?;
     }
     if !args.quiet {
-        println!("scenario {}: {} controllers, ranked by steady rms |e|\n", base.name, laws.len());
+        println!(
+            "scenario {}: {} controllers, ranked by steady rms |e|\n",
+            base.name,
+            laws.len()
+        );
         print!("{}", table.render());
-        println!("\nwrote compare.csv, compare.json, figures and one folder per controller to {}/", dir.display());
+        println!(
+            "\nwrote compare.csv, compare.json, figures and one folder per controller to {}/",
+            dir.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

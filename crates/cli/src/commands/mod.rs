@@ -21,7 +21,9 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, t)| *t)
-                .ok_or_else(|| anyhow::anyhow!("no built-in scenario `{name}` (built-in: thesis)"))?;
+                .ok_or_else(|| {
+                    anyhow::anyhow!("no built-in scenario `{name}` (built-in: thesis)")
+                })?;
             print!("{text}");
             Ok(ExitCode::SUCCESS)
         }

@@ -6,8 +6,8 @@ use crate::table::{list, num, opt_time, Table};
 use anyhow::{Context, Result};
 use armctl_report::files::{trajectory_csv, write_atomic, write_json, TipColumns};
 use armctl_report::plots::run_figures;
-use armctl_sim::metrics::{Metrics, SETTLING_THRESHOLDS};
 use armctl_sim::metrics::threshold_key;
+use armctl_sim::metrics::{Metrics, SETTLING_THRESHOLDS};
 use armctl_sim::scenario::{RunInfo, RunOutput, Setup};
 use armctl_sim::SimStats;
 use serde::Serialize;
@@ -59,7 +59,13 @@ pub struct MetricsFile<'a> {
 }
 
 /// Writes the files of one run into `dir`; returns the paths.
-pub fn write_outputs(setup: &Setup, out: &RunOutput, wall: f64, dir: &Path, figures: bool) -> Result<Vec<PathBuf>> {
+pub fn write_outputs(
+    setup: &Setup,
+    out: &RunOutput,
+    wall: f64,
+    dir: &Path,
+    figures: bool,
+) -> Result<Vec<PathBuf>> {
     let tip = if setup.planar2().is_some() {
         TipColumns::PlanarYz
     } else {
@@ -81,7 +87,11 @@ pub fn write_outputs(setup: &Setup, out: &RunOutput, wall: f64, dir: &Path, figu
     )?;
     files.push(metrics_path);
     if figures {
-        files.extend(run_figures(&out.trajectory, dir, tip == TipColumns::PlanarYz)?);
+        files.extend(run_figures(
+            &out.trajectory,
+            dir,
+            tip == TipColumns::PlanarYz,
+        )?);
     }
     Ok(files)
 }
@@ -95,10 +105,7 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
     s.push_str(&format!("robot       {}\n", i.robot));
     s.push_str(&format!("reference   {}\n", i.reference));
     s.push_str(&format!("controller  {}: {}\n", i.controller, i.law));
-    s.push_str(&format!(
-        "gains       Kp = {:?}, Kd = {:?}\n",
-        i.kp, i.kd
-    ));
+    s.push_str(&format!("gains       Kp = {:?}, Kd = {:?}\n", i.kp, i.kd));
     s.push_str(&format!(
         "solver      {}, {} control; {} steps ({} rejected), {} samples, {:.3} ms\n\n",
         i.integrator,
@@ -111,22 +118,43 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
     let mut t = Table::new(&["settling: max_j |e_j| stays below", "time"]);
     for h in SETTLING_THRESHOLDS {
         let key = threshold_key(h);
-        t.row(vec![format!("{key} rad"), opt_time(m.settling_time_s[&key])]);
+        t.row(vec![
+            format!("{key} rad"),
+            opt_time(m.settling_time_s[&key]),
+        ]);
     }
     s.push_str(&t.render());
     s.push('\n');
     let st = &m.steady;
     let mut t = Table::new(&["metric", "value"]);
-    t.row(vec!["max |e_j| over the run (rad)".into(), list(&m.max_abs_error_rad)]);
+    t.row(vec![
+        "max |e_j| over the run (rad)".into(),
+        list(&m.max_abs_error_rad),
+    ]);
     t.row(vec![
         format!("steady window (s)"),
         format!("[{}, {}]", num(st.window_s[0]), num(st.window_s[1])),
     ]);
-    t.row(vec!["steady rms |e| (rad)".into(), num(st.rms_error_norm_rad)]);
-    t.row(vec!["steady max |e| (rad)".into(), num(st.max_error_norm_rad)]);
-    t.row(vec!["steady max |e_j| (rad)".into(), list(&st.max_abs_error_rad)]);
-    t.row(vec!["steady max |e'| (rad/s)".into(), num(st.max_velocity_error_norm_rad_s)]);
-    t.row(vec!["steady max tip error (m)".into(), num(st.max_cartesian_error_m)]);
+    t.row(vec![
+        "steady rms |e| (rad)".into(),
+        num(st.rms_error_norm_rad),
+    ]);
+    t.row(vec![
+        "steady max |e| (rad)".into(),
+        num(st.max_error_norm_rad),
+    ]);
+    t.row(vec![
+        "steady max |e_j| (rad)".into(),
+        list(&st.max_abs_error_rad),
+    ]);
+    t.row(vec![
+        "steady max |e'| (rad/s)".into(),
+        num(st.max_velocity_error_norm_rad_s),
+    ]);
+    t.row(vec![
+        "steady max tip error (m)".into(),
+        num(st.max_cartesian_error_m),
+    ]);
     t.row(vec!["max |tau_j| (N m)".into(), list(&m.max_abs_torque_nm)]);
     t.row(vec!["final V".into(), num(m.final_lyapunov)]);
     s.push_str(&t.render());
@@ -144,7 +172,10 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         .run()
         .with_context(|| format!("scenario `{}` failed", sc.name))?;
     let wall = start.elapsed().as_secs_f64();
-    let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let files = write_outputs(&setup, &out, wall, &dir, !args.no_figures)?;
     if args.json {
         let text = std::fs::read_to_string(dir.join("metrics.json"))?;

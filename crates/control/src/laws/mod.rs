@@ -65,7 +65,9 @@ fn check_spd<const N: usize>(key: &str, m: &MatN<N>) -> Result<(), ControlError>
     }
     let asym = (m - m.transpose()).amax();
     if asym > 1e-12 * m.amax().max(1.0) {
-        return Err(err(format!("not symmetric (largest |K - K^T| entry {asym:.3e})")));
+        return Err(err(format!(
+            "not symmetric (largest |K - K^T| entry {asym:.3e})"
+        )));
     }
     if let Some(j) = (0..N).find(|&j| m[(j, j)] <= 0.0) {
         return Err(err(format!(
@@ -75,7 +77,9 @@ fn check_spd<const N: usize>(key: &str, m: &MatN<N>) -> Result<(), ControlError>
         )));
     }
     if m.cholesky().is_none() {
-        return Err(err("not positive definite (Cholesky factorisation fails)".into()));
+        return Err(err(
+            "not positive definite (Cholesky factorisation fails)".into()
+        ));
     }
     Ok(())
 }
@@ -157,7 +161,10 @@ impl FromStr for ControlLaw {
             .find(|law| law.name() == s)
             .ok_or_else(|| {
                 let names: Vec<&str> = ControlLaw::ALL.iter().map(|l| l.name()).collect();
-                format!("unknown controller `{s}`; expected one of: {}", names.join(", "))
+                format!(
+                    "unknown controller `{s}`; expected one of: {}",
+                    names.join(", ")
+                )
             })
     }
 }

@@ -81,7 +81,11 @@ impl PlanarCircle {
             arm,
             base_inside: d < params.radius,
             center_angle: c[1].atan2(c[0]),
-            center_dir: if d > 0.0 { c / d } else { Vector2::new(1.0, 0.0) },
+            center_dir: if d > 0.0 {
+                c / d
+            } else {
+                Vector2::new(1.0, 0.0)
+            },
             params,
             min_sin_q2: DEFAULT_MIN_SIN_Q2,
         })
@@ -129,7 +133,14 @@ impl PlanarCircle {
     /// own direction `u = (sin phi, cos phi)` (angle `pi/2 - phi`) when it is inside. `beta`, the angle of
     /// `(kb, sb) = (l1 + l2 cos q2, l2 sin q2)`, lies in (0, pi) (elbow down) or (-pi, 0) (elbow up), so the
     /// difference of the two angles is known to within one branch cut, which is undone explicitly.
-    fn joint1_angle(&self, phi: f64, (sp, cp): (f64, f64), p: &Vector2<f64>, kb: f64, sb: f64) -> f64 {
+    fn joint1_angle(
+        &self,
+        phi: f64,
+        (sp, cp): (f64, f64),
+        p: &Vector2<f64>,
+        kb: f64,
+        sb: f64,
+    ) -> f64 {
         let (base, ax) = if self.base_inside {
             (FRAC_PI_2 - phi, Vector2::new(sp, cp))
         } else {
@@ -157,7 +168,7 @@ impl Reference<2> for PlanarCircle {
     #[inline]
     fn sample(&self, t: f64) -> RefSample<2> {
         let phi = self.phase_at(t);
-        let sc = phi.sin_cos();
+        let sc = armctl_dynamics::trig::sin_cos(phi);
         let (p, dp, ddp) = Self::cartesian_from(&self.params, TAU * self.params.frequency_hz, sc);
         let (l1, l2) = (self.arm.params().l1, self.arm.params().l2);
         let r2 = p.norm_squared();
@@ -182,7 +193,10 @@ impl Reference<2> for PlanarCircle {
         let det = l1 * l2 * s2;
         let (j11, j12, j21, j22) = (-p[1], -l2 * s12, p[0], l2 * c12);
         let solve = |b: Vector2<f64>| {
-            Vector2::new((j22 * b[0] - j12 * b[1]) / det, (j11 * b[1] - j21 * b[0]) / det)
+            Vector2::new(
+                (j22 * b[0] - j12 * b[1]) / det,
+                (j11 * b[1] - j21 * b[0]) / det,
+            )
         };
         let v = solve(dp);
         let w12 = v[0] + v[1];

@@ -144,7 +144,12 @@ impl<const N: usize> Quintic<N> {
     ///
     /// # Errors
     /// [`ControlError::Parameter`] when the duration is not positive or an entry is not finite.
-    pub fn new(start: VecN<N>, goal: VecN<N>, t_start: f64, duration: f64) -> Result<Self, ControlError> {
+    pub fn new(
+        start: VecN<N>,
+        goal: VecN<N>,
+        t_start: f64,
+        duration: f64,
+    ) -> Result<Self, ControlError> {
         if !(duration > 0.0 && duration.is_finite()) {
             return Err(ControlError::Parameter {
                 key: "reference.duration".into(),

@@ -155,7 +155,8 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
         for j in 0..N {
             let cj = &c[j];
             let q = cj[0] + s * (cj[1] + s * (cj[2] + s * (cj[3] + s * (cj[4] + s * cj[5]))));
-            let dq = cj[1] + s * (2.0 * cj[2] + s * (3.0 * cj[3] + s * (4.0 * cj[4] + s * 5.0 * cj[5])));
+            let dq =
+                cj[1] + s * (2.0 * cj[2] + s * (3.0 * cj[3] + s * (4.0 * cj[4] + s * 5.0 * cj[5])));
             let ddq = 2.0 * cj[2] + s * (6.0 * cj[3] + s * (12.0 * cj[4] + s * 20.0 * cj[5]));
             out.q[j] = q + shift * self.drift[j];
             out.v[j] = dq * inv_h;

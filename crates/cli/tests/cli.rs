@@ -1,0 +1,308 @@
+//! End-to-end tests of the `armctl` binary: outputs of `run` and `compare`, `bench sim --json`, and the error
+//! messages for bad input (each must name the file, key, flag or time).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn armctl(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_armctl"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("armctl runs")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("armctl-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const HEADER: &str = "t,q1,q2,qd1,qd2,dq1,dq2,dqd1,dqd2,e1,e2,de1,de2,tau1,tau2,y,z,yd,zd,V";
+
+#[test]
+fn run_without_arguments_reproduces_the_thesis_experiment() {
+    let dir = temp_dir("run");
+    let o = armctl(&["run"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("pd-gravity-tracking") && stdout.contains("0.05 rad"),
+        "{stdout}"
+    );
+    let out = dir.join("out/thesis");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap(), HEADER);
+    assert_eq!(lines.count(), 5001);
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    for key in [
+        "settling_time_s",
+        "max_abs_error_rad",
+        "steady",
+        "max_abs_torque_nm",
+        "final_lyapunov",
+    ] {
+        assert!(metrics.get(key).is_some(), "metrics.json lacks `{key}`");
+    }
+    for key in ["0.05", "0.02", "0.01", "0.001", "0.0001"] {
+        assert!(
+            metrics["settling_time_s"].get(key).is_some(),
+            "settling_time_s lacks {key}"
+        );
+    }
+    let t05 = metrics["settling_time_s"]["0.05"].as_f64().unwrap();
+    assert!((0.6..0.7).contains(&t05), "{t05}");
+    assert!(metrics["settling_time_s"]["0.01"].is_null());
+    for key in [
+        "window_s",
+        "rms_error_norm_rad",
+        "max_error_norm_rad",
+        "max_abs_error_rad",
+        "max_cartesian_error_m",
+    ] {
+        assert!(metrics["steady"].get(key).is_some(), "steady lacks `{key}`");
+    }
+    for fig in [
+        "tracking_errors",
+        "q1",
+        "q2",
+        "speed_errors",
+        "dq1",
+        "dq2",
+        "path",
+        "torques",
+        "lyapunov",
+    ] {
+        for ext in ["png", "svg"] {
+            let f = out.join(format!("{fig}.{ext}"));
+            let size = std::fs::metadata(&f).map(|m| m.len()).unwrap_or(0);
+            assert!(size > 1000, "{} missing or empty", f.display());
+        }
+    }
+    // No temporary files are left behind.
+    for entry in std::fs::read_dir(&out).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.contains(".tmp"), "left over {name}");
+    }
+}
+
+#[test]
+fn flags_override_the_scenario() {
+    let dir = temp_dir("flags");
+    let o = armctl(
+        &[
+            "run",
+            "--controller",
+            "pd-feedforward",
+            "--kp",
+            "400,300",
+            "--kd",
+            "70,60",
+            "--t-end",
+            "1",
+            "--out",
+            "o",
+            "--no-figures",
+            "--json",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(m["run"]["controller"], "pd-feedforward");
+    assert_eq!(m["run"]["kp"][0][0], 400.0);
+    assert_eq!(m["run"]["t_end"], 1.0);
+    let csv = std::fs::read_to_string(dir.join("o/trajectory.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1002);
+}
+
+#[test]
+fn compare_ranks_controllers_and_writes_one_folder_each() {
+    let dir = temp_dir("compare");
+    let o = armctl(
+        &[
+            "compare",
+            "--controllers",
+            "pd-gravity-tracking,pd-feedforward,computed-torque",
+            "--out",
+            "c",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let pos = |name: &str| table.find(name).unwrap_or(usize::MAX);
+    // Feedforward laws converge; PD + gravity keeps a band, so it ranks last.
+    assert!(
+        pos("pd-gravity-tracking") > pos("pd-feedforward"),
+        "{table}"
+    );
+    let csv = std::fs::read_to_string(dir.join("c/compare.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4);
+    for law in ["pd-gravity-tracking", "pd-feedforward", "computed-torque"] {
+        assert!(dir.join("c").join(law).join("trajectory.csv").exists());
+    }
+    assert!(
+        dir.join("c/compare_error_norm.png").exists() && dir.join("c/compare_path.svg").exists()
+    );
+}
+
+#[test]
+fn bench_sim_json_has_the_documented_keys() {
+    let dir = temp_dir("bench");
+    let o = armctl(&["bench", "sim", "--runs", "3", "--json"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(b["median_s_per_run"].as_f64().unwrap() > 0.0);
+    assert!(b["steps_per_run"].as_u64().unwrap() > 1000);
+    assert!(b["ns_per_step"].as_f64().unwrap() > 0.0);
+    assert!(!dir.join("out").exists(), "bench must not write files");
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    std::fs::write(dir.join(name), text).unwrap();
+    name.to_string()
+}
+
+fn thesis_with(replace: &str, with: &str) -> String {
+    let text = armctl_sim::scenario::THESIS_TOML;
+    assert!(text.contains(replace), "{replace}");
+    text.replace(replace, with)
+}
+
+#[test]
+fn bad_input_gets_a_clear_error_naming_the_culprit() {
+    let dir = temp_dir("errors");
+    let cases: Vec<(Vec<String>, &[&str])> = vec![
+        (
+            vec![
+                "run".into(),
+                write(
+                    &dir,
+                    "unknown.toml",
+                    &thesis_with("t_end = 5.0", "t_end = 5.0\nhorizon = 3"),
+                ),
+            ],
+            &["unknown.toml", "unknown field `horizon`"],
+        ),
+        (
+            vec![
+                "run".into(),
+                write(
+                    &dir,
+                    "len.toml",
+                    &thesis_with("kp = [800.0, 600.0]", "kp = [800.0, 600.0, 1.0]"),
+                ),
+            ],
+            &["controller.kp", "expected 2 entries"],
+        ),
+        (
+            vec![
+                "run".into(),
+                write(
+                    &dir,
+                    "neg.toml",
+                    &thesis_with("kd = [140.0, 120.0]", "kd = [140.0, -1.0]"),
+                ),
+            ],
+            &["controller.kd", "joint 2"],
+        ),
+        (
+            vec![
+                "run".into(),
+                write(
+                    &dir,
+                    "reach.toml",
+                    &thesis_with("center = [0.2, 0.2]", "center = [0.4, 0.2]"),
+                ),
+            ],
+            &["out of reach at t = ", "point ("],
+        ),
+        (
+            vec![
+                "run".into(),
+                write(&dir, "mass.toml", &thesis_with("m2 = 5.0", "m2 = -5.0")),
+            ],
+            &["`m2`", "must be positive"],
+        ),
+        (
+            vec![
+                "run".into(),
+                write(
+                    &dir,
+                    "law.toml",
+                    &thesis_with("pd-gravity-tracking\"", "pid\""),
+                ),
+            ],
+            &["law.toml", "unknown variant `pid`"],
+        ),
+        (
+            vec!["run".into(), "nosuch.toml".into()],
+            &["nosuch.toml", "no scenario file"],
+        ),
+        (
+            vec!["run".into(), "--controller".into(), "pid".into()],
+            &["--controller", "unknown controller `pid`"],
+        ),
+        (
+            vec!["run".into(), "--kp".into(), "800,abc".into()],
+            &["--kp", "`abc` is not a number"],
+        ),
+        (
+            vec!["run".into(), "--q0".into(), "1,2,3".into()],
+            &["initial.q", "expected 2 entries"],
+        ),
+        (
+            vec!["run".into(), "--t-end".into(), "-1".into()],
+            &["simulation.t_end"],
+        ),
+        (
+            vec!["run".into(), "--integrator".into(), "euler".into()],
+            &["simulation.integrator", "euler"],
+        ),
+        (
+            vec!["compare".into(), "--controllers".into(), "pd,foo".into()],
+            &["--controllers", "`foo`"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = armctl(&refs, &dir);
+        assert!(!o.status.success(), "{args:?} should fail");
+        let err = stderr(&o);
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
+        }
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+    assert!(
+        !dir.join("out").exists(),
+        "failed runs must not write results"
+    );
+}
+
+#[test]
+fn unknown_flags_are_rejected() {
+    let dir = temp_dir("flag");
+    let o = armctl(&["run", "--kpp", "1"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--kpp"));
+}
+
+#[test]
+fn scenario_prints_the_embedded_thesis_toml() {
+    let dir = temp_dir("scenario");
+    let o = armctl(&["scenario"], &dir);
+    assert!(o.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        armctl_sim::scenario::THESIS_TOML
+    );
+}
