@@ -1,0 +1,138 @@
+//! Numerical checks of the model properties the certificate relies on (theory.md A1, A2 and §1), each with the
+//! worst residual over seeded random states:
+//! * `M(q)` symmetric positive definite;
+//! * `Mdot - 2C` skew-symmetric (`Mdot` by central differences of `M` along `v`);
+//! * `C(q, x) y = C(q, y) x`;
+//! * `G = dU/dq` (central differences of the potential energy);
+//! * passivity: with zero torque and no friction the energy is constant along a simulated motion.
+
+use armctl_dynamics::{Dynamics, MatN, VecN};
+use serde::Serialize;
+
+/// One property, its worst residual and the verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PropertyCheck {
+    /// Name of the property.
+    pub property: String,
+    /// Worst residual found (relative unless the name says otherwise).
+    pub worst_residual: f64,
+    /// Tolerance the residual is held to.
+    pub tolerance: f64,
+    /// `worst_residual <= tolerance`.
+    pub pass: bool,
+    /// Extra detail (e.g. the smallest eigenvalue seen).
+    pub detail: String,
+}
+
+/// A small deterministic generator (SplitMix64) for the sample states, so that results are reproducible.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn vec<const N: usize>(&mut self, scale: f64) -> VecN<N> {
+        VecN::from_fn(|_, _| scale * (2.0 * self.next() - 1.0))
+    }
+}
+
+/// Runs every check on `samples` random states (q in [-pi, pi]^N, v in [-3, 3]^N) from `seed`.
+pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, seed: u64) -> Vec<PropertyCheck> {
+    let mut rng = SplitMix(seed);
+    let mut ws = model.workspace();
+    let (mut asym, mut min_eig, mut skew, mut sym_c, mut grad) = (0.0f64, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
+    const H: f64 = 1e-6;
+    for _ in 0..samples {
+        let q = rng.vec::<N>(std::f64::consts::PI);
+        let v = rng.vec::<N>(3.0);
+        let w = rng.vec::<N>(3.0);
+        let m = model.mass_matrix(&mut ws, &q);
+        let scale = m.norm().max(1e-300);
+        asym = asym.max((m - m.transpose()).norm() / scale);
+        let d = nalgebra::DMatrix::from_iterator(N, N, m.iter().copied());
+        min_eig = min_eig.min(d.symmetric_eigenvalues().min());
+        let mdot: MatN<N> =
+            (model.mass_matrix(&mut ws, &(q + v * H)) - model.mass_matrix(&mut ws, &(q - v * H))) / (2.0 * H);
+        let c = model.coriolis_matrix(&mut ws, &q, &v);
+        let n = mdot - c * 2.0;
+        skew = skew.max((n + n.transpose()).norm() / (mdot.norm() + c.norm()).max(1e-12));
+        let cxy = model.coriolis_matrix(&mut ws, &q, &v) * w;
+        let cyx = model.coriolis_matrix(&mut ws, &q, &w) * v;
+        sym_c = sym_c.max((cxy - cyx).norm() / (cxy.norm() + cyx.norm()).max(1e-12));
+        let g = model.gravity(&mut ws, &q);
+        let mut fd = VecN::<N>::zeros();
+        for j in 0..N {
+            let mut dq = VecN::<N>::zeros();
+            dq[j] = H;
+            fd[j] = (model.potential_energy(&mut ws, &(q + dq)) - model.potential_energy(&mut ws, &(q - dq))) / (2.0 * H);
+        }
+        grad = grad.max((fd - g).norm() / g.norm().max(1.0));
+    }
+    // Passivity: RK4 at 0.1 ms for 2 s from a random state, zero torque (friction excluded by using the
+    // frictionless equations M a = -C v - G).
+    let q0 = rng.vec::<N>(1.0);
+    let v0 = rng.vec::<N>(2.0);
+    let energy = |ws: &mut D::Workspace, q: &VecN<N>, v: &VecN<N>| {
+        model.kinetic_energy(ws, q, v) + model.potential_energy(ws, q)
+    };
+    let accel = |ws: &mut D::Workspace, q: &VecN<N>, v: &VecN<N>| {
+        let m = model.mass_matrix(ws, q);
+        let rhs = -model.nonlinear_effects(ws, q, v);
+        m.cholesky().map(|ch| ch.solve(&rhs)).unwrap_or_else(|| VecN::from_element(f64::NAN))
+    };
+    let (mut q, mut v) = (q0, v0);
+    let e0 = energy(&mut ws, &q, &v);
+    let mut drift = 0.0f64;
+    let h = 1e-4;
+    for _ in 0..20_000 {
+        let k1v = accel(&mut ws, &q, &v);
+        let k1q = v;
+        let k2v = accel(&mut ws, &(q + k1q * (h / 2.0)), &(v + k1v * (h / 2.0)));
+        let k2q = v + k1v * (h / 2.0);
+        let k3v = accel(&mut ws, &(q + k2q * (h / 2.0)), &(v + k2v * (h / 2.0)));
+        let k3q = v + k2v * (h / 2.0);
+        let k4v = accel(&mut ws, &(q + k3q * h), &(v + k3v * h));
+        let k4q = v + k3v * h;
+        q += (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
+        v += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+        drift = drift.max((energy(&mut ws, &q, &v) - e0).abs());
+    }
+    let escale = e0.abs().max(model.kinetic_energy(&mut ws, &q0, &v0)).max(1e-12);
+    let check = |property: &str, worst: f64, tol: f64, detail: String| PropertyCheck {
+        property: property.into(),
+        worst_residual: worst,
+        tolerance: tol,
+        pass: worst <= tol,
+        detail,
+    };
+    vec![
+        check("M(q) symmetric", asym, 1e-12, String::new()),
+        PropertyCheck {
+            property: "M(q) positive definite (smallest eigenvalue seen)".into(),
+            worst_residual: min_eig,
+            tolerance: 0.0,
+            pass: min_eig > 0.0,
+            detail: format!("min eigenvalue {min_eig:.6e}"),
+        },
+        check(
+            "Mdot - 2C skew-symmetric (Mdot by central differences)",
+            skew,
+            1e-6,
+            format!("{samples} states"),
+        ),
+        check("C(q,x)y = C(q,y)x", sym_c, 1e-12, format!("{samples} states")),
+        check("G = dU/dq (central differences)", grad, 1e-6, String::new()),
+        check(
+            "passivity: energy constant with zero torque (RK4, 2 s)",
+            drift / escale,
+            1e-8,
+            format!("initial energy {e0:.6} J"),
+        ),
+    ]
+}

@@ -1,0 +1,307 @@
+//! Robot and trajectory constants of shared/theory.md §1 and §8, each labelled with how it was obtained.
+//!
+//! For the closed-form 2-link arm every robot constant is EXACT or RIGOROUS:
+//! * `M` is affine in `cos q2` in [-1, 1]; `lambda_min` is concave and `lambda_max` convex in `M`, so both extremes
+//!   sit at `cos q2 = +-1` (EXACT).
+//! * `C(q, x) y = p2 sin q2 B(x) y` with `B(x) = [[-x2, -(x1 + x2)], [x1, 0]]`, so
+//!   `k_C = p2 max_{|x| = 1} sigma_max(B(x))` (the sup over `q` is at `|sin q2| = 1`). `sigma_max(B(x))` is
+//!   evaluated in closed form on an angle grid of `x` and inflated by `1 / (1 - h/2)` (its Lipschitz bound in the
+//!   angle), which makes it RIGOROUS.
+//! * `dG/dq` is affine in `(sin q1, sin(q1 + q2))` and `G` in `(cos q1, cos(q1 + q2))`, each ranging over the box
+//!   [-1, 1]^2 independently; norms are convex, so `k_g` and `G-bar` are their maxima at the four vertices (EXACT).
+//!
+//! Trajectory constants (§8.4) are sampled densely over the horizon (or one period) and inflated:
+//! `v_d <= max |q_d'| + a_d dt / 2`, `a_d <= max |q_d''| + j_d dt / 2`, with `j_d` the largest finite-difference jerk
+//! with a 25 % margin. Because `j_d` is sampled, `v_d` and `a_d` are ESTIMATEs.
+
+use armctl_control::Reference;
+use armctl_dynamics::planar2::Planar2;
+use nalgebra::{Matrix2, Vector2};
+use serde::Serialize;
+
+/// How a constant was obtained (theory.md §6 step 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub enum Label {
+    /// The exact value.
+    #[serde(rename = "EXACT")]
+    Exact,
+    /// A bound valid by construction.
+    #[serde(rename = "RIGOROUS")]
+    Rigorous,
+    /// Sampled, without a rigorous inflation.
+    #[serde(rename = "ESTIMATE")]
+    Estimate,
+}
+
+impl Label {
+    /// Upper-case name, as reported.
+    pub fn name(self) -> &'static str {
+        match self {
+            Label::Exact => "EXACT",
+            Label::Rigorous => "RIGOROUS",
+            Label::Estimate => "ESTIMATE",
+        }
+    }
+}
+
+/// A value with its label and the method that produced it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Labeled {
+    /// The value.
+    pub value: f64,
+    /// How trustworthy it is.
+    pub label: Label,
+    /// How it was computed.
+    pub method: String,
+}
+
+impl Labeled {
+    /// A labelled value.
+    pub fn new(value: f64, label: Label, method: impl Into<String>) -> Self {
+        Self {
+            value,
+            label,
+            method: method.into(),
+        }
+    }
+
+    /// A value derived from others: it takes the worst of their labels.
+    pub fn derived(value: f64, from: &[&Labeled], method: impl Into<String>) -> Self {
+        let label = from.iter().map(|l| l.label).max().unwrap_or(Label::Exact);
+        Self::new(value, label, method)
+    }
+}
+
+/// Robot constants (theory.md §1).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotConstants {
+    /// `inf_q lambda_min(M(q))`.
+    pub lambda_m: Labeled,
+    /// `sup_q lambda_max(M(q))`.
+    pub lambda_big_m: Labeled,
+    /// Smallest `k` with `|C(q, x) y| <= k |x| |y|`.
+    pub k_c: Labeled,
+    /// `sup_q |dG/dq|` (N m/rad).
+    pub k_g: Labeled,
+    /// `sup_q |G(q)|` (N m).
+    pub g_bar: Labeled,
+    /// `sup_q |dM/dq2|` as used for Lipschitz inflations (planar2: `p2 (1 + sqrt 2)`).
+    pub l_m: f64,
+}
+
+fn sym2_eigen(m: &Matrix2<f64>) -> (f64, f64) {
+    let (a, b, d) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+    let mean = 0.5 * (a + d);
+    let r = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    (mean - r, mean + r)
+}
+
+/// Spectral norm of a 2 x 2 matrix in closed form.
+pub fn norm2(m: &Matrix2<f64>) -> f64 {
+    let (_, hi) = sym2_eigen(&(m.transpose() * m));
+    hi.max(0.0).sqrt()
+}
+
+/// `max_{|x|=1} sigma_max(B(x))` for the 2-link Coriolis pattern, rigorously bounded from above on `samples`
+/// angles in [0, pi) (the function has period pi and is 1-Lipschitz relative to itself in the angle).
+pub fn planar2_kappa(samples: usize) -> (f64, f64) {
+    let h = std::f64::consts::PI / samples as f64;
+    let mut best = 0.0f64;
+    for k in 0..samples {
+        let (s, c) = (k as f64 * h).sin_cos();
+        let b = Matrix2::new(-s, -(c + s), c, 0.0);
+        best = best.max(norm2(&b));
+    }
+    // sigma(phi) <= sigma(phi_k) + sigma_max |phi - phi_k| with |phi - phi_k| <= h / 2.
+    (best, best / (1.0 - h / 2.0))
+}
+
+/// The robot constants of the closed-form 2-link arm.
+pub fn planar2_constants(arm: &Planar2) -> RobotConstants {
+    let (m_plus, m_minus) = (arm.mass_from_cos(1.0), arm.mass_from_cos(-1.0));
+    let (lo_p, hi_p) = sym2_eigen(&m_plus);
+    let (lo_m, hi_m) = sym2_eigen(&m_minus);
+    let (_, p2, _) = arm.inertia_parameters();
+    let samples = 200_000;
+    let (kappa_grid, kappa_bound) = planar2_kappa(samples);
+    let (g1, g2) = arm.gravity_parameters();
+    let mut k_g = 0.0f64;
+    let mut g_bar = 0.0f64;
+    for s1 in [-1.0, 1.0] {
+        for s12 in [-1.0, 1.0] {
+            // dG/dq = -[[g1 s1 + g2 s12, g2 s12], [g2 s12, g2 s12]]
+            let dg = Matrix2::new(g1 * s1 + g2 * s12, g2 * s12, g2 * s12, g2 * s12);
+            k_g = k_g.max(norm2(&dg));
+            let g = Vector2::new(g1 * s1 + g2 * s12, g2 * s12);
+            g_bar = g_bar.max(g.norm());
+        }
+    }
+    RobotConstants {
+        lambda_m: Labeled::new(
+            lo_p.min(lo_m),
+            Label::Exact,
+            "vertices cos q2 = +-1 (M affine in cos q2, lambda_min concave)",
+        ),
+        lambda_big_m: Labeled::new(
+            hi_p.max(hi_m),
+            Label::Exact,
+            "vertices cos q2 = +-1 (M affine in cos q2, lambda_max convex)",
+        ),
+        k_c: Labeled::new(
+            p2 * kappa_bound,
+            Label::Rigorous,
+            format!(
+                "p2 max_x sigma(B(x)) on a {samples}-angle grid ({:.7}) with Lipschitz inflation, at |sin q2| = 1",
+                kappa_grid
+            ),
+        ),
+        k_g: Labeled::new(
+            k_g,
+            Label::Exact,
+            "vertices of (sin q1, sin(q1 + q2)) in [-1, 1]^2 (dG/dq affine, norm convex)",
+        ),
+        g_bar: Labeled::new(
+            g_bar,
+            Label::Exact,
+            "vertices of (cos q1, cos(q1 + q2)) in [-1, 1]^2 (G affine, norm convex)",
+        ),
+        l_m: p2 * (1.0 + std::f64::consts::SQRT_2),
+    }
+}
+
+/// Trajectory constants (theory.md §8.4).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrajectoryConstants {
+    /// `sup |q_d'|` (rad/s).
+    pub v_d: Labeled,
+    /// `sup |q_d''|` (rad/s^2).
+    pub a_d: Labeled,
+    /// Bound on `|q_d'''|` used for the inflation (rad/s^3).
+    pub j_d: f64,
+    /// Raw sampled maxima `(max |q_d'|, max |q_d''|)`.
+    pub sampled: (f64, f64),
+    /// Sampling interval (s).
+    pub dt: f64,
+    /// `[t0, t1]` actually sampled (one period for periodic references).
+    pub window: [f64; 2],
+}
+
+/// Samples `reference` on `[t0, t1]` (one period when shorter and the reference is periodic) every `dt`.
+pub fn trajectory_constants<const N: usize>(
+    reference: &dyn Reference<N>,
+    t0: f64,
+    t1: f64,
+    dt: f64,
+) -> TrajectoryConstants {
+    let t1 = match reference.period() {
+        Some(p) if p < t1 - t0 => t0 + p,
+        _ => t1,
+    };
+    let count = ((t1 - t0) / dt).ceil().max(1.0) as usize;
+    let h = (t1 - t0) / count as f64;
+    let (mut vmax, mut amax, mut jmax) = (0.0f64, 0.0f64, 0.0f64);
+    let mut prev: Option<armctl_dynamics::VecN<N>> = None;
+    for k in 0..=count {
+        let s = reference.sample(t0 + k as f64 * h);
+        vmax = vmax.max(s.v.norm());
+        amax = amax.max(s.a.norm());
+        if let Some(p) = prev {
+            jmax = jmax.max((s.a - p).norm() / h);
+        }
+        prev = Some(s.a);
+    }
+    if reference.is_set_point() {
+        return TrajectoryConstants {
+            v_d: Labeled::new(0.0, Label::Exact, "set point"),
+            a_d: Labeled::new(0.0, Label::Exact, "set point"),
+            j_d: 0.0,
+            sampled: (0.0, 0.0),
+            dt: h,
+            window: [t0, t1],
+        };
+    }
+    let j_d = 1.25 * jmax;
+    let a_d = amax + j_d * h / 2.0;
+    let v_d = vmax + a_d * h / 2.0;
+    let method = format!(
+        "{} samples every {h:.3e} s on [{t0}, {t1}] s, inflated by the next derivative's bound times dt/2 (jerk sampled, +25 %)",
+        count + 1
+    );
+    TrajectoryConstants {
+        v_d: Labeled::new(v_d, Label::Estimate, method.clone()),
+        a_d: Labeled::new(a_d, Label::Estimate, method),
+        j_d,
+        sampled: (vmax, amax),
+        dt: h,
+        window: [t0, t1],
+    }
+}
+
+/// Smallest `|det J| = l1 l2 |sin q2|` of the 2-link arm along a reference over `[t0, t1]` (m^2).
+pub fn planar2_min_det_j(arm: &Planar2, reference: &dyn Reference<2>, t0: f64, t1: f64, dt: f64) -> f64 {
+    let count = ((t1 - t0) / dt).ceil().max(1.0) as usize;
+    let (l1, l2) = (arm.params().l1, arm.params().l2);
+    (0..=count)
+        .map(|k| {
+            let q = reference.sample(t0 + (t1 - t0) * k as f64 / count as f64).q;
+            l1 * l2 * q[1].sin().abs()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (theory.md §7.4) for the 2-link arm, on a
+/// `(t, q2)` grid (`M` and `C` depend on `q2` only) with Lipschitz inflation in both variables.
+///
+/// Returns the value; it is an ESTIMATE when the trajectory constants are.
+pub fn planar2_k1_tight(
+    arm: &Planar2,
+    reference: &dyn Reference<2>,
+    rc: &RobotConstants,
+    tc: &TrajectoryConstants,
+    time_samples: usize,
+    angle_samples: usize,
+) -> f64 {
+    let [t0, t1] = tc.window;
+    let ht = (t1 - t0) / time_samples as f64;
+    let hq = std::f64::consts::TAU / angle_samples as f64;
+    let mut best = 0.0f64;
+    let trig: Vec<(f64, f64)> = (0..angle_samples).map(|k| (k as f64 * hq).sin_cos()).collect();
+    for i in 0..=time_samples {
+        let s = reference.sample(t0 + i as f64 * ht);
+        for &(s2, c2) in &trig {
+            let f = arm.mass_from_cos(c2) * s.a + arm.coriolis_from_sin(s2, &s.v) * s.v;
+            best = best.max(f.norm());
+        }
+    }
+    let (_, p2, _) = arm.inertia_parameters();
+    let (_, kappa) = planar2_kappa(20_000);
+    let l_q = rc.l_m * tc.a_d.value + p2 * kappa * tc.v_d.value.powi(2);
+    let l_t = rc.lambda_big_m.value * tc.j_d + 2.0 * rc.k_c.value * tc.v_d.value * tc.a_d.value;
+    best + l_q * hq / 2.0 + l_t * ht / 2.0
+}
+
+/// `Delta G-bar = sup_{q, t} |G(q) - G(q_d(t))|` for the 2-link arm (theory.md §9.3): for each sampled `t` the
+/// sup over `q` is exact (`G` is affine in `(cos q1, cos(q1 + q2))` on a box, the norm convex: the vertices),
+/// and the sampling in `t` is inflated by `k_g v_d dt / 2` (the rate of change of `G(q_d(t))`).
+pub fn planar2_delta_g_bar(arm: &Planar2, reference: &dyn Reference<2>, tc: &TrajectoryConstants) -> Labeled {
+    let (g1, g2) = arm.gravity_parameters();
+    let [t0, t1] = tc.window;
+    let count = ((t1 - t0) / tc.dt).ceil().max(1.0) as usize;
+    let mut best = 0.0f64;
+    for k in 0..=count {
+        let gd = arm.gravity_vector(&reference.sample(t0 + (t1 - t0) * k as f64 / count as f64).q);
+        for c1 in [-1.0, 1.0] {
+            for c12 in [-1.0, 1.0] {
+                let g = Vector2::new(g1 * c1 + g2 * c12, g2 * c12);
+                best = best.max((g - gd).norm());
+            }
+        }
+    }
+    let rc = planar2_constants(arm);
+    let value = best + rc.k_g.value * tc.v_d.value * tc.dt / 2.0;
+    Labeled::derived(
+        value,
+        &[&tc.v_d, &rc.k_g],
+        "vertices of (cos q1, cos(q1 + q2)) at each sampled t, inflated by k_g v_d dt / 2",
+    )
+}
