@@ -301,12 +301,20 @@ fn derived(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> Derived
         )
     });
     let k2 = Labeled::derived(kc.value * vd.value, &[kc, vd], "k_C v_d");
-    let k4 = Labeled::derived((lm.value / k.alpha).max(kc.value), &[lm, kc], "max(lambda_M / alpha, k_C)");
+    let k4 = Labeled::derived(
+        (lm.value / k.alpha).max(kc.value),
+        &[lm, kc],
+        "max(lambda_M / alpha, k_C)",
+    );
     let k5 = Labeled::derived(k2.value + k4.value, &[&k2, &k4], "K2 + K4");
     let k6 = Labeled::derived(g.kd_max + 2.0 * k2.value, &[&k2], "k_d,max + 2 k_C v_d");
     let delta_g_bar = (variant == Variant::DesiredGravityTracking).then(|| {
         inp.delta_g_bar.clone().unwrap_or_else(|| {
-            Labeled::derived(2.0 * rc.g_bar.value, &[&rc.g_bar], "2 G-bar (bound on sup |G(q) - G(q_d)|)")
+            Labeled::derived(
+                2.0 * rc.g_bar.value,
+                &[&rc.g_bar],
+                "2 G-bar (bound on sup |G(q) - G(q_d)|)",
+            )
         })
     });
     DerivedConstants {
@@ -319,7 +327,13 @@ fn derived(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> Derived
     }
 }
 
-fn conditions(inp: &Inputs, g: &GainBounds, k: &Knobs, d: &DerivedConstants, variant: Variant) -> (Vec<Condition>, f64, f64) {
+fn conditions(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    d: &DerivedConstants,
+    variant: Variant,
+) -> (Vec<Condition>, f64, f64) {
     let rc = inp.robot;
     let kg = if variant == Variant::DesiredGravityTracking {
         rc.k_g.value
@@ -361,7 +375,14 @@ fn conditions(inp: &Inputs, g: &GainBounds, k: &Knobs, d: &DerivedConstants, var
 }
 
 /// The bounds of §6 step 5 from `a1`, `a2` (assumed positive) and the knobs.
-fn bounds(inp: &Inputs, g: &GainBounds, k: &Knobs, d: &DerivedConstants, a1: f64, a2: f64) -> Bounds {
+fn bounds(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    d: &DerivedConstants,
+    a1: f64,
+    a2: f64,
+) -> Bounds {
     let rc = inp.robot;
     let (lm_small, lm_big) = (rc.lambda_m.value, rc.lambda_big_m.value);
     let eta1 = 0.5 * (g.kp_min - k.c * lm_big / k.alpha);
@@ -402,7 +423,10 @@ fn bounds(inp: &Inputs, g: &GainBounds, k: &Knobs, d: &DerivedConstants, a1: f64
 fn passes_at(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant, s: f64) -> bool {
     let gs = g.scaled(s);
     let d = derived(inp, &gs, k, variant);
-    conditions(inp, &gs, k, &d, variant).0.iter().all(Condition::holds)
+    conditions(inp, &gs, k, &d, variant)
+        .0
+        .iter()
+        .all(Condition::holds)
 }
 
 /// Smallest uniform scale `s` of both gains for which (C0)-(C2) hold (bisection on the monotone conditions), or
@@ -469,7 +493,10 @@ pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Varian
         }
         if let Some(vmax) = inp.velocity_limit {
             if b.r2 >= vmax {
-                vacuous_reasons.push(format!("r2* = {:.4} rad/s >= the velocity limit {vmax} rad/s", b.r2));
+                vacuous_reasons.push(format!(
+                    "r2* = {:.4} rad/s >= the velocity limit {vmax} rad/s",
+                    b.r2
+                ));
             }
         }
     }
@@ -488,7 +515,12 @@ pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Varian
 }
 
 /// The desired-gravity tracking certificate (theory.md §9.3) with `delta_g_bar = sup |G(q) - G(q_d)|`.
-pub fn certify_desired_gravity(inp: &Inputs, g: &GainBounds, k: &Knobs, delta_g_bar: Labeled) -> Certificate {
+pub fn certify_desired_gravity(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    delta_g_bar: Labeled,
+) -> Certificate {
     let mut inp = inp.clone();
     inp.delta_g_bar = Some(delta_g_bar);
     certify_tracking(&inp, g, k, Variant::DesiredGravityTracking)
@@ -532,13 +564,19 @@ pub fn level_set(b: &Bounds, d: &DerivedConstants, k: &Knobs) -> Tightening {
 }
 
 /// Velocity re-bound (theory.md §7.2) from an ultimate bound `r1` on `|e|`; needs `k_d,min > K2`.
-pub fn velocity_rebound(rc: &RobotConstants, g: &GainBounds, d: &DerivedConstants, r1: f64) -> Option<Tightening> {
+pub fn velocity_rebound(
+    rc: &RobotConstants,
+    g: &GainBounds,
+    d: &DerivedConstants,
+    r1: f64,
+) -> Option<Tightening> {
     let denom = g.kd_min - d.k2.value;
     (denom > 0.0).then(|| Tightening {
         method: format!("velocity re-bound from limsup |e| <= {r1:.4} (theory.md 7.2)"),
         r1: None,
         r2: Some(
-            (rc.lambda_big_m.value / rc.lambda_m.value).sqrt() * (d.k1.value + g.kp_max * r1) / denom,
+            (rc.lambda_big_m.value / rc.lambda_m.value).sqrt() * (d.k1.value + g.kp_max * r1)
+                / denom,
         ),
         rate: None,
     })
@@ -548,18 +586,29 @@ pub fn velocity_rebound(rc: &RobotConstants, g: &GainBounds, d: &DerivedConstant
 /// Every admissible knob set gives a valid certificate, so the minimum over a finite grid is valid too.
 pub fn optimize_knobs(inp: &Inputs, g: &GainBounds, variant: Variant) -> Option<Certificate> {
     let mut best: Option<Certificate> = None;
-    let alphas: Vec<f64> = (0..=120).map(|i| 1.01 * (1.0 + 0.02 * i as f64).powi(2)).collect();
+    let alphas: Vec<f64> = (0..=120)
+        .map(|i| 1.01 * (1.0 + 0.02 * i as f64).powi(2))
+        .collect();
     for &alpha in &alphas {
         for &mu in &[0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0] {
             for &theta in &[0.3, 0.4, 0.5, 0.6, 0.7] {
                 for &c in &[1.0, 1.5, 2.0, 3.0] {
-                    let k = Knobs { alpha, theta, mu, c };
+                    let k = Knobs {
+                        alpha,
+                        theta,
+                        mu,
+                        c,
+                    };
                     if c * alpha <= 1.0 {
                         continue;
                     }
                     let cert = certify_tracking(inp, g, &k, variant);
                     if let Some(b) = &cert.bounds {
-                        if best.as_ref().and_then(|x| x.bounds.as_ref()).is_none_or(|bb| b.r1 < bb.r1) {
+                        if best
+                            .as_ref()
+                            .and_then(|x| x.bounds.as_ref())
+                            .is_none_or(|bb| b.r1 < bb.r1)
+                        {
                             best = Some(cert);
                         }
                     }
@@ -590,9 +639,16 @@ pub struct SetPointResult {
 
 /// Takegaki-Arimoto with the saturated V (theory.md §9.1): `a1 = k_p,min - mu k_d,max / 2`,
 /// `a2 = k_d,min - max(lambda_M / alpha, k_C) - k_d,max / (2 mu alpha)`, `delta(E) = max(eta3 (alpha + E) / a1, eta4 / a2)`.
-pub fn takegaki_arimoto(rc: &RobotConstants, g: &GainBounds, k: &Knobs, sets: &[f64]) -> SetPointResult {
+pub fn takegaki_arimoto(
+    rc: &RobotConstants,
+    g: &GainBounds,
+    k: &Knobs,
+    sets: &[f64],
+) -> SetPointResult {
     let a1 = g.kp_min - k.mu * g.kd_max / 2.0;
-    let a2 = g.kd_min - (rc.lambda_big_m.value / k.alpha).max(rc.k_c.value) - g.kd_max / (2.0 * k.mu * k.alpha);
+    let a2 = g.kd_min
+        - (rc.lambda_big_m.value / k.alpha).max(rc.k_c.value)
+        - g.kd_max / (2.0 * k.mu * k.alpha);
     let eta1 = 0.5 * (g.kp_min - k.c * rc.lambda_big_m.value / k.alpha);
     let eta3 = 0.5 * (g.kp_max + k.c * rc.lambda_big_m.value / k.alpha);
     let eta4 = 0.5 * (1.0 + 1.0 / (k.c * k.alpha)) * rc.lambda_big_m.value;
@@ -603,7 +659,9 @@ pub fn takegaki_arimoto(rc: &RobotConstants, g: &GainBounds, k: &Knobs, sets: &[
     } else {
         Vec::new()
     };
-    let label_ok = [&rc.lambda_m, &rc.lambda_big_m, &rc.k_c].iter().all(|l| l.label != Label::Estimate);
+    let label_ok = [&rc.lambda_m, &rc.lambda_big_m, &rc.k_c]
+        .iter()
+        .all(|l| l.label != Label::Estimate);
     SetPointResult {
         law: "pd-gravity".into(),
         status: if label_ok || rates.is_empty() {

@@ -43,10 +43,15 @@ impl SplitMix {
 }
 
 /// Runs every check on `samples` random states (q in [-pi, pi]^N, v in [-3, 3]^N) from `seed`.
-pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, seed: u64) -> Vec<PropertyCheck> {
+pub fn check_model<const N: usize, D: Dynamics<N>>(
+    model: &D,
+    samples: usize,
+    seed: u64,
+) -> Vec<PropertyCheck> {
     let mut rng = SplitMix(seed);
     let mut ws = model.workspace();
-    let (mut asym, mut min_eig, mut skew, mut sym_c, mut grad) = (0.0f64, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
+    let (mut asym, mut min_eig, mut skew, mut sym_c, mut grad) =
+        (0.0f64, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
     const H: f64 = 1e-6;
     for _ in 0..samples {
         let q = rng.vec::<N>(std::f64::consts::PI);
@@ -57,8 +62,9 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, se
         asym = asym.max((m - m.transpose()).norm() / scale);
         let d = nalgebra::DMatrix::from_iterator(N, N, m.iter().copied());
         min_eig = min_eig.min(d.symmetric_eigenvalues().min());
-        let mdot: MatN<N> =
-            (model.mass_matrix(&mut ws, &(q + v * H)) - model.mass_matrix(&mut ws, &(q - v * H))) / (2.0 * H);
+        let mdot: MatN<N> = (model.mass_matrix(&mut ws, &(q + v * H))
+            - model.mass_matrix(&mut ws, &(q - v * H)))
+            / (2.0 * H);
         let c = model.coriolis_matrix(&mut ws, &q, &v);
         let n = mdot - c * 2.0;
         skew = skew.max((n + n.transpose()).norm() / (mdot.norm() + c.norm()).max(1e-12));
@@ -70,7 +76,9 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, se
         for j in 0..N {
             let mut dq = VecN::<N>::zeros();
             dq[j] = H;
-            fd[j] = (model.potential_energy(&mut ws, &(q + dq)) - model.potential_energy(&mut ws, &(q - dq))) / (2.0 * H);
+            fd[j] = (model.potential_energy(&mut ws, &(q + dq))
+                - model.potential_energy(&mut ws, &(q - dq)))
+                / (2.0 * H);
         }
         grad = grad.max((fd - g).norm() / g.norm().max(1.0));
     }
@@ -84,7 +92,9 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, se
     let accel = |ws: &mut D::Workspace, q: &VecN<N>, v: &VecN<N>| {
         let m = model.mass_matrix(ws, q);
         let rhs = -model.nonlinear_effects(ws, q, v);
-        m.cholesky().map(|ch| ch.solve(&rhs)).unwrap_or_else(|| VecN::from_element(f64::NAN))
+        m.cholesky()
+            .map(|ch| ch.solve(&rhs))
+            .unwrap_or_else(|| VecN::from_element(f64::NAN))
     };
     let (mut q, mut v) = (q0, v0);
     let e0 = energy(&mut ws, &q, &v);
@@ -103,7 +113,10 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, se
         v += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
         drift = drift.max((energy(&mut ws, &q, &v) - e0).abs());
     }
-    let escale = e0.abs().max(model.kinetic_energy(&mut ws, &q0, &v0)).max(1e-12);
+    let escale = e0
+        .abs()
+        .max(model.kinetic_energy(&mut ws, &q0, &v0))
+        .max(1e-12);
     let check = |property: &str, worst: f64, tol: f64, detail: String| PropertyCheck {
         property: property.into(),
         worst_residual: worst,
@@ -126,7 +139,12 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(model: &D, samples: usize, se
             1e-6,
             format!("{samples} states"),
         ),
-        check("C(q,x)y = C(q,y)x", sym_c, 1e-12, format!("{samples} states")),
+        check(
+            "C(q,x)y = C(q,y)x",
+            sym_c,
+            1e-12,
+            format!("{samples} states"),
+        ),
         check("G = dU/dq (central differences)", grad, 1e-6, String::new()),
         check(
             "passivity: energy constant with zero torque (RK4, 2 s)",

@@ -238,7 +238,13 @@ pub fn trajectory_constants<const N: usize>(
 }
 
 /// Smallest `|det J| = l1 l2 |sin q2|` of the 2-link arm along a reference over `[t0, t1]` (m^2).
-pub fn planar2_min_det_j(arm: &Planar2, reference: &dyn Reference<2>, t0: f64, t1: f64, dt: f64) -> f64 {
+pub fn planar2_min_det_j(
+    arm: &Planar2,
+    reference: &dyn Reference<2>,
+    t0: f64,
+    t1: f64,
+    dt: f64,
+) -> f64 {
     let count = ((t1 - t0) / dt).ceil().max(1.0) as usize;
     let (l1, l2) = (arm.params().l1, arm.params().l2);
     (0..=count)
@@ -265,7 +271,9 @@ pub fn planar2_k1_tight(
     let ht = (t1 - t0) / time_samples as f64;
     let hq = std::f64::consts::TAU / angle_samples as f64;
     let mut best = 0.0f64;
-    let trig: Vec<(f64, f64)> = (0..angle_samples).map(|k| (k as f64 * hq).sin_cos()).collect();
+    let trig: Vec<(f64, f64)> = (0..angle_samples)
+        .map(|k| (k as f64 * hq).sin_cos())
+        .collect();
     for i in 0..=time_samples {
         let s = reference.sample(t0 + i as f64 * ht);
         for &(s2, c2) in &trig {
@@ -283,7 +291,11 @@ pub fn planar2_k1_tight(
 /// `Delta G-bar = sup_{q, t} |G(q) - G(q_d(t))|` for the 2-link arm (theory.md §9.3): for each sampled `t` the
 /// sup over `q` is exact (`G` is affine in `(cos q1, cos(q1 + q2))` on a box, the norm convex: the vertices),
 /// and the sampling in `t` is inflated by `k_g v_d dt / 2` (the rate of change of `G(q_d(t))`).
-pub fn planar2_delta_g_bar(arm: &Planar2, reference: &dyn Reference<2>, tc: &TrajectoryConstants) -> Labeled {
+pub fn planar2_delta_g_bar(
+    arm: &Planar2,
+    reference: &dyn Reference<2>,
+    tc: &TrajectoryConstants,
+) -> Labeled {
     let (g1, g2) = arm.gravity_parameters();
     let [t0, t1] = tc.window;
     let count = ((t1 - t0) / tc.dt).ceil().max(1.0) as usize;

@@ -106,7 +106,10 @@ pub struct Series {
 /// above `hi` and the first below `lo`. Returns the decay rate `-slope` (1/s).
 pub fn fit_decay(t: &[f64], d: &[f64], lo: f64, hi: f64) -> Option<f64> {
     let start = d.iter().rposition(|&x| x > hi).map_or(0, |i| i + 1);
-    let end = d[start..].iter().position(|&x| x < lo).map_or(d.len(), |i| start + i);
+    let end = d[start..]
+        .iter()
+        .position(|&x| x < lo)
+        .map_or(d.len(), |i| start + i);
     if end < start + 10 {
         return None;
     }
@@ -145,7 +148,12 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
     let (mut viol44, mut min_slack) = (0usize, f64::INFINITY);
     let (mut vt, mut ve, mut vde, mut vsand) = (0usize, 0usize, 0usize, 0usize);
     let (mut band_e, mut band_de) = (0.0f64, 0.0f64);
-    let (mut v_lo, mut v_hi, mut vd_lo, mut vd_hi) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut v_lo, mut v_hi, mut vd_lo, mut vd_hi) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for i in 0..traj.len() {
         let t = traj.t[i];
         let q = VecN::<N>::from_column_slice(traj.q_at(i));
@@ -153,11 +161,24 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
         let r = reference.sample(t);
         let qd = VecN::<N>::from_column_slice(traj.q_ref_at(i));
         let vd = VecN::<N>::from_column_slice(traj.v_ref_at(i));
-        let vdot = lyapunov_rate(model, &mut ws, gains, knobs.alpha, &q, &v, &qd, &vd, &r.a, desired_gravity);
+        let vdot = lyapunov_rate(
+            model,
+            &mut ws,
+            gains,
+            knobs.alpha,
+            &q,
+            &v,
+            &qd,
+            &vd,
+            &r.a,
+            desired_gravity,
+        );
         let (x, y) = ((q - qd).norm(), (v - vd).norm());
         let lyap = traj.lyapunov[i];
         let bound = bounds.map_or(f64::NAN, |b| {
-            -(1.0 - knobs.theta) * b.a1 * x * x / (knobs.alpha + x) - (1.0 - knobs.theta) * b.a2 * y * y + b.epsilon
+            -(1.0 - knobs.theta) * b.a1 * x * x / (knobs.alpha + x)
+                - (1.0 - knobs.theta) * b.a2 * y * y
+                + b.epsilon
         });
         if let Some(b) = bounds {
             let slack = bound - vdot;
@@ -167,7 +188,9 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
                 viol44 += 1;
             }
             let tol = 1e-9 * (lyap.abs() + 1.0);
-            if lyap < b.eta1 * x * x + b.eta2 * y * y - tol || lyap > b.eta3 * x * x + b.eta4 * y * y + tol {
+            if lyap < b.eta1 * x * x + b.eta2 * y * y - tol
+                || lyap > b.eta3 * x * x + b.eta4 * y * y + tol
+            {
                 vsand += 1;
             }
         }
@@ -199,12 +222,18 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
         s.vdot_bound.push(bound);
     }
     let (observed_rate, rate_method) = if reference.is_set_point() {
-        (fit_decay(&s.t, &s.e, 1e-7, 1e-2), "fit of ln |e| between 1e-2 and 1e-7 rad".to_string())
+        (
+            fit_decay(&s.t, &s.e, 1e-7, 1e-2),
+            "fit of ln |e| between 1e-2 and 1e-7 rad".to_string(),
+        )
     } else if let Some(o) = other {
         let d: Vec<f64> = (0..traj.len().min(o.len()))
             .map(|i| {
                 (0..N)
-                    .map(|j| (traj.q_at(i)[j] - o.q_at(i)[j]).powi(2) + (traj.v_at(i)[j] - o.v_at(i)[j]).powi(2))
+                    .map(|j| {
+                        (traj.q_at(i)[j] - o.q_at(i)[j]).powi(2)
+                            + (traj.v_at(i)[j] - o.v_at(i)[j]).powi(2)
+                    })
                     .sum::<f64>()
                     .sqrt()
             })

@@ -12,7 +12,13 @@ use crate::AnalysisError;
 use nalgebra::{Complex, DMatrix};
 
 /// Smallest uniform scale `s >= s_min` of both gains whose `r1*` is at most `target` (rad), by bisection.
-pub fn scale_for_r1(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant, target: f64) -> Option<f64> {
+pub fn scale_for_r1(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    variant: Variant,
+    target: f64,
+) -> Option<f64> {
     let s_min = crate::certificate::min_scale(inp, g, k, variant)?;
     let r1 = |s: f64| {
         certify_tracking(inp, &g.scaled(s), k, variant)
@@ -86,12 +92,18 @@ fn spd_sqrt(m: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
 /// # Errors
 /// [`AnalysisError::Invalid`] when the counts differ, a pole is not in the open left half-plane, or `mass` is not
 /// positive definite.
-pub fn place_poles(mass: &DMatrix<f64>, pairs: &[PolePair]) -> Result<(DMatrix<f64>, DMatrix<f64>), AnalysisError> {
+pub fn place_poles(
+    mass: &DMatrix<f64>,
+    pairs: &[PolePair],
+) -> Result<(DMatrix<f64>, DMatrix<f64>), AnalysisError> {
     let n = mass.nrows();
     if pairs.len() != n {
         return Err(AnalysisError::Invalid {
             key: "--poles".into(),
-            reason: format!("expected {n} pole pairs (one per joint), got {}", pairs.len()),
+            reason: format!(
+                "expected {n} pole pairs (one per joint), got {}",
+                pairs.len()
+            ),
         });
     }
     let mut p = DMatrix::zeros(n, n);
@@ -112,11 +124,18 @@ pub fn place_poles(mass: &DMatrix<f64>, pairs: &[PolePair]) -> Result<(DMatrix<f
 }
 
 /// `A_cl = [[0, I], [-M^-1 Kp, -M^-1 Kd]]` (2n x 2n).
-pub fn closed_loop_matrix(mass: &DMatrix<f64>, kp: &DMatrix<f64>, kd: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
+pub fn closed_loop_matrix(
+    mass: &DMatrix<f64>,
+    kp: &DMatrix<f64>,
+    kd: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, AnalysisError> {
     let n = mass.nrows();
-    let minv = mass.clone().try_inverse().ok_or(AnalysisError::Singular { what: "M(q0)".into() })?;
+    let minv = mass.clone().try_inverse().ok_or(AnalysisError::Singular {
+        what: "M(q0)".into(),
+    })?;
     let mut a = DMatrix::zeros(2 * n, 2 * n);
-    a.view_mut((0, n), (n, n)).copy_from(&DMatrix::identity(n, n));
+    a.view_mut((0, n), (n, n))
+        .copy_from(&DMatrix::identity(n, n));
     a.view_mut((n, 0), (n, n)).copy_from(&(-(&minv * kp)));
     a.view_mut((n, n), (n, n)).copy_from(&(-(&minv * kd)));
     Ok(a)
@@ -133,17 +152,46 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<Complex<f64>> {
 ///
 /// # Errors
 /// [`AnalysisError::Singular`] when `A` has two eigenvalues summing to zero (e.g. it is not Hurwitz on an axis).
-pub fn lyapunov_equation(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
+pub fn lyapunov_equation(
+    a: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, AnalysisError> {
     let n = a.nrows();
     let at = a.transpose();
     let eye = DMatrix::<f64>::identity(n, n);
     // vec(A^T P + P A) = (I kron A^T + A^T kron I) vec(P) for column-major vec.
     let big = eye.kronecker(&at) + at.kronecker(&eye);
     let rhs = DMatrix::from_column_slice(n * n, 1, (-q).as_slice());
-    let sol = big
-        .lu()
-        .solve(&rhs)
-        .ok_or(AnalysisError::Singular { what: "the Lyapunov equation".into() })?;
+    let sol = big.lu().solve(&rhs).ok_or(AnalysisError::Singular {
+        what: "the Lyapunov equation".into(),
+    })?;
     let p = DMatrix::from_column_slice(n, n, sol.as_slice());
     Ok((&p + p.transpose()) * 0.5)
+}
+
+/// Coefficients `[1, c1, ..., cn]` of `det(s I - A) = s^n + c1 s^(n-1) + ... + cn` (Faddeev-LeVerrier).
+pub fn characteristic_polynomial(a: &DMatrix<f64>) -> Vec<f64> {
+    let n = a.nrows();
+    let mut coeffs = vec![1.0];
+    let mut m = DMatrix::<f64>::zeros(n, n);
+    for k in 1..=n {
+        m = a * &m + DMatrix::identity(n, n) * coeffs[k - 1];
+        let c = -(a * &m).trace() / k as f64;
+        coeffs.push(c);
+    }
+    coeffs
+}
+
+/// Coefficients of `prod_j (s^2 + d_j s + p_j)` for the requested pole pairs.
+pub fn requested_polynomial(pairs: &[PolePair]) -> Vec<f64> {
+    pairs.iter().fold(vec![1.0], |acc, pair| {
+        let (p, d) = pair.coefficients();
+        let mut out = vec![0.0; acc.len() + 2];
+        for (i, &c) in acc.iter().enumerate() {
+            out[i] += c;
+            out[i + 1] += c * d;
+            out[i + 2] += c * p;
+        }
+        out
+    })
 }

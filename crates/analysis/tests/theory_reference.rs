@@ -3,11 +3,12 @@
 //! 1e-2 for grid-dependent tightenings.
 
 use armctl_analysis::certificate::{
-    certify_tracking, desired_gravity_set_point, initial_bounds, level_set, min_scale, optimize_knobs,
-    takegaki_arimoto, velocity_rebound, GainBounds, Inputs, Knobs, Status, Variant,
+    certify_tracking, desired_gravity_set_point, initial_bounds, level_set, min_scale,
+    optimize_knobs, takegaki_arimoto, velocity_rebound, GainBounds, Inputs, Knobs, Status, Variant,
 };
 use armctl_analysis::constants::{
-    planar2_constants, planar2_k1_tight, trajectory_constants, Label, Labeled, RobotConstants, TrajectoryConstants,
+    planar2_constants, planar2_k1_tight, trajectory_constants, Label, Labeled, RobotConstants,
+    TrajectoryConstants,
 };
 use armctl_control::reference::{CircleParams, PlanarCircle};
 use armctl_control::Reference;
@@ -70,7 +71,10 @@ fn robot_and_trajectory_constants() {
     close("lambda_m", rc.lambda_m.value, 0.0343353, EXACT);
     close("lambda_M", rc.lambda_big_m.value, 1.22066, EXACT);
     close("k_C", rc.k_c.value, 0.287808, SAMPLED);
-    assert!(rc.k_c.value >= 0.175 * 1.6444905, "k_C must bound the exact value from above");
+    assert!(
+        rc.k_c.value >= 0.175 * 1.6444905,
+        "k_C must bound the exact value from above"
+    );
     assert_eq!(rc.k_c.label, Label::Rigorous);
     close("k_g", rc.k_g.value, 39.1858, EXACT);
     close("G-bar", rc.g_bar.value, 38.3486, EXACT);
@@ -85,9 +89,21 @@ fn robot_and_trajectory_constants() {
 #[test]
 fn thesis_certificate_section_10_2() {
     let (rc, tc) = setup();
-    let cert = certify_tracking(&inputs(&rc, &tc), &thesis_gains(), &Knobs::default(), Variant::GravityTracking);
-    assert_eq!(cert.status, Status::CertifiedNumerical, "v_d, a_d are sampled estimates");
-    assert!(!cert.vacuous, "r1* = 1.54 < pi, and no velocity limit given");
+    let cert = certify_tracking(
+        &inputs(&rc, &tc),
+        &thesis_gains(),
+        &Knobs::default(),
+        Variant::GravityTracking,
+    );
+    assert_eq!(
+        cert.status,
+        Status::CertifiedNumerical,
+        "v_d, a_d are sampled estimates"
+    );
+    assert!(
+        !cert.vacuous,
+        "r1* = 1.54 < pi, and no velocity limit given"
+    );
     let d = &cert.derived;
     close("K1", d.k1.value, 141.515, SAMPLED);
     close("K2", d.k2.value, 2.1120, SAMPLED);
@@ -112,14 +128,24 @@ fn thesis_certificate_section_10_2() {
     // With a realistic velocity limit r2* is vacuous (theory.md §11.2).
     let mut inp = inputs(&rc, &tc);
     inp.velocity_limit = Some(10.0);
-    let cert = certify_tracking(&inp, &thesis_gains(), &Knobs::default(), Variant::GravityTracking);
+    let cert = certify_tracking(
+        &inp,
+        &thesis_gains(),
+        &Knobs::default(),
+        Variant::GravityTracking,
+    );
     assert!(cert.vacuous && cert.vacuous_reasons[0].contains("r2*"));
 }
 
 #[test]
 fn initial_states_of_section_10_3() {
     let (rc, tc) = setup();
-    let cert = certify_tracking(&inputs(&rc, &tc), &thesis_gains(), &Knobs::default(), Variant::GravityTracking);
+    let cert = certify_tracking(
+        &inputs(&rc, &tc),
+        &thesis_gains(),
+        &Knobs::default(),
+        Variant::GravityTracking,
+    );
     let b = cert.bounds.unwrap();
     let a = initial_bounds(&b, &Knobs::default(), 541.7);
     close("E0 (A)", a.e0, 1.543, SAMPLED);
@@ -143,9 +169,14 @@ fn dependence_on_alpha_section_10_2_table() {
             alpha,
             ..Knobs::default()
         };
-        let b = certify_tracking(&inputs(&rc, &tc), &thesis_gains(), &k, Variant::GravityTracking)
-            .bounds
-            .unwrap();
+        let b = certify_tracking(
+            &inputs(&rc, &tc),
+            &thesis_gains(),
+            &k,
+            Variant::GravityTracking,
+        )
+        .bounds
+        .unwrap();
         let tol = 2e-3; // the table is printed to 3-4 digits
         close(&format!("a2 at alpha {alpha}"), b.a2, a2, tol);
         close(&format!("epsilon at alpha {alpha}"), b.epsilon, eps, tol);
@@ -160,7 +191,13 @@ fn dependence_on_alpha_section_10_2_table() {
 fn smallest_certified_scale_section_11_1() {
     let (rc, tc) = setup();
     let inp = inputs(&rc, &tc);
-    let s = min_scale(&inp, &thesis_gains(), &Knobs::default(), Variant::GravityTracking).unwrap();
+    let s = min_scale(
+        &inp,
+        &thesis_gains(),
+        &Knobs::default(),
+        Variant::GravityTracking,
+    )
+    .unwrap();
     close("s_min(alpha = 2)", s, 0.04445, SAMPLED);
     for (alpha, want) in [(1.5, 0.05910), (5.0, 0.02662)] {
         let k = Knobs {
@@ -171,7 +208,12 @@ fn smallest_certified_scale_section_11_1() {
         close(&format!("s_min(alpha = {alpha})"), s, want, SAMPLED);
     }
     // Below s_min the status is NOT CERTIFIED, with the failing condition named.
-    let cert = certify_tracking(&inp, &thesis_gains().scaled(0.04), &Knobs::default(), Variant::GravityTracking);
+    let cert = certify_tracking(
+        &inp,
+        &thesis_gains().scaled(0.04),
+        &Knobs::default(),
+        Variant::GravityTracking,
+    );
     assert_eq!(cert.status, Status::NotCertified);
     assert!(cert.conditions.iter().any(|c| !c.holds()));
     assert!(cert.bounds.is_none());
@@ -236,25 +278,41 @@ fn tightenings_of_section_7() {
     close("K1_tight", k1, 79.06, GRID);
     let mut tight = inputs(&rc, &tc);
     tight.k1_override = Some(Labeled::new(k1, Label::Estimate, "tight"));
-    let bt = certify_tracking(&tight, &thesis_gains(), &k, Variant::GravityTracking).bounds.unwrap();
+    let bt = certify_tracking(&tight, &thesis_gains(), &k, Variant::GravityTracking)
+        .bounds
+        .unwrap();
     close("r1 with K1_tight", bt.r1, 0.761, GRID);
     close("rate with K1_tight", bt.rate, 0.119, GRID);
     // Best knobs: never worse than theory.md's alpha = 1.19, mu = 2 (r1 = 1.438).
     let best = optimize_knobs(&inp, &thesis_gains(), Variant::GravityTracking).unwrap();
-    assert!(best.bounds.as_ref().unwrap().r1 <= 1.438 * (1.0 + SAMPLED), "{:?}", best.knobs);
+    assert!(
+        best.bounds.as_ref().unwrap().r1 <= 1.438 * (1.0 + SAMPLED),
+        "{:?}",
+        best.knobs
+    );
 }
 
 #[test]
 fn set_point_results_of_section_9() {
     let (rc, _) = setup();
-    let ta = takegaki_arimoto(&rc, &thesis_gains(), &Knobs::default(), &[0.1, 1.0, std::f64::consts::PI]);
+    let ta = takegaki_arimoto(
+        &rc,
+        &thesis_gains(),
+        &Knobs::default(),
+        &[0.1, 1.0, std::f64::consts::PI],
+    );
     assert_eq!(ta.status, Status::Certified);
     for ((_, got), want) in ta.rates.iter().zip([0.315, 0.221, 0.129]) {
         close("Takegaki-Arimoto rate", *got, want, SAMPLED * 3.0);
     }
     let dg = desired_gravity_set_point(&rc, &thesis_gains());
     assert_eq!(dg.status, Status::Certified);
-    close("desired gravity s_min", dg.min_scale.unwrap(), 0.0653, SAMPLED);
+    close(
+        "desired gravity s_min",
+        dg.min_scale.unwrap(),
+        0.0653,
+        SAMPLED,
+    );
     let low = desired_gravity_set_point(&rc, &thesis_gains().scaled(0.05));
     assert_eq!(low.status, Status::NotCertified);
 }
@@ -266,7 +324,12 @@ fn desired_gravity_tracking_section_9_3() {
     let dg = armctl_analysis::constants::planar2_delta_g_bar(&Planar2::thesis(), &circle(), &tc);
     close("Delta G-bar", dg.value, 69.94, SAMPLED);
     inp.k1_override = None;
-    let cert = armctl_analysis::certificate::certify_desired_gravity(&inp, &thesis_gains(), &Knobs::default(), dg);
+    let cert = armctl_analysis::certificate::certify_desired_gravity(
+        &inp,
+        &thesis_gains(),
+        &Knobs::default(),
+        dg,
+    );
     let b = cert.bounds.unwrap();
     close("a1", b.a1, 488.70, SAMPLED);
     close("r1*", b.r1, 2.712, SAMPLED);

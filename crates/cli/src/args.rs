@@ -19,6 +19,12 @@ pub enum Command {
     Run(RunArgs),
     /// Run several controllers on one scenario and compare them in one table and overlaid plots.
     Compare(CompareArgs),
+    /// Lyapunov certificate of the gains (shared/theory.md), with the simulation beside it on request.
+    Certify(CertifyArgs),
+    /// Check the model properties the certificate relies on (SPD inertia, skew Mdot - 2C, ...).
+    CheckModel(CheckModelArgs),
+    /// Gain design: certified gain scales, pole placement on the linearised model, Lyapunov equation.
+    Tune(TuneArgs),
     /// Benchmarks.
     Bench {
         /// What to benchmark.
@@ -138,6 +144,94 @@ pub struct BenchSimArgs {
     #[arg(long, default_value_t = 200)]
     pub runs: usize,
     /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Scenario overrides.
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+/// `armctl certify`.
+#[derive(Debug, Args)]
+pub struct CertifyArgs {
+    /// Scenario file (TOML) or built-in name; default: the thesis scenario.
+    pub scenario: Option<String>,
+    /// Lyapunov parameter alpha (default 2).
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Square-completion weight theta in (0, 1) (default 1/2).
+    #[arg(long)]
+    pub theta: Option<f64>,
+    /// Young weight mu (default 1).
+    #[arg(long)]
+    pub mu: Option<f64>,
+    /// Cross-term weight c (default 1).
+    #[arg(long)]
+    pub c: Option<f64>,
+    /// Multiply both gains by S.
+    #[arg(long)]
+    pub scale: Option<f64>,
+    /// Search (alpha, theta, mu, c) on a grid for the smallest r1*.
+    #[arg(long)]
+    pub optimize: bool,
+    /// Run the scenario and show the simulation next to the certificate.
+    #[arg(long)]
+    pub simulate: bool,
+    /// Velocity limit (rad/s) for the VACUOUS test on r2*.
+    #[arg(long)]
+    pub velocity_limit: Option<f64>,
+    /// Print certificate.json to stdout instead of the report.
+    #[arg(long)]
+    pub json: bool,
+    /// Output folder (default: out/<scenario name>/certify/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Do not draw figures.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Scenario overrides.
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+/// `armctl check-model`.
+#[derive(Debug, Args)]
+pub struct CheckModelArgs {
+    /// Scenario file (TOML) or built-in name whose robot is checked; default: the thesis scenario.
+    pub scenario: Option<String>,
+    /// Random states to sample.
+    #[arg(long, default_value_t = 2000)]
+    pub samples: usize,
+    /// Seed of the sample states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `armctl tune`.
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// Scenario file (TOML) or built-in name; default: the thesis scenario.
+    pub scenario: Option<String>,
+    /// Report the smallest uniform scale of the scenario's gains reaching r1* <= R (rad).
+    #[arg(long)]
+    pub target_r1: Option<f64>,
+    /// Closed-loop poles per joint for pole placement: `re1,re2;...` (two real poles) or `re+imi` (a complex pair
+    /// re +- i im), joints separated by `;`. Example: `-20,-30;-25+5i`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub poles: Option<String>,
+    /// Critically damped placement at this bandwidth (rad/s): both poles of every joint at -W.
+    #[arg(long)]
+    pub bandwidth: Option<f64>,
+    /// Configuration of the linearisation (rad); default the scenario's initial q.
+    #[arg(long, allow_hyphen_values = true)]
+    pub at: Option<String>,
+    /// Lyapunov parameter alpha for the certified scales (default 2).
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Print JSON.
     #[arg(long)]
     pub json: bool,
     /// Scenario overrides.

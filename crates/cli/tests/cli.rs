@@ -306,3 +306,135 @@ fn scenario_prints_the_embedded_thesis_toml() {
         armctl_sim::scenario::THESIS_TOML
     );
 }
+
+#[test]
+fn certify_reports_the_corrected_theorem_with_evidence() {
+    let dir = temp_dir("certify");
+    let o = armctl(&["certify", "--simulate", "--json", "--out", "c"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(c["status"], "CERTIFIED (numerical constants)");
+    assert_eq!(c["vacuous"], false);
+    for k in ["alpha", "theta", "mu", "c"] {
+        assert!(c["knobs"][k].is_number(), "knobs.{k}");
+    }
+    for k in [
+        "lambda_m", "lambda_M", "k_C", "k_g", "v_d", "a_d", "K1", "K2", "K4", "K5", "K6",
+    ] {
+        let e = &c["constants"][k];
+        assert!(
+            e["value"].is_number() && e["label"].is_string() && e["method"].is_string(),
+            "constants.{k}: {e}"
+        );
+    }
+    for k in [
+        "a1", "a2", "eta1", "eta2", "eta3", "eta4", "eta6", "epsilon", "delta", "E_star", "r1",
+        "r2", "rate",
+    ] {
+        assert!(c["certificate"][k].is_number(), "certificate.{k}");
+    }
+    let r1 = c["certificate"]["r1"].as_f64().unwrap();
+    assert!((r1 - 1.54283).abs() < 2e-3, "{r1}");
+    assert_eq!(c["simulation"]["violations_4_4"], 0);
+    assert!(dir.join("c/certificate.json").exists());
+    for f in ["certificate_error", "certificate_v", "certificate_vdot"] {
+        assert!(dir.join(format!("c/{f}.png")).exists(), "{f}");
+    }
+    let text = String::from_utf8_lossy(&o.stdout).to_lowercase();
+    assert!(!text.contains("globally exponentially stable"));
+}
+
+#[test]
+fn certify_scales_knobs_and_failures() {
+    let dir = temp_dir("certify2");
+    let o = armctl(
+        &["certify", "--scale", "0.04", "--no-figures", "--out", "c"],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("STATUS: NOT CERTIFIED") && text.contains("C2 fails"),
+        "{text}"
+    );
+    let o = armctl(
+        &[
+            "certify",
+            "--controller",
+            "computed-torque",
+            "--no-figures",
+            "--out",
+            "c",
+        ],
+        &dir,
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("STATUS: NOT APPLICABLE") && text.contains("does not cover"),
+        "{text}"
+    );
+    let o = armctl(
+        &[
+            "certify",
+            "--alpha",
+            "1.5",
+            "--json",
+            "--no-figures",
+            "--out",
+            "c",
+        ],
+        &dir,
+    );
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(c["knobs"]["alpha"], 1.5);
+    assert!((c["certificate"]["r1"].as_f64().unwrap() - 1.565).abs() < 3e-3);
+    let o = armctl(
+        &[
+            "certify",
+            "--optimize",
+            "--json",
+            "--no-figures",
+            "--out",
+            "c",
+        ],
+        &dir,
+    );
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(c["certificate"]["r1"].as_f64().unwrap() <= 1.4395);
+    let o = armctl(&["certify", "--theta", "1.5"], &dir);
+    assert!(!o.status.success() && stderr(&o).contains("theta"));
+}
+
+#[test]
+fn tune_and_check_model() {
+    let dir = temp_dir("tune");
+    let o = armctl(
+        &[
+            "tune",
+            "--target-r1",
+            "1",
+            "--poles",
+            "-20,-30;-25+5i",
+            "--json",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!((t["s_min"].as_f64().unwrap() - 0.04445).abs() < 5e-5);
+    assert!((t["s_for_target_r1"].as_f64().unwrap() - 1.397).abs() < 0.02);
+    let want = [[-30.0, 0.0], [-25.0, -5.0], [-25.0, 5.0], [-20.0, 0.0]];
+    for (g, w) in t["achieved_poles"].as_array().unwrap().iter().zip(want) {
+        assert!(
+            (g[0].as_f64().unwrap() - w[0]).abs() < 1e-9
+                && (g[1].as_f64().unwrap() - w[1]).abs() < 1e-9,
+            "{g}"
+        );
+    }
+    let o = armctl(&["tune", "--poles", "1,2;-1,-2"], &dir);
+    assert!(!o.status.success() && stderr(&o).contains("negative real parts"));
+    let o = armctl(&["check-model", "--samples", "200"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(text.matches("PASS").count(), 6, "{text}");
+}

@@ -1,8 +1,11 @@
 //! One file per subcommand.
 
 mod bench;
+mod certify;
+mod check_model;
 mod compare;
 mod run;
+mod tune;
 
 use crate::args::{BenchCommand, Cli, Command};
 use anyhow::Result;
@@ -13,6 +16,9 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Run(a) => run::run(a),
         Command::Compare(a) => compare::compare(a),
+        Command::Certify(a) => certify::certify(a),
+        Command::CheckModel(a) => check_model::check_model(a),
+        Command::Tune(a) => tune::tune(a),
         Command::Bench { what } => match what {
             BenchCommand::Sim(a) => bench::sim(a),
         },

@@ -1,0 +1,568 @@
+//! `certify` for a whole scenario: applicability (A1-A5), the result that fits the controller and reference,
+//! constants, certificate, initial-state bounds, tightenings, and (optionally) simulation evidence.
+
+use crate::certificate::{
+    certify_desired_gravity, certify_tracking, desired_gravity_set_point, initial_bounds,
+    level_set, optimize_knobs, takegaki_arimoto, velocity_rebound, Certificate, GainBounds,
+    InitialBounds, Inputs, Knobs, SetPointResult, Status, Tightening, Variant,
+};
+use crate::constants::{
+    planar2_constants, planar2_delta_g_bar, planar2_k1_tight, planar2_min_det_j,
+    trajectory_constants, Label, Labeled, RobotConstants, TrajectoryConstants,
+};
+use crate::evidence::{check_run, Evidence, Series};
+use armctl_control::lyapunov::thesis_v;
+use armctl_control::{ControlLaw, Reference};
+use armctl_dynamics::{Dynamics, JointKind};
+use armctl_sim::scenario::{LoopReference, Scenario, Setup};
+use armctl_sim::{ControlTiming, Trajectory};
+use serde::Serialize;
+
+/// Options of `armctl certify`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CertifyOptions {
+    /// Knobs (default theory.md §12's).
+    pub knobs: Knobs,
+    /// Search the knobs on a grid for the smallest `r1*`.
+    pub optimize: bool,
+    /// Run the scenario and compare.
+    pub simulate: bool,
+    /// Velocity limit for the VACUOUS test (rad/s).
+    pub velocity_limit: Option<f64>,
+    /// Sampling interval of the trajectory constants (s).
+    pub trajectory_dt: f64,
+}
+
+impl Default for CertifyOptions {
+    fn default() -> Self {
+        Self {
+            knobs: Knobs::default(),
+            optimize: false,
+            simulate: false,
+            velocity_limit: None,
+            trajectory_dt: 5e-6,
+        }
+    }
+}
+
+/// One applicability check.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Assumption {
+    /// `A1` .. `A5`.
+    pub name: String,
+    /// What it requires.
+    pub requirement: String,
+    /// Whether it holds.
+    pub holds: bool,
+    /// Why not, or how it was checked.
+    pub detail: String,
+}
+
+/// The constants as reported (`constants` in certificate.json).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[allow(non_snake_case)]
+pub struct ConstantsReport {
+    /// `lambda_m`.
+    pub lambda_m: Labeled,
+    /// `lambda_M`.
+    pub lambda_M: Labeled,
+    /// `k_C`.
+    pub k_C: Labeled,
+    /// `k_g`.
+    pub k_g: Labeled,
+    /// `G-bar`.
+    pub G_bar: Labeled,
+    /// `v_d`.
+    pub v_d: Labeled,
+    /// `a_d`.
+    pub a_d: Labeled,
+    /// `K1`.
+    pub K1: Labeled,
+    /// `K2`.
+    pub K2: Labeled,
+    /// `K4`.
+    pub K4: Labeled,
+    /// `K5`.
+    pub K5: Labeled,
+    /// `K6`.
+    pub K6: Labeled,
+    /// `Delta G-bar` (desired-gravity tracking only).
+    pub Delta_G_bar: Option<Labeled>,
+}
+
+/// The certificate numbers as reported (`certificate` in certificate.json).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[allow(non_snake_case)]
+pub struct CertificateNumbers {
+    /// `a1`.
+    pub a1: f64,
+    /// `a2`.
+    pub a2: f64,
+    /// `eta1`.
+    pub eta1: f64,
+    /// `eta2`.
+    pub eta2: f64,
+    /// `eta3`.
+    pub eta3: f64,
+    /// `eta4`.
+    pub eta4: f64,
+    /// `eta5(E*)`.
+    pub eta5: f64,
+    /// `eta6`.
+    pub eta6: f64,
+    /// `epsilon`.
+    pub epsilon: f64,
+    /// `delta*` (s).
+    pub delta: f64,
+    /// `E*` (rad).
+    pub E_star: f64,
+    /// `r1*` (rad).
+    pub r1: f64,
+    /// `r2*` (rad/s).
+    pub r2: f64,
+    /// Certified rate (1/s).
+    pub rate: f64,
+}
+
+/// Everything `armctl certify` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CertifyReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Control law.
+    pub controller: String,
+    /// Which result of theory.md applies.
+    pub result: String,
+    /// The verdict.
+    pub status: Status,
+    /// Proved but useless (see `vacuous_reasons`).
+    pub vacuous: bool,
+    /// Why vacuous.
+    pub vacuous_reasons: Vec<String>,
+    /// What exactly is certified, in words.
+    pub statements: Vec<String>,
+    /// Reasons for NOT APPLICABLE / NOT CERTIFIED.
+    pub reasons: Vec<String>,
+    /// A1-A5.
+    pub applicability: Vec<Assumption>,
+    /// Knobs used.
+    pub knobs: Knobs,
+    /// Gain bounds used.
+    pub gains: Option<GainBounds>,
+    /// Constants with labels.
+    pub constants: Option<ConstantsReport>,
+    /// The certificate numbers (tracking results that pass).
+    pub certificate: Option<CertificateNumbers>,
+    /// Conditions with margins.
+    pub conditions: Vec<crate::certificate::Condition>,
+    /// Smallest uniform gain scale that passes every condition.
+    pub min_scale: Option<f64>,
+    /// Bounds for the scenario's initial state.
+    pub initial: Option<InitialBounds>,
+    /// Tightened bounds, each with its method.
+    pub tightenings: Vec<Tightening>,
+    /// Set-point results (§9.1, §9.2), when the reference is a set point.
+    pub set_point: Option<SetPointResult>,
+    /// Smallest `|det J|` along a Cartesian path (m^2).
+    pub min_det_j: Option<f64>,
+    /// Simulation evidence (not a proof).
+    pub simulation: Option<Evidence>,
+    /// The full tracking certificate (for the JSON and figures).
+    #[serde(skip)]
+    pub full: Option<Certificate>,
+    /// Per-sample series of the simulation (figures).
+    #[serde(skip)]
+    pub series: Option<Series>,
+}
+
+fn exact_reference<const N: usize>(r: &LoopReference<N>) -> &dyn Reference<N> {
+    match r {
+        LoopReference::Table(t) => t.inner(),
+        LoopReference::Exact(e) => e.as_ref(),
+    }
+}
+
+fn numbers(c: &Certificate) -> Option<CertificateNumbers> {
+    c.bounds.as_ref().map(|b| CertificateNumbers {
+        a1: b.a1,
+        a2: b.a2,
+        eta1: b.eta1,
+        eta2: b.eta2,
+        eta3: b.eta3,
+        eta4: b.eta4,
+        eta5: b.eta5,
+        eta6: b.eta6,
+        epsilon: b.epsilon,
+        delta: b.delta,
+        E_star: b.e_star,
+        r1: b.r1,
+        r2: b.r2,
+        rate: b.rate,
+    })
+}
+
+fn constants_report(
+    rc: &RobotConstants,
+    tc: &TrajectoryConstants,
+    c: &Certificate,
+) -> ConstantsReport {
+    ConstantsReport {
+        lambda_m: rc.lambda_m.clone(),
+        lambda_M: rc.lambda_big_m.clone(),
+        k_C: rc.k_c.clone(),
+        k_g: rc.k_g.clone(),
+        G_bar: rc.g_bar.clone(),
+        v_d: tc.v_d.clone(),
+        a_d: tc.a_d.clone(),
+        K1: c.derived.k1.clone(),
+        K2: c.derived.k2.clone(),
+        K4: c.derived.k4.clone(),
+        K5: c.derived.k5.clone(),
+        K6: c.derived.k6.clone(),
+        Delta_G_bar: c.derived.delta_g_bar.clone(),
+    }
+}
+
+/// Certifies the scenario `sc` (already validated by building it).
+///
+/// # Errors
+/// Any error of building the scenario or of the evidence simulation.
+pub fn certify_scenario(
+    sc: &Scenario,
+    opts: &CertifyOptions,
+) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
+    let setup = sc.build()?;
+    let Setup::Planar2(s) = &setup;
+    let law = s.controller.law;
+    let reference = exact_reference(&s.reference);
+    let set_point = reference.is_set_point();
+    let arm = &s.plant;
+    let p = arm.params();
+    // Applicability (theory.md §1).
+    let revolute = arm.joint_kinds().iter().all(|k| *k == JointKind::Revolute);
+    let friction = p.viscous.iter().chain(p.coulomb.iter()).any(|&f| f != 0.0);
+    let sampled = matches!(s.cfg.timing, ControlTiming::Sampled { .. });
+    let mut applicability = vec![
+        Assumption {
+            name: "A1".into(),
+            requirement: "revolute joints only".into(),
+            holds: revolute,
+            detail: "planar2: two revolute joints".into(),
+        },
+        Assumption {
+            name: "A2".into(),
+            requirement: "C from Christoffel symbols (Mdot = C + C^T, C(q,x)y = C(q,y)x)".into(),
+            holds: true,
+            detail: "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into(),
+        },
+        Assumption {
+            name: "A3".into(),
+            requirement: "exact model: exact G cancelled, no friction, no saturation, exact measurements, continuous control".into(),
+            holds: !friction && s.model.is_none() && !sampled,
+            detail: if friction {
+                "the plant has friction".into()
+            } else if s.model.is_some() {
+                "the controller's model differs from the plant".into()
+            } else if sampled {
+                "the controller is sampled (zero-order hold)".into()
+            } else {
+                "exact model, continuous control".into()
+            },
+        },
+    ];
+    let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
+    applicability.push(Assumption {
+        name: "A4".into(),
+        requirement: "q_d of class C^2 with finite v_d, a_d (no singularity crossed)".into(),
+        holds: tc.v_d.value.is_finite() && tc.a_d.value.is_finite(),
+        detail: format!(
+            "v_d = {:.6}, a_d = {:.6} on [{}, {}] s",
+            tc.v_d.value, tc.a_d.value, tc.window[0], tc.window[1]
+        ),
+    });
+    applicability.push(Assumption {
+        name: "A5".into(),
+        requirement: "Kp, Kd symmetric positive definite; e the unwrapped difference q - q_d"
+            .into(),
+        holds: true,
+        detail: "gains validated when the scenario was built; armctl never wraps e".into(),
+    });
+    let g = GainBounds::from_gains(&s.controller.gains);
+    let rc = planar2_constants(arm);
+    let mut report = CertifyReport {
+        scenario: sc.name.clone(),
+        controller: law.name().into(),
+        result: String::new(),
+        status: Status::NotApplicable,
+        vacuous: false,
+        vacuous_reasons: Vec::new(),
+        statements: Vec::new(),
+        reasons: Vec::new(),
+        applicability: applicability.clone(),
+        knobs: opts.knobs,
+        gains: Some(g),
+        constants: None,
+        certificate: None,
+        conditions: Vec::new(),
+        min_scale: None,
+        initial: None,
+        tightenings: Vec::new(),
+        set_point: None,
+        min_det_j: matches!(
+            sc.reference,
+            armctl_sim::scenario::ReferenceSection::Circle { .. }
+        )
+        .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
+        simulation: None,
+        full: None,
+        series: None,
+    };
+    for a in applicability.iter().filter(|a| !a.holds) {
+        report.reasons.push(format!(
+            "{} fails: {} ({})",
+            a.name, a.requirement, a.detail
+        ));
+    }
+    let variant = match (law, set_point) {
+        (ControlLaw::PdGravityTracking, false) => Some(Variant::GravityTracking),
+        (ControlLaw::PdDesiredGravity, false) => Some(Variant::DesiredGravityTracking),
+        (ControlLaw::PdGravityTracking | ControlLaw::PdGravity, true) => {
+            report.result = "Takegaki-Arimoto set point (theory.md 9.1)".into();
+            None
+        }
+        (ControlLaw::PdDesiredGravity, true) => {
+            report.result = "PD with desired gravity, set point (theory.md 9.2)".into();
+            None
+        }
+        (ControlLaw::PdGravity, false) => {
+            report.result = "none".into();
+            report.reasons.push(
+                "pd-gravity damps q', not e': theory.md covers it for set points only (9.1); use pd-gravity-tracking"
+                    .into(),
+            );
+            report.applicability.clear();
+            return Ok(report);
+        }
+        (other, _) => {
+            report.result = "none".into();
+            report.reasons.push(format!(
+                "theory.md does not cover `{other}`: it certifies pd-gravity-tracking and pd-desired-gravity (tracking) \
+                 and pd-gravity / pd-desired-gravity at set points"
+            ));
+            return Ok(report);
+        }
+    };
+    if !report.reasons.is_empty() {
+        return Ok(report);
+    }
+    let Some(variant) = variant else {
+        // Set-point results.
+        let sp = if law == ControlLaw::PdDesiredGravity {
+            desired_gravity_set_point(&rc, &g)
+        } else {
+            takegaki_arimoto(&rc, &g, &opts.knobs, &[0.1, 1.0, std::f64::consts::PI])
+        };
+        report.status = sp.status;
+        report.statements.push(sp.statement.clone());
+        report.conditions = sp.conditions.clone();
+        report.min_scale = sp.min_scale;
+        for c in sp.conditions.iter().filter(|c| !c.holds()) {
+            report.reasons.push(format!(
+                "{} fails: {} (margin {:.6})",
+                c.name, c.requirement, c.margin
+            ));
+        }
+        report.set_point = Some(sp);
+        if opts.simulate {
+            simulate_evidence(sc, &setup, &opts.knobs, None, None, false, &mut report)?;
+        }
+        return Ok(report);
+    };
+    report.result = match variant {
+        Variant::GravityTracking => {
+            "PD + gravity compensation tracking, Theorem 4.1 corrected (theory.md 6)".into()
+        }
+        Variant::DesiredGravityTracking => {
+            "PD + desired gravity compensation tracking (theory.md 9.3)".into()
+        }
+    };
+    let mut inp = Inputs {
+        robot: &rc,
+        trajectory: &tc,
+        k1_override: None,
+        velocity_limit: opts.velocity_limit,
+        error_range: std::f64::consts::PI,
+        delta_g_bar: None,
+    };
+    if variant == Variant::DesiredGravityTracking {
+        inp.delta_g_bar = Some(planar2_delta_g_bar(arm, reference, &tc));
+    }
+    let cert = if opts.optimize {
+        optimize_knobs(&inp, &g, variant)
+            .unwrap_or_else(|| certify_tracking(&inp, &g, &opts.knobs, variant))
+    } else if let Some(dg) = inp.delta_g_bar.clone() {
+        certify_desired_gravity(&inp, &g, &opts.knobs, dg)
+    } else {
+        certify_tracking(&inp, &g, &opts.knobs, variant)
+    };
+    let k = cert.knobs;
+    report.knobs = k;
+    report.status = cert.status;
+    report.vacuous = cert.vacuous;
+    report.vacuous_reasons = cert.vacuous_reasons.clone();
+    report.conditions = cert.conditions.clone();
+    report.min_scale = cert.min_scale;
+    report.constants = Some(constants_report(&rc, &tc, &cert));
+    report.certificate = numbers(&cert);
+    for c in cert.conditions.iter().filter(|c| !c.holds()) {
+        report.reasons.push(format!(
+            "{} fails: {} (margin {:.6}); smallest uniform scale of these gains that passes: {}",
+            c.name,
+            c.requirement,
+            c.margin,
+            cert.min_scale.map_or("none".into(), |s| format!("{s:.5}"))
+        ));
+    }
+    if cert.status == Status::CertifiedNumerical {
+        let estimates: Vec<&str> = [("v_d", &tc.v_d), ("a_d", &tc.a_d), ("k_C", &rc.k_c)]
+            .iter()
+            .filter(|(_, l)| l.label == Label::Estimate)
+            .map(|(n, _)| *n)
+            .collect();
+        report.reasons.push(format!(
+            "numerical constants: {} are sampled estimates",
+            estimates.join(", ")
+        ));
+    }
+    if let Some(b) = &cert.bounds {
+        let x0 = s.x0;
+        let r0 = reference.sample(0.0);
+        let mut ws = arm.workspace();
+        let v0 = thesis_v(
+            &s.controller.gains.kp,
+            &arm.mass_matrix(&mut ws, &x0.q),
+            &(x0.q - r0.q),
+            &(x0.v - r0.v),
+            k.alpha,
+        );
+        let ib = initial_bounds(b, &k, v0);
+        report.statements = vec![
+            format!("ultimate bound: limsup |e| <= r1* = {:.6} rad, limsup |e'| <= r2* = {:.6} rad/s", b.r1, b.r2),
+            format!(
+                "exponential convergence to it at rate >= {:.6} 1/s for initial states with V0 <= eta1 E*^2 = {:.6}; \
+                 from this scenario's initial state (V0 = {:.6}) at rate >= {:.6} 1/s",
+                b.rate,
+                b.eta1 * b.e_star * b.e_star,
+                ib.v0,
+                ib.rate0
+            ),
+            format!("transient bound: |e(t)| <= E0 = {:.6} rad for all t >= 0", ib.e0),
+        ];
+        let ls = level_set(b, &cert.derived, &k);
+        let r1_best = b.r1.min(ls.r1.unwrap_or(f64::INFINITY));
+        report.tightenings.push(ls);
+        if let Some(vr) = velocity_rebound(&rc, &g, &cert.derived, r1_best) {
+            report.tightenings.push(vr);
+        }
+        if variant == Variant::GravityTracking {
+            let k1 = planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000);
+            let mut tight = inp.clone();
+            tight.k1_override = Some(Labeled::derived(
+                k1,
+                &[&tc.v_d, &tc.a_d],
+                "sup over a (t, q2) grid with Lipschitz inflation (theory.md 7.4)",
+            ));
+            let ct = certify_tracking(&tight, &g, &k, variant);
+            if let Some(bt) = ct.bounds {
+                report.tightenings.push(Tightening {
+                    method: format!("tight K1 = {k1:.4} (theory.md 7.4)"),
+                    r1: Some(bt.r1),
+                    r2: Some(bt.r2),
+                    rate: Some(bt.rate),
+                });
+            }
+        }
+        report.initial = Some(ib.clone());
+        if opts.simulate {
+            let b = b.clone();
+            simulate_evidence(
+                sc,
+                &setup,
+                &k,
+                Some(&b),
+                Some(&ib),
+                variant == Variant::DesiredGravityTracking,
+                &mut report,
+            )?;
+        }
+    } else if opts.simulate {
+        simulate_evidence(
+            sc,
+            &setup,
+            &k,
+            None,
+            None,
+            variant == Variant::DesiredGravityTracking,
+            &mut report,
+        )?;
+    }
+    report.full = Some(cert);
+    Ok(report)
+}
+
+fn tight_run(
+    sc: &Scenario,
+    on_reference: bool,
+) -> Result<Trajectory, armctl_sim::scenario::ScenarioError> {
+    let mut t = sc.clone();
+    t.simulation.integrator = "dopri5".into();
+    t.simulation.rtol = 1e-10;
+    t.simulation.atol = 1e-12;
+    t.simulation.reference_table = false;
+    if on_reference {
+        t.initial = armctl_sim::scenario::InitialSection {
+            q: None,
+            v: None,
+            on_reference: true,
+        };
+    }
+    let out = t.build()?.run()?;
+    Ok(out.trajectory)
+}
+
+fn simulate_evidence(
+    sc: &Scenario,
+    setup: &Setup,
+    k: &Knobs,
+    b: Option<&crate::certificate::Bounds>,
+    ib: Option<&InitialBounds>,
+    desired_gravity: bool,
+    report: &mut CertifyReport,
+) -> Result<(), armctl_sim::scenario::ScenarioError> {
+    let Setup::Planar2(s) = setup;
+    let mut scv = sc.clone();
+    scv.simulation.lyapunov_alpha = k.alpha;
+    let main = tight_run(&scv, false)?;
+    let reference = exact_reference(&s.reference);
+    let other = if reference.is_set_point() {
+        None
+    } else {
+        Some(tight_run(&scv, true)?)
+    };
+    let steady_from = s.cfg.t_end * (1.0 - s.steady_fraction);
+    let (ev, series) = check_run(
+        &s.plant,
+        &s.controller.gains,
+        reference,
+        k,
+        b,
+        ib,
+        &main,
+        other.as_ref(),
+        steady_from,
+        desired_gravity,
+    );
+    report.simulation = Some(ev);
+    report.series = Some(series);
+    Ok(())
+}

@@ -1,0 +1,258 @@
+//! The certificate against simulation: a seeded property test over random gains and initial states, the (4.2)
+//! identity against the chain rule, pole placement, the Lyapunov equation and the model checks.
+
+use armctl_analysis::certificate::{Knobs, Status};
+use armctl_analysis::check_model::check_model;
+use armctl_analysis::evidence::lyapunov_rate;
+use armctl_analysis::scenario::{certify_scenario, CertifyOptions};
+use armctl_analysis::tune::{
+    characteristic_polynomial, closed_loop_matrix, eigenvalues, lyapunov_equation, place_poles,
+    requested_polynomial, PolePair,
+};
+use armctl_control::lyapunov::thesis_v;
+use armctl_control::{Gains, Reference};
+use armctl_dynamics::planar2::Planar2;
+use armctl_dynamics::Dynamics;
+use armctl_sim::scenario::{GainSpec, InitialSection, Scenario};
+use nalgebra::{DMatrix, Vector2};
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+
+const POLE_TOL: f64 = 1e-9;
+
+#[test]
+fn whenever_certified_the_simulation_respects_every_bound() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let (mut certified, mut rejected) = (0, 0);
+    for case in 0..24 {
+        let mut sc = Scenario::thesis();
+        // Gains from 0.02x to 5x the thesis's, with independent per-joint ratios.
+        let s: f64 = 10f64.powf(rng.random_range(-1.7..0.7));
+        let kp = vec![
+            800.0 * s * rng.random_range(0.6..1.4),
+            600.0 * s * rng.random_range(0.6..1.4),
+        ];
+        let kd = vec![
+            140.0 * s * rng.random_range(0.6..1.4),
+            120.0 * s * rng.random_range(0.6..1.4),
+        ];
+        sc.controller.kp = GainSpec::Diagonal(kp.clone());
+        sc.controller.kd = GainSpec::Diagonal(kd.clone());
+        sc.initial = InitialSection {
+            q: Some(vec![
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            ]),
+            v: Some(vec![
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+            ]),
+            on_reference: false,
+        };
+        sc.simulation.t_end = 3.0;
+        let opts = CertifyOptions {
+            simulate: true,
+            ..CertifyOptions::default()
+        };
+        let r = certify_scenario(&sc, &opts).unwrap();
+        let all_hold = r.conditions.iter().all(|c| c.holds());
+        match r.status {
+            Status::Certified | Status::CertifiedNumerical => {
+                assert!(all_hold, "case {case}: certified with a failing condition");
+                let ev = r.simulation.as_ref().unwrap();
+                assert_eq!(
+                    ev.violations_4_4, 0,
+                    "case {case} (kp {kp:?}, kd {kd:?}): (4.4) violated"
+                );
+                assert_eq!(ev.violations_transient, 0, "case {case}: |e| > E0");
+                assert_eq!(ev.violations_envelope_e, 0, "case {case}: |e| envelope");
+                assert_eq!(ev.violations_envelope_de, 0, "case {case}: |e'| envelope");
+                assert_eq!(ev.violations_sandwich, 0, "case {case}: V outside (4.1)");
+                certified += 1;
+            }
+            Status::NotCertified => {
+                assert!(
+                    !all_hold,
+                    "case {case}: not certified although every condition holds"
+                );
+                assert!(r.certificate.is_none());
+                rejected += 1;
+            }
+            Status::NotApplicable => {
+                panic!("case {case}: unexpected NOT APPLICABLE: {:?}", r.reasons)
+            }
+        }
+    }
+    assert!(
+        certified >= 5 && rejected >= 3,
+        "{certified} certified, {rejected} rejected: widen the sample"
+    );
+}
+
+#[test]
+fn equation_4_2_matches_the_chain_rule_along_a_run() {
+    let sc = Scenario::thesis();
+    let mut tight = sc.clone();
+    tight.simulation.rtol = 1e-11;
+    tight.simulation.atol = 1e-13;
+    tight.simulation.reference_table = false;
+    tight.simulation.record_dt = 1e-4;
+    tight.simulation.t_end = 1.0;
+    let out = tight.build().unwrap().run().unwrap();
+    let traj = &out.trajectory;
+    let arm = Planar2::thesis();
+    let reference = armctl_control::reference::PlanarCircle::new(
+        arm.clone(),
+        armctl_control::reference::CircleParams {
+            center: [0.2, 0.2],
+            radius: 0.075,
+            frequency_hz: 2.0,
+            phase: 0.0,
+            branch: armctl_dynamics::planar2::ElbowBranch::ElbowDown,
+        },
+    )
+    .unwrap();
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let mut ws = arm.workspace();
+    let v_at = |i: usize, ws: &mut <Planar2 as Dynamics<2>>::Workspace| {
+        let q = Vector2::from_column_slice(traj.q_at(i));
+        let v = Vector2::from_column_slice(traj.v_at(i));
+        let r = reference.sample(traj.t[i]);
+        thesis_v(
+            &gains.kp,
+            &arm.mass_matrix(ws, &q),
+            &(q - r.q),
+            &(v - r.v),
+            2.0,
+        )
+    };
+    let mut worst = 0.0f64;
+    for i in (50..traj.len() - 1).step_by(37) {
+        let q = Vector2::from_column_slice(traj.q_at(i));
+        let v = Vector2::from_column_slice(traj.v_at(i));
+        let r = reference.sample(traj.t[i]);
+        let formula = lyapunov_rate(&arm, &mut ws, &gains, 2.0, &q, &v, &r.q, &r.v, &r.a, false);
+        let h = traj.t[i + 1] - traj.t[i];
+        let fd = (v_at(i + 1, &mut ws) - v_at(i - 1, &mut ws)) / (2.0 * h);
+        worst = worst.max((formula - fd).abs() / (1.0 + formula.abs()));
+    }
+    // Central differences at 0.1 ms on a smooth trajectory: O(h^2) relative error.
+    assert!(worst < 1e-4, "(4.2) vs chain rule: {worst:e}");
+}
+
+#[test]
+fn pole_placement_achieves_the_requested_poles() {
+    let arm = Planar2::thesis();
+    for q2 in [0.0, 1.0, 2.5] {
+        let m2 = arm.mass(&Vector2::new(0.0, q2));
+        let m = DMatrix::from_iterator(2, 2, m2.iter().copied());
+        for pairs in [
+            vec![PolePair::Real(-20.0, -30.0), PolePair::Complex(-25.0, 5.0)],
+            vec![PolePair::Real(-50.0, -50.0), PolePair::Real(-50.0, -50.0)],
+            vec![PolePair::Complex(-3.0, 40.0), PolePair::Real(-1.0, -400.0)],
+        ] {
+            let (kp, kd) = place_poles(&m, &pairs).unwrap();
+            assert!((&kp - kp.transpose()).amax() < 1e-9 * kp.amax());
+            assert!(kp.clone().cholesky().is_some() && kd.clone().cholesky().is_some());
+            let acl = closed_loop_matrix(&m, &kp, &kd).unwrap();
+            // The characteristic polynomial is the requested one (well conditioned even for repeated poles).
+            let (got, want) = (
+                characteristic_polynomial(&acl),
+                requested_polynomial(&pairs),
+            );
+            for (g, w) in got.iter().zip(&want) {
+                assert!(
+                    (g - w).abs() < POLE_TOL * w.abs().max(1.0),
+                    "coefficient {g} != {w}"
+                );
+            }
+            // Distinct poles: the eigenvalues themselves.
+            let mut want: Vec<_> = pairs.iter().flat_map(|p| p.poles()).collect();
+            want.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
+            let distinct = want.windows(2).all(|w| (w[0] - w[1]).norm() > 1e-3);
+            if distinct {
+                for (g, w) in eigenvalues(&acl).iter().zip(&want) {
+                    assert!(
+                        (g - w).norm() < POLE_TOL * w.norm().max(1.0),
+                        "pole {g} != {w}"
+                    );
+                }
+            }
+        }
+    }
+    let m = DMatrix::identity(2, 2);
+    assert!(place_poles(&m, &[PolePair::Real(1.0, -2.0), PolePair::Real(-1.0, -2.0)]).is_err());
+    assert!(place_poles(&m, &[PolePair::Real(-1.0, -2.0)]).is_err());
+}
+
+#[test]
+fn lyapunov_equation_is_solved() {
+    let m = DMatrix::from_row_slice(2, 2, &[0.9, 0.2, 0.2, 0.1]);
+    let (kp, kd) = place_poles(
+        &m,
+        &[PolePair::Real(-2.0, -3.0), PolePair::Complex(-1.0, 4.0)],
+    )
+    .unwrap();
+    let a = closed_loop_matrix(&m, &kp, &kd).unwrap();
+    let q = DMatrix::identity(4, 4);
+    let p = lyapunov_equation(&a, &q).unwrap();
+    let residual = a.transpose() * &p + &p * &a + &q;
+    assert!(residual.amax() < 1e-9, "residual {}", residual.amax());
+    assert!(
+        p.clone().cholesky().is_some(),
+        "P must be SPD for a Hurwitz A"
+    );
+}
+
+#[test]
+fn thesis_model_passes_every_property_check() {
+    for c in check_model(&Planar2::thesis(), 500, 7) {
+        assert!(
+            c.pass,
+            "{}: {} > {}",
+            c.property, c.worst_residual, c.tolerance
+        );
+    }
+}
+
+#[test]
+fn uncovered_controllers_and_broken_assumptions_are_not_applicable() {
+    let mut sc = Scenario::thesis();
+    sc.controller.law = armctl_control::ControlLaw::ComputedTorque;
+    let r = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+    assert_eq!(r.status, Status::NotApplicable);
+    assert!(
+        r.reasons[0].contains("does not cover `computed-torque`"),
+        "{:?}",
+        r.reasons
+    );
+    let mut sc = Scenario::thesis();
+    sc.robot.viscous = Some(vec![0.1, 0.1]);
+    let r = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+    assert_eq!(r.status, Status::NotApplicable);
+    assert!(r.reasons[0].starts_with("A3 fails"), "{:?}", r.reasons);
+    let mut sc = Scenario::thesis();
+    sc.simulation.control_rate_hz = Some(2000.0);
+    let r = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+    assert_eq!(r.status, Status::NotApplicable);
+}
+
+#[test]
+fn set_points_use_takegaki_arimoto() {
+    let mut sc = Scenario::thesis();
+    sc.reference = armctl_sim::scenario::ReferenceSection::SetPoint { q: vec![0.5, 1.0] };
+    sc.controller.law = armctl_control::ControlLaw::PdGravity;
+    let r = certify_scenario(
+        &sc,
+        &CertifyOptions {
+            simulate: true,
+            knobs: Knobs::default(),
+            ..CertifyOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.status, Status::Certified);
+    assert!(r.result.contains("Takegaki-Arimoto"));
+    let ev = r.simulation.unwrap();
+    assert!(ev.observed_rate.unwrap() > 0.0);
+}

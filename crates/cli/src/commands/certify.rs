@@ -1,0 +1,352 @@
+//! `armctl certify`: the corrected Lyapunov certificate of shared/theory.md, with simulation evidence beside it.
+
+use crate::args::CertifyArgs;
+use crate::settings;
+use crate::table::{num, Table};
+use anyhow::{bail, Context, Result};
+use armctl_analysis::certificate::{Knobs, Status};
+use armctl_analysis::scenario::{certify_scenario, CertifyOptions, CertifyReport};
+use armctl_report::files::write_json;
+use armctl_report::plots::{save_chart, Chart, TIME_CHART};
+use armctl_sim::scenario::GainSpec;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+fn scale_gain(g: &mut GainSpec, s: f64) {
+    match g {
+        GainSpec::Diagonal(d) => d.iter_mut().for_each(|x| *x *= s),
+        GainSpec::Full(rows) => rows.iter_mut().flatten().for_each(|x| *x *= s),
+    }
+}
+
+/// The terminal report.
+pub fn render(r: &CertifyReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "scenario    {}", r.scenario);
+    let _ = writeln!(s, "controller  {}", r.controller);
+    let _ = writeln!(
+        s,
+        "result      {}",
+        if r.result.is_empty() {
+            "none"
+        } else {
+            &r.result
+        }
+    );
+    let _ = writeln!(
+        s,
+        "knobs       alpha = {}, theta = {}, mu = {}, c = {}",
+        r.knobs.alpha, r.knobs.theta, r.knobs.mu, r.knobs.c
+    );
+    let _ = writeln!(
+        s,
+        "\nSTATUS: {}{}",
+        r.status.name(),
+        if r.vacuous { " (VACUOUS)" } else { "" }
+    );
+    for reason in r.reasons.iter().chain(&r.vacuous_reasons) {
+        let _ = writeln!(s, "  - {reason}");
+    }
+    if !r.applicability.is_empty() {
+        let mut t = Table::new(&["assumption", "holds", "detail"]);
+        for a in &r.applicability {
+            t.row(vec![
+                format!("{}: {}", a.name, a.requirement),
+                if a.holds { "yes".into() } else { "NO".into() },
+                a.detail.clone(),
+            ]);
+        }
+        let _ = write!(s, "\n{}", t.render());
+    }
+    if let Some(c) = &r.constants {
+        let mut t = Table::new(&["constant", "value", "label", "method"]);
+        let rows = [
+            ("lambda_m", &c.lambda_m),
+            ("lambda_M", &c.lambda_M),
+            ("k_C", &c.k_C),
+            ("k_g", &c.k_g),
+            ("G-bar", &c.G_bar),
+            ("v_d (rad/s)", &c.v_d),
+            ("a_d (rad/s^2)", &c.a_d),
+            ("K1", &c.K1),
+            ("K2 = K3", &c.K2),
+            ("K4", &c.K4),
+            ("K5", &c.K5),
+            ("K6", &c.K6),
+        ];
+        for (name, l) in rows
+            .iter()
+            .copied()
+            .chain(c.Delta_G_bar.as_ref().map(|l| ("Delta G-bar", l)))
+        {
+            t.row(vec![
+                name.into(),
+                num(l.value),
+                l.label.name().into(),
+                l.method.clone(),
+            ]);
+        }
+        let _ = write!(s, "\n{}", t.render());
+    }
+    if !r.conditions.is_empty() {
+        let mut t = Table::new(&["condition", "margin", "holds"]);
+        for c in &r.conditions {
+            t.row(vec![
+                format!("{}: {}", c.name, c.requirement),
+                num(c.margin),
+                if c.holds() { "yes".into() } else { "NO".into() },
+            ]);
+        }
+        let _ = write!(s, "\n{}", t.render());
+        if let Some(m) = r.min_scale {
+            let _ = writeln!(
+                s,
+                "smallest uniform gain scale that satisfies every condition: {}",
+                num(m)
+            );
+        }
+    }
+    if let Some(c) = &r.certificate {
+        let mut t = Table::new(&["certificate", "value"]);
+        for (n, v) in [
+            ("a1", c.a1),
+            ("a2", c.a2),
+            ("eta1 .. eta4", f64::NAN),
+            ("  eta1", c.eta1),
+            ("  eta2", c.eta2),
+            ("  eta3", c.eta3),
+            ("  eta4", c.eta4),
+            ("eta5(E*)", c.eta5),
+            ("eta6", c.eta6),
+            ("epsilon", c.epsilon),
+            ("delta* (s)", c.delta),
+            ("E* = r1* (rad)", c.r1),
+            ("r2* (rad/s)", c.r2),
+            ("certified rate (1/s)", c.rate),
+        ] {
+            if v.is_nan() {
+                continue;
+            }
+            t.row(vec![n.into(), num(v)]);
+        }
+        let _ = write!(s, "\n{}", t.render());
+    }
+    if let Some(i) = &r.initial {
+        let _ = writeln!(
+            s,
+            "\ninitial state: V0 = {}, E0 = {} rad, delta0 = {} s (rate {} 1/s), gamma1 = {}, gamma2 = {}",
+            num(i.v0),
+            num(i.e0),
+            num(i.delta0),
+            num(i.rate0),
+            num(i.gamma1),
+            num(i.gamma2)
+        );
+    }
+    if !r.statements.is_empty() {
+        let _ = writeln!(s, "\nwhat is certified:");
+        for st in &r.statements {
+            let _ = writeln!(s, "  - {st}");
+        }
+    }
+    if let Some(sp) = &r.set_point {
+        for (e, rate) in &sp.rates {
+            let _ = writeln!(
+                s,
+                "  - exponential on |e| <= {} rad at rate >= {} 1/s",
+                num(*e),
+                num(*rate)
+            );
+        }
+    }
+    if !r.tightenings.is_empty() {
+        let mut t = Table::new(&["tightening", "r1 (rad)", "r2 (rad/s)", "rate (1/s)"]);
+        let o = |x: Option<f64>| x.map_or("-".to_string(), num);
+        for tg in &r.tightenings {
+            t.row(vec![tg.method.clone(), o(tg.r1), o(tg.r2), o(tg.rate)]);
+        }
+        let _ = write!(s, "\n{}", t.render());
+    }
+    if let Some(d) = r.min_det_j {
+        let _ = writeln!(s, "smallest |det J| along the path: {} m^2", num(d));
+    }
+    if let Some(ev) = &r.simulation {
+        let _ = writeln!(
+            s,
+            "\nsimulation (not a proof), tight Dormand-Prince, {} samples:",
+            ev.samples
+        );
+        let _ = writeln!(
+            s,
+            "  band over [{}, {}] s: max |e| = {} rad, max |e'| = {} rad/s",
+            num(ev.window_s[0]),
+            num(ev.window_s[1]),
+            num(ev.band_e),
+            num(ev.band_de)
+        );
+        match ev.observed_rate {
+            Some(rate) => {
+                let _ = writeln!(s, "  observed rate {} 1/s ({})", num(rate), ev.rate_method);
+            }
+            None => {
+                let _ = writeln!(s, "  observed rate: not measurable ({})", ev.rate_method);
+            }
+        }
+        let _ = writeln!(
+            s,
+            "  V over the band: [{}, {}]; V' over the band: [{}, {}]",
+            num(ev.v_steady[0]),
+            num(ev.v_steady[1]),
+            num(ev.vdot_steady[0]),
+            num(ev.vdot_steady[1])
+        );
+        if r.certificate.is_some() {
+            let _ = writeln!(
+                s,
+                "  samples violating (4.4): {} (min slack {}); |e| > E0: {}; above the |e| envelope: {}; above the |e'| \
+                 envelope: {}; V outside its quadratic bounds: {}",
+                ev.violations_4_4,
+                num(ev.min_slack_4_4),
+                ev.violations_transient,
+                ev.violations_envelope_e,
+                ev.violations_envelope_de,
+                ev.violations_sandwich
+            );
+            let o = |x: Option<f64>| x.map_or("-".to_string(), num);
+            let _ = writeln!(
+                s,
+                "  certificate / simulation: r1*/band = {}, r2*/band = {}, observed rate / certified rate = {}",
+                o(ev.ratios[0]),
+                o(ev.ratios[1]),
+                o(ev.ratios[2])
+            );
+            let bad = ev.violations_4_4
+                + ev.violations_transient
+                + ev.violations_envelope_e
+                + ev.violations_envelope_de
+                + ev.violations_sandwich;
+            if bad > 0 && matches!(r.status, Status::Certified | Status::CertifiedNumerical) {
+                let _ = writeln!(
+                    s,
+                    "  BUG: a certified bound is violated in simulation; please report this scenario and output"
+                );
+            }
+        }
+    }
+    s
+}
+
+fn figures(r: &CertifyReport, dir: &Path) -> Result<()> {
+    let (Some(series), Some(full)) = (&r.series, &r.full) else {
+        return Ok(());
+    };
+    let Some(b) = &full.bounds else {
+        return Ok(());
+    };
+    let t = series.t.clone();
+    let mut e = Chart::new(
+        "Tracking error |e(t)| against the certificate",
+        "time (s)",
+        "|e| (rad)",
+    )
+    .line("|e| (simulation)", t.clone(), series.e.clone(), 0, false);
+    if let Some(i) = &r.initial {
+        e = e.line(
+            "envelope r1(E0) + gamma1 exp(-t/2 delta0)",
+            t.clone(),
+            t.iter().map(|&x| i.e_envelope(x)).collect(),
+            1,
+            true,
+        );
+        e.guides.push((i.e0, format!("E0 = {:.4} rad", i.e0)));
+    }
+    e.guides.push((b.r1, format!("r1* = {:.4} rad", b.r1)));
+    e.log_y = true;
+    save_chart(&e, &dir.join("certificate_error"), TIME_CHART)?;
+    let lower: Vec<f64> = series
+        .e
+        .iter()
+        .zip(&series.de)
+        .map(|(x, y)| b.eta1 * x * x + b.eta2 * y * y)
+        .collect();
+    let upper: Vec<f64> = series
+        .e
+        .iter()
+        .zip(&series.de)
+        .map(|(x, y)| b.eta3 * x * x + b.eta4 * y * y)
+        .collect();
+    let mut v = Chart::new(
+        "V(t) between its quadratic bounds (4.1)",
+        "time (s)",
+        "V (J)",
+    )
+    .line("V", t.clone(), series.v.clone(), 4, false)
+    .line("eta1 |e|^2 + eta2 |e'|^2", t.clone(), lower, 2, true)
+    .line("eta3 |e|^2 + eta4 |e'|^2", t.clone(), upper, 1, true);
+    v.log_y = true;
+    save_chart(&v, &dir.join("certificate_v"), TIME_CHART)?;
+    let vd = Chart::new(
+        "V'(t) against the proven bound (4.4)",
+        "time (s)",
+        "V' (J/s)",
+    )
+    .line("V' (4.2)", t.clone(), series.vdot.clone(), 0, false)
+    .line("bound (4.4)", t, series.vdot_bound.clone(), 1, true);
+    save_chart(&vd, &dir.join("certificate_vdot"), TIME_CHART)?;
+    Ok(())
+}
+
+/// `armctl certify`.
+pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
+    let mut sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
+    if let Some(s) = args.scale {
+        if !(s > 0.0 && s.is_finite()) {
+            bail!("`--scale` must be positive, got {s}");
+        }
+        scale_gain(&mut sc.controller.kp, s);
+        scale_gain(&mut sc.controller.kd, s);
+    }
+    let d = Knobs::default();
+    let knobs = Knobs {
+        alpha: args.alpha.unwrap_or(d.alpha),
+        theta: args.theta.unwrap_or(d.theta),
+        mu: args.mu.unwrap_or(d.mu),
+        c: args.c.unwrap_or(d.c),
+    };
+    let valid = knobs.alpha > 0.0
+        && knobs.theta > 0.0
+        && knobs.theta < 1.0
+        && knobs.mu > 0.0
+        && knobs.c > 0.0;
+    if !valid {
+        bail!("knobs out of range: need alpha > 0, 0 < theta < 1, mu > 0, c > 0 (got {knobs:?})");
+    }
+    let opts = CertifyOptions {
+        knobs,
+        optimize: args.optimize,
+        simulate: args.simulate,
+        velocity_limit: args.velocity_limit,
+        ..CertifyOptions::default()
+    };
+    let report = certify_scenario(&sc, &opts).with_context(|| format!("scenario `{}`", sc.name))?;
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&sc.name).join("certify"));
+    write_json(&dir.join("certificate.json"), &report)?;
+    if !args.no_figures {
+        figures(&report, &dir)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", render(&report));
+        println!(
+            "\nwrote certificate.json{} to {}/",
+            if args.no_figures { "" } else { " and figures" },
+            dir.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
