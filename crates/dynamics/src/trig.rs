@@ -50,12 +50,12 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
                                 + r2 * (-1.0 / 87_178_291_200.0
                                     + r2 * (1.0 / 20_922_789_888_000.0
                                         + r2 * (-1.0 / 6_402_373_705_728_000.0)))))))));
-    match k & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    // Quadrant k mod 4: (s, c), (c, -s), (-s, -c), (-c, s); selected without branches (k alternates
+    // unpredictably for angles near multiples of pi/4).
+    const SIGN: [f64; 2] = [1.0, -1.0];
+    let swap = k & 1 != 0;
+    let (a, b) = if swap { (c, s) } else { (s, c) };
+    (a * SIGN[((k >> 1) & 1) as usize], b * SIGN[(((k + 1) >> 1) & 1) as usize])
 }
 
 #[cfg(test)]
