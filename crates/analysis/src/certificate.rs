@@ -709,3 +709,61 @@ pub fn desired_gravity_set_point(rc: &RobotConstants, g: &GainBounds) -> SetPoin
         min_scale: Some(rc.k_g.value / g.kp_min),
     }
 }
+
+/// Tube localisation (theory.md §7.3): starting from the ultimate bound `e_start`, re-derive the certificate with
+/// the robot constants and `K1` of the tube `{q_d + e : |e| <= E_k}` and iterate
+/// `E_(k+1) = min(E_k, r1(E_k))` until it stops decreasing, with `r1 = E*` (theory.md's iteration) or, with
+/// `with_level_set`, the smaller of `E*` and the level-set bound of §7.1 (also a valid ultimate bound, so every
+/// iterate stays valid).
+/// `tube_constants(E)` returns the tube's robot constants and `K1`. Returns the final tightening (with the velocity
+/// re-bound and the rate of the last certificate) and the tube constants used.
+pub fn tube_localisation(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    e_start: f64,
+    with_level_set: bool,
+    mut tube_constants: impl FnMut(f64) -> (RobotConstants, f64),
+) -> Option<(Tightening, RobotConstants, f64)> {
+    let mut e = e_start;
+    let mut last: Option<(Tightening, RobotConstants, f64)> = None;
+    for _ in 0..60 {
+        let (rc, k1) = tube_constants(e);
+        let mut tin = inp.clone();
+        tin.robot = &rc;
+        tin.k1_override = Some(Labeled::derived(
+            k1,
+            &[&inp.trajectory.v_d, &inp.trajectory.a_d],
+            format!("tube K1 over |e| <= {e:.4}"),
+        ));
+        let cert = certify_tracking(&tin, g, k, Variant::GravityTracking);
+        let b = cert.bounds.as_ref()?;
+        let r1 = if with_level_set {
+            b.r1.min(level_set(b, &cert.derived, k).r1.unwrap_or(f64::INFINITY))
+        } else {
+            b.r1
+        };
+        let next = e.min(r1);
+        let r2 = velocity_rebound(&rc, g, &cert.derived, next).and_then(|t| t.r2);
+        last = Some((
+            Tightening {
+                method: format!(
+                    "tube localisation{} (theory.md 7.3): K1 = {k1:.4}, lambda_m = {:.5}, lambda_M = {:.5}",
+                    if with_level_set { " with level sets" } else { "" },
+                    rc.lambda_m.value,
+                    rc.lambda_big_m.value
+                ),
+                r1: Some(next),
+                r2,
+                rate: Some(b.rate),
+            },
+            rc.clone(),
+            k1,
+        ));
+        if next >= e * (1.0 - 1e-4) {
+            break;
+        }
+        e = next;
+    }
+    last
+}

@@ -317,3 +317,77 @@ pub fn planar2_delta_g_bar(
         "vertices of (cos q1, cos(q1 + q2)) at each sampled t, inflated by k_g v_d dt / 2",
     )
 }
+
+/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= e_max}` of the 2-link arm (theory.md §7.3).
+///
+/// `|e| <= E` bounds `|e2| <= E`, so `q2` stays in `[min q_d2 - E, max q_d2 + E]`: `lambda_m`, `lambda_M` are
+/// exact over that interval (vertices of the `cos q2` range), `k_C` scales with the largest `|sin q2|` there, and
+/// `K1` is the sup over `(t, q2)` with `|q2 - q_d2(t)| <= E` on a grid with Lipschitz inflation.
+pub fn planar2_tube_constants(
+    arm: &Planar2,
+    reference: &dyn Reference<2>,
+    rc: &RobotConstants,
+    tc: &TrajectoryConstants,
+    e_max: f64,
+    time_samples: usize,
+    angle_samples: usize,
+) -> (RobotConstants, f64) {
+    let [t0, t1] = tc.window;
+    let ht = (t1 - t0) / time_samples as f64;
+    let samples: Vec<_> = (0..=time_samples)
+        .map(|i| reference.sample(t0 + i as f64 * ht))
+        .collect();
+    let (lo, hi) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+            (a.min(s.q[1]), b.max(s.q[1]))
+        });
+    let (lo, hi) = (lo - e_max, hi + e_max);
+    // Extremes of cos and |sin| over [lo, hi]: endpoints and interior multiples of pi/2.
+    let mut c_range = (lo.cos().min(hi.cos()), lo.cos().max(hi.cos()));
+    let mut s_max = lo.sin().abs().max(hi.sin().abs());
+    let mut k = (lo / std::f64::consts::FRAC_PI_2).ceil();
+    while k * std::f64::consts::FRAC_PI_2 <= hi {
+        let x = k * std::f64::consts::FRAC_PI_2;
+        c_range = (c_range.0.min(x.cos()), c_range.1.max(x.cos()));
+        s_max = s_max.max(x.sin().abs());
+        k += 1.0;
+    }
+    let (a_lo, a_hi) = sym2_eigen(&arm.mass_from_cos(c_range.0));
+    let (b_lo, b_hi) = sym2_eigen(&arm.mass_from_cos(c_range.1));
+    let (_, p2, _) = arm.inertia_parameters();
+    let (_, kappa) = planar2_kappa(20_000);
+    let mut tube = rc.clone();
+    let method = format!("tube |e| <= {e_max:.4}: q2 in [{lo:.4}, {hi:.4}]");
+    tube.lambda_m = Labeled::new(
+        a_lo.min(b_lo),
+        rc.lambda_m.label,
+        format!("{method}, vertices of cos q2"),
+    );
+    tube.lambda_big_m = Labeled::new(
+        a_hi.max(b_hi),
+        rc.lambda_big_m.label,
+        format!("{method}, vertices of cos q2"),
+    );
+    tube.k_c = Labeled::new(
+        p2 * kappa * s_max,
+        rc.k_c.label,
+        format!("{method}, max |sin q2| = {s_max:.6}"),
+    );
+    let hq = 2.0 * e_max / angle_samples.max(1) as f64;
+    let mut best = 0.0f64;
+    for s in &samples {
+        for j in 0..=angle_samples {
+            let q2 = s.q[1] - e_max + j as f64 * hq;
+            let (s2, c2) = q2.sin_cos();
+            let f = arm.mass_from_cos(c2) * s.a + arm.coriolis_from_sin(s2, &s.v) * s.v;
+            best = best.max(f.norm());
+        }
+    }
+    let l_q = rc.l_m * tc.a_d.value + p2 * kappa * tc.v_d.value.powi(2);
+    // In t the tube moves with q_d2, so the shifted grid adds the drift of q_d2 (|q_d2'| <= v_d) to the q-rate.
+    let l_t = rc.lambda_big_m.value * tc.j_d
+        + 2.0 * rc.k_c.value * tc.v_d.value * tc.a_d.value
+        + l_q * tc.v_d.value;
+    (tube, best + l_q * hq / 2.0 + l_t * ht / 2.0)
+}

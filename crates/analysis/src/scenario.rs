@@ -482,6 +482,19 @@ pub fn certify_scenario(
                 });
             }
         }
+        if variant == Variant::GravityTracking {
+            for with_ls in [false, true] {
+                if let Some((t, _, _)) =
+                    crate::certificate::tube_localisation(&inp, &g, &k, r1_best, with_ls, |e| {
+                        crate::constants::planar2_tube_constants(
+                            arm, reference, &rc, &tc, e, 8000, 400,
+                        )
+                    })
+                {
+                    report.tightenings.push(t);
+                }
+            }
+        }
         report.initial = Some(ib.clone());
         if opts.simulate {
             let b = b.clone();

@@ -338,3 +338,54 @@ fn desired_gravity_tracking_section_9_3() {
     let ls = level_set(&b, &cert.derived, &Knobs::default());
     close("r1_ref", ls.r1.unwrap(), 1.267, GRID);
 }
+
+#[test]
+fn tube_localisation_section_7_3() {
+    use armctl_analysis::certificate::tube_localisation;
+    use armctl_analysis::constants::planar2_tube_constants;
+    let (rc, tc) = setup();
+    let inp = inputs(&rc, &tc);
+    let k = Knobs::default();
+    let cert = certify_tracking(&inp, &thesis_gains(), &k, Variant::GravityTracking);
+    let start = level_set(cert.bounds.as_ref().unwrap(), &cert.derived, &k)
+        .r1
+        .unwrap();
+    let arm = Planar2::thesis();
+    let c = circle();
+    let (t, trc, k1) = tube_localisation(&inp, &thesis_gains(), &k, start, false, |e| {
+        planar2_tube_constants(&arm, &c, &rc, &tc, e, 8000, 400)
+    })
+    .unwrap();
+    close("tube E", t.r1.unwrap(), 0.479, GRID);
+    close("tube K1", k1, 52.5, GRID);
+    close("tube lambda_m", trc.lambda_m.value, 0.0439, GRID);
+    close("tube lambda_M", trc.lambda_big_m.value, 1.156, GRID);
+    close("tube rate", t.rate.unwrap(), 0.133, GRID);
+    close("tube e' bound", t.r2.unwrap(), 19.0, GRID * 3.0);
+}
+
+#[test]
+fn tube_localisation_with_level_sets_is_tighter() {
+    use armctl_analysis::certificate::tube_localisation;
+    use armctl_analysis::constants::planar2_tube_constants;
+    let (rc, tc) = setup();
+    let inp = inputs(&rc, &tc);
+    let k = Knobs::default();
+    let cert = certify_tracking(&inp, &thesis_gains(), &k, Variant::GravityTracking);
+    let start = level_set(cert.bounds.as_ref().unwrap(), &cert.derived, &k)
+        .r1
+        .unwrap();
+    let (arm, c) = (Planar2::thesis(), circle());
+    let run = |ls: bool| {
+        tube_localisation(&inp, &thesis_gains(), &k, start, ls, |e| {
+            planar2_tube_constants(&arm, &c, &rc, &tc, e, 4000, 200)
+        })
+        .unwrap()
+        .0
+        .r1
+        .unwrap()
+    };
+    let (plain, tight) = (run(false), run(true));
+    // Still far above the simulated band of 0.0216 rad: a bound, not an estimate.
+    assert!(tight < plain && tight > 0.0216, "{tight} vs {plain}");
+}

@@ -55,7 +55,10 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     const SIGN: [f64; 2] = [1.0, -1.0];
     let swap = k & 1 != 0;
     let (a, b) = if swap { (c, s) } else { (s, c) };
-    (a * SIGN[((k >> 1) & 1) as usize], b * SIGN[(((k + 1) >> 1) & 1) as usize])
+    (
+        a * SIGN[((k >> 1) & 1) as usize],
+        b * SIGN[(((k + 1) >> 1) & 1) as usize],
+    )
 }
 
 #[cfg(test)]
