@@ -172,6 +172,7 @@ pub struct Bounds {
     /// `delta* = delta(E*)` (s).
     pub delta: f64,
     /// `E*`, the fixed point of `E = r1(E)`.
+    #[serde(rename = "E_star")]
     pub e_star: f64,
     /// `r1* = E*` (rad): `limsup |e| <= r1*`.
     pub r1: f64,
@@ -180,8 +181,10 @@ pub struct Bounds {
     /// Certified rate `1 / (2 delta*)` (1/s).
     pub rate: f64,
     /// `A = eta3 / ((1 - theta) a1)`.
+    #[serde(rename = "A")]
     pub big_a: f64,
     /// `B = eta4 / eta6`.
+    #[serde(rename = "B")]
     pub big_b: f64,
 }
 

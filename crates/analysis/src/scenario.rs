@@ -90,40 +90,6 @@ pub struct ConstantsReport {
     pub Delta_G_bar: Option<Labeled>,
 }
 
-/// The certificate numbers as reported (`certificate` in certificate.json).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[allow(non_snake_case)]
-pub struct CertificateNumbers {
-    /// `a1`.
-    pub a1: f64,
-    /// `a2`.
-    pub a2: f64,
-    /// `eta1`.
-    pub eta1: f64,
-    /// `eta2`.
-    pub eta2: f64,
-    /// `eta3`.
-    pub eta3: f64,
-    /// `eta4`.
-    pub eta4: f64,
-    /// `eta5(E*)`.
-    pub eta5: f64,
-    /// `eta6`.
-    pub eta6: f64,
-    /// `epsilon`.
-    pub epsilon: f64,
-    /// `delta*` (s).
-    pub delta: f64,
-    /// `E*` (rad).
-    pub E_star: f64,
-    /// `r1*` (rad).
-    pub r1: f64,
-    /// `r2*` (rad/s).
-    pub r2: f64,
-    /// Certified rate (1/s).
-    pub rate: f64,
-}
-
 /// Everything `armctl certify` reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CertifyReport {
@@ -152,7 +118,7 @@ pub struct CertifyReport {
     /// Constants with labels.
     pub constants: Option<ConstantsReport>,
     /// The certificate numbers (tracking results that pass).
-    pub certificate: Option<CertificateNumbers>,
+    pub certificate: Option<crate::certificate::Bounds>,
     /// Conditions with margins.
     pub conditions: Vec<crate::certificate::Condition>,
     /// Smallest uniform gain scale that passes every condition.
@@ -180,25 +146,6 @@ fn exact_reference<const N: usize>(r: &LoopReference<N>) -> &dyn Reference<N> {
         LoopReference::Table(t) => t.inner(),
         LoopReference::Exact(e) => e.as_ref(),
     }
-}
-
-fn numbers(c: &Certificate) -> Option<CertificateNumbers> {
-    c.bounds.as_ref().map(|b| CertificateNumbers {
-        a1: b.a1,
-        a2: b.a2,
-        eta1: b.eta1,
-        eta2: b.eta2,
-        eta3: b.eta3,
-        eta4: b.eta4,
-        eta5: b.eta5,
-        eta6: b.eta6,
-        epsilon: b.epsilon,
-        delta: b.delta,
-        E_star: b.e_star,
-        r1: b.r1,
-        r2: b.r2,
-        rate: b.rate,
-    })
 }
 
 fn constants_report(
@@ -413,7 +360,7 @@ pub fn certify_scenario(
     report.conditions = cert.conditions.clone();
     report.min_scale = cert.min_scale;
     report.constants = Some(constants_report(&rc, &tc, &cert));
-    report.certificate = numbers(&cert);
+    report.certificate = cert.bounds.clone();
     for c in cert.conditions.iter().filter(|c| !c.holds()) {
         report.reasons.push(format!(
             "{} fails: {} (margin {:.6}); smallest uniform scale of these gains that passes: {}",

@@ -24,6 +24,21 @@ fn tight() -> Integrator {
     }
 }
 
+/// The loop with the plant as the controller's model.
+fn exact_loop<'a>(
+    arm: &'a Planar2,
+    law: ControlLaw,
+    gains: Gains<2>,
+    reference: &'a (dyn Reference<2> + 'static),
+) -> ClosedLoop<'a, 2, Planar2> {
+    ClosedLoop {
+        plant: arm,
+        model: arm,
+        controller: Controller { law, gains },
+        reference,
+    }
+}
+
 fn max_dev(a: &Trajectory, b: &Trajectory) -> f64 {
     assert_eq!(a.t, b.t);
     a.q.iter()
@@ -177,15 +192,7 @@ fn set_point_pd_gravity_converges_with_v1_non_increasing() {
     let target = Vector2::new(0.8, 0.6);
     let reference = JointSetPoint { target };
     let gains = Gains::diagonal(&Vector2::new(100.0, 80.0), &Vector2::new(12.0, 8.0)).unwrap();
-    let sys = ClosedLoop {
-        plant: &arm,
-        model: &arm,
-        controller: Controller {
-            law: ControlLaw::PdGravity,
-            gains,
-        },
-        reference: &reference as &dyn Reference<2>,
-    };
+    let sys = exact_loop(&arm, ControlLaw::PdGravity, gains, &reference);
     let x0 = ArmState {
         q: Vector2::new(-0.5, 1.5),
         v: Vector2::new(1.0, -1.0),
@@ -220,15 +227,7 @@ fn plain_pd_leaves_the_gravity_offset_at_a_set_point() {
     let target = Vector2::new(0.3, 0.4);
     let reference = JointSetPoint { target };
     let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
-    let sys = ClosedLoop {
-        plant: &arm,
-        model: &arm,
-        controller: Controller {
-            law: ControlLaw::Pd,
-            gains,
-        },
-        reference: &reference as &dyn Reference<2>,
-    };
+    let sys = exact_loop(&arm, ControlLaw::Pd, gains, &reference);
     let cfg = SimConfig {
         t_end: 20.0,
         ..SimConfig::default()
@@ -337,15 +336,7 @@ impl Reference<2> for Broken {
 fn non_finite_states_stop_the_run_with_time_and_state() {
     let arm = Planar2::thesis();
     let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
-    let sys = ClosedLoop {
-        plant: &arm,
-        model: &arm,
-        controller: Controller {
-            law: ControlLaw::PdGravityTracking,
-            gains,
-        },
-        reference: &Broken as &dyn Reference<2>,
-    };
+    let sys = exact_loop(&arm, ControlLaw::PdGravityTracking, gains, &Broken);
     let mut traj = Trajectory::default();
     for integrator in [Integrator::DEFAULT, Integrator::Rk4 { dt: 1e-4 }] {
         let cfg = SimConfig {
@@ -382,15 +373,7 @@ fn unstable_loop_is_reported_as_a_blow_up() {
         target: Vector2::new(1.5, 0.0),
     };
     let gains = Gains::diagonal(&Vector2::new(1e-3, 1e-3), &Vector2::new(1e-4, 1e-4)).unwrap();
-    let sys = ClosedLoop {
-        plant: &arm,
-        model: &arm,
-        controller: Controller {
-            law: ControlLaw::Pd,
-            gains,
-        },
-        reference: &reference as &dyn Reference<2>,
-    };
+    let sys = exact_loop(&arm, ControlLaw::Pd, gains, &reference);
     let cfg = SimConfig {
         blowup_limit: 3.0,
         ..SimConfig::default()
@@ -417,15 +400,7 @@ fn invalid_settings_name_their_key() {
         target: Vector2::zeros(),
     };
     let gains = Gains::diagonal(&Vector2::new(1.0, 1.0), &Vector2::new(1.0, 1.0)).unwrap();
-    let sys = ClosedLoop {
-        plant: &arm,
-        model: &arm,
-        controller: Controller {
-            law: ControlLaw::Pd,
-            gains,
-        },
-        reference: &reference as &dyn Reference<2>,
-    };
+    let sys = exact_loop(&arm, ControlLaw::Pd, gains, &reference);
     let x0 = ArmState {
         q: Vector2::zeros(),
         v: Vector2::zeros(),

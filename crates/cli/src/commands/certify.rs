@@ -121,7 +121,7 @@ pub fn render(r: &CertifyReport) -> String {
             ("eta6", c.eta6),
             ("epsilon", c.epsilon),
             ("delta* (s)", c.delta),
-            ("E* = r1* (rad)", c.r1),
+            ("E* = r1* (rad)", c.e_star),
             ("r2* (rad/s)", c.r2),
             ("certified rate (1/s)", c.rate),
         ] {
