@@ -12,6 +12,8 @@
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+pub mod algorithms;
+pub mod model;
 pub mod planar2;
 pub mod trig;
 
@@ -34,6 +36,22 @@ pub enum DynamicsError {
         /// The offending value.
         value: f64,
         /// Why it is rejected.
+        reason: String,
+    },
+    /// A joint-space vector has the wrong length.
+    #[error("`{name}` has {got} entries, the model has {expected} degrees of freedom")]
+    Dimension {
+        /// Which argument.
+        name: String,
+        /// The model's nv.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A URDF file is invalid or unsupported.
+    #[error("URDF: {reason}")]
+    Urdf {
+        /// What is wrong, naming the element.
         reason: String,
     },
     /// A Cartesian point is outside the reachable workspace.

@@ -1,0 +1,157 @@
+//! General kinematic trees with a fixed base: an immutable [`Model`] (validated once, `Send + Sync`) and a
+//! preallocated [`Data`] workspace, in the style of Pinocchio.
+//!
+//! Body `i` is the link moved by joint `i`; fixed joints are merged into their moving parent (inertias combined
+//! exactly). Joints are numbered depth-first over the tree, children in the order the file lists them, so that
+//! `parents[i] < i`.
+//!
+//! Status: URDF import, forward kinematics, RNEA and CRBA. The remaining algorithms of the dynamics issue (ABA,
+//! Coriolis matrix, Jacobians, DH import, the CLI) are not here yet.
+
+pub mod spatial;
+pub mod urdf;
+
+use nalgebra::Vector3;
+use spatial::{Inertia, Transform};
+
+/// Joint types that move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointType {
+    /// Rotation about `axis` (URDF `revolute` and `continuous`).
+    Revolute,
+    /// Translation along `axis`.
+    Prismatic,
+}
+
+/// A moving joint and the body it moves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    /// URDF joint name.
+    pub name: String,
+    /// Revolute or prismatic.
+    pub kind: JointType,
+    /// `true` for URDF `continuous` joints.
+    pub continuous: bool,
+    /// Unit axis in the joint frame (= the child body frame).
+    pub axis: Vector3<f64>,
+    /// Parent joint (body), `None` for the base.
+    pub parent: Option<usize>,
+    /// Transform from the parent body frame to this joint's frame at `q = 0`.
+    pub origin: Transform,
+    /// Position limits `(lower, upper)` when given with `lower < upper`.
+    pub limits: Option<(f64, f64)>,
+    /// Effort limit (N m or N), when given.
+    pub effort: Option<f64>,
+    /// Velocity limit, when given.
+    pub velocity: Option<f64>,
+    /// URDF `<dynamics damping>` (viscous friction).
+    pub damping: f64,
+    /// URDF `<dynamics friction>` (Coulomb friction).
+    pub friction: f64,
+}
+
+/// A named frame attached to a body (every URDF link is one).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Link name.
+    pub name: String,
+    /// The body it moves with, `None` for the base.
+    pub body: Option<usize>,
+    /// Pose of the frame in the body frame.
+    pub offset: Transform,
+}
+
+/// An immutable multibody model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// Robot name.
+    pub name: String,
+    /// Moving joints, depth-first.
+    pub joints: Vec<Joint>,
+    /// Inertia of each body in its own frame (fixed children merged).
+    pub inertias: Vec<Inertia>,
+    /// Named frames.
+    pub frames: Vec<Frame>,
+    /// Gravity in the world (base) frame (m/s^2).
+    pub gravity: Vector3<f64>,
+}
+
+impl Model {
+    /// Number of degrees of freedom.
+    pub fn nv(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// The frame called `name`.
+    pub fn frame(&self, name: &str) -> Option<&Frame> {
+        self.frames.iter().find(|f| f.name == name)
+    }
+
+    /// Total mass of the moving bodies (kg).
+    pub fn mass(&self) -> f64 {
+        self.inertias.iter().map(|i| i.m).sum()
+    }
+}
+
+/// Workspace of the algorithms; `Data::new` allocates, the algorithms never do.
+#[derive(Debug, Clone)]
+pub struct Data {
+    /// Parent-to-body transform of each body at the last `q` (written by every algorithm).
+    pub parent_from_body: Vec<Transform>,
+    /// World pose of each body (written by [`crate::algorithms::kinematics::forward_kinematics`]).
+    pub world_from_body: Vec<Transform>,
+    /// Spatial velocity `(w, v)` of each body in its frame (RNEA).
+    pub vel: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Spatial acceleration of each body in its frame (RNEA; gravity entered as base acceleration).
+    pub acc: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Spatial force on each body in its frame (RNEA).
+    pub force: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Joint torques (nv), written by RNEA.
+    pub tau: Vec<f64>,
+    /// Composite inertias (CRBA).
+    pub composite: Vec<Inertia>,
+    /// Joint-space inertia, row-major nv x nv (CRBA).
+    pub mass: Vec<f64>,
+}
+
+impl Data {
+    /// A workspace sized for `model`.
+    pub fn new(model: &Model) -> Self {
+        let n = model.nv();
+        let zero = (Vector3::zeros(), Vector3::zeros());
+        Self {
+            parent_from_body: vec![Transform::identity(); n],
+            world_from_body: vec![Transform::identity(); n],
+            vel: vec![zero; n],
+            acc: vec![zero; n],
+            force: vec![zero; n],
+            tau: vec![0.0; n],
+            composite: vec![Inertia::zero(); n],
+            mass: vec![0.0; n * n],
+        }
+    }
+}
+
+/// The joint's own motion at position `q`: `(rotation, translation)` from the joint frame to the body frame.
+#[inline]
+pub(crate) fn joint_transform(j: &Joint, q: f64) -> Transform {
+    match j.kind {
+        JointType::Revolute => Transform {
+            rot: spatial::axis_angle(&j.axis, q),
+            pos: Vector3::zeros(),
+        },
+        JointType::Prismatic => Transform {
+            rot: nalgebra::Matrix3::identity(),
+            pos: j.axis * q,
+        },
+    }
+}
+
+/// Motion subspace `S` of the joint in the body frame: `(axis, 0)` or `(0, axis)`.
+#[inline]
+pub(crate) fn motion_subspace(j: &Joint) -> (Vector3<f64>, Vector3<f64>) {
+    match j.kind {
+        JointType::Revolute => (j.axis, Vector3::zeros()),
+        JointType::Prismatic => (Vector3::zeros(), j.axis),
+    }
+}

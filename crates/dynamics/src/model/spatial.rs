@@ -1,0 +1,148 @@
+//! Spatial algebra in 3-vector pairs (Featherstone's conventions, without 6 x 6 matrices).
+//!
+//! A motion vector is `(w, v)`: angular velocity and the linear velocity of the frame origin. A force vector is
+//! `(n, f)`: moment about the frame origin and force. A [`Transform`] from frame `p` to frame `c` is the rotation
+//! `rot` (axes of `c` in `p`) and the origin `pos` of `c` in `p`.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// A rigid transform: child axes `rot` and child origin `pos`, both expressed in the parent frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transform {
+    /// Rotation: columns are the child's axes in parent coordinates.
+    pub rot: Matrix3<f64>,
+    /// Child origin in parent coordinates.
+    pub pos: Vector3<f64>,
+}
+
+impl Transform {
+    /// The identity.
+    pub fn identity() -> Self {
+        Self {
+            rot: Matrix3::identity(),
+            pos: Vector3::zeros(),
+        }
+    }
+
+    /// `self` followed by `next` (next expressed in self's child frame).
+    pub fn then(&self, next: &Transform) -> Transform {
+        Transform {
+            rot: self.rot * next.rot,
+            pos: self.pos + self.rot * next.pos,
+        }
+    }
+
+    /// A motion vector in parent coordinates, expressed in child coordinates.
+    #[inline]
+    pub fn motion_to_child(
+        &self,
+        w: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let e = self.rot.transpose();
+        (e * w, e * (v - self.pos.cross(w)))
+    }
+
+    /// A force vector in child coordinates, expressed in parent coordinates.
+    #[inline]
+    pub fn force_to_parent(
+        &self,
+        n: &Vector3<f64>,
+        f: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let fp = self.rot * f;
+        (self.rot * n + self.pos.cross(&fp), fp)
+    }
+}
+
+/// Rotation of URDF `rpy`: `Rz(yaw) Ry(pitch) Rx(roll)`.
+pub fn rpy(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
+    let (sr, cr) = roll.sin_cos();
+    let (sp, cp) = pitch.sin_cos();
+    let (sy, cy) = yaw.sin_cos();
+    Matrix3::new(
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+        -sp,
+        cp * sr,
+        cp * cr,
+    )
+}
+
+/// Rotation by `angle` about the unit `axis` (Rodrigues).
+#[inline]
+pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
+    let (s, c) = angle.sin_cos();
+    let k = axis.cross_matrix();
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
+}
+
+/// `|x|^2 I - x x^T`.
+fn k_matrix(x: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::identity() * x.norm_squared() - x * x.transpose()
+}
+
+/// Spatial inertia about a frame's origin: mass `m`, first moment `h = m c` and rotational inertia `i` about the
+/// origin, all in that frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inertia {
+    /// Mass (kg).
+    pub m: f64,
+    /// First moment `m c` (kg m).
+    pub h: Vector3<f64>,
+    /// Rotational inertia about the frame origin (kg m^2).
+    pub i: Matrix3<f64>,
+}
+
+impl Inertia {
+    /// Zero inertia.
+    pub fn zero() -> Self {
+        Self {
+            m: 0.0,
+            h: Vector3::zeros(),
+            i: Matrix3::zeros(),
+        }
+    }
+
+    /// From mass, centre of mass `c` and rotational inertia `i_com` about the centre of mass (frame axes).
+    pub fn from_com(m: f64, c: &Vector3<f64>, i_com: &Matrix3<f64>) -> Self {
+        Self {
+            m,
+            h: c * m,
+            i: i_com + k_matrix(c) * m,
+        }
+    }
+
+    /// The same inertia expressed in the parent frame of `x` (the inertia lives in `x`'s child frame).
+    pub fn to_parent(&self, x: &Transform) -> Inertia {
+        let rh = x.rot * self.h;
+        let r = &x.pos;
+        let shift = k_matrix(r) * self.m + Matrix3::identity() * (2.0 * r.dot(&rh))
+            - r * rh.transpose()
+            - rh * r.transpose();
+        Inertia {
+            m: self.m,
+            h: rh + r * self.m,
+            i: x.rot * self.i * x.rot.transpose() + shift,
+        }
+    }
+
+    /// Sum of two inertias in the same frame.
+    pub fn add(&self, o: &Inertia) -> Inertia {
+        Inertia {
+            m: self.m + o.m,
+            h: self.h + o.h,
+            i: self.i + o.i,
+        }
+    }
+
+    /// The momentum `I (w, v)`: `(i w + h x v, m v - h x w)`.
+    #[inline]
+    pub fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (self.i * w + self.h.cross(v), v * self.m - self.h.cross(w))
+    }
+}

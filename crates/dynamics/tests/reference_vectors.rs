@@ -1,0 +1,195 @@
+//! URDF import, RNEA, CRBA and forward kinematics against Pinocchio 4.1's reference vectors
+//! (assets/reference, copied from shared/reference), and the URDF thesis arm against the closed form.
+
+use armctl_dynamics::algorithms::crba::crba;
+use armctl_dynamics::algorithms::kinematics::{forward_kinematics, frame_pose};
+use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
+use armctl_dynamics::model::{urdf, Data};
+use armctl_dynamics::planar2::Planar2;
+use nalgebra::{Vector2, Vector3};
+use serde_json::Value;
+
+/// Agreement required with Pinocchio (relative to the quantity's scale).
+const REL_TOL: f64 = 1e-9;
+/// URDF planar2 against the closed form.
+const TOL: f64 = 1e-12;
+
+fn assets(rel: &str) -> String {
+    format!("{}/../../assets/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn vector(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn matrix(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| vector(r))
+        .collect()
+}
+
+fn close(what: &str, got: &[f64], want: &[f64]) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let scale = want.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+    for (k, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!((g - w).abs() <= REL_TOL * scale, "{what}[{k}]: {g} vs {w}");
+    }
+}
+
+fn check_robot(name: &str) {
+    let reference: Value = serde_json::from_str(
+        &std::fs::read_to_string(assets(&format!("reference/{name}.json"))).unwrap(),
+    )
+    .unwrap();
+    let g = vector(&reference["gravity"]);
+    let text = std::fs::read_to_string(assets(&format!("urdf/{name}.urdf"))).unwrap();
+    let model = urdf::parse(&text, Vector3::new(g[0], g[1], g[2])).unwrap();
+    assert_eq!(model.nv(), reference["nv"].as_u64().unwrap() as usize);
+    for (k, j) in reference["joints"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(
+            model.joints[k].name,
+            j["name"].as_str().unwrap(),
+            "joint order"
+        );
+    }
+    let mut data = Data::new(&model);
+    let ee = reference["ee_frame"].as_str().unwrap();
+    for (k, s) in reference["samples"].as_array().unwrap().iter().enumerate() {
+        let (q, v, a) = (vector(&s["q"]), vector(&s["v"]), vector(&s["a"]));
+        close(
+            &format!("{name} #{k} rnea"),
+            rnea(&model, &mut data, &q, &v, &a).unwrap(),
+            &vector(&s["rnea"]),
+        );
+        close(
+            &format!("{name} #{k} nle"),
+            nonlinear_effects(&model, &mut data, &q, &v).unwrap(),
+            &vector(&s["nle"]),
+        );
+        close(
+            &format!("{name} #{k} G"),
+            gravity(&model, &mut data, &q).unwrap(),
+            &vector(&s["G"]),
+        );
+        close(
+            &format!("{name} #{k} M"),
+            crba(&model, &mut data, &q).unwrap(),
+            &matrix(&s["M"]),
+        );
+        forward_kinematics(&model, &mut data, &q).unwrap();
+        let pose = frame_pose(&model, &data, ee).unwrap();
+        close(
+            &format!("{name} #{k} ee_pos"),
+            pose.pos.as_slice(),
+            &vector(&s["ee_pos"]),
+        );
+        let rot: Vec<f64> = (0..3)
+            .flat_map(|r| (0..3).map(move |c| (r, c)))
+            .map(|(r, c)| pose.rot[(r, c)])
+            .collect();
+        close(&format!("{name} #{k} ee_rot"), &rot, &matrix(&s["ee_rot"]));
+    }
+}
+
+#[test]
+fn planar2_matches_pinocchio() {
+    check_robot("planar2");
+}
+
+#[test]
+fn ur5_matches_pinocchio() {
+    check_robot("ur5");
+}
+
+#[test]
+fn double_pendulum_matches_pinocchio() {
+    check_robot("double_pendulum");
+}
+
+#[test]
+fn urdf_thesis_arm_equals_the_closed_form() {
+    let text = std::fs::read_to_string(assets("urdf/planar2.urdf")).unwrap();
+    let model = urdf::parse(&text, Vector3::new(0.0, 0.0, -9.8)).unwrap();
+    let mut data = Data::new(&model);
+    let arm = Planar2::thesis();
+    for k in 0..50 {
+        let q = [0.3 * k as f64 - 7.0, 1.7 - 0.21 * k as f64];
+        let v = [0.1 * k as f64 - 2.0, 3.0 - 0.13 * k as f64];
+        let m = crba(&model, &mut data, &q).unwrap().to_vec();
+        let mc = arm.mass(&Vector2::new(q[0], q[1]));
+        for r in 0..2 {
+            for c in 0..2 {
+                assert!((m[r * 2 + c] - mc[(r, c)]).abs() < TOL, "M[{r}{c}]");
+            }
+        }
+        let nle = nonlinear_effects(&model, &mut data, &q, &v)
+            .unwrap()
+            .to_vec();
+        let qv = Vector2::new(q[0], q[1]);
+        let vv = Vector2::new(v[0], v[1]);
+        let want = arm.coriolis(&qv, &vv) * vv + arm.gravity_vector(&qv);
+        assert!(
+            (nle[0] - want[0]).abs() < 1e-11 && (nle[1] - want[1]).abs() < 1e-11,
+            "nle {nle:?} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn crba_equals_rnea_with_unit_accelerations() {
+    let text = std::fs::read_to_string(assets("urdf/panda.urdf")).unwrap();
+    let model = urdf::parse(&text, Vector3::zeros()).unwrap();
+    let n = model.nv();
+    let mut data = Data::new(&model);
+    let q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64 - 0.9).collect();
+    let zero = vec![0.0; n];
+    let m = crba(&model, &mut data, &q).unwrap().to_vec();
+    for c in 0..n {
+        let mut e = vec![0.0; n];
+        e[c] = 1.0;
+        let col = rnea(&model, &mut data, &q, &zero, &e).unwrap();
+        for r in 0..n {
+            assert!((col[r] - m[r * n + c]).abs() < 1e-12, "M[{r}][{c}]");
+        }
+    }
+}
+
+#[test]
+fn bad_urdf_input_is_rejected_with_a_reason() {
+    let cases = [
+        ("<robot name='x'><link name='a'/>", "malformed XML"),
+        ("<sdf/>", "not a URDF"),
+        ("<robot name='x'><link name='a'/><link name='b'/></robot>", "several root links"),
+        (
+            "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='screw'><parent link='a'/><child link='b'/></joint></robot>",
+            "unknown joint type `screw`",
+        ),
+        (
+            "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
+            "not supported",
+        ),
+        (
+            "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
+            "moves no mass",
+        ),
+        (
+            "<robot name='x'><link name='a'/><link name='b'><inertial><mass value='-1'/></inertial></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
+            "negative mass",
+        ),
+    ];
+    for (text, needle) in cases {
+        let e = urdf::parse(text, Vector3::zeros()).unwrap_err().to_string();
+        assert!(e.contains(needle), "`{needle}` not in `{e}`");
+    }
+    let text = std::fs::read_to_string(assets("urdf/ur5.urdf")).unwrap();
+    let model = urdf::parse(&text, Vector3::zeros()).unwrap();
+    let mut data = Data::new(&model);
+    let e = rnea(&model, &mut data, &[0.0; 5], &[0.0; 6], &[0.0; 6]).unwrap_err();
+    assert!(e.to_string().contains("`q` has 5 entries"), "{e}");
+}
