@@ -27,11 +27,7 @@ fn vector(v: &Value) -> Vec<f64> {
 }
 
 fn matrix(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .flat_map(|r| vector(r))
-        .collect()
+    v.as_array().unwrap().iter().flat_map(vector).collect()
 }
 
 fn close(what: &str, got: &[f64], want: &[f64]) {
