@@ -1,6 +1,7 @@
 //! URDF import, RNEA, CRBA and forward kinematics against Pinocchio 4.1's reference vectors
 //! (assets/reference, copied from shared/reference), and the URDF thesis arm against the closed form.
 
+use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
 use armctl_dynamics::algorithms::crba::crba;
 use armctl_dynamics::algorithms::kinematics::{forward_kinematics, frame_pose};
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};

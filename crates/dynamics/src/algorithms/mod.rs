@@ -1,5 +1,6 @@
 //! Algorithms on a [`crate::model::Model`], one file each, writing into a [`crate::model::Data`].
 
+pub mod aba;
 pub mod crba;
 pub mod kinematics;
 pub mod rnea;

@@ -5,8 +5,8 @@
 //! exactly). Joints are numbered depth-first over the tree, children in the order the file lists them, so that
 //! `parents[i] < i`.
 //!
-//! Status: URDF import, forward kinematics, RNEA and CRBA. The remaining algorithms of the dynamics issue (ABA,
-//! Coriolis matrix, Jacobians, DH import, the CLI) are not here yet.
+//! Status: URDF import, forward kinematics, RNEA, CRBA, ABA and Cholesky forward dynamics. The remaining parts of
+//! the dynamics issue (Coriolis matrix, Jacobians, DH import, the CLI) are not here yet.
 
 pub mod spatial;
 pub mod urdf;
@@ -110,8 +110,14 @@ pub struct Data {
     pub tau: Vec<f64>,
     /// Composite inertias (CRBA).
     pub composite: Vec<Inertia>,
-    /// Joint-space inertia, row-major nv x nv (CRBA).
+    /// Joint-space inertia, row-major nv x nv (CRBA; its Cholesky factor after `forward_dynamics_cholesky`).
     pub mass: Vec<f64>,
+    /// Articulated inertias (ABA).
+    pub articulated: Vec<nalgebra::Matrix6<f64>>,
+    /// Articulated bias forces (ABA).
+    pub bias: Vec<nalgebra::Vector6<f64>>,
+    /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
+    pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
 }
 
 impl Data {
@@ -128,6 +134,9 @@ impl Data {
             tau: vec![0.0; n],
             composite: vec![Inertia::zero(); n],
             mass: vec![0.0; n * n],
+            articulated: vec![nalgebra::Matrix6::zeros(); n],
+            bias: vec![nalgebra::Vector6::zeros(); n],
+            u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
         }
     }
 }
