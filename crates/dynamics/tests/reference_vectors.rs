@@ -1,4 +1,4 @@
-//! URDF import, RNEA, CRBA and forward kinematics against Pinocchio 4.1's reference vectors
+//! URDF import, RNEA, CRBA, ABA, Cholesky forward dynamics and forward kinematics against Pinocchio 4.1's reference vectors
 //! (assets/reference, copied from shared/reference), and the URDF thesis arm against the closed form.
 
 use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
@@ -78,6 +78,24 @@ fn check_robot(name: &str) {
             &format!("{name} #{k} M"),
             crba(&model, &mut data, &q).unwrap(),
             &matrix(&s["M"]),
+        );
+        let tau = vector(&s["tau"]);
+        close(
+            &format!("{name} #{k} aba"),
+            aba(&model, &mut data, &q, &v, &tau).unwrap(),
+            &vector(&s["aba"]),
+        );
+        close(
+            &format!("{name} #{k} cholesky"),
+            forward_dynamics_cholesky(&model, &mut data, &q, &v, &tau).unwrap(),
+            &vector(&s["aba"]),
+        );
+        // Round trip: rnea(aba(tau)) = tau.
+        let acc = aba(&model, &mut data, &q, &v, &tau).unwrap().to_vec();
+        close(
+            &format!("{name} #{k} rnea(aba)"),
+            rnea(&model, &mut data, &q, &v, &acc).unwrap(),
+            &tau,
         );
         forward_kinematics(&model, &mut data, &q).unwrap();
         let pose = frame_pose(&model, &data, ee).unwrap();
