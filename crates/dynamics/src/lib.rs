@@ -48,6 +48,14 @@ pub enum DynamicsError {
         /// The length given.
         got: usize,
     },
+    /// No frame (link) of that name.
+    #[error("no frame `{name}` in the model (frames: {known})")]
+    UnknownFrame {
+        /// The requested name.
+        name: String,
+        /// The frames the model has.
+        known: String,
+    },
     /// A URDF file is invalid or unsupported.
     #[error("URDF: {reason}")]
     Urdf {

@@ -2,7 +2,9 @@
 //! (assets/reference, copied from shared/reference), and the URDF thesis arm against the closed form.
 
 use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
+use armctl_dynamics::algorithms::coriolis::{coriolis_matrix, mass_matrix_dot};
 use armctl_dynamics::algorithms::crba::crba;
+use armctl_dynamics::algorithms::jacobian::frame_jacobian;
 use armctl_dynamics::algorithms::kinematics::{forward_kinematics, frame_pose};
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::{urdf, Data};
@@ -97,7 +99,22 @@ fn check_robot(name: &str) {
             rnea(&model, &mut data, &q, &v, &acc).unwrap(),
             &tau,
         );
+        close(
+            &format!("{name} #{k} C"),
+            coriolis_matrix(&model, &mut data, &q, &v).unwrap(),
+            &matrix(&s["C"]),
+        );
+        close(
+            &format!("{name} #{k} Mdot"),
+            mass_matrix_dot(&model, &mut data, &q, &v).unwrap(),
+            &matrix(&s["Mdot"]),
+        );
         forward_kinematics(&model, &mut data, &q).unwrap();
+        close(
+            &format!("{name} #{k} J_ee"),
+            frame_jacobian(&model, &mut data, ee).unwrap(),
+            &matrix(&s["J_ee"]),
+        );
         let pose = frame_pose(&model, &data, ee).unwrap();
         close(
             &format!("{name} #{k} ee_pos"),

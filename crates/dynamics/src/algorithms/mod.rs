@@ -1,7 +1,9 @@
 //! Algorithms on a [`crate::model::Model`], one file each, writing into a [`crate::model::Data`].
 
 pub mod aba;
+pub mod coriolis;
 pub mod crba;
+pub mod jacobian;
 pub mod kinematics;
 pub mod rnea;
 

@@ -5,8 +5,8 @@
 //! exactly). Joints are numbered depth-first over the tree, children in the order the file lists them, so that
 //! `parents[i] < i`.
 //!
-//! Status: URDF import, forward kinematics, RNEA, CRBA, ABA and Cholesky forward dynamics. The remaining parts of
-//! the dynamics issue (Coriolis matrix, Jacobians, DH import, the CLI) are not here yet.
+//! Algorithms: forward kinematics, RNEA, CRBA, ABA, Cholesky forward dynamics, the Christoffel Coriolis matrix,
+//! `Mdot` and frame Jacobians (`crate::algorithms`).
 
 pub mod spatial;
 pub mod urdf;
@@ -116,6 +116,14 @@ pub struct Data {
     pub articulated: Vec<nalgebra::Matrix6<f64>>,
     /// Articulated bias forces (ABA).
     pub bias: Vec<nalgebra::Vector6<f64>>,
+    /// Coriolis matrix, row-major nv x nv (`coriolis_matrix`).
+    pub coriolis: Vec<f64>,
+    /// `dM/dt`, row-major nv x nv (`mass_matrix_dot`).
+    pub mass_dot: Vec<f64>,
+    /// Frame Jacobian, row-major 6 x nv (`frame_jacobian`).
+    pub jacobian: Vec<f64>,
+    /// Scratch space (6 nv) for algorithms that need temporary joint-space vectors.
+    pub scratch: Vec<f64>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
 }
@@ -134,6 +142,10 @@ impl Data {
             tau: vec![0.0; n],
             composite: vec![Inertia::zero(); n],
             mass: vec![0.0; n * n],
+            coriolis: vec![0.0; n * n],
+            mass_dot: vec![0.0; n * n],
+            jacobian: vec![0.0; 6 * n],
+            scratch: vec![0.0; 6 * n],
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],

@@ -1,0 +1,54 @@
+//! Frame Jacobian with world-aligned axes at the frame origin (Pinocchio's `LOCAL_WORLD_ALIGNED`), 6 x nv:
+//! rows 0-2 the linear velocity of the frame origin, rows 3-5 the angular velocity, both in world axes.
+//!
+//! For an ancestor joint `i` of the frame's body with world axis `a` and origin `p_i`: revolute columns are
+//! `(a x (p - p_i), a)`, prismatic columns `(a, 0)`; other columns are zero.
+//! Reads `Model` and `data.world_from_body` (call [`super::kinematics::forward_kinematics`] first); writes
+//! `data.jacobian` (row-major 6 x nv).
+
+use crate::model::{Data, JointType, Model};
+use crate::DynamicsError;
+
+/// The Jacobian of the frame `name` into `data.jacobian`.
+///
+/// # Errors
+/// [`DynamicsError::UnknownFrame`] when there is no such frame.
+pub fn frame_jacobian<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    name: &str,
+) -> Result<&'d [f64], DynamicsError> {
+    let n = model.nv();
+    let frame = model
+        .frame(name)
+        .ok_or_else(|| DynamicsError::UnknownFrame {
+            name: name.to_string(),
+            known: model
+                .frames
+                .iter()
+                .map(|f| f.name.clone())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })?;
+    data.jacobian.fill(0.0);
+    let Some(body) = frame.body else {
+        return Ok(&data.jacobian);
+    };
+    let p = data.world_from_body[body].then(&frame.offset).pos;
+    let mut k = Some(body);
+    while let Some(i) = k {
+        let j = &model.joints[i];
+        let x = &data.world_from_body[i];
+        let a = x.rot * j.axis;
+        let (lin, ang) = match j.kind {
+            JointType::Revolute => (a.cross(&(p - x.pos)), a),
+            JointType::Prismatic => (a, nalgebra::Vector3::zeros()),
+        };
+        for r in 0..3 {
+            data.jacobian[r * n + i] = lin[r];
+            data.jacobian[(r + 3) * n + i] = ang[r];
+        }
+        k = j.parent;
+    }
+    Ok(&data.jacobian)
+}
