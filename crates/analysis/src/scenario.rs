@@ -179,7 +179,14 @@ pub fn certify_scenario(
     opts: &CertifyOptions,
 ) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
     let setup = sc.build()?;
-    let Setup::Planar2(s) = &setup;
+    let Setup::Planar2(s) = &setup else {
+        return Err(armctl_sim::scenario::ScenarioError::Invalid {
+            key: "robot".into(),
+            reason: "`certify` needs the closed-form 2-link arm (model = \"planar2\") for now; robot constants of \
+                     URDF arms are not computed yet"
+                .into(),
+        });
+    };
     let law = s.controller.law;
     let reference = exact_reference(&s.reference);
     let set_point = reference.is_set_point();
@@ -499,7 +506,9 @@ fn simulate_evidence(
     desired_gravity: bool,
     report: &mut CertifyReport,
 ) -> Result<(), armctl_sim::scenario::ScenarioError> {
-    let Setup::Planar2(s) = setup;
+    let Setup::Planar2(s) = setup else {
+        return Ok(());
+    };
     let mut scv = sc.clone();
     scv.simulation.lyapunov_alpha = k.alpha;
     let main = tight_run(&scv, false)?;

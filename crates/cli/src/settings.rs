@@ -13,9 +13,7 @@ pub fn load(arg: Option<&str>) -> Result<Scenario> {
     let arg = arg.unwrap_or("thesis");
     let path = Path::new(arg);
     if path.exists() {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scenario `{arg}`"))?;
-        return Ok(Scenario::from_toml(&text, arg)?);
+        return Ok(Scenario::from_file(path)?);
     }
     if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == arg) {
         return Ok(Scenario::from_toml(

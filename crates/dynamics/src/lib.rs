@@ -16,6 +16,7 @@ pub mod algorithms;
 pub mod model;
 pub mod planar2;
 pub mod trig;
+pub mod urdf_arm;
 
 use nalgebra::{SMatrix, SVector, Vector3};
 

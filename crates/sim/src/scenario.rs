@@ -14,9 +14,12 @@ use armctl_control::reference::{
     CircleParams, JointSetPoint, JointSinusoid, PlanarCircle, Quintic, Tabulated,
 };
 use armctl_control::{ControlError, ControlLaw, Controller, Gains, Reference};
+use armctl_dynamics::model::urdf;
 use armctl_dynamics::planar2::{ElbowBranch, Planar2, Planar2Params};
+use armctl_dynamics::urdf_arm::UrdfArm;
 use armctl_dynamics::{DynamicsError, MatN, VecN};
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 /// The thesis scenario (`scenarios/thesis.toml`), embedded in the binary.
 pub const THESIS_TOML: &str = include_str!("../../../scenarios/thesis.toml");
@@ -75,15 +78,24 @@ pub struct Scenario {
     /// Integrator, horizon, recording.
     #[serde(default)]
     pub simulation: SimulationSection,
+    /// Folder that relative paths in the file (`robot.urdf`) are resolved against.
+    #[serde(skip)]
+    pub base_dir: Option<PathBuf>,
 }
 
 /// `[robot]`: the model and its parameters (planar2: any of the physical parameters, defaults Table 5.1).
 #[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSection {
-    /// `"planar2"` (the closed-form 2-link arm; the default).
+    /// `"planar2"` (the closed-form 2-link arm; the default) or `"urdf"` (implied by `urdf`).
     #[serde(default)]
     pub model: Option<String>,
+    /// A URDF file (relative to the scenario file); selects the general engine.
+    pub urdf: Option<String>,
+    /// Tool frame (URDF link name) for the tip columns; default the last link of the chain.
+    pub tip: Option<String>,
+    /// Gravity vector for URDF robots (m/s^2); default (0, 0, -9.81).
+    pub gravity: Option<[f64; 3]>,
     /// Link 1 length (m).
     pub l1: Option<f64>,
     /// Link 2 length (m).
@@ -291,14 +303,21 @@ impl Scenario {
         toml::from_str(text).map_err(|e| ScenarioError::Parse(format!("{source}: {e}")))
     }
 
+    /// Reads and parses a scenario file; relative paths inside it resolve against its folder.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Parse`] naming the file when it cannot be read or parsed.
+    pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::Parse(format!("cannot read `{}`: {e}", path.display())))?;
+        let mut sc = Self::from_toml(&text, &path.display().to_string())?;
+        sc.base_dir = path.parent().map(Path::to_path_buf);
+        Ok(sc)
+    }
+
     /// The built-in thesis scenario.
     pub fn thesis() -> Self {
         Self::from_toml(THESIS_TOML, "scenarios/thesis.toml").expect("the embedded scenario parses")
-    }
-
-    /// Number of joints of the scenario's robot.
-    pub fn dof(&self) -> usize {
-        2
     }
 
     /// Resolves and validates everything into a runnable setup.
@@ -306,11 +325,94 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError`] naming the key of the first invalid value.
     pub fn build(&self) -> Result<Setup, ScenarioError> {
-        match self.robot.model.as_deref().unwrap_or("planar2") {
-            "planar2" => Ok(Setup::Planar2(self.build_planar2()?)),
+        let default = if self.robot.urdf.is_some() {
+            "urdf"
+        } else {
+            "planar2"
+        };
+        match self.robot.model.as_deref().unwrap_or(default) {
+            "planar2" => {
+                for (key, set) in [
+                    ("robot.urdf", self.robot.urdf.is_some()),
+                    ("robot.tip", self.robot.tip.is_some()),
+                    ("robot.gravity", self.robot.gravity.is_some()),
+                ] {
+                    if set {
+                        return Err(invalid(key, "only for URDF robots (model = \"urdf\")"));
+                    }
+                }
+                Ok(Setup::Planar2(self.build_planar2()?))
+            }
+            "urdf" => self.build_urdf(),
             other => Err(invalid(
                 "robot.model",
-                format!("unknown model `{other}`; expected `planar2`"),
+                format!("unknown model `{other}`; expected `planar2` or `urdf`"),
+            )),
+        }
+    }
+
+    fn build_urdf(&self) -> Result<Setup, ScenarioError> {
+        let r = &self.robot;
+        let Some(file) = &r.urdf else {
+            return Err(invalid(
+                "robot.urdf",
+                "a URDF robot needs `urdf = \"path/to/robot.urdf\"`",
+            ));
+        };
+        let planar_keys = [
+            ("robot.l1", r.l1.is_some()),
+            ("robot.l2", r.l2.is_some()),
+            ("robot.lc1", r.lc1.is_some()),
+            ("robot.lc2", r.lc2.is_some()),
+            ("robot.m1", r.m1.is_some()),
+            ("robot.m2", r.m2.is_some()),
+            ("robot.i1", r.i1.is_some()),
+            ("robot.i2", r.i2.is_some()),
+            ("robot.g", r.g.is_some()),
+            ("robot.viscous", r.viscous.is_some()),
+            ("robot.coulomb", r.coulomb.is_some()),
+        ];
+        if let Some((key, _)) = planar_keys.iter().find(|(_, set)| *set) {
+            return Err(invalid(
+                key,
+                "planar2 parameters do not apply to a URDF robot (friction comes from <dynamics>)",
+            ));
+        }
+        let path = match &self.base_dir {
+            Some(dir) if Path::new(file).is_relative() => dir.join(file),
+            _ => PathBuf::from(file),
+        };
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            invalid(
+                "robot.urdf",
+                format!("cannot read `{}`: {e}", path.display()),
+            )
+        })?;
+        let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
+        let model = urdf::parse(&text, nalgebra::Vector3::new(g[0], g[1], g[2]))
+            .map_err(|e| invalid("robot.urdf", format!("`{}`: {e}", path.display())))?;
+        let smoothing = r.coulomb_smoothing.unwrap_or(0.0);
+        macro_rules! arm {
+            ($n:literal, $variant:ident) => {{
+                let arm = UrdfArm::<$n>::new(model, r.tip.as_deref(), smoothing)?;
+                let exact = self.joint_reference::<$n>(&self.reference)?;
+                Ok(Setup::$variant(self.finish(arm, None, exact)?))
+            }};
+        }
+        match model.nv() {
+            1 => arm!(1, Urdf1),
+            2 => arm!(2, Urdf2),
+            3 => arm!(3, Urdf3),
+            4 => arm!(4, Urdf4),
+            5 => arm!(5, Urdf5),
+            6 => arm!(6, Urdf6),
+            7 => arm!(7, Urdf7),
+            n => Err(invalid(
+                "robot.urdf",
+                format!(
+                    "`{}` has {n} moving joints; armctl runs arms with 1 to 7 for now",
+                    path.display()
+                ),
             )),
         }
     }
@@ -599,6 +701,36 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
 pub enum Setup {
     /// The closed-form planar 2-link arm.
     Planar2(ArmSetup<2, Planar2>),
+    /// A URDF arm with 1 joint.
+    Urdf1(ArmSetup<1, UrdfArm<1>>),
+    /// A URDF arm with 2 joints.
+    Urdf2(ArmSetup<2, UrdfArm<2>>),
+    /// A URDF arm with 3 joints.
+    Urdf3(ArmSetup<3, UrdfArm<3>>),
+    /// A URDF arm with 4 joints.
+    Urdf4(ArmSetup<4, UrdfArm<4>>),
+    /// A URDF arm with 5 joints.
+    Urdf5(ArmSetup<5, UrdfArm<5>>),
+    /// A URDF arm with 6 joints.
+    Urdf6(ArmSetup<6, UrdfArm<6>>),
+    /// A URDF arm with 7 joints.
+    Urdf7(ArmSetup<7, UrdfArm<7>>),
+}
+
+/// Runs `$body` with `$s` bound to the inner `ArmSetup` of any `Setup` variant.
+macro_rules! each_setup {
+    ($setup:expr, $s:ident => $body:expr) => {
+        match $setup {
+            Setup::Planar2($s) => $body,
+            Setup::Urdf1($s) => $body,
+            Setup::Urdf2($s) => $body,
+            Setup::Urdf3($s) => $body,
+            Setup::Urdf4($s) => $body,
+            Setup::Urdf5($s) => $body,
+            Setup::Urdf6($s) => $body,
+            Setup::Urdf7($s) => $body,
+        }
+    };
 }
 
 /// Everything one run needs.
@@ -692,15 +824,14 @@ fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
 impl Setup {
     /// Number of joints.
     pub fn dof(&self) -> usize {
-        match self {
-            Setup::Planar2(_) => 2,
-        }
+        each_setup!(self, s => s.x0.q.len())
     }
 
     /// The closed-form 2-link arm, when that is the robot.
     pub fn planar2(&self) -> Option<&Planar2> {
         match self {
             Setup::Planar2(s) => Some(&s.plant),
+            _ => None,
         }
     }
 
@@ -709,9 +840,7 @@ impl Setup {
     /// # Errors
     /// Any [`SimError`].
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
-        match self {
-            Setup::Planar2(s) => s.simulate_into(out),
-        }
+        each_setup!(self, s => s.simulate_into(out))
     }
 
     /// Runs the scenario and computes its metrics.
@@ -733,23 +862,17 @@ impl Setup {
 
     /// Fraction of the horizon used for steady-state metrics.
     pub fn steady_fraction(&self) -> f64 {
-        match self {
-            Setup::Planar2(s) => s.steady_fraction,
-        }
+        each_setup!(self, s => s.steady_fraction)
     }
 
     /// The simulation settings.
     pub fn config(&self) -> &SimConfig {
-        match self {
-            Setup::Planar2(s) => &s.cfg,
-        }
+        each_setup!(self, s => &s.cfg)
     }
 
     /// A description of the run.
     pub fn info(&self) -> RunInfo {
-        match self {
-            Setup::Planar2(s) => info_of(s),
-        }
+        each_setup!(self, s => info_of(s))
     }
 }
 

@@ -452,3 +452,73 @@ fn invalid_settings_name_their_key() {
         assert!(err.to_string().contains(key), "{key}: {err}");
     }
 }
+
+#[test]
+fn urdf_thesis_arm_runs_exactly_like_the_closed_form() {
+    // The same joint-space scenario on the closed-form model and on the URDF model through the general engine.
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut urdf =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/planar2-urdf.toml"))).unwrap();
+    urdf.simulation.rtol = 1e-10;
+    urdf.simulation.atol = 1e-12;
+    let mut closed = urdf.clone();
+    closed.robot = armctl_sim::scenario::RobotSection::default();
+    let a = urdf.build().unwrap().run().unwrap();
+    let b = closed.build().unwrap().run().unwrap();
+    let dev = max_dev(&a.trajectory, &b.trajectory);
+    assert!(dev < 1e-8, "URDF vs closed form: {dev:e} rad");
+    assert_eq!(a.info.robot, "planar2");
+}
+
+#[test]
+fn bundled_urdf_scenarios_run() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    for (file, dof) in [
+        ("ur5-quintic", 6),
+        ("panda-sinusoid", 7),
+        ("planar2-urdf", 2),
+        ("double-pendulum-setpoint", 2),
+    ] {
+        let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
+        let setup = sc.build().unwrap();
+        assert_eq!(setup.dof(), dof, "{file}");
+        let out = setup.run().unwrap();
+        assert!(
+            out.metrics.steady.max_error_norm_rad < 0.05,
+            "{file}: {}",
+            out.metrics.steady.max_error_norm_rad
+        );
+    }
+}
+
+#[test]
+fn urdf_scenario_errors_name_the_key() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut sc =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/ur5-quintic.toml"))).unwrap();
+    sc.robot.m1 = Some(3.0);
+    assert!(sc.build().err().unwrap().to_string().contains("robot.m1"));
+    sc.robot.m1 = None;
+    sc.robot.tip = Some("nosuch".into());
+    assert!(sc
+        .build()
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("no frame `nosuch`"));
+    sc.robot.tip = None;
+    sc.robot.urdf = Some("missing.urdf".into());
+    let e = sc.build().err().unwrap().to_string();
+    assert!(
+        e.contains("robot.urdf") && e.contains("missing.urdf"),
+        "{e}"
+    );
+    sc.robot.urdf = Some("../assets/urdf/ur5.urdf".into());
+    sc.controller.kp = armctl_sim::scenario::GainSpec::Diagonal(vec![1.0, 2.0]);
+    assert!(sc
+        .build()
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("expected 6 entries"));
+}

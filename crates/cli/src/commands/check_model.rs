@@ -6,6 +6,7 @@ use crate::table::{num, Table};
 use anyhow::{Context, Result};
 use armctl_analysis::check_model::check_model as run_checks;
 use armctl_analysis::constants::planar2_constants;
+use armctl_dynamics::Dynamics;
 use armctl_sim::scenario::Setup;
 use std::process::ExitCode;
 
@@ -15,16 +16,22 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    let Setup::Planar2(s) = &setup;
-    let checks = run_checks(&s.plant, args.samples, args.seed);
-    let constants = planar2_constants(&s.plant);
+    macro_rules! checks {
+        ($($v:ident),*) => {
+            match &setup {
+                $(Setup::$v(s) => (run_checks(&s.plant, args.samples, args.seed), s.plant.name().to_string()),)*
+            }
+        };
+    }
+    let (checks, robot) = checks!(Planar2, Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
+    let constants = setup.planar2().map(planar2_constants);
     let all_pass = checks.iter().all(|c| c.pass);
     if args.json {
-        let v = serde_json::json!({"robot": "planar2", "checks": checks, "constants": constants, "pass": all_pass});
+        let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "pass": all_pass});
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!(
-            "robot planar2 (scenario {}), {} random states, seed {}\n",
+            "robot {robot} (scenario {}), {} random states, seed {}\n",
             sc.name, args.samples, args.seed
         );
         let mut t = Table::new(&["property", "worst residual", "tolerance", "verdict"]);
@@ -37,22 +44,24 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             ]);
         }
         print!("{}", t.render());
-        let mut t = Table::new(&["constant", "value", "label", "method"]);
-        for (n, l) in [
-            ("lambda_m", &constants.lambda_m),
-            ("lambda_M", &constants.lambda_big_m),
-            ("k_C", &constants.k_c),
-            ("k_g", &constants.k_g),
-            ("G-bar", &constants.g_bar),
-        ] {
-            t.row(vec![
-                n.into(),
-                num(l.value),
-                l.label.name().into(),
-                l.method.clone(),
-            ]);
+        match &constants {
+            Some(constants) => {
+                let mut t = Table::new(&["constant", "value", "label", "method"]);
+                for (n, l) in [
+                    ("lambda_m", &constants.lambda_m),
+                    ("lambda_M", &constants.lambda_big_m),
+                    ("k_C", &constants.k_c),
+                    ("k_g", &constants.k_g),
+                    ("G-bar", &constants.g_bar),
+                ] {
+                    t.row(vec![n.into(), num(l.value), l.label.name().into(), l.method.clone()]);
+                }
+                print!("\n{}", t.render());
+            }
+            None => println!(
+                "\nrobot constants (lambda_m, lambda_M, k_C, k_g): computed for the closed-form arm only, not yet for URDF arms"
+            ),
         }
-        print!("\n{}", t.render());
     }
     Ok(if all_pass {
         ExitCode::SUCCESS

@@ -60,7 +60,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    let Setup::Planar2(s) = &setup;
+    let Setup::Planar2(s) = &setup else {
+        anyhow::bail!(
+            "`{}` needs the closed-form 2-link arm (model = \"planar2\") for now",
+            std::env::args().nth(1).unwrap_or_default()
+        );
+    };
     let mut out = serde_json::Map::new();
     // Certified scales of the scenario's gains.
     let exact = match &s.reference {

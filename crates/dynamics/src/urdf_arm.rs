@@ -1,0 +1,161 @@
+//! A URDF (or any [`Model`]) arm behind the [`Dynamics`] trait, with the joint count `N` fixed at compile time.
+//!
+//! The workspace is the model's [`Data`]; every call runs the corresponding algorithm (CRBA for `M`, RNEA for `G`
+//! and `C v + G`, RNEA polarisation for `C`, ABA for forward dynamics). Friction is URDF `<dynamics>`: viscous
+//! `damping * v` plus Coulomb `friction * tanh(v / eps)` (`eps = coulomb_smoothing`; 0 selects `sign(v)`).
+
+use crate::algorithms::aba::aba;
+use crate::algorithms::coriolis::coriolis_matrix;
+use crate::algorithms::crba::crba;
+use crate::algorithms::kinematics::{forward_kinematics, frame_pose};
+use crate::algorithms::rnea::{gravity, nonlinear_effects};
+use crate::model::{Data, JointType, Model};
+use crate::{Dynamics, DynamicsError, JointKind, MatN, VecN};
+use nalgebra::Vector3;
+
+/// A general arm with `N` joints.
+#[derive(Debug, Clone)]
+pub struct UrdfArm<const N: usize> {
+    model: Model,
+    tip: String,
+    coulomb_smoothing: f64,
+}
+
+const LEN: &str = "lengths are fixed by N, checked at construction";
+
+impl<const N: usize> UrdfArm<N> {
+    /// Wraps `model`; `tip` names the tool frame (default: the last frame of the last body).
+    ///
+    /// # Errors
+    /// [`DynamicsError::Dimension`] when the model does not have `N` joints; [`DynamicsError::UnknownFrame`] for an
+    /// unknown tip.
+    pub fn new(
+        model: Model,
+        tip: Option<&str>,
+        coulomb_smoothing: f64,
+    ) -> Result<Self, DynamicsError> {
+        if model.nv() != N {
+            return Err(DynamicsError::Dimension {
+                name: "robot joints".into(),
+                expected: N,
+                got: model.nv(),
+            });
+        }
+        let tip = match tip {
+            Some(t) => {
+                model.frame(t).ok_or_else(|| DynamicsError::UnknownFrame {
+                    name: t.to_string(),
+                    known: model
+                        .frames
+                        .iter()
+                        .map(|f| f.name.clone())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })?;
+                t.to_string()
+            }
+            None => {
+                let last = Some(N - 1);
+                model
+                    .frames
+                    .iter()
+                    .rev()
+                    .find(|f| f.body == last)
+                    .map(|f| f.name.clone())
+                    .unwrap_or_default()
+            }
+        };
+        Ok(Self {
+            model,
+            tip,
+            coulomb_smoothing,
+        })
+    }
+
+    /// The wrapped model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The tool frame's name.
+    pub fn tip(&self) -> &str {
+        &self.tip
+    }
+}
+
+fn square<const N: usize>(row_major: &[f64]) -> MatN<N> {
+    MatN::<N>::from_row_slice(&row_major[..N * N])
+}
+
+impl<const N: usize> Dynamics<N> for UrdfArm<N> {
+    type Workspace = Data;
+
+    fn workspace(&self) -> Data {
+        Data::new(&self.model)
+    }
+
+    fn name(&self) -> &str {
+        &self.model.name
+    }
+
+    fn joint_kinds(&self) -> [JointKind; N] {
+        std::array::from_fn(|i| match self.model.joints[i].kind {
+            JointType::Revolute => JointKind::Revolute,
+            JointType::Prismatic => JointKind::Prismatic,
+        })
+    }
+
+    fn mass_matrix(&self, ws: &mut Data, q: &VecN<N>) -> MatN<N> {
+        square::<N>(crba(&self.model, ws, q.as_slice()).expect(LEN))
+    }
+
+    fn coriolis_matrix(&self, ws: &mut Data, q: &VecN<N>, v: &VecN<N>) -> MatN<N> {
+        square::<N>(coriolis_matrix(&self.model, ws, q.as_slice(), v.as_slice()).expect(LEN))
+    }
+
+    fn gravity(&self, ws: &mut Data, q: &VecN<N>) -> VecN<N> {
+        VecN::<N>::from_column_slice(gravity(&self.model, ws, q.as_slice()).expect(LEN))
+    }
+
+    fn nonlinear_effects(&self, ws: &mut Data, q: &VecN<N>, v: &VecN<N>) -> VecN<N> {
+        VecN::<N>::from_column_slice(
+            nonlinear_effects(&self.model, ws, q.as_slice(), v.as_slice()).expect(LEN),
+        )
+    }
+
+    fn friction(&self, v: &VecN<N>) -> VecN<N> {
+        VecN::<N>::from_fn(|i, _| {
+            let j = &self.model.joints[i];
+            let coulomb = if j.friction == 0.0 {
+                0.0
+            } else if self.coulomb_smoothing > 0.0 {
+                j.friction * (v[i] / self.coulomb_smoothing).tanh()
+            } else {
+                j.friction * v[i].signum() * f64::from(u8::from(v[i] != 0.0))
+            };
+            j.damping * v[i] + coulomb
+        })
+    }
+
+    fn potential_energy(&self, ws: &mut Data, q: &VecN<N>) -> f64 {
+        forward_kinematics(&self.model, ws, q.as_slice()).expect(LEN);
+        let mut first_moment = Vector3::zeros();
+        for (i, inertia) in self.model.inertias.iter().enumerate() {
+            let x = &ws.world_from_body[i];
+            first_moment += x.pos * inertia.m + x.rot * inertia.h;
+        }
+        -self.model.gravity.dot(&first_moment)
+    }
+
+    fn tip_position(&self, ws: &mut Data, q: &VecN<N>) -> Vector3<f64> {
+        forward_kinematics(&self.model, ws, q.as_slice()).expect(LEN);
+        frame_pose(&self.model, ws, &self.tip).map_or(Vector3::zeros(), |p| p.pos)
+    }
+
+    fn forward_dynamics(&self, ws: &mut Data, q: &VecN<N>, v: &VecN<N>, tau: &VecN<N>) -> VecN<N> {
+        let net = tau - self.friction(v);
+        VecN::<N>::from_column_slice(
+            aba(&self.model, ws, q.as_slice(), v.as_slice(), net.as_slice()).expect(LEN),
+        )
+    }
+}
