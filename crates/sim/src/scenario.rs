@@ -698,6 +698,8 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
 }
 
 /// A runnable scenario, by robot type (the joint count is fixed at compile time inside).
+// Built once per run and never moved in a hot path: the size difference between variants costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum Setup {
     /// The closed-form planar 2-link arm.
     Planar2(ArmSetup<2, Planar2>),
