@@ -25,6 +25,10 @@ pub enum Command {
     CheckModel(CheckModelArgs),
     /// Gain design: certified gain scales, pole placement on the linearised model, Lyapunov equation.
     Tune(TuneArgs),
+    /// Dynamics of a URDF robot at given states, in the schema of the reference vectors (shared/reference/SCHEMA.md).
+    Dynamics(DynamicsArgs),
+    /// Joints, limits, masses, the tree and warnings of a URDF robot.
+    Inspect(InspectArgs),
     /// Benchmarks.
     Bench {
         /// What to benchmark.
@@ -40,10 +44,60 @@ pub enum Command {
 }
 
 /// Benchmarks.
+// Parsed once per process: the size difference between variants does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Time the simulation alone (no metrics, no files) over repeated runs.
     Sim(BenchSimArgs),
+    /// Nanoseconds per call of each dynamics algorithm on a URDF robot (seeded random states).
+    Dynamics(BenchDynamicsArgs),
+}
+
+/// `armctl dynamics`.
+#[derive(Debug, Args)]
+pub struct DynamicsArgs {
+    /// The robot.
+    #[arg(long)]
+    pub urdf: PathBuf,
+    /// Frame (link) for `ee_pos`, `ee_rot`, `J_ee`; default the states file's `ee_frame`, else the last link.
+    #[arg(long)]
+    pub tip: Option<String>,
+    /// States: a JSON file with `samples` (each with `q` and optionally `v`, `a`, `tau`); the reference vector files
+    /// are valid inputs.
+    #[arg(long)]
+    pub states: PathBuf,
+    /// Gravity `gx,gy,gz` when the states file has no `gravity` key; default 0,0,-9.81.
+    #[arg(long, allow_hyphen_values = true)]
+    pub gravity: Option<String>,
+    /// Output file (default: stdout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `armctl inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The robot.
+    #[arg(long)]
+    pub urdf: PathBuf,
+}
+
+/// `armctl bench dynamics`.
+#[derive(Debug, Args)]
+pub struct BenchDynamicsArgs {
+    /// The robot.
+    #[arg(long)]
+    pub urdf: PathBuf,
+    /// Random states per batch.
+    #[arg(long, default_value_t = 1000)]
+    pub states: usize,
+    /// Batches (the median is reported).
+    #[arg(long, default_value_t = 21)]
+    pub batches: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Overrides of scenario values, shared by the subcommands.

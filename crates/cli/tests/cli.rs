@@ -438,3 +438,129 @@ fn tune_and_check_model() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(text.matches("PASS").count(), 6, "{text}");
 }
+
+fn assets(rel: &str) -> String {
+    format!("{}/../../assets/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn dynamics_reproduces_the_reference_vectors_key_by_key() {
+    let dir = temp_dir("dynamics");
+    for robot in ["ur5", "planar2", "double_pendulum"] {
+        let urdf = assets(&format!("urdf/{robot}.urdf"));
+        let states = assets(&format!("reference/{robot}.json"));
+        let o = armctl(
+            &[
+                "dynamics", "--urdf", &urdf, "--states", &states, "--out", "d.json",
+            ],
+            &dir,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let ours: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("d.json")).unwrap()).unwrap();
+        let reference: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&states).unwrap()).unwrap();
+        assert_eq!(ours["nv"], reference["nv"]);
+        let flat = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|x| match x.as_array() {
+                    Some(row) => row.iter().map(|y| y.as_f64().unwrap()).collect::<Vec<_>>(),
+                    None => vec![x.as_f64().unwrap()],
+                })
+                .collect()
+        };
+        for (a, b) in ours["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(reference["samples"].as_array().unwrap())
+        {
+            for key in [
+                "M", "nle", "G", "C", "Mdot", "rnea", "aba", "ee_pos", "ee_rot", "J_ee",
+            ] {
+                let (x, y) = (flat(&a[key]), flat(&b[key]));
+                let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                let worst = x
+                    .iter()
+                    .zip(&y)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+                assert!(worst <= 1e-9 * scale, "{robot} {key}: {worst:e}");
+            }
+        }
+    }
+    let o = armctl(
+        &[
+            "dynamics",
+            "--urdf",
+            &assets("urdf/ur5.urdf"),
+            "--tip",
+            "tool0",
+            "--states",
+            &assets("reference/planar2.json"),
+        ],
+        &dir,
+    );
+    assert!(
+        !o.status.success() && stderr(&o).contains("the robot has 6 joints"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn inspect_and_bench_dynamics() {
+    let dir = temp_dir("inspect");
+    let o = armctl(&["inspect", "--urdf", &assets("urdf/ur5.urdf")], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("6 moving joints") && text.contains("shoulder_pan_joint"),
+        "{text}"
+    );
+    let o = armctl(
+        &[
+            "bench",
+            "dynamics",
+            "--urdf",
+            &assets("urdf/planar2.urdf"),
+            "--states",
+            "50",
+            "--batches",
+            "3",
+            "--json",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(b["nv"], 2);
+    for k in [
+        "rnea", "crba", "aba", "gravity", "nle", "coriolis", "jacobian",
+    ] {
+        assert!(b["ns_per_call"][k].as_f64().unwrap() > 0.0, "{k}");
+    }
+    let o = armctl(&["inspect", "--urdf", "nosuch.urdf"], &dir);
+    assert!(!o.status.success() && stderr(&o).contains("nosuch.urdf"));
+}
+
+#[test]
+fn run_takes_urdf_scenarios() {
+    let dir = temp_dir("urdfrun");
+    let scenario = format!(
+        "{}/../../scenarios/ur5-quintic.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let o = armctl(&["run", &scenario, "--out", "u", "--no-figures"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("u/trajectory.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.starts_with("t,q1,q2,q3,q4,q5,q6,qd1,") && header.ends_with(",x,y,z,xd,yd,zd,V"),
+        "{header}"
+    );
+    let o = armctl(&["certify", &scenario], &dir);
+    assert!(!o.status.success() && stderr(&o).contains("closed-form 2-link arm"));
+}

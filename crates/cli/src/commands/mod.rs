@@ -4,6 +4,7 @@ mod bench;
 mod certify;
 mod check_model;
 mod compare;
+mod dynamics;
 mod run;
 mod tune;
 
@@ -19,8 +20,11 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Certify(a) => certify::certify(a),
         Command::CheckModel(a) => check_model::check_model(a),
         Command::Tune(a) => tune::tune(a),
+        Command::Dynamics(a) => dynamics::dynamics(a),
+        Command::Inspect(a) => dynamics::inspect(a),
         Command::Bench { what } => match what {
             BenchCommand::Sim(a) => bench::sim(a),
+            BenchCommand::Dynamics(a) => dynamics::bench(a),
         },
         Command::Scenario { name } => {
             let text = crate::settings::BUILTIN
