@@ -215,6 +215,21 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
             "negative mass",
         ),
     ];
+    let body = |inertia: &str| {
+        format!(
+            "<robot name='x'><link name='a'/><link name='b'><inertial><mass value='1'/><inertia {inertia}/></inertial></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>"
+        )
+    };
+    let not_psd = body("ixx='1' iyy='1' izz='1' ixy='2' ixz='0' iyz='0'");
+    let triangle = body("ixx='1' iyy='1' izz='3' ixy='0' ixz='0' iyz='0'");
+    let cases: Vec<(&str, &str)> = cases
+        .iter()
+        .copied()
+        .chain([
+            (not_psd.as_str(), "not positive semi-definite"),
+            (triangle.as_str(), "triangle inequality"),
+        ])
+        .collect();
     for (text, needle) in cases {
         let e = urdf::parse(text, Vector3::zeros()).unwrap_err().to_string();
         assert!(e.contains(needle), "`{needle}` not in `{e}`");
@@ -224,4 +239,38 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
     let mut data = Data::new(&model);
     let e = rnea(&model, &mut data, &[0.0; 5], &[0.0; 6], &[0.0; 6]).unwrap_err();
     assert!(e.to_string().contains("`q` has 5 entries"), "{e}");
+}
+
+#[test]
+fn jacobian_matches_finite_differences_of_forward_kinematics() {
+    const H: f64 = 1e-6;
+    let text = std::fs::read_to_string(assets("urdf/panda.urdf")).unwrap();
+    let model = urdf::parse(&text, Vector3::zeros()).unwrap();
+    let n = model.nv();
+    let mut data = Data::new(&model);
+    let q: Vec<f64> = (0..n).map(|i| 0.4 - 0.17 * i as f64).collect();
+    forward_kinematics(&model, &mut data, &q).unwrap();
+    let j = frame_jacobian(&model, &mut data, "panda_hand_tcp")
+        .unwrap()
+        .to_vec();
+    for c in 0..n {
+        let (mut qp, mut qm) = (q.clone(), q.clone());
+        qp[c] += H;
+        qm[c] -= H;
+        forward_kinematics(&model, &mut data, &qp).unwrap();
+        let pp = frame_pose(&model, &data, "panda_hand_tcp").unwrap();
+        forward_kinematics(&model, &mut data, &qm).unwrap();
+        let pm = frame_pose(&model, &data, "panda_hand_tcp").unwrap();
+        let lin = (pp.pos - pm.pos) / (2.0 * H);
+        // Angular velocity from the rotation difference: (Rp Rm^T - I) / (2h) is skew with the axis * angle.
+        let d = (pp.rot * pm.rot.transpose() - nalgebra::Matrix3::identity()) / (2.0 * H);
+        let ang = Vector3::new(d[(2, 1)], d[(0, 2)], d[(1, 0)]);
+        for r in 0..3 {
+            assert!((lin[r] - j[r * n + c]).abs() < 1e-7, "linear J[{r}][{c}]");
+            assert!(
+                (ang[r] - j[(r + 3) * n + c]).abs() < 1e-6,
+                "angular J[{r}][{c}]"
+            );
+        }
+    }
 }

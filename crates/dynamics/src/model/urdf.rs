@@ -131,6 +131,7 @@ pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> 
                         Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz)
                     }
                 };
+                check_inertia(&i, &what)?;
                 Inertia::from_com(m, &o.pos, &(o.rot * i * o.rot.transpose()))
             }
         };
@@ -340,4 +341,26 @@ impl Walker<'_> {
         }
         Ok(())
     }
+}
+
+/// A rotational inertia about the centre of mass must be positive semi-definite and satisfy the triangle
+/// inequality on its principal moments (`I1 + I2 >= I3` for every ordering), or no rigid body has it.
+fn check_inertia(i: &Matrix3<f64>, what: &str) -> Result<(), DynamicsError> {
+    let eig = i.symmetric_eigenvalues();
+    let mut p = [eig[0], eig[1], eig[2]];
+    p.sort_by(f64::total_cmp);
+    let tol = 1e-12 * p[2].abs().max(1e-30);
+    if p[0] < -tol {
+        return Err(err(format!(
+            "{what}: the inertia tensor is not positive semi-definite (principal moments {:.6e}, {:.6e}, {:.6e})",
+            p[0], p[1], p[2]
+        )));
+    }
+    if p[0] + p[1] < p[2] - 1e-9 * p[2].abs().max(1e-30) {
+        return Err(err(format!(
+            "{what}: the principal moments {:.6e}, {:.6e}, {:.6e} violate the triangle inequality I1 + I2 >= I3",
+            p[0], p[1], p[2]
+        )));
+    }
+    Ok(())
 }
