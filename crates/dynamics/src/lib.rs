@@ -57,6 +57,12 @@ pub enum DynamicsError {
         /// The frames the model has.
         known: String,
     },
+    /// A DH table is invalid.
+    #[error("DH table: {reason}")]
+    Dh {
+        /// What is wrong, naming the link and key.
+        reason: String,
+    },
     /// A URDF file is invalid or unsupported.
     #[error("URDF: {reason}")]
     Urdf {

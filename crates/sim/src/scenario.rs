@@ -92,6 +92,8 @@ pub struct RobotSection {
     pub model: Option<String>,
     /// A URDF file (relative to the scenario file); selects the general engine.
     pub urdf: Option<String>,
+    /// A DH table (TOML, see `armctl_dynamics::model::dh`; relative to the scenario file); selects the general engine.
+    pub dh: Option<String>,
     /// Tool frame (URDF link name) for the tip columns; default the last link of the chain.
     pub tip: Option<String>,
     /// Gravity vector for URDF robots (m/s^2); default (0, 0, -9.81).
@@ -325,15 +327,16 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError`] naming the key of the first invalid value.
     pub fn build(&self) -> Result<Setup, ScenarioError> {
-        let default = if self.robot.urdf.is_some() {
-            "urdf"
-        } else {
-            "planar2"
+        let default = match (&self.robot.urdf, &self.robot.dh) {
+            (Some(_), _) => "urdf",
+            (None, Some(_)) => "dh",
+            (None, None) => "planar2",
         };
         match self.robot.model.as_deref().unwrap_or(default) {
             "planar2" => {
                 for (key, set) in [
                     ("robot.urdf", self.robot.urdf.is_some()),
+                    ("robot.dh", self.robot.dh.is_some()),
                     ("robot.tip", self.robot.tip.is_some()),
                     ("robot.gravity", self.robot.gravity.is_some()),
                 ] {
@@ -343,7 +346,7 @@ impl Scenario {
                 }
                 Ok(Setup::Planar2(self.build_planar2()?))
             }
-            "urdf" => self.build_urdf(),
+            "urdf" | "dh" => self.build_urdf(),
             other => Err(invalid(
                 "robot.model",
                 format!("unknown model `{other}`; expected `planar2` or `urdf`"),
@@ -353,11 +356,18 @@ impl Scenario {
 
     fn build_urdf(&self) -> Result<Setup, ScenarioError> {
         let r = &self.robot;
-        let Some(file) = &r.urdf else {
-            return Err(invalid(
-                "robot.urdf",
-                "a URDF robot needs `urdf = \"path/to/robot.urdf\"`",
-            ));
+        let (key, file) = match (&r.urdf, &r.dh) {
+            (Some(_), Some(_)) => {
+                return Err(invalid("robot.dh", "give either `urdf` or `dh`, not both"))
+            }
+            (Some(f), None) => ("robot.urdf", f),
+            (None, Some(f)) => ("robot.dh", f),
+            (None, None) => {
+                return Err(invalid(
+                    "robot.urdf",
+                    "a general robot needs `urdf = \"robot.urdf\"` or `dh = \"table.toml\"`",
+                ))
+            }
         };
         let planar_keys = [
             ("robot.l1", r.l1.is_some()),
@@ -382,15 +392,16 @@ impl Scenario {
             Some(dir) if Path::new(file).is_relative() => dir.join(file),
             _ => PathBuf::from(file),
         };
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            invalid(
-                "robot.urdf",
-                format!("cannot read `{}`: {e}", path.display()),
-            )
-        })?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| invalid(key, format!("cannot read `{}`: {e}", path.display())))?;
         let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
-        let model = urdf::parse(&text, nalgebra::Vector3::new(g[0], g[1], g[2]))
-            .map_err(|e| invalid("robot.urdf", format!("`{}`: {e}", path.display())))?;
+        let g = nalgebra::Vector3::new(g[0], g[1], g[2]);
+        let model = if key == "robot.dh" {
+            armctl_dynamics::model::dh::parse(&text, g)
+        } else {
+            urdf::parse(&text, g)
+        }
+        .map_err(|e| invalid(key, format!("`{}`: {e}", path.display())))?;
         let smoothing = r.coulomb_smoothing.unwrap_or(0.0);
         macro_rules! arm {
             ($n:literal, $variant:ident) => {{
@@ -408,7 +419,7 @@ impl Scenario {
             6 => arm!(6, Urdf6),
             7 => arm!(7, Urdf7),
             n => Err(invalid(
-                "robot.urdf",
+                key,
                 format!(
                     "`{}` has {n} moving joints; armctl runs arms with 1 to 7 for now",
                     path.display()

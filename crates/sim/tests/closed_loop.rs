@@ -468,6 +468,14 @@ fn urdf_thesis_arm_runs_exactly_like_the_closed_form() {
     let dev = max_dev(&a.trajectory, &b.trajectory);
     assert!(dev < 1e-8, "URDF vs closed form: {dev:e} rad");
     assert_eq!(a.info.robot, "planar2");
+    // And from the DH table.
+    let mut dh =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/planar2-dh.toml"))).unwrap();
+    dh.simulation.rtol = 1e-10;
+    dh.simulation.atol = 1e-12;
+    let c = dh.build().unwrap().run().unwrap();
+    let dev = max_dev(&c.trajectory, &b.trajectory);
+    assert!(dev < 1e-8, "DH vs closed form: {dev:e} rad");
 }
 
 #[test]

@@ -8,6 +8,7 @@
 //! Algorithms: forward kinematics, RNEA, CRBA, ABA, Cholesky forward dynamics, the Christoffel Coriolis matrix,
 //! `Mdot` and frame Jacobians (`crate::algorithms`).
 
+pub mod dh;
 pub mod spatial;
 pub mod urdf;
 
