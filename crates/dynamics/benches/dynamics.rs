@@ -88,14 +88,17 @@ fn benches(c: &mut Criterion) {
         forward_kinematics(m, &mut d, &s[0]).unwrap();
         frame_jacobian(m, &mut d, &tip).unwrap()[0]
     });
+    // The closed form, with a new q at every call (so that its trigonometry cache never hits).
     let arm = Planar2::thesis();
     let mut ws = arm.workspace();
-    let (q, v) = (Vector2::new(0.3, 1.2), Vector2::new(0.5, -1.0));
+    let v = Vector2::new(0.5, -1.0);
+    let mut t = 0.0f64;
     c.bench_function("planar2_closed_form/forward_dynamics", |b| {
-        b.iter(|| black_box(arm.forward_dynamics(&mut ws, black_box(&q), &v, &v)))
-    });
-    c.bench_function("planar2_closed_form/mass_matrix", |b| {
-        b.iter(|| black_box(arm.mass(black_box(&q))))
+        b.iter(|| {
+            t += 1e-3;
+            let q = Vector2::new(0.3 + t, 1.2 - t);
+            black_box(arm.forward_dynamics(&mut ws, black_box(&q), &v, &v))
+        })
     });
 }
 
