@@ -143,7 +143,7 @@ pub struct CertifyReport {
 
 fn exact_reference<const N: usize>(r: &LoopReference<N>) -> &dyn Reference<N> {
     match r {
-        LoopReference::Table(t) => t.inner(),
+        LoopReference::Table(t) => t.inner().unwrap_or(t),
         LoopReference::Exact(e) => e.as_ref(),
     }
 }

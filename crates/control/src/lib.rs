@@ -55,6 +55,16 @@ pub enum ControlError {
         /// The threshold on `|sin q2|`.
         limit: f64,
     },
+    /// Inverse kinematics failed along a Cartesian reference.
+    #[error("inverse kinematics fails at t = {t:.6} s for the target ({:.6}, {:.6}, {:.6}) m: {reason}", target[0], target[1], target[2])]
+    Ik {
+        /// Time of the failing node.
+        t: f64,
+        /// The target position.
+        target: [f64; 3],
+        /// Why it failed.
+        reason: String,
+    },
     /// A reference parameter is invalid.
     #[error("invalid reference parameter `{key}`: {reason}")]
     Parameter {

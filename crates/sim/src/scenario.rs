@@ -143,6 +143,30 @@ pub enum ReferenceSection {
         #[serde(default)]
         branch: ElbowBranch,
     },
+    /// A circle of the tool frame in space through numerical inverse kinematics (URDF and DH robots).
+    CartesianCircle {
+        /// Centre (m, world).
+        center: [f64; 3],
+        /// Radius (m).
+        radius: f64,
+        /// Turns per second.
+        frequency_hz: f64,
+        /// Phase at t = 0 (rad).
+        #[serde(default)]
+        phase: f64,
+        /// Plane axes `[u, w]`: `p = c + R (u sin phi + w cos phi)`; default `[[1, 0, 0], [0, 0, 1]]` (the x-z plane).
+        #[serde(default)]
+        axes: Option<[[f64; 3]; 2]>,
+        /// The frame that follows the circle; default `robot.tip`.
+        #[serde(default)]
+        frame: Option<String>,
+        /// Spacing of the solved nodes (s); default 1 ms.
+        #[serde(default)]
+        node_dt: Option<f64>,
+        /// Joint angles the first IK solve starts from (picks the branch); default `initial.q`, else zeros.
+        #[serde(default)]
+        seed: Option<Vec<f64>>,
+    },
     /// A constant joint target.
     SetPoint {
         /// Target (rad).
@@ -406,7 +430,10 @@ impl Scenario {
         macro_rules! arm {
             ($n:literal, $variant:ident) => {{
                 let arm = UrdfArm::<$n>::new(model, r.tip.as_deref(), smoothing)?;
-                let exact = self.joint_reference::<$n>(&self.reference)?;
+                let exact = match &self.reference {
+                    ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(&arm)?,
+                    other => self.joint_reference::<$n>(other)?,
+                };
                 Ok(Setup::$variant(self.finish(arm, None, exact)?))
             }};
         }
@@ -474,6 +501,60 @@ impl Scenario {
         self.finish(arm, None, exact)
     }
 
+    fn ik_reference<const N: usize>(
+        &self,
+        arm: &UrdfArm<N>,
+    ) -> Result<Box<dyn Reference<N>>, ScenarioError> {
+        let ReferenceSection::CartesianCircle {
+            center,
+            radius,
+            frequency_hz,
+            phase,
+            axes,
+            frame,
+            node_dt,
+            seed,
+        } = &self.reference
+        else {
+            unreachable!("called for cartesian-circle references only");
+        };
+        let frame = frame.clone().unwrap_or_else(|| arm.tip().to_string());
+        if arm.model().frame(&frame).is_none() {
+            return Err(invalid(
+                "reference.frame",
+                format!("no frame `{frame}` in the robot"),
+            ));
+        }
+        let seed = match (seed, &self.initial.q) {
+            (Some(s), _) => vec_n::<N>("reference.seed", s)?,
+            (None, Some(q)) => vec_n::<N>("initial.q", q)?,
+            (None, None) => VecN::zeros(),
+        };
+        let dt = node_dt.unwrap_or(1e-3);
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(invalid(
+                "reference.node_dt",
+                format!("must be positive, got {dt}"),
+            ));
+        }
+        let spec = armctl_control::reference::CircleSpec {
+            center: *center,
+            radius: *radius,
+            frequency_hz: *frequency_hz,
+            phase: *phase,
+            axes: axes.unwrap_or([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+        };
+        let table = armctl_control::reference::circle_ik_table(
+            arm.model(),
+            &frame,
+            &spec,
+            self.simulation.t_end,
+            dt,
+            &seed,
+        )?;
+        Ok(Box::new(table))
+    }
+
     fn joint_reference<const N: usize>(
         &self,
         section: &ReferenceSection,
@@ -482,7 +563,13 @@ impl Scenario {
             ReferenceSection::Circle { .. } => {
                 return Err(invalid(
                     "reference.type",
-                    "`circle` needs a planar 2-link robot (model = \"planar2\")",
+                    "`circle` needs a planar 2-link robot (model = \"planar2\"); use `cartesian-circle` for URDF and DH robots",
+                ))
+            }
+            ReferenceSection::CartesianCircle { .. } => {
+                return Err(invalid(
+                    "reference.type",
+                    "`cartesian-circle` needs a URDF or DH robot; use `circle` for the closed-form arm",
                 ))
             }
             ReferenceSection::SetPoint { q } => Box::new(JointSetPoint {

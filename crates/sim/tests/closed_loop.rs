@@ -486,6 +486,9 @@ fn bundled_urdf_scenarios_run() {
         ("panda-sinusoid", 7),
         ("planar2-urdf", 2),
         ("double-pendulum-setpoint", 2),
+        ("panda-circle", 7),
+        ("planar2-urdf-circle", 2),
+        ("planar2-dh", 2),
     ] {
         let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
         let setup = sc.build().unwrap();
@@ -529,4 +532,40 @@ fn urdf_scenario_errors_name_the_key() {
         .unwrap()
         .to_string()
         .contains("expected 6 entries"));
+}
+
+#[test]
+fn numerical_ik_circle_on_the_urdf_arm_reproduces_the_thesis_run() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut ik = Scenario::from_file(std::path::Path::new(&format!(
+        "{dir}/planar2-urdf-circle.toml"
+    )))
+    .unwrap();
+    ik.simulation.rtol = 1e-10;
+    ik.simulation.atol = 1e-12;
+    let mut thesis = Scenario::thesis();
+    thesis.simulation.rtol = 1e-10;
+    thesis.simulation.atol = 1e-12;
+    let a = ik.build().unwrap().run().unwrap();
+    let b = thesis.build().unwrap().run().unwrap();
+    let dev = max_dev(&a.trajectory, &b.trajectory);
+    assert!(dev < 1e-7, "IK circle vs analytic IK: {dev:e} rad");
+    assert!((a.metrics.steady.max_error_norm_rad - 0.02164).abs() < 2e-4);
+    // An unreachable circle names the time and the target.
+    let mut far = ik.clone();
+    far.reference = armctl_sim::scenario::ReferenceSection::CartesianCircle {
+        center: [0.4, 0.0, 0.2],
+        radius: 0.075,
+        frequency_hz: 2.0,
+        phase: 0.0,
+        axes: None,
+        frame: None,
+        node_dt: None,
+        seed: Some(vec![0.5, 1.5]),
+    };
+    let e = far.build().err().unwrap().to_string();
+    assert!(
+        e.contains("inverse kinematics fails at t = ") && e.contains("for the target ("),
+        "{e}"
+    );
 }

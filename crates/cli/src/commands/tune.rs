@@ -69,7 +69,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let mut out = serde_json::Map::new();
     // Certified scales of the scenario's gains.
     let exact = match &s.reference {
-        LoopReference::Table(t) => t.inner(),
+        LoopReference::Table(t) => t.inner().unwrap_or(t),
         LoopReference::Exact(e) => e.as_ref(),
     };
     let rc = planar2_constants(&s.plant);

@@ -1,9 +1,11 @@
 //! Desired trajectories: `q_d(t)`, `q_d'(t)` and `q_d''(t)`, all in closed form.
 
+mod cartesian;
 mod circle;
 mod joint;
 mod table;
 
+pub use cartesian::{circle_ik_table, CircleSpec};
 pub use circle::{CircleParams, PlanarCircle};
 pub use joint::{JointSetPoint, JointSinusoid, Quintic};
 pub use table::Tabulated;

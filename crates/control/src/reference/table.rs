@@ -16,7 +16,9 @@ use armctl_dynamics::VecN;
 
 /// Quintic Hermite tabulation of another reference (see the module docs).
 pub struct Tabulated<const N: usize> {
-    inner: Box<dyn Reference<N>>,
+    /// The exact reference, when there is one (tables built from solved nodes have none).
+    inner: Option<Box<dyn Reference<N>>>,
+    description: String,
     t0: f64,
     h: f64,
     intervals: usize,
@@ -73,6 +75,49 @@ impl<const N: usize> Tabulated<N> {
         let nodes: Vec<RefSample<N>> = (0..=intervals)
             .map(|k| inner.sample(t0 + k as f64 * h))
             .collect();
+        let description = inner.describe();
+        Ok(Self::build(
+            Some(inner),
+            description,
+            t0,
+            h,
+            &nodes,
+            period,
+            t1,
+        ))
+    }
+
+    /// A table through given nodes every `h` seconds from `t0` (not periodic); outside the nodes the first or last
+    /// node is held.
+    ///
+    /// # Errors
+    /// [`ControlError::Parameter`] for fewer than two nodes or a non-positive spacing.
+    pub fn from_nodes(
+        description: String,
+        t0: f64,
+        h: f64,
+        nodes: &[RefSample<N>],
+    ) -> Result<Self, ControlError> {
+        if nodes.len() < 2 || !(h > 0.0) {
+            return Err(ControlError::Parameter {
+                key: "reference".into(),
+                reason: "a table needs two nodes or more and a positive spacing".into(),
+            });
+        }
+        let t1 = t0 + h * (nodes.len() - 1) as f64;
+        Ok(Self::build(None, description, t0, h, nodes, None, t1))
+    }
+
+    fn build(
+        inner: Option<Box<dyn Reference<N>>>,
+        description: String,
+        t0: f64,
+        h: f64,
+        nodes: &[RefSample<N>],
+        period: Option<f64>,
+        t1: f64,
+    ) -> Self {
+        let intervals = nodes.len() - 1;
         let mut coeffs = Vec::with_capacity(intervals);
         for k in 0..intervals {
             let (a, b) = (&nodes[k], &nodes[k + 1]);
@@ -89,8 +134,9 @@ impl<const N: usize> Tabulated<N> {
             Some(_) => nodes[intervals].q - nodes[0].q,
             None => VecN::zeros(),
         };
-        Ok(Self {
+        Self {
             inner,
+            description,
             t0,
             h,
             intervals,
@@ -100,7 +146,7 @@ impl<const N: usize> Tabulated<N> {
             period,
             drift,
             t_end: t1,
-        })
+        }
     }
 
     /// The node spacing (s).
@@ -108,9 +154,9 @@ impl<const N: usize> Tabulated<N> {
         self.h
     }
 
-    /// The wrapped (exact) reference.
-    pub fn inner(&self) -> &dyn Reference<N> {
-        self.inner.as_ref()
+    /// The wrapped (exact) reference, when the table was built from one.
+    pub fn inner(&self) -> Option<&dyn Reference<N>> {
+        self.inner.as_deref()
     }
 }
 
@@ -138,8 +184,21 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
             local -= turns * p;
             shift = turns;
         } else if t > self.t_end + self.h || t < self.t0 - self.h {
-            // Outside the table: fall back on the exact reference.
-            return self.inner.sample(t);
+            // Outside the table: the exact reference, or the nearest node held.
+            match &self.inner {
+                Some(inner) => return inner.sample(t),
+                None => {
+                    let end = if t > self.t_end {
+                        self.intervals as f64 * self.h
+                    } else {
+                        0.0
+                    };
+                    let mut s = self.sample(self.t0 + end);
+                    s.v = VecN::zeros();
+                    s.a = VecN::zeros();
+                    return s;
+                }
+            }
         }
         let x = local * self.inv_h;
         // `as usize` saturates negative values at 0.
@@ -166,22 +225,24 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
     }
 
     fn is_set_point(&self) -> bool {
-        self.inner.is_set_point()
+        self.inner.as_ref().is_some_and(|i| i.is_set_point())
     }
 
     fn describe(&self) -> String {
         format!(
             "{} (tabulated every {:.3e} s, quintic Hermite)",
-            self.inner.describe(),
-            self.h
+            self.description, self.h
         )
     }
 
     fn validate(&self, t0: f64, t1: f64) -> Result<(), ControlError> {
-        self.inner.validate(t0, t1)
+        match &self.inner {
+            Some(inner) => inner.validate(t0, t1),
+            None => Ok(()),
+        }
     }
 
     fn period(&self) -> Option<f64> {
-        self.inner.period()
+        self.inner.as_ref().and_then(|i| i.period())
     }
 }

@@ -32,3 +32,65 @@ pub fn frame_pose(model: &Model, data: &Data, name: &str) -> Option<Transform> {
         None => f.offset,
     })
 }
+
+/// World-frame classical acceleration of the origin of frame `name` for joint accelerations `a` and no gravity:
+/// with `a = 0` this is the velocity-product term `Jdot v` of `xdd = J a + Jdot v` (linear part).
+///
+/// Forward pass: body spatial velocities `(w, v)` and accelerations `(alpha, a')`; the point at `r` in the body has
+/// classical acceleration `a' + alpha x r + w x (v + w x r)`. Writes `data.parent_from_body`, `data.world_from_body`,
+/// `data.vel`, `data.acc`.
+///
+/// # Errors
+/// [`DynamicsError::Dimension`] for wrong lengths, [`DynamicsError::UnknownFrame`] for an unknown frame.
+pub fn frame_classical_acceleration(
+    model: &Model,
+    data: &mut Data,
+    name: &str,
+    q: &[f64],
+    v: &[f64],
+    a: &[f64],
+) -> Result<nalgebra::Vector3<f64>, DynamicsError> {
+    let n = model.nv();
+    check_len("q", q.len(), n)?;
+    check_len("v", v.len(), n)?;
+    check_len("a", a.len(), n)?;
+    let frame = model
+        .frame(name)
+        .ok_or_else(|| DynamicsError::UnknownFrame {
+            name: name.to_string(),
+            known: model
+                .frames
+                .iter()
+                .map(|f| f.name.clone())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })?;
+    forward_kinematics(model, data, q)?;
+    let zero = nalgebra::Vector3::zeros();
+    for i in 0..n {
+        let j = &model.joints[i];
+        let x = data.parent_from_body[i];
+        let (pv, pa) = match j.parent {
+            Some(p) => (data.vel[p], data.acc[p]),
+            None => ((zero, zero), (zero, zero)),
+        };
+        let (sw, sv) = crate::model::motion_subspace(j);
+        let (w0, v0) = x.motion_to_child(&pv.0, &pv.1);
+        let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
+        let (aw0, av0) = x.motion_to_child(&pa.0, &pa.1);
+        let (cw, cv) = (sw * v[i], sv * v[i]);
+        data.vel[i] = (w, vl);
+        data.acc[i] = (
+            aw0 + sw * a[i] + w.cross(&cw),
+            av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw),
+        );
+    }
+    let Some(b) = frame.body else {
+        return Ok(zero);
+    };
+    let r = frame.offset.pos;
+    let (w, vl) = data.vel[b];
+    let (alpha, ap) = data.acc[b];
+    let acc_body = ap + alpha.cross(&r) + w.cross(&(vl + w.cross(&r)));
+    Ok(data.world_from_body[b].rot * acc_body)
+}

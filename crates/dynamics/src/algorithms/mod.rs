@@ -3,6 +3,7 @@
 pub mod aba;
 pub mod coriolis;
 pub mod crba;
+pub mod ik;
 pub mod jacobian;
 pub mod kinematics;
 pub mod rnea;

@@ -1,0 +1,173 @@
+//! Numerical inverse kinematics of a frame's position: damped least squares with joint limits, and the joint
+//! velocity and acceleration of a Cartesian motion through the pseudo-inverse.
+//!
+//! Position: `dq = J^T (J J^T + lambda^2 I)^-1 (x_d - x(q))`, clamped to the joint limits, until `|x_d - x| <= tol`.
+//! Velocity: `q' = J^+ x_d'`; acceleration: `q'' = J^+ (x_d'' - Jdot q')` with `J^+` the rank-revealing
+//! (SVD) pseudo-inverse of the 3 x nv position Jacobian (minimum-norm for redundant arms; planar arms have rank 2).
+//! Reads `Model`; uses `data` as workspace.
+
+use super::jacobian::frame_jacobian;
+use super::kinematics::{forward_kinematics, frame_classical_acceleration, frame_pose};
+use crate::model::{Data, Model};
+use crate::DynamicsError;
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// Settings of the solver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkOptions {
+    /// Position tolerance (m).
+    pub tolerance: f64,
+    /// Largest number of iterations.
+    pub max_iterations: usize,
+    /// Damping `lambda` (m).
+    pub damping: f64,
+    /// Singular values below `rank_tol * sigma_max` count as zero in the pseudo-inverse.
+    pub rank_tol: f64,
+    /// Smallest accepted non-zero singular value of the position Jacobian (m/rad); below it the pose is singular.
+    pub min_singular_value: f64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-12,
+            max_iterations: 200,
+            damping: 1e-3,
+            rank_tol: 1e-9,
+            min_singular_value: 1e-4,
+        }
+    }
+}
+
+/// Joint velocities and accelerations `(q', q'')`, nv each.
+pub type JointRates = (Vec<f64>, Vec<f64>);
+
+/// The solver's failures.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IkFailure {
+    /// No convergence: the residual left (m).
+    NoConvergence(f64),
+    /// The Jacobian is (nearly) singular: its smallest kept singular value.
+    Singular(f64),
+    /// The target velocity is not reachable at this pose: the residual of `J q' = x'`.
+    Unreachable(f64),
+}
+
+fn position_jacobian(
+    model: &Model,
+    data: &mut Data,
+    frame: &str,
+) -> Result<DMatrix<f64>, DynamicsError> {
+    let n = model.nv();
+    let j = frame_jacobian(model, data, frame)?;
+    Ok(DMatrix::from_row_slice(3, n, &j[..3 * n]))
+}
+
+/// Solves `x(q) = target` for the origin of `frame`, starting from `q` (updated in place).
+///
+/// # Errors
+/// [`DynamicsError`] for an unknown frame or wrong lengths; `Ok(Err(failure))` when the solver fails.
+pub fn solve_position(
+    model: &Model,
+    data: &mut Data,
+    frame: &str,
+    target: &Vector3<f64>,
+    q: &mut [f64],
+    opts: &IkOptions,
+) -> Result<Result<(), IkFailure>, DynamicsError> {
+    let n = model.nv();
+    let mut residual = f64::INFINITY;
+    for _ in 0..opts.max_iterations {
+        forward_kinematics(model, data, q)?;
+        let x = frame_pose(model, data, frame)
+            .ok_or_else(|| DynamicsError::UnknownFrame {
+                name: frame.into(),
+                known: String::new(),
+            })?
+            .pos;
+        let e = target - x;
+        residual = e.norm();
+        if residual <= opts.tolerance {
+            return Ok(Ok(()));
+        }
+        let j = position_jacobian(model, data, frame)?;
+        let jjt = &j * j.transpose() + DMatrix::identity(3, 3) * (opts.damping * opts.damping);
+        let Some(y) = jjt.lu().solve(&DVector::from_column_slice(e.as_slice())) else {
+            return Ok(Err(IkFailure::Singular(0.0)));
+        };
+        let dq = j.transpose() * y;
+        for k in 0..n {
+            q[k] += dq[k];
+            if let Some((lo, hi)) = model.joints[k].limits {
+                q[k] = q[k].clamp(lo, hi);
+            }
+        }
+    }
+    Ok(Err(IkFailure::NoConvergence(residual)))
+}
+
+/// `(q', q'')` realising the Cartesian velocity `xd` and acceleration `xdd` of `frame` at `q`.
+///
+/// # Errors
+/// [`DynamicsError`] for an unknown frame or wrong lengths; `Ok(Err(failure))` at a singular pose or an unreachable
+/// velocity.
+pub fn solve_rates(
+    model: &Model,
+    data: &mut Data,
+    frame: &str,
+    q: &[f64],
+    xd: &Vector3<f64>,
+    xdd: &Vector3<f64>,
+    opts: &IkOptions,
+) -> Result<Result<JointRates, IkFailure>, DynamicsError> {
+    let n = model.nv();
+    forward_kinematics(model, data, q)?;
+    let j = position_jacobian(model, data, frame)?;
+    let svd = j.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    let kept = svd
+        .singular_values
+        .iter()
+        .copied()
+        .filter(|&s| s > opts.rank_tol * smax)
+        .fold(f64::INFINITY, f64::min);
+    if !(kept >= opts.min_singular_value) {
+        return Ok(Err(IkFailure::Singular(if kept.is_finite() {
+            kept
+        } else {
+            0.0
+        })));
+    }
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > opts.rank_tol * smax)
+        .count();
+    let full_rank = rank == 3;
+    // Full row rank: J^+ = J^T (J J^T)^-1 through a 3 x 3 factorisation (accurate); otherwise the SVD pseudo-inverse.
+    let pinv = if full_rank {
+        let jjt = &j * j.transpose();
+        let inv = jjt.try_inverse().ok_or(DynamicsError::InvalidParameter {
+            name: "Jacobian".into(),
+            value: f64::NAN,
+            reason: "J J^T is singular".into(),
+        })?;
+        j.transpose() * inv
+    } else {
+        svd.pseudo_inverse(opts.rank_tol * smax)
+            .map_err(|_| DynamicsError::InvalidParameter {
+                name: "Jacobian".into(),
+                value: f64::NAN,
+                reason: "the singular value decomposition failed".into(),
+            })?
+    };
+    let v = &pinv * DVector::from_column_slice(xd.as_slice());
+    let vel_residual = (&j * &v - DVector::from_column_slice(xd.as_slice())).norm();
+    if vel_residual > 1e-7 * (1.0 + xd.norm()) {
+        return Ok(Err(IkFailure::Unreachable(vel_residual)));
+    }
+    let zeros = vec![0.0; n];
+    let bias = frame_classical_acceleration(model, data, frame, q, v.as_slice(), &zeros)?;
+    let a = &pinv * DVector::from_column_slice((xdd - bias).as_slice());
+    Ok(Ok((v.as_slice().to_vec(), a.as_slice().to_vec())))
+}
