@@ -43,15 +43,7 @@ impl<const N: usize> UrdfArm<N> {
         }
         let tip = match tip {
             Some(t) => {
-                model.frame(t).ok_or_else(|| DynamicsError::UnknownFrame {
-                    name: t.to_string(),
-                    known: model
-                        .frames
-                        .iter()
-                        .map(|f| f.name.clone())
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                })?;
+                model.frame_or_err(t)?;
                 t.to_string()
             }
             None => {

@@ -76,15 +76,11 @@ pub fn solve_position(
     opts: &IkOptions,
 ) -> Result<Result<(), IkFailure>, DynamicsError> {
     let n = model.nv();
+    model.frame_or_err(frame)?;
     let mut residual = f64::INFINITY;
     for _ in 0..opts.max_iterations {
         forward_kinematics(model, data, q)?;
-        let x = frame_pose(model, data, frame)
-            .ok_or_else(|| DynamicsError::UnknownFrame {
-                name: frame.into(),
-                known: String::new(),
-            })?
-            .pos;
+        let x = frame_pose(model, data, frame).map_or(Vector3::zeros(), |p| p.pos);
         let e = target - x;
         residual = e.norm();
         if residual <= opts.tolerance {

@@ -19,17 +19,7 @@ pub fn frame_jacobian<'d>(
     name: &str,
 ) -> Result<&'d [f64], DynamicsError> {
     let n = model.nv();
-    let frame = model
-        .frame(name)
-        .ok_or_else(|| DynamicsError::UnknownFrame {
-            name: name.to_string(),
-            known: model
-                .frames
-                .iter()
-                .map(|f| f.name.clone())
-                .collect::<Vec<_>>()
-                .join(", "),
-        })?;
+    let frame = model.frame_or_err(name)?;
     data.jacobian.fill(0.0);
     let Some(body) = frame.body else {
         return Ok(&data.jacobian);

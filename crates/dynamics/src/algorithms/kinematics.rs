@@ -54,17 +54,7 @@ pub fn frame_classical_acceleration(
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
     check_len("a", a.len(), n)?;
-    let frame = model
-        .frame(name)
-        .ok_or_else(|| DynamicsError::UnknownFrame {
-            name: name.to_string(),
-            known: model
-                .frames
-                .iter()
-                .map(|f| f.name.clone())
-                .collect::<Vec<_>>()
-                .join(", "),
-        })?;
+    let frame = model.frame_or_err(name)?;
     forward_kinematics(model, data, q)?;
     let zero = nalgebra::Vector3::zeros();
     for i in 0..n {

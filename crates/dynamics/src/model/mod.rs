@@ -88,6 +88,23 @@ impl Model {
         self.frames.iter().find(|f| f.name == name)
     }
 
+    /// The frame called `name`, or an error listing the frames there are.
+    ///
+    /// # Errors
+    /// [`crate::DynamicsError::UnknownFrame`].
+    pub fn frame_or_err(&self, name: &str) -> Result<&Frame, crate::DynamicsError> {
+        self.frame(name)
+            .ok_or_else(|| crate::DynamicsError::UnknownFrame {
+                name: name.to_string(),
+                known: self
+                    .frames
+                    .iter()
+                    .map(|f| f.name.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
     /// Total mass of the moving bodies (kg).
     pub fn mass(&self) -> f64 {
         self.inertias.iter().map(|i| i.m).sum()
