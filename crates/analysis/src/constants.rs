@@ -391,3 +391,86 @@ pub fn planar2_tube_constants(
         + l_q * tc.v_d.value;
     (tube, best + l_q * hq / 2.0 + l_t * ht / 2.0)
 }
+
+/// Robot constants of any model by sampling (ESTIMATE: no inflation), for arms without a closed form.
+///
+/// `samples` seeded random configurations with `q1 = 0` for the inertia and Coriolis bounds (`M` and `C` do not
+/// depend on the first joint of a fixed base), all joints random for gravity. `k_C(q)` is bounded per sample by
+/// `sqrt(sum_k |Gamma_k(q)|^2)` with `(Gamma_k)_ij = c_ijk` (rigorous per `q`, sampled over `q`); `k_g` uses central
+/// differences of `G`.
+pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    model: &D,
+    samples: usize,
+    seed: u64,
+) -> RobotConstants {
+    use armctl_dynamics::VecN;
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        ((z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * std::f64::consts::PI
+    };
+    let mut ws = model.workspace();
+    let (mut lm, mut lbig, mut kc, mut kg, mut gbar) =
+        (f64::INFINITY, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    const H: f64 = 1e-6;
+    for _ in 0..samples {
+        let mut q = VecN::<N>::from_fn(|_, _| next());
+        let full = q;
+        q[0] = 0.0;
+        let m = model.mass_matrix(&mut ws, &q);
+        let e = nalgebra::DMatrix::from_iterator(N, N, m.iter().copied()).symmetric_eigenvalues();
+        lm = lm.min(e.min());
+        lbig = lbig.max(e.max());
+        // Gamma_k[i][j] = c_ijk = C(q, e_i)[k][j].
+        let cs: Vec<_> = (0..N)
+            .map(|i| {
+                let mut ei = VecN::<N>::zeros();
+                ei[i] = 1.0;
+                model.coriolis_matrix(&mut ws, &q, &ei)
+            })
+            .collect();
+        let mut sum = 0.0;
+        for k in 0..N {
+            let gk = nalgebra::DMatrix::from_fn(N, N, |i, j| 0.5 * (cs[i][(k, j)] + cs[j][(k, i)]));
+            let ev = gk.symmetric_eigenvalues();
+            let norm = ev.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            sum += norm * norm;
+        }
+        kc = kc.max(sum.sqrt());
+        let g = model.gravity(&mut ws, &full);
+        gbar = gbar.max(g.norm());
+        let mut dg = nalgebra::DMatrix::<f64>::zeros(N, N);
+        for j in 0..N {
+            let mut d = VecN::<N>::zeros();
+            d[j] = H;
+            let col = (model.gravity(&mut ws, &(full + d)) - model.gravity(&mut ws, &(full - d)))
+                / (2.0 * H);
+            for i in 0..N {
+                dg[(i, j)] = col[i];
+            }
+        }
+        let sv = dg.singular_values();
+        kg = kg.max(sv.max());
+    }
+    let method = format!("sampled at {samples} seeded random configurations, no inflation");
+    RobotConstants {
+        lambda_m: Labeled::new(lm, Label::Estimate, method.clone()),
+        lambda_big_m: Labeled::new(lbig, Label::Estimate, method.clone()),
+        k_c: Labeled::new(
+            kc,
+            Label::Estimate,
+            format!("Gamma-bound per configuration, {method}"),
+        ),
+        k_g: Labeled::new(
+            kg,
+            Label::Estimate,
+            format!("central differences of G, {method}"),
+        ),
+        g_bar: Labeled::new(gbar, Label::Estimate, method),
+        l_m: 2.0 * kc,
+    }
+}

@@ -13,8 +13,8 @@ use crate::constants::{
 use crate::evidence::{check_run, Evidence, Series};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::{ControlLaw, Reference};
-use armctl_dynamics::{Dynamics, JointKind};
-use armctl_sim::scenario::{LoopReference, Scenario, Setup};
+use armctl_dynamics::{Dynamics, JointKind, VecN};
+use armctl_sim::scenario::{ArmSetup, LoopReference, Scenario, Setup};
 use armctl_sim::{ControlTiming, Trajectory};
 use serde::Serialize;
 
@@ -179,35 +179,108 @@ pub fn certify_scenario(
     opts: &CertifyOptions,
 ) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
     let setup = sc.build()?;
-    let Setup::Planar2(s) = &setup else {
-        return Err(armctl_sim::scenario::ScenarioError::Invalid {
-            key: "robot".into(),
-            reason: "`certify` needs the closed-form 2-link arm (model = \"planar2\") for now; robot constants of \
-                     URDF arms are not computed yet"
-                .into(),
-        });
-    };
+    macro_rules! general {
+        ($s:expr) => {{
+            let s = $s;
+            let tc = trajectory_constants(
+                exact_reference(&s.reference),
+                0.0,
+                s.cfg.t_end,
+                opts.trajectory_dt,
+            );
+            let extras = Extras {
+                rc: crate::constants::sampled_constants(&s.plant, 2000, 1),
+                delta_g_bar: None,
+                k1_tight: None,
+                min_det_j: None,
+                tube: None,
+                closed_form: false,
+            };
+            certify_arm(sc, s, tc, extras, opts)
+        }};
+    }
+    match &setup {
+        Setup::Planar2(s) => {
+            let reference = exact_reference(&s.reference);
+            let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
+            let rc = planar2_constants(&s.plant);
+            let circle = matches!(
+                sc.reference,
+                armctl_sim::scenario::ReferenceSection::Circle { .. }
+            );
+            let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
+            let arm = &s.plant;
+            let extras = Extras {
+                delta_g_bar: Some(planar2_delta_g_bar(arm, reference, &tc)),
+                k1_tight: Some(planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000)),
+                min_det_j: circle
+                    .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
+                tube: Some(Box::new(move |e| {
+                    crate::constants::planar2_tube_constants(
+                        arm, reference, &rc_tube, &tc_tube, e, 8000, 400,
+                    )
+                })),
+                rc,
+                closed_form: true,
+            };
+            certify_arm(sc, s, tc, extras, opts)
+        }
+        Setup::Urdf1(s) => general!(s),
+        Setup::Urdf2(s) => general!(s),
+        Setup::Urdf3(s) => general!(s),
+        Setup::Urdf4(s) => general!(s),
+        Setup::Urdf5(s) => general!(s),
+        Setup::Urdf6(s) => general!(s),
+        Setup::Urdf7(s) => general!(s),
+    }
+}
+
+/// Robot constants and `K1` over the tube `|e| <= E`, as a function of `E`.
+type TubeConstants<'a> = Box<dyn Fn(f64) -> (RobotConstants, f64) + 'a>;
+
+/// What the closed-form arm adds to a certificate (exact constants and the planar tightenings).
+struct Extras<'a> {
+    rc: RobotConstants,
+    delta_g_bar: Option<Labeled>,
+    k1_tight: Option<f64>,
+    min_det_j: Option<f64>,
+    tube: Option<TubeConstants<'a>>,
+    closed_form: bool,
+}
+
+fn certify_arm<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    tc: TrajectoryConstants,
+    extras: Extras<'_>,
+    opts: &CertifyOptions,
+) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
     let law = s.controller.law;
     let reference = exact_reference(&s.reference);
     let set_point = reference.is_set_point();
     let arm = &s.plant;
-    let p = arm.params();
     // Applicability (theory.md §1).
     let revolute = arm.joint_kinds().iter().all(|k| *k == JointKind::Revolute);
-    let friction = p.viscous.iter().chain(p.coulomb.iter()).any(|&f| f != 0.0);
+    let friction = [1.0, -1.0]
+        .iter()
+        .any(|&x| arm.friction(&VecN::<N>::repeat(x)).norm() > 0.0);
     let sampled = matches!(s.cfg.timing, ControlTiming::Sampled { .. });
     let mut applicability = vec![
         Assumption {
             name: "A1".into(),
             requirement: "revolute joints only".into(),
             holds: revolute,
-            detail: "planar2: two revolute joints".into(),
+            detail: format!("{}: {N} joints", arm.name()),
         },
         Assumption {
             name: "A2".into(),
             requirement: "C from Christoffel symbols (Mdot = C + C^T, C(q,x)y = C(q,y)x)".into(),
             holds: true,
-            detail: "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into(),
+            detail: if extras.closed_form {
+                "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into()
+            } else {
+                "Christoffel C by RNEA polarisation; checked by `armctl check-model`".into()
+            },
         },
         Assumption {
             name: "A3".into(),
@@ -224,7 +297,6 @@ pub fn certify_scenario(
             },
         },
     ];
-    let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
     applicability.push(Assumption {
         name: "A4".into(),
         requirement: "q_d of class C^2 with finite v_d, a_d (no singularity crossed)".into(),
@@ -242,7 +314,7 @@ pub fn certify_scenario(
         detail: "gains validated when the scenario was built; armctl never wraps e".into(),
     });
     let g = GainBounds::from_gains(&s.controller.gains);
-    let rc = planar2_constants(arm);
+    let rc = extras.rc.clone();
     let mut report = CertifyReport {
         scenario: sc.name.clone(),
         controller: law.name().into(),
@@ -262,11 +334,7 @@ pub fn certify_scenario(
         initial: None,
         tightenings: Vec::new(),
         set_point: None,
-        min_det_j: matches!(
-            sc.reference,
-            armctl_sim::scenario::ReferenceSection::Circle { .. }
-        )
-        .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
+        min_det_j: extras.min_det_j,
         simulation: None,
         full: None,
         series: None,
@@ -328,7 +396,7 @@ pub fn certify_scenario(
         }
         report.set_point = Some(sp);
         if opts.simulate {
-            simulate_evidence(sc, &setup, &opts.knobs, None, None, false, &mut report)?;
+            simulate_evidence(sc, s, &opts.knobs, None, None, false, &mut report)?;
         }
         return Ok(report);
     };
@@ -349,7 +417,7 @@ pub fn certify_scenario(
         delta_g_bar: None,
     };
     if variant == Variant::DesiredGravityTracking {
-        inp.delta_g_bar = Some(planar2_delta_g_bar(arm, reference, &tc));
+        inp.delta_g_bar = extras.delta_g_bar.clone();
     }
     let cert = if opts.optimize {
         optimize_knobs(&inp, &g, variant)
@@ -378,11 +446,17 @@ pub fn certify_scenario(
         ));
     }
     if cert.status == Status::CertifiedNumerical {
-        let estimates: Vec<&str> = [("v_d", &tc.v_d), ("a_d", &tc.a_d), ("k_C", &rc.k_c)]
-            .iter()
-            .filter(|(_, l)| l.label == Label::Estimate)
-            .map(|(n, _)| *n)
-            .collect();
+        let estimates: Vec<&str> = [
+            ("lambda_m", &rc.lambda_m),
+            ("lambda_M", &rc.lambda_big_m),
+            ("k_C", &rc.k_c),
+            ("v_d", &tc.v_d),
+            ("a_d", &tc.a_d),
+        ]
+        .iter()
+        .filter(|(_, l)| l.label == Label::Estimate)
+        .map(|(n, _)| *n)
+        .collect();
         report.reasons.push(format!(
             "numerical constants: {} are sampled estimates",
             estimates.join(", ")
@@ -418,8 +492,7 @@ pub fn certify_scenario(
         if let Some(vr) = velocity_rebound(&rc, &g, &cert.derived, r1_best) {
             report.tightenings.push(vr);
         }
-        if variant == Variant::GravityTracking {
-            let k1 = planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000);
+        if let (Variant::GravityTracking, Some(k1)) = (variant, extras.k1_tight) {
             let mut tight = inp.clone();
             tight.k1_override = Some(Labeled::derived(
                 k1,
@@ -436,14 +509,10 @@ pub fn certify_scenario(
                 });
             }
         }
-        if variant == Variant::GravityTracking {
+        if let (Variant::GravityTracking, Some(tube)) = (variant, &extras.tube) {
             for with_ls in [false, true] {
                 if let Some((t, _, _)) =
-                    crate::certificate::tube_localisation(&inp, &g, &k, r1_best, with_ls, |e| {
-                        crate::constants::planar2_tube_constants(
-                            arm, reference, &rc, &tc, e, 8000, 400,
-                        )
-                    })
+                    crate::certificate::tube_localisation(&inp, &g, &k, r1_best, with_ls, tube)
                 {
                     report.tightenings.push(t);
                 }
@@ -454,7 +523,7 @@ pub fn certify_scenario(
             let b = b.clone();
             simulate_evidence(
                 sc,
-                &setup,
+                s,
                 &k,
                 Some(&b),
                 Some(&ib),
@@ -465,7 +534,7 @@ pub fn certify_scenario(
     } else if opts.simulate {
         simulate_evidence(
             sc,
-            &setup,
+            s,
             &k,
             None,
             None,
@@ -497,18 +566,16 @@ fn tight_run(
     Ok(out.trajectory)
 }
 
-fn simulate_evidence(
+#[allow(clippy::too_many_arguments)]
+fn simulate_evidence<const N: usize, D: Dynamics<N>>(
     sc: &Scenario,
-    setup: &Setup,
+    s: &ArmSetup<N, D>,
     k: &Knobs,
     b: Option<&crate::certificate::Bounds>,
     ib: Option<&InitialBounds>,
     desired_gravity: bool,
     report: &mut CertifyReport,
 ) -> Result<(), armctl_sim::scenario::ScenarioError> {
-    let Setup::Planar2(s) = setup else {
-        return Ok(());
-    };
     let mut scv = sc.clone();
     scv.simulation.lyapunov_alpha = k.alpha;
     let main = tight_run(&scv, false)?;

@@ -561,6 +561,26 @@ fn run_takes_urdf_scenarios() {
         header.starts_with("t,q1,q2,q3,q4,q5,q6,qd1,") && header.ends_with(",x,y,z,xd,yd,zd,V"),
         "{header}"
     );
-    let o = armctl(&["certify", &scenario], &dir);
-    assert!(!o.status.success() && stderr(&o).contains("closed-form 2-link arm"));
+    // certify works on general arms with sampled constants, labelled ESTIMATE.
+    let circle = format!(
+        "{}/../../scenarios/planar2-urdf-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let o = armctl(
+        &[
+            "certify",
+            &circle,
+            "--simulate",
+            "--json",
+            "--no-figures",
+            "--out",
+            "c",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(c["status"], "CERTIFIED (numerical constants)");
+    assert_eq!(c["constants"]["lambda_m"]["label"], "ESTIMATE");
+    assert_eq!(c["simulation"]["violations_4_4"], 0);
 }
