@@ -1,4 +1,4 @@
-//! The Christoffel-consistent Coriolis matrix `C(q, v)` and `Mdot = C + C^T`, by polarisation of RNEA.
+//! The Christoffel-consistent Coriolis matrix `C(q, v)` and `Mdot = C + C^T`, by the bilinear form of RNEA.
 //!
 //! `h(v) = rnea(q, v, 0) - rnea(q, 0, 0) = C(q, v) v` is a quadratic form in `v` whose symmetric bilinear form is
 //! `Gamma(x, y) = C(q, x) y` with the Christoffel symbols `c_ijk` (symmetric in `i, j`). Column `j` of `C(q, v)` is
