@@ -6,6 +6,7 @@
 //! * `G = dU/dq` (central differences of the potential energy);
 //! * passivity: with zero torque and no friction the energy is constant along a simulated motion.
 
+use armctl_dynamics::sampling::SplitMix64;
 use armctl_dynamics::{Dynamics, MatN, VecN};
 use serde::Serialize;
 
@@ -24,22 +25,9 @@ pub struct PropertyCheck {
     pub detail: String,
 }
 
-/// A small deterministic generator (SplitMix64) for the sample states, so that results are reproducible.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn vec<const N: usize>(&mut self, scale: f64) -> VecN<N> {
-        VecN::from_fn(|_, _| scale * (2.0 * self.next() - 1.0))
-    }
+/// Seeded random joint vectors in [-scale, scale)^N.
+fn random_vec<const N: usize>(rng: &mut SplitMix64, scale: f64) -> VecN<N> {
+    VecN::from_fn(|_, _| rng.symmetric(scale))
 }
 
 /// Runs every check on `samples` random states (q in [-pi, pi]^N, v in [-3, 3]^N) from `seed`.
@@ -48,15 +36,15 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
     samples: usize,
     seed: u64,
 ) -> Vec<PropertyCheck> {
-    let mut rng = SplitMix(seed);
+    let mut rng = SplitMix64::new(seed);
     let mut ws = model.workspace();
     let (mut asym, mut min_eig, mut skew, mut sym_c, mut grad) =
         (0.0f64, f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
     const H: f64 = 1e-6;
     for _ in 0..samples {
-        let q = rng.vec::<N>(std::f64::consts::PI);
-        let v = rng.vec::<N>(3.0);
-        let w = rng.vec::<N>(3.0);
+        let q = random_vec::<N>(&mut rng, std::f64::consts::PI);
+        let v = random_vec::<N>(&mut rng, 3.0);
+        let w = random_vec::<N>(&mut rng, 3.0);
         let m = model.mass_matrix(&mut ws, &q);
         let scale = m.norm().max(1e-300);
         asym = asym.max((m - m.transpose()).norm() / scale);
@@ -84,8 +72,8 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
     }
     // Passivity: RK4 at 0.1 ms for 2 s from a random state, zero torque (friction excluded by using the
     // frictionless equations M a = -C v - G).
-    let q0 = rng.vec::<N>(1.0);
-    let v0 = rng.vec::<N>(2.0);
+    let q0 = random_vec::<N>(&mut rng, 1.0);
+    let v0 = random_vec::<N>(&mut rng, 2.0);
     let energy = |ws: &mut D::Workspace, q: &VecN<N>, v: &VecN<N>| {
         model.kinetic_energy(ws, q, v) + model.potential_energy(ws, q)
     };

@@ -404,15 +404,8 @@ pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     seed: u64,
 ) -> RobotConstants {
     use armctl_dynamics::VecN;
-    let mut state = seed;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * std::f64::consts::PI
-    };
+    let mut rng = armctl_dynamics::sampling::SplitMix64::new(seed);
+    let mut next = move || rng.symmetric(std::f64::consts::PI);
     let mut ws = model.workspace();
     let (mut lm, mut lbig, mut kc, mut kg, mut gbar) =
         (f64::INFINITY, 0.0f64, 0.0f64, 0.0f64, 0.0f64);

@@ -12,9 +12,9 @@ use crate::constants::{
 };
 use crate::evidence::{check_run, Evidence, Series};
 use armctl_control::lyapunov::thesis_v;
-use armctl_control::{ControlLaw, Reference};
+use armctl_control::ControlLaw;
 use armctl_dynamics::{Dynamics, JointKind, VecN};
-use armctl_sim::scenario::{ArmSetup, LoopReference, Scenario, Setup};
+use armctl_sim::scenario::{ArmSetup, Scenario, Setup};
 use armctl_sim::{ControlTiming, Trajectory};
 use serde::Serialize;
 
@@ -141,13 +141,6 @@ pub struct CertifyReport {
     pub series: Option<Series>,
 }
 
-fn exact_reference<const N: usize>(r: &LoopReference<N>) -> &dyn Reference<N> {
-    match r {
-        LoopReference::Table(t) => t.inner().unwrap_or(t),
-        LoopReference::Exact(e) => e.as_ref(),
-    }
-}
-
 fn constants_report(
     rc: &RobotConstants,
     tc: &TrajectoryConstants,
@@ -182,12 +175,8 @@ pub fn certify_scenario(
     macro_rules! general {
         ($s:expr) => {{
             let s = $s;
-            let tc = trajectory_constants(
-                exact_reference(&s.reference),
-                0.0,
-                s.cfg.t_end,
-                opts.trajectory_dt,
-            );
+            let tc =
+                trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
             let extras = Extras {
                 rc: crate::constants::sampled_constants(&s.plant, 2000, 1),
                 delta_g_bar: None,
@@ -201,7 +190,7 @@ pub fn certify_scenario(
     }
     match &setup {
         Setup::Planar2(s) => {
-            let reference = exact_reference(&s.reference);
+            let reference = s.reference.exact();
             let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
             let rc = planar2_constants(&s.plant);
             let circle = matches!(
@@ -256,7 +245,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     opts: &CertifyOptions,
 ) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
     let law = s.controller.law;
-    let reference = exact_reference(&s.reference);
+    let reference = s.reference.exact();
     let set_point = reference.is_set_point();
     let arm = &s.plant;
     // Applicability (theory.md §1).
@@ -579,7 +568,7 @@ fn simulate_evidence<const N: usize, D: Dynamics<N>>(
     let mut scv = sc.clone();
     scv.simulation.lyapunov_alpha = k.alpha;
     let main = tight_run(&scv, false)?;
-    let reference = exact_reference(&s.reference);
+    let reference = s.reference.exact();
     let other = if reference.is_set_point() {
         None
     } else {

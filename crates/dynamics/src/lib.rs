@@ -15,6 +15,7 @@
 pub mod algorithms;
 pub mod model;
 pub mod planar2;
+pub mod sampling;
 pub mod trig;
 pub mod urdf_arm;
 

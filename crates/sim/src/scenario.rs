@@ -757,6 +757,16 @@ pub enum LoopReference<const N: usize> {
     Exact(Box<dyn Reference<N>>),
 }
 
+impl<const N: usize> LoopReference<N> {
+    /// The exact reference behind the loop's one (a table built from solved nodes is its own best description).
+    pub fn exact(&self) -> &dyn Reference<N> {
+        match self {
+            LoopReference::Table(t) => t.inner().unwrap_or(t),
+            LoopReference::Exact(e) => e.as_ref(),
+        }
+    }
+}
+
 impl<const N: usize> Reference<N> for LoopReference<N> {
     #[inline]
     fn sample(&self, t: f64) -> armctl_control::RefSample<N> {

@@ -292,16 +292,6 @@ pub fn inspect(args: InspectArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A deterministic generator for the benchmark states.
-fn splitmix(state: &mut u64) -> f64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-}
-
 /// `armctl bench dynamics`.
 pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
     if args.states == 0 || args.batches == 0 {
@@ -309,9 +299,8 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
     }
     let model = load(&args.urdf, Vector3::new(0.0, 0.0, -9.81))?;
     let n = model.nv();
-    let mut rng = 12345u64;
-    let mut draw =
-        |scale: f64| -> Vec<f64> { (0..n).map(|_| scale * splitmix(&mut rng)).collect() };
+    let mut rng = armctl_dynamics::sampling::SplitMix64::new(12345);
+    let mut draw = |scale: f64| -> Vec<f64> { (0..n).map(|_| rng.symmetric(scale)).collect() };
     let states: Vec<[Vec<f64>; 4]> = (0..args.states)
         .map(|_| [draw(std::f64::consts::PI), draw(2.0), draw(2.0), draw(10.0)])
         .collect();

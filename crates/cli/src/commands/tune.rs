@@ -11,7 +11,7 @@ use armctl_analysis::tune::{
     requested_polynomial, scale_for_r1, PolePair,
 };
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::{LoopReference, Setup};
+use armctl_sim::scenario::Setup;
 use nalgebra::DMatrix;
 use std::process::ExitCode;
 
@@ -68,10 +68,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     };
     let mut out = serde_json::Map::new();
     // Certified scales of the scenario's gains.
-    let exact = match &s.reference {
-        LoopReference::Table(t) => t.inner().unwrap_or(t),
-        LoopReference::Exact(e) => e.as_ref(),
-    };
+    let exact = s.reference.exact();
     let rc = planar2_constants(&s.plant);
     let tc = trajectory_constants(exact, 0.0, s.cfg.t_end, 5e-6);
     let inp = Inputs {

@@ -64,8 +64,23 @@ pub fn rnea<'d>(
     Ok(&data.tau)
 }
 
-/// Largest nv served from a stack buffer of zeros (larger models allocate one buffer per call).
-const MAX_STACK: usize = 64;
+/// `rnea(q, v, 0)`, or `rnea(q, 0, 0)` without `v`, with the zero vectors taken from `data.scratch` (moved out for
+/// the call and put back, so nothing allocates whatever nv is).
+fn rnea_zero_acceleration<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &[f64],
+    v: Option<&[f64]>,
+) -> Result<&'d [f64], DynamicsError> {
+    let n = model.nv();
+    let mut scratch = std::mem::take(&mut data.scratch);
+    let zeros = &mut scratch[..n];
+    zeros.fill(0.0);
+    let result = rnea(model, data, q, v.unwrap_or(zeros), zeros).map(|_| ());
+    data.scratch = scratch;
+    result?;
+    Ok(&data.tau)
+}
 
 /// Generalized gravity `G(q) = rnea(q, 0, 0)` into `data.tau`.
 ///
@@ -76,14 +91,7 @@ pub fn gravity<'d>(
     data: &'d mut Data,
     q: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
-    if n <= MAX_STACK {
-        let zeros = [0.0; MAX_STACK];
-        rnea(model, data, q, &zeros[..n], &zeros[..n])
-    } else {
-        let zeros = vec![0.0; n];
-        rnea(model, data, q, &zeros, &zeros)
-    }
+    rnea_zero_acceleration(model, data, q, None)
 }
 
 /// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau`.
@@ -96,12 +104,5 @@ pub fn nonlinear_effects<'d>(
     q: &[f64],
     v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
-    if n <= MAX_STACK {
-        let zeros = [0.0; MAX_STACK];
-        rnea(model, data, q, v, &zeros[..n])
-    } else {
-        let zeros = vec![0.0; n];
-        rnea(model, data, q, v, &zeros)
-    }
+    rnea_zero_acceleration(model, data, q, Some(v))
 }

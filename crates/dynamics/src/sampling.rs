@@ -1,0 +1,29 @@
+//! A small deterministic pseudo-random generator (SplitMix64) for seeded sample states in checks and benchmarks.
+
+/// SplitMix64: a 64-bit state advanced by a fixed odd increment and mixed; reproducible from its seed.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// A generator starting from `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// The next number, uniform in [0, 1) with 53 random bits.
+    #[inline]
+    pub fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The next number, uniform in [-scale, scale).
+    #[inline]
+    pub fn symmetric(&mut self, scale: f64) -> f64 {
+        scale * (2.0 * self.next_f64() - 1.0)
+    }
+}
