@@ -16,7 +16,7 @@ pub mod laws;
 pub mod lyapunov;
 pub mod reference;
 
-pub use laws::{ControlLaw, Controller, Gains};
+pub use laws::{ControlLaw, Controller, Gains, GravityTerm};
 pub use reference::{RefSample, Reference};
 
 /// Errors of controllers and references.

@@ -14,6 +14,7 @@
 
 pub mod algorithms;
 pub mod model;
+pub mod perturb;
 pub mod planar2;
 pub mod sampling;
 pub mod trig;

@@ -274,3 +274,65 @@ fn jacobian_matches_finite_differences_of_forward_kinematics() {
         }
     }
 }
+
+#[test]
+fn perturbed_urdf_thesis_arm_equals_the_perturbed_closed_form() {
+    use armctl_dynamics::perturb::{perturb_model, Perturbation};
+    let text = std::fs::read_to_string(assets("urdf/planar2.urdf")).unwrap();
+    let model = urdf::parse(&text, Vector3::new(0.0, 0.0, -9.8)).unwrap();
+    let tip = model.frames.last().unwrap().name.clone();
+    let p = Perturbation {
+        mass_rel: vec![0.2, -0.15],
+        mass_abs: vec![0.0, 0.3],
+        com_rel: vec![-0.1, 0.05],
+        inertia_rel: vec![0.3, 0.0],
+        length_rel: vec![0.1, -0.05],
+        payload_kg: 0.7,
+    };
+    let pm = perturb_model(&model, &p, &tip).unwrap();
+    let arm = Planar2::new(Planar2::thesis().params().perturbed(&p).unwrap()).unwrap();
+    let mut data = Data::new(&pm);
+    for k in 0..20 {
+        let q = [0.37 * k as f64 - 3.0, 1.1 - 0.23 * k as f64];
+        let m = crba(&pm, &mut data, &q).unwrap().to_vec();
+        let mc = arm.mass(&Vector2::new(q[0], q[1]));
+        for r in 0..2 {
+            for c in 0..2 {
+                assert!(
+                    (m[r * 2 + c] - mc[(r, c)]).abs() < TOL,
+                    "M[{r}{c}]: {m:?} vs {mc}"
+                );
+            }
+        }
+        let g = nonlinear_effects(&pm, &mut data, &q, &[0.0, 0.0])
+            .unwrap()
+            .to_vec();
+        let gc = arm.gravity_vector(&Vector2::new(q[0], q[1]));
+        assert!(
+            (g[0] - gc[0]).abs() < 1e-11 && (g[1] - gc[1]).abs() < 1e-11,
+            "{g:?} vs {gc}"
+        );
+    }
+    // No error: the same model.
+    assert_eq!(
+        perturb_model(&model, &Perturbation::default(), &tip).unwrap(),
+        model
+    );
+    // Wrong lengths and masses that would vanish are errors naming the key.
+    let bad = Perturbation {
+        mass_rel: vec![0.1],
+        ..Perturbation::default()
+    };
+    assert!(perturb_model(&model, &bad, &tip)
+        .unwrap_err()
+        .to_string()
+        .contains("model_error.mass"));
+    let gone = Perturbation {
+        mass_rel: vec![-1.0, 0.0],
+        ..Perturbation::default()
+    };
+    assert!(perturb_model(&model, &gone, &tip)
+        .unwrap_err()
+        .to_string()
+        .contains("positive"));
+}

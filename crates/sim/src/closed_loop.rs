@@ -247,68 +247,228 @@ pub struct SimStats {
     pub control_updates: usize,
 }
 
-struct Rhs<'a, 'b, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> {
-    sys: &'b ClosedLoop<'a, N, D, R>,
-    plant_ws: D::Workspace,
-    model_ws: D::Workspace,
+/// A closed loop as the integration engine sees it: a state type, its right-hand side for an applied torque,
+/// the torque under continuous control, and the control update at a sample instant.
+///
+/// [`ClosedLoop`] itself is the plain loop (state `(q, q')`); [`crate::effects`] adds sensor, actuator and plant
+/// effects with an extended state. The engine ([`run_loop`]) is shared.
+pub(crate) trait LoopSystem<const N: usize> {
+    /// The simulated arm.
+    type Plant: Dynamics<N>;
+    /// The desired trajectory.
+    type Ref: Reference<N> + ?Sized;
+    /// The integrated state.
+    type X: OdeState;
+    /// Scratch space of one evaluator (the right-hand side, or the recorder).
+    type Ws;
+    /// State carried between sample instants (filters, delay lines, noise generators).
+    type Sampled;
+    /// The simulated arm.
+    fn plant(&self) -> &Self::Plant;
+    /// The desired trajectory.
+    fn reference(&self) -> &Self::Ref;
+    /// The proportional gain (for the recorded Lyapunov function).
+    fn kp(&self) -> &armctl_dynamics::MatN<N>;
+    /// A fresh scratch space.
+    fn workspace(&self) -> Self::Ws;
+    /// The state at the sample instants' start.
+    fn sampled_state(&self, x0: &Self::X) -> Self::Sampled;
+    /// `x'` at `(t, x)`, with the held torque when control is sampled.
+    fn derivative(&self, ws: &mut Self::Ws, t: f64, x: &Self::X, held: Option<&VecN<N>>)
+        -> Self::X;
+    /// The torque applied under continuous control.
+    fn continuous_torque(&self, ws: &mut Self::Ws, t: f64, x: &Self::X) -> VecN<N>;
+    /// The torque to hold from sample `k` at time `t`.
+    fn control_update(
+        &self,
+        ws: &mut Self::Ws,
+        st: &mut Self::Sampled,
+        k: usize,
+        t: f64,
+        x: &Self::X,
+    ) -> VecN<N>;
+    /// The arm's link positions and velocities.
+    fn arm(x: &Self::X) -> ArmState<N>;
+    /// The reference at `t`, through the workspace's cache (the recorder then shares it with the torque).
+    fn reference_sample(&self, ws: &mut Self::Ws, t: f64) -> RefSample<N>;
+    /// The plant's workspace inside `ws` (shared with the controller's when the model is the plant, so that its
+    /// caches hit).
+    fn plant_workspace(ws: &mut Self::Ws) -> &mut <Self::Plant as Dynamics<N>>::Workspace;
+}
+
+/// Scratch space of the plain loop.
+pub(crate) struct PlainWs<const N: usize, W> {
+    plant_ws: W,
+    model_ws: W,
     /// The controller's model is the plant itself: one workspace serves both (its caches then hit).
     shared_model: bool,
-    held: Option<VecN<N>>,
     /// The last reference sample and its time (Dormand-Prince evaluates stages 6 and 7 at one time).
     last_ref: (f64, RefSample<N>),
 }
 
-impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Rhs<'_, '_, N, D, R> {
+impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a, N, D, R> {
     #[inline]
-    fn reference(&mut self, t: f64) -> RefSample<N> {
-        if self.last_ref.0 != t {
-            self.last_ref = (t, self.sys.reference.sample(t));
+    pub(crate) fn plain_workspace(&self) -> PlainWs<N, D::Workspace> {
+        PlainWs {
+            plant_ws: self.plant.workspace(),
+            model_ws: self.model.workspace(),
+            shared_model: std::ptr::eq(self.plant, self.model),
+            last_ref: (f64::NAN, self.reference.sample(0.0)),
         }
-        self.last_ref.1
     }
 
+    /// The controller's torque for the measured `(q, v)` at time `t` (reference sampled, cached per time).
     #[inline]
-    fn torque(&mut self, t: f64, x: &ArmState<N>) -> VecN<N> {
-        let r = self.reference(t);
-        let ws = if self.shared_model {
-            &mut self.plant_ws
+    pub(crate) fn law_torque(
+        &self,
+        ws: &mut PlainWs<N, D::Workspace>,
+        t: f64,
+        q: &VecN<N>,
+        v: &VecN<N>,
+    ) -> VecN<N> {
+        let r = self.cached_reference(ws, t);
+        let mws = if ws.shared_model {
+            &mut ws.plant_ws
         } else {
-            &mut self.model_ws
+            &mut ws.model_ws
         };
-        self.sys
-            .controller
-            .torque(self.sys.model, ws, &x.q, &x.v, &r)
+        self.controller.torque(self.model, mws, q, v, &r)
+    }
+
+    /// The reference at `t`, cached per time.
+    #[inline]
+    pub(crate) fn cached_reference(
+        &self,
+        ws: &mut PlainWs<N, D::Workspace>,
+        t: f64,
+    ) -> RefSample<N> {
+        if ws.last_ref.0 != t {
+            ws.last_ref = (t, self.reference.sample(t));
+        }
+        ws.last_ref.1
+    }
+
+    /// The plant's workspace inside the loop's.
+    #[inline]
+    pub(crate) fn plant_workspace_of(ws: &mut PlainWs<N, D::Workspace>) -> &mut D::Workspace {
+        &mut ws.plant_ws
+    }
+
+    /// The controller's model and its workspace.
+    #[inline]
+    pub(crate) fn model_ws<'w>(
+        &self,
+        ws: &'w mut PlainWs<N, D::Workspace>,
+    ) -> &'w mut D::Workspace {
+        if ws.shared_model {
+            &mut ws.plant_ws
+        } else {
+            &mut ws.model_ws
+        }
     }
 }
 
-impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> OdeSystem<ArmState<N>>
-    for Rhs<'_, '_, N, D, R>
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
+    for ClosedLoop<'_, N, D, R>
 {
+    type Plant = D;
+    type Ref = R;
+    type X = ArmState<N>;
+    type Ws = PlainWs<N, D::Workspace>;
+    type Sampled = ();
+
+    fn plant(&self) -> &D {
+        self.plant
+    }
+
+    fn reference(&self) -> &R {
+        self.reference
+    }
+
+    fn kp(&self) -> &armctl_dynamics::MatN<N> {
+        &self.controller.gains.kp
+    }
+
+    fn workspace(&self) -> Self::Ws {
+        self.plain_workspace()
+    }
+
+    fn sampled_state(&self, _x0: &Self::X) {}
+
     #[inline]
-    fn derivative(&mut self, t: f64, x: &ArmState<N>) -> ArmState<N> {
-        let tau = match self.held {
-            Some(u) => u,
-            None => self.torque(t, x),
+    fn derivative(
+        &self,
+        ws: &mut Self::Ws,
+        t: f64,
+        x: &ArmState<N>,
+        held: Option<&VecN<N>>,
+    ) -> ArmState<N> {
+        let tau = match held {
+            Some(u) => *u,
+            None => self.law_torque(ws, t, &x.q, &x.v),
         };
         let a = self
-            .sys
             .plant
-            .forward_dynamics(&mut self.plant_ws, &x.q, &x.v, &tau);
+            .forward_dynamics(&mut ws.plant_ws, &x.q, &x.v, &tau);
         ArmState { q: x.v, v: a }
+    }
+
+    #[inline]
+    fn continuous_torque(&self, ws: &mut Self::Ws, t: f64, x: &ArmState<N>) -> VecN<N> {
+        self.law_torque(ws, t, &x.q, &x.v)
+    }
+
+    fn control_update(
+        &self,
+        ws: &mut Self::Ws,
+        _st: &mut (),
+        _k: usize,
+        t: f64,
+        x: &ArmState<N>,
+    ) -> VecN<N> {
+        self.law_torque(ws, t, &x.q, &x.v)
+    }
+
+    #[inline]
+    fn arm(x: &ArmState<N>) -> ArmState<N> {
+        *x
+    }
+
+    #[inline]
+    fn reference_sample(&self, ws: &mut Self::Ws, t: f64) -> RefSample<N> {
+        self.cached_reference(ws, t)
+    }
+
+    #[inline]
+    fn plant_workspace(ws: &mut Self::Ws) -> &mut D::Workspace {
+        &mut ws.plant_ws
     }
 }
 
-struct Recorder<'a, 'b, 'c, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> {
-    sys: &'b ClosedLoop<'a, N, D, R>,
+/// The right-hand side handed to the integrators.
+struct Rhs<'s, L, W, const N: usize> {
+    sys: &'s L,
+    ws: W,
+    held: Option<VecN<N>>,
+}
+
+impl<const N: usize, L: LoopSystem<N>> OdeSystem<L::X> for Rhs<'_, L, L::Ws, N> {
+    #[inline]
+    fn derivative(&mut self, t: f64, x: &L::X) -> L::X {
+        self.sys.derivative(&mut self.ws, t, x, self.held.as_ref())
+    }
+}
+
+struct Recorder<'b, 'c, const N: usize, L: LoopSystem<N>> {
+    sys: &'b L,
     cfg: &'b SimConfig,
-    plant_ws: D::Workspace,
-    model_ws: D::Workspace,
+    ws: L::Ws,
     out: &'c mut Trajectory,
     next: usize,
     count: usize,
 }
 
-impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, '_, N, D, R> {
+impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
     fn next_time(&self) -> Option<f64> {
         (self.next < self.count).then(|| self.cfg.record_time(self.next))
     }
@@ -319,7 +479,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, 
         t_limit: f64,
         inclusive: bool,
         held: Option<VecN<N>>,
-        state_at: impl Fn(f64) -> ArmState<N>,
+        state_at: impl Fn(f64) -> L::X,
     ) -> Result<(), SimError> {
         let eps = 1e-9 * self.cfg.record_dt;
         while let Some(t) = self.next_time() {
@@ -338,25 +498,18 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, 
         Ok(())
     }
 
-    fn push(&mut self, t: f64, x: &ArmState<N>, held: Option<VecN<N>>) -> Result<(), SimError> {
-        let r: RefSample<N> = self.sys.reference.sample(t);
+    fn push(&mut self, t: f64, x: &L::X, held: Option<VecN<N>>) -> Result<(), SimError> {
+        let r: RefSample<N> = self.sys.reference_sample(&mut self.ws, t);
         let tau = match held {
             Some(u) => u,
-            None => {
-                let ws = if std::ptr::eq(self.sys.plant, self.sys.model) {
-                    &mut self.plant_ws
-                } else {
-                    &mut self.model_ws
-                };
-                self.sys
-                    .controller
-                    .torque(self.sys.model, ws, &x.q, &x.v, &r)
-            }
+            None => self.sys.continuous_torque(&mut self.ws, t, x),
         };
-        let plant = self.sys.plant;
-        let mass = plant.mass_matrix(&mut self.plant_ws, &x.q);
+        let x = L::arm(x);
+        let plant = self.sys.plant();
+        let pws = L::plant_workspace(&mut self.ws);
+        let mass = plant.mass_matrix(pws, &x.q);
         let lyap = thesis_v(
-            &self.sys.controller.gains.kp,
+            self.sys.kp(),
             &mass,
             &(x.q - r.q),
             &(x.v - r.v),
@@ -369,8 +522,8 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, 
                 reason: "the state, the torque or the reference is not finite".into(),
             });
         }
-        let tip = plant.tip_position(&mut self.plant_ws, &x.q);
-        let tip_ref = plant.tip_position(&mut self.plant_ws, &r.q);
+        let tip = plant.tip_position(pws, &x.q);
+        let tip_ref = plant.tip_position(pws, &r.q);
         let o = &mut *self.out;
         o.t.push(t);
         o.q.extend_from_slice(x.q.as_slice());
@@ -385,18 +538,23 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> Recorder<'_, '_, 
     }
 }
 
-fn check_state<const N: usize>(t: f64, x: &ArmState<N>, limit: f64) -> Result<(), SimError> {
+fn check_state<const N: usize, X: OdeState>(
+    t: f64,
+    x: &X,
+    arm: impl Fn(&X) -> ArmState<N>,
+    limit: f64,
+) -> Result<(), SimError> {
     if !x.is_finite() {
         return Err(SimError::Diverged {
             t,
-            state: x.to_vec(),
+            state: arm(x).to_vec(),
             reason: "the state is not finite".into(),
         });
     }
     if x.max_abs() > limit {
         return Err(SimError::Diverged {
             t,
-            state: x.to_vec(),
+            state: arm(x).to_vec(),
             reason: format!("|state| exceeds the blow-up limit {limit:e}"),
         });
     }
@@ -416,24 +574,32 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
+    run_loop(sys, x0, cfg, out)
+}
+
+/// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
+/// output or RK4 landing on the record grid, divergence checks, recording.
+pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
+    sys: &L,
+    x0: L::X,
+    cfg: &SimConfig,
+    out: &mut Trajectory,
+) -> Result<SimStats, SimError> {
     cfg.validate()?;
-    sys.reference.validate(0.0, cfg.t_end)?;
-    check_state(0.0, &x0, cfg.blowup_limit)?;
+    sys.reference().validate(0.0, cfg.t_end)?;
+    check_state(0.0, &x0, L::arm, cfg.blowup_limit)?;
     let count = cfg.record_count();
     out.reset(N, count);
     let mut rhs = Rhs {
         sys,
-        plant_ws: sys.plant.workspace(),
-        model_ws: sys.model.workspace(),
-        shared_model: std::ptr::eq(sys.plant, sys.model),
+        ws: sys.workspace(),
         held: None,
-        last_ref: (f64::NAN, sys.reference.sample(0.0)),
     };
+    let mut sampled_state = sys.sampled_state(&x0);
     let mut rec = Recorder {
         sys,
         cfg,
-        plant_ws: sys.plant.workspace(),
-        model_ws: sys.model.workspace(),
+        ws: sys.workspace(),
         out,
         next: 0,
         count,
@@ -464,7 +630,7 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
         };
         rhs.held = if sampled {
             stats.control_updates += 1;
-            Some(rhs.torque(t0, &x))
+            Some(sys.control_update(&mut rhs.ws, &mut sampled_state, k, t0, &x))
         } else {
             None
         };
@@ -474,9 +640,9 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
         match (&mut dopri, cfg.integrator) {
             (Some(ode), _) => {
                 let limit = cfg.blowup_limit;
-                x = ode.integrate(&mut rhs, t0, x, t1, |step: &DenseStep<ArmState<N>>| {
+                x = ode.integrate(&mut rhs, t0, x, t1, |step: &DenseStep<L::X>| {
                     let t_end = step.t_end();
-                    check_state(t_end, &step.eval(t_end), limit)?;
+                    check_state(t_end, &step.eval(t_end), L::arm, limit)?;
                     rec.record_until(t_end, false, held, |t| step.eval(t))
                 })?;
             }
@@ -493,7 +659,7 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
                     for i in 0..steps {
                         let ti = t + i as f64 * h;
                         x = rk4_step(&mut rhs, ti, &x, h);
-                        check_state(ti + h, &x, cfg.blowup_limit)?;
+                        check_state(ti + h, &x, L::arm, cfg.blowup_limit)?;
                     }
                     stats.ode.accepted += steps;
                     stats.ode.rhs_evals += 4 * steps;
@@ -511,7 +677,7 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     }
     // The final sample: a fresh control update at t_end for sampled control.
     let held_end = if sampled {
-        Some(rhs.torque(cfg.t_end, &x))
+        Some(sys.control_update(&mut rhs.ws, &mut sampled_state, segments, cfg.t_end, &x))
     } else {
         None
     };

@@ -12,6 +12,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod closed_loop;
+pub mod effects;
 pub mod metrics;
 pub mod ode;
 pub mod scenario;

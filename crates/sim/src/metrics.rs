@@ -46,6 +46,8 @@ pub struct Metrics {
     pub final_lyapunov: f64,
     /// `|e|` at the last sample (rad).
     pub final_error_norm_rad: f64,
+    /// Seconds each joint spent at its torque limit (zeros without saturation).
+    pub time_saturated_s: Vec<f64>,
 }
 
 /// Settling time of `max_j |e_j|` below `threshold` (see the module docs).
@@ -127,6 +129,7 @@ impl Metrics {
             max_abs_torque_nm,
             final_lyapunov: traj.lyapunov[len - 1],
             final_error_norm_rad: traj.error_norm(len - 1),
+            time_saturated_s: vec![0.0; n],
         })
     }
 }

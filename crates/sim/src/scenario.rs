@@ -4,9 +4,7 @@
 //! its key. The built-in thesis scenario is [`THESIS_TOML`]. A parsed [`Scenario`] is plain data that callers
 //! may edit (command-line overrides) before [`Scenario::build`] turns it into a runnable [`Setup`].
 
-use crate::closed_loop::{
-    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
-};
+use crate::closed_loop::{ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats};
 use crate::metrics::{Metrics, DEFAULT_STEADY_FRACTION};
 use crate::trajectory::Trajectory;
 use crate::SimError;
@@ -78,6 +76,9 @@ pub struct Scenario {
     /// Integrator, horizon, recording.
     #[serde(default)]
     pub simulation: SimulationSection,
+    /// Real-world effects (all off by default).
+    #[serde(default)]
+    pub effects: EffectsSection,
     /// Folder that relative paths in the file (`robot.urdf`) are resolved against.
     #[serde(skip)]
     pub base_dir: Option<PathBuf>,
@@ -267,6 +268,165 @@ pub struct InitialSection {
     pub on_reference: bool,
 }
 
+/// A per-joint value: one number for every joint, or a list with one entry per joint.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    /// The same value for every joint.
+    All(f64),
+    /// One value per joint.
+    Each(Vec<f64>),
+}
+
+impl PerJoint {
+    fn vec<const N: usize>(&self, key: &str) -> Result<VecN<N>, ScenarioError> {
+        match self {
+            PerJoint::All(x) if x.is_finite() || *x == f64::INFINITY => Ok(VecN::repeat(*x)),
+            PerJoint::All(x) => Err(invalid(key, format!("{x} is not a number"))),
+            PerJoint::Each(v) => {
+                if v.len() != N {
+                    return Err(invalid(
+                        key,
+                        format!("expected {N} entries (one per joint), got {}", v.len()),
+                    ));
+                }
+                if let Some(i) = v.iter().position(|x| x.is_nan()) {
+                    return Err(invalid(key, format!("entry {} is not a number", i + 1)));
+                }
+                Ok(VecN::from_column_slice(v))
+            }
+        }
+    }
+
+    fn list(&self, key: &str, n: usize) -> Result<Vec<f64>, ScenarioError> {
+        match self {
+            PerJoint::All(x) => Ok(vec![*x; n]),
+            PerJoint::Each(v) if v.len() == n => Ok(v.clone()),
+            PerJoint::Each(v) => Err(invalid(
+                key,
+                format!("expected {n} entries (one per link), got {}", v.len()),
+            )),
+        }
+    }
+}
+
+/// `[effects]`: real-world effects, each off unless its table or key is present (see `armctl_sim::effects`).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EffectsSection {
+    /// Seed of the sensor noise (a sweep derives one per run).
+    #[serde(default)]
+    pub seed: u64,
+    /// Two-rate control: the law's gravity term is recomputed at this rate (Hz), the PD part at
+    /// `simulation.control_rate_hz` (which it must divide).
+    pub gravity_rate_hz: Option<f64>,
+    /// Actuator limits.
+    pub saturation: Option<SaturationSection>,
+    /// Encoders, noise, delay, velocity estimation.
+    pub sensors: Option<SensorsSection>,
+    /// Plant friction added to the robot's own.
+    pub friction: Option<FrictionSection>,
+    /// Joint elasticity.
+    pub elasticity: Option<ElasticitySection>,
+    /// Errors of the controller's model of the arm.
+    pub model_error: Option<ModelErrorSection>,
+}
+
+/// `[effects.saturation]`.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaturationSection {
+    /// `|tau_j| <= limit` (N m); default: the URDF `<limit effort>` of each joint.
+    pub torque_limit: Option<PerJoint>,
+    /// Torque rate limit (N m/s; sampled control).
+    pub rate_limit: Option<PerJoint>,
+}
+
+/// `[effects.sensors]`.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSection {
+    /// Encoder counts per revolution.
+    pub counts_per_rev: Option<PerJoint>,
+    /// Position noise standard deviation (rad).
+    pub q_noise_std: Option<PerJoint>,
+    /// Velocity noise standard deviation (rad/s).
+    pub v_noise_std: Option<PerJoint>,
+    /// Measurement delay (samples).
+    #[serde(default)]
+    pub delay_samples: usize,
+    /// `"measured"` (default) or `"dirty-derivative"`.
+    pub velocity: Option<String>,
+    /// Bandwidth of the dirty derivative (Hz); default 50.
+    pub derivative_cutoff_hz: Option<f64>,
+}
+
+/// `[effects.friction]`.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionSection {
+    /// Viscous coefficients (N m s/rad).
+    pub viscous: Option<PerJoint>,
+    /// Coulomb levels (N m).
+    pub coulomb: Option<PerJoint>,
+    /// Breakaway levels (N m), default the Coulomb levels (no stiction band).
+    pub stiction: Option<PerJoint>,
+    /// Stribeck velocity (rad/s), default 0.01.
+    pub stribeck_velocity: Option<f64>,
+    /// Smoothing velocity of the sign (rad/s); default 0 (exact sign).
+    pub smoothing: Option<f64>,
+}
+
+/// `[effects.elasticity]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ElasticitySection {
+    /// Spring stiffness (N m/rad).
+    pub stiffness: PerJoint,
+    /// Motor inertia (kg m^2).
+    pub motor_inertia: PerJoint,
+    /// `"motor"` (default) or `"link"`: what the controller measures.
+    pub feedback: Option<String>,
+}
+
+/// `[effects.model_error]`: the controller's model is the plant with these errors.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelErrorSection {
+    /// Relative mass error per link (0.2 = +20 %).
+    pub mass: Option<PerJoint>,
+    /// Absolute mass error per link (kg).
+    pub mass_kg: Option<PerJoint>,
+    /// Relative error of each centre-of-mass distance.
+    pub com: Option<PerJoint>,
+    /// Relative error of each rotational inertia.
+    pub inertia: Option<PerJoint>,
+    /// Relative error of each link length.
+    pub length: Option<PerJoint>,
+    /// Payload at the tip in the model (kg).
+    pub payload_kg: Option<f64>,
+}
+
+impl ModelErrorSection {
+    fn perturbation(
+        &self,
+        n: usize,
+    ) -> Result<armctl_dynamics::perturb::Perturbation, ScenarioError> {
+        let l = |v: &Option<PerJoint>, key: &str| match v {
+            Some(p) => p.list(key, n),
+            None => Ok(Vec::new()),
+        };
+        Ok(armctl_dynamics::perturb::Perturbation {
+            mass_rel: l(&self.mass, "effects.model_error.mass")?,
+            mass_abs: l(&self.mass_kg, "effects.model_error.mass_kg")?,
+            com_rel: l(&self.com, "effects.model_error.com")?,
+            inertia_rel: l(&self.inertia, "effects.model_error.inertia")?,
+            length_rel: l(&self.length, "effects.model_error.length")?,
+            payload_kg: self.payload_kg.unwrap_or(0.0),
+        })
+    }
+}
+
 /// `[simulation]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -434,7 +594,19 @@ impl Scenario {
                     ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(&arm)?,
                     other => self.joint_reference::<$n>(other)?,
                 };
-                Ok(Setup::$variant(self.finish(arm, None, exact)?))
+                let estimate = match &self.effects.model_error {
+                    Some(me) => {
+                        let p = me.perturbation($n)?;
+                        let m = armctl_dynamics::perturb::perturb_model(arm.model(), &p, arm.tip())
+                            .map_err(|e| invalid("effects.model_error", e.to_string()))?;
+                        Some(UrdfArm::<$n>::new(m, Some(arm.tip()), smoothing)?)
+                    }
+                    None => None,
+                };
+                let efforts: Vec<Option<f64>> =
+                    arm.model().joints.iter().map(|j| j.effort).collect();
+                let fx = self.effects::<$n>(&efforts)?;
+                Ok(Setup::$variant(self.finish(arm, estimate, exact, fx)?))
             }};
         }
         match model.nv() {
@@ -478,6 +650,14 @@ impl Scenario {
             },
             coulomb_smoothing: r.coulomb_smoothing.unwrap_or(d.coulomb_smoothing),
         };
+        let estimate = match &self.effects.model_error {
+            Some(me) => Some(Planar2::new(
+                params
+                    .perturbed(&me.perturbation(2)?)
+                    .map_err(|e| invalid("effects.model_error", e.to_string()))?,
+            )?),
+            None => None,
+        };
         let arm = Planar2::new(params)?;
         let exact: Box<dyn Reference<2>> = match &self.reference {
             ReferenceSection::Circle {
@@ -498,7 +678,8 @@ impl Scenario {
             )?),
             other => self.joint_reference::<2>(other)?,
         };
-        self.finish(arm, None, exact)
+        let fx = self.effects::<2>(&[None, None])?;
+        self.finish(arm, estimate, exact, fx)
     }
 
     fn ik_reference<const N: usize>(
@@ -654,13 +835,134 @@ impl Scenario {
         Ok(cfg)
     }
 
+    fn effects<const N: usize>(
+        &self,
+        efforts: &[Option<f64>],
+    ) -> Result<crate::effects::Effects<N>, ScenarioError> {
+        use crate::effects::{
+            Effects, Elasticity, Feedback, Friction, Saturation, Sensors, VelocitySource,
+        };
+        let e = &self.effects;
+        let opt = |v: &Option<PerJoint>, key: &str| -> Result<Option<VecN<N>>, ScenarioError> {
+            v.as_ref().map(|p| p.vec::<N>(key)).transpose()
+        };
+        let mut fx = Effects::<N> {
+            seed: e.seed,
+            ..Effects::default()
+        };
+        if let Some(s) = &e.saturation {
+            let torque_limit = match &s.torque_limit {
+                Some(p) => p.vec::<N>("effects.saturation.torque_limit")?,
+                None => {
+                    let mut v = VecN::<N>::zeros();
+                    for j in 0..N {
+                        v[j] = efforts.get(j).copied().flatten().ok_or_else(|| {
+                            invalid(
+                                "effects.saturation.torque_limit",
+                                format!(
+                                    "not given, and joint {} has no URDF <limit effort> to default to",
+                                    j + 1
+                                ),
+                            )
+                        })?;
+                    }
+                    v
+                }
+            };
+            fx.saturation = Some(Saturation {
+                torque_limit,
+                rate_limit: opt(&s.rate_limit, "effects.saturation.rate_limit")?,
+            });
+        }
+        if let Some(s) = &e.sensors {
+            let velocity = match s.velocity.as_deref().unwrap_or("measured") {
+                "measured" => {
+                    if s.derivative_cutoff_hz.is_some() {
+                        return Err(invalid(
+                            "effects.sensors.derivative_cutoff_hz",
+                            "only with velocity = \"dirty-derivative\"",
+                        ));
+                    }
+                    VelocitySource::Measured
+                }
+                "dirty-derivative" => VelocitySource::DirtyDerivative {
+                    cutoff_rad_s: std::f64::consts::TAU * s.derivative_cutoff_hz.unwrap_or(50.0),
+                },
+                other => {
+                    return Err(invalid(
+                        "effects.sensors.velocity",
+                        format!(
+                            "unknown source `{other}`; expected `measured` or `dirty-derivative`"
+                        ),
+                    ))
+                }
+            };
+            fx.sensors = Sensors {
+                counts_per_rev: opt(&s.counts_per_rev, "effects.sensors.counts_per_rev")?,
+                q_noise_std: opt(&s.q_noise_std, "effects.sensors.q_noise_std")?
+                    .unwrap_or_else(VecN::zeros),
+                v_noise_std: opt(&s.v_noise_std, "effects.sensors.v_noise_std")?
+                    .unwrap_or_else(VecN::zeros),
+                delay_samples: s.delay_samples,
+                velocity,
+            };
+        }
+        if let Some(f) = &e.friction {
+            let coulomb = opt(&f.coulomb, "effects.friction.coulomb")?.unwrap_or_else(VecN::zeros);
+            fx.friction = Some(Friction {
+                viscous: opt(&f.viscous, "effects.friction.viscous")?.unwrap_or_else(VecN::zeros),
+                coulomb,
+                stiction: opt(&f.stiction, "effects.friction.stiction")?.unwrap_or(coulomb),
+                stribeck_velocity: f.stribeck_velocity.unwrap_or(0.01),
+                smoothing: f.smoothing.unwrap_or(0.0),
+            });
+        }
+        if let Some(el) = &e.elasticity {
+            fx.elasticity = Some(Elasticity {
+                stiffness: el.stiffness.vec::<N>("effects.elasticity.stiffness")?,
+                motor_inertia: el
+                    .motor_inertia
+                    .vec::<N>("effects.elasticity.motor_inertia")?,
+                feedback: match el.feedback.as_deref().unwrap_or("motor") {
+                    "motor" => Feedback::Motor,
+                    "link" => Feedback::Link,
+                    other => {
+                        return Err(invalid(
+                            "effects.elasticity.feedback",
+                            format!("unknown feedback `{other}`; expected `motor` or `link`"),
+                        ))
+                    }
+                },
+            });
+        }
+        if let Some(hz) = e.gravity_rate_hz {
+            let Some(rate) = self.simulation.control_rate_hz else {
+                return Err(invalid(
+                    "effects.gravity_rate_hz",
+                    "two-rate control needs `simulation.control_rate_hz` (the PD rate)",
+                ));
+            };
+            let ratio = rate / hz;
+            if !(hz > 0.0 && hz <= rate) || (ratio - ratio.round()).abs() > 1e-9 * ratio {
+                return Err(invalid(
+                    "effects.gravity_rate_hz",
+                    format!("must divide control_rate_hz = {rate} Hz, got {hz} Hz"),
+                ));
+            }
+            fx.gravity_divider = Some(ratio.round() as usize);
+        }
+        Ok(fx)
+    }
+
     fn finish<const N: usize, D: armctl_dynamics::Dynamics<N>>(
         &self,
         plant: D,
         model: Option<D>,
         exact: Box<dyn Reference<N>>,
+        effects: crate::effects::Effects<N>,
     ) -> Result<ArmSetup<N, D>, ScenarioError> {
         let cfg = self.sim_config()?;
+        effects.validate(&cfg.timing, self.controller.law)?;
         let gains = Gains::new(
             mat_n::<N>("controller.kp", &self.controller.kp)?,
             mat_n::<N>("controller.kd", &self.controller.kd)?,
@@ -712,6 +1014,7 @@ impl Scenario {
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,
+            effects,
         })
     }
 }
@@ -865,6 +1168,8 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub cfg: SimConfig,
     /// Steady window fraction for the metrics.
     pub steady_fraction: f64,
+    /// Real-world effects (none by default).
+    pub effects: crate::effects::Effects<N>,
 }
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
@@ -879,7 +1184,7 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             controller: self.controller,
             reference: &self.reference,
         };
-        simulate(&sys, self.x0, &self.cfg, out)
+        crate::effects::simulate_with_effects(&sys, &self.effects, self.x0, &self.cfg, out)
     }
 }
 
@@ -923,6 +1228,8 @@ pub struct RunInfo {
     pub q0: Vec<f64>,
     /// Initial `q'`.
     pub v0: Vec<f64>,
+    /// The effects that are on, one line each (empty: an ideal loop).
+    pub effects: Vec<String>,
 }
 
 fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
@@ -960,8 +1267,9 @@ impl Setup {
     pub fn run(&self) -> Result<RunOutput, SimError> {
         let mut trajectory = Trajectory::default();
         let stats = self.simulate_into(&mut trajectory)?;
-        let metrics = Metrics::compute(&trajectory, self.steady_fraction())
+        let mut metrics = Metrics::compute(&trajectory, self.steady_fraction())
             .expect("a successful run records at least one sample");
+        metrics.time_saturated_s = each_setup!(self, s => s.effects.time_saturated(&trajectory));
         Ok(RunOutput {
             trajectory,
             metrics,
@@ -1014,5 +1322,6 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
         t_end: s.cfg.t_end,
         q0: s.x0.q.iter().copied().collect(),
         v0: s.x0.v.iter().copied().collect(),
+        effects: s.effects.describe(s.model.is_some()),
     }
 }

@@ -146,6 +146,31 @@ impl ControlLaw {
     }
 }
 
+/// Where a law evaluates its gravity model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GravityTerm {
+    /// `G(q)` at the measured position.
+    Measured,
+    /// `G(q_d)` at the desired position.
+    Desired,
+}
+
+impl ControlLaw {
+    /// Where the law evaluates `G`, or `None` for a law without gravity compensation (`pd`).
+    pub fn gravity_term(self) -> Option<GravityTerm> {
+        match self {
+            ControlLaw::Pd => None,
+            ControlLaw::PdGravity
+            | ControlLaw::PdGravityTracking
+            | ControlLaw::PdFeedforward
+            | ControlLaw::ComputedTorque => Some(GravityTerm::Measured),
+            ControlLaw::PdDesiredGravity | ControlLaw::PdComputedFeedforward => {
+                Some(GravityTerm::Desired)
+            }
+        }
+    }
+}
+
 impl fmt::Display for ControlLaw {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())

@@ -1,0 +1,799 @@
+//! Real-world effects on the closed loop: actuator saturation and rate limits, encoder quantization, sensor noise
+//! and delay, velocity from a filtered derivative, two-rate control, extra plant friction and joint elasticity.
+//!
+//! All are off by default ([`Effects::default`]); a run with no effect goes through the plain loop of
+//! [`crate::closed_loop`] unchanged. With effects the integrated state is [`ExtState`]:
+//!
+//! * link `q`, `q'`; for elastic joints also the motor position `theta` and velocity `theta'`
+//!   (Spong's flexible-joint model `M(q) q'' + C q' + G + F = K (theta - q)`, `B theta'' + K (theta - q) = tau`);
+//! * the state `z` of the dirty-derivative filter `v_hat = w_c (y - z)`, `z' = w_c (y - z)` under continuous control.
+//!
+//! Measurement effects act at the sample instants of sampled control (`simulation.control_rate_hz`), in this
+//! order: position source (link or motor), quantization to `2 pi / counts` (rad; metres for prismatic joints),
+//! Gaussian noise (seeded), a delay of whole samples, then the velocity estimate (measured, or the dirty
+//! derivative discretised ramp-invariantly, exact when `y` is linear between samples:
+//! `z_k = e^{-a} z_{k-1} + (1 - e^{-a}) y_{k-1} + (1 - (1 - e^{-a}) / a) (y_k - y_{k-1})`, `a = w_c T`,
+//! `v_hat_k = w_c (y_k - z_k)`). The torque is then
+//! computed by the law, its gravity term optionally held over `gravity_divider` samples (two-rate control), rate
+//! limited (`|tau_k - tau_{k-1}| <= rate T`) and saturated (`|tau_j| <= limit_j`). Under continuous control only
+//! saturation, extra friction, elasticity and the dirty derivative apply; the others are an error there.
+
+use crate::closed_loop::{
+    run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
+};
+use crate::ode::OdeState;
+use crate::trajectory::Trajectory;
+use crate::SimError;
+use armctl_control::{GravityTerm, RefSample, Reference};
+use armctl_dynamics::{Dynamics, MatN, VecN};
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+
+/// The longest measurement delay (samples).
+pub const MAX_DELAY_SAMPLES: usize = 64;
+
+/// Torque limits of the actuators.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Saturation<const N: usize> {
+    /// `|tau_j| <= limit_j` (N m); `f64::INFINITY` for none.
+    pub torque_limit: VecN<N>,
+    /// `|tau_j(t_k) - tau_j(t_{k-1})| <= rate_j T` (N m/s; sampled control only); `None` for none.
+    pub rate_limit: Option<VecN<N>>,
+}
+
+/// How the controller gets the joint velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VelocitySource {
+    /// Measured directly (with its own noise).
+    Measured,
+    /// Estimated from position by the first-order filtered derivative `w_c s / (s + w_c)`.
+    DirtyDerivative {
+        /// Filter bandwidth `w_c` (rad/s).
+        cutoff_rad_s: f64,
+    },
+}
+
+/// Sensor effects (sampled control only, except the velocity source).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensors<const N: usize> {
+    /// Encoder counts per revolution per joint (`None`: exact positions).
+    pub counts_per_rev: Option<VecN<N>>,
+    /// Standard deviation of the position noise per joint (rad).
+    pub q_noise_std: VecN<N>,
+    /// Standard deviation of the velocity noise per joint (rad/s; measured velocity only).
+    pub v_noise_std: VecN<N>,
+    /// Measurement delay (whole samples, at most [`MAX_DELAY_SAMPLES`]).
+    pub delay_samples: usize,
+    /// Measured or estimated velocity.
+    pub velocity: VelocitySource,
+}
+
+impl<const N: usize> Default for Sensors<N> {
+    fn default() -> Self {
+        Self {
+            counts_per_rev: None,
+            q_noise_std: VecN::zeros(),
+            v_noise_std: VecN::zeros(),
+            delay_samples: 0,
+            velocity: VelocitySource::Measured,
+        }
+    }
+}
+
+impl<const N: usize> Sensors<N> {
+    fn any_sampled(&self) -> bool {
+        self.counts_per_rev.is_some()
+            || self.q_noise_std.iter().any(|&s| s > 0.0)
+            || self.v_noise_std.iter().any(|&s| s > 0.0)
+            || self.delay_samples > 0
+    }
+}
+
+/// Friction added to the plant: `b v + (Fc + (Fs - Fc) exp(-(v / v_s)^2)) sgn(v)` per joint, with
+/// `sgn(v) = tanh(v / eps)` (or the exact sign for `eps = 0`): viscous, Coulomb and a Stribeck stiction band.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction<const N: usize> {
+    /// Viscous coefficients `b` (N m s/rad).
+    pub viscous: VecN<N>,
+    /// Coulomb levels `Fc` (N m).
+    pub coulomb: VecN<N>,
+    /// Breakaway (static) levels `Fs >= Fc` (N m).
+    pub stiction: VecN<N>,
+    /// Stribeck velocity `v_s` (rad/s) of the stiction band.
+    pub stribeck_velocity: f64,
+    /// Smoothing velocity `eps` (rad/s); 0 selects the exact sign.
+    pub smoothing: f64,
+}
+
+impl<const N: usize> Friction<N> {
+    /// The friction torque at velocity `v`.
+    #[inline]
+    pub fn torque(&self, v: &VecN<N>) -> VecN<N> {
+        VecN::from_fn(|j, _| {
+            let s = if self.smoothing > 0.0 {
+                (v[j] / self.smoothing).tanh()
+            } else if v[j] > 0.0 {
+                1.0
+            } else if v[j] < 0.0 {
+                -1.0
+            } else {
+                0.0
+            };
+            let band = if self.stiction[j] != self.coulomb[j] {
+                (self.stiction[j] - self.coulomb[j])
+                    * (-(v[j] / self.stribeck_velocity).powi(2)).exp()
+            } else {
+                0.0
+            };
+            self.viscous[j] * v[j] + (self.coulomb[j] + band) * s
+        })
+    }
+}
+
+/// What an elastic-joint controller measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Feedback {
+    /// Motor-side positions and velocities (`theta`, `theta'`).
+    Motor,
+    /// Link-side positions and velocities (`q`, `q'`).
+    Link,
+}
+
+/// Joint elasticity (Spong's model; see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Elasticity<const N: usize> {
+    /// Spring stiffness `K` per joint (N m/rad).
+    pub stiffness: VecN<N>,
+    /// Motor inertia `B` per joint, reflected through the gear (kg m^2).
+    pub motor_inertia: VecN<N>,
+    /// What the controller measures.
+    pub feedback: Feedback,
+}
+
+/// Every effect of a run (all off by default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Effects<const N: usize> {
+    /// Actuator limits.
+    pub saturation: Option<Saturation<N>>,
+    /// Sensors.
+    pub sensors: Sensors<N>,
+    /// Two-rate control: the law's gravity term is refreshed every `gravity_divider` control samples.
+    pub gravity_divider: Option<usize>,
+    /// Extra plant friction.
+    pub friction: Option<Friction<N>>,
+    /// Joint elasticity.
+    pub elasticity: Option<Elasticity<N>>,
+    /// Seed of the noise generator.
+    pub seed: u64,
+    /// Stream of the noise generator (a sweep's run index), so that runs of one seed differ.
+    pub stream: u64,
+}
+
+impl<const N: usize> Default for Effects<N> {
+    fn default() -> Self {
+        Self {
+            saturation: None,
+            sensors: Sensors::default(),
+            gravity_divider: None,
+            friction: None,
+            elasticity: None,
+            seed: 0,
+            stream: 0,
+        }
+    }
+}
+
+fn bad(key: &str, reason: impl Into<String>) -> SimError {
+    SimError::InvalidConfig {
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+fn check_vec<const N: usize>(
+    key: &str,
+    v: &VecN<N>,
+    allow_zero: bool,
+    allow_inf: bool,
+) -> Result<(), SimError> {
+    for j in 0..N {
+        let x = v[j];
+        let ok = (x > 0.0 || (allow_zero && x == 0.0))
+            && (x.is_finite() || (allow_inf && x == f64::INFINITY));
+        if !ok {
+            return Err(bad(
+                key,
+                format!(
+                    "entry for joint {} is {x}; must be {}",
+                    j + 1,
+                    if allow_zero { ">= 0" } else { "> 0" }
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl<const N: usize> Effects<N> {
+    /// No effect is on.
+    pub fn is_none(&self) -> bool {
+        *self
+            == Self {
+                seed: self.seed,
+                stream: self.stream,
+                ..Self::default()
+            }
+    }
+
+    /// The effects that are on, one line each; `model_error` adds the line for an estimated controller model.
+    pub fn describe(&self, model_error: bool) -> Vec<String> {
+        let list = |v: &VecN<N>| {
+            v.iter()
+                .map(|x| format!("{x}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let mut out = Vec::new();
+        if let Some(s) = &self.saturation {
+            out.push(format!("torque limit [{}] N m", list(&s.torque_limit)));
+            if let Some(r) = &s.rate_limit {
+                out.push(format!("torque rate limit [{}] N m/s", list(r)));
+            }
+        }
+        let se = &self.sensors;
+        if let Some(c) = &se.counts_per_rev {
+            out.push(format!("encoders [{}] counts/rev", list(c)));
+        }
+        if se.q_noise_std.iter().any(|&x| x > 0.0) {
+            out.push(format!(
+                "position noise std [{}] rad (seed {})",
+                list(&se.q_noise_std),
+                self.seed
+            ));
+        }
+        if se.v_noise_std.iter().any(|&x| x > 0.0) {
+            out.push(format!(
+                "velocity noise std [{}] rad/s (seed {})",
+                list(&se.v_noise_std),
+                self.seed
+            ));
+        }
+        if se.delay_samples > 0 {
+            out.push(format!("measurement delay {} samples", se.delay_samples));
+        }
+        if let VelocitySource::DirtyDerivative { cutoff_rad_s } = se.velocity {
+            out.push(format!(
+                "velocity by dirty derivative, cutoff {:.4} Hz",
+                cutoff_rad_s / std::f64::consts::TAU
+            ));
+        }
+        if let Some(d) = self.gravity_divider {
+            out.push(format!("two-rate control: gravity term every {d} samples"));
+        }
+        if let Some(f) = &self.friction {
+            out.push(format!(
+                "extra friction: viscous [{}], Coulomb [{}], breakaway [{}]",
+                list(&f.viscous),
+                list(&f.coulomb),
+                list(&f.stiction)
+            ));
+        }
+        if let Some(e) = &self.elasticity {
+            out.push(format!(
+                "elastic joints: K [{}] N m/rad, B [{}] kg m^2, {} feedback",
+                list(&e.stiffness),
+                list(&e.motor_inertia),
+                match e.feedback {
+                    Feedback::Motor => "motor",
+                    Feedback::Link => "link",
+                }
+            ));
+        }
+        if model_error {
+            out.push("controller model differs from the plant (effects.model_error)".into());
+        }
+        out
+    }
+
+    /// Checks the values and that the sampled-only effects have sampled control.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidConfig`] naming the key.
+    pub fn validate(
+        &self,
+        timing: &ControlTiming,
+        law: armctl_control::ControlLaw,
+    ) -> Result<(), SimError> {
+        let sampled = matches!(timing, ControlTiming::Sampled { .. });
+        let need = |key: &str| {
+            bad(
+                key,
+                "acts at the control samples: set `simulation.control_rate_hz` (sampled control)",
+            )
+        };
+        if let Some(s) = &self.saturation {
+            check_vec(
+                "effects.saturation.torque_limit",
+                &s.torque_limit,
+                false,
+                true,
+            )?;
+            if let Some(r) = &s.rate_limit {
+                check_vec("effects.saturation.rate_limit", r, false, true)?;
+                if !sampled {
+                    return Err(need("effects.saturation.rate_limit"));
+                }
+            }
+        }
+        let se = &self.sensors;
+        if let Some(c) = &se.counts_per_rev {
+            check_vec("effects.sensors.counts_per_rev", c, false, false)?;
+        }
+        check_vec("effects.sensors.q_noise_std", &se.q_noise_std, true, false)?;
+        check_vec("effects.sensors.v_noise_std", &se.v_noise_std, true, false)?;
+        if se.delay_samples > MAX_DELAY_SAMPLES {
+            return Err(bad(
+                "effects.sensors.delay_samples",
+                format!("at most {MAX_DELAY_SAMPLES}, got {}", se.delay_samples),
+            ));
+        }
+        if se.any_sampled() && !sampled {
+            let key = if se.counts_per_rev.is_some() {
+                "effects.sensors.counts_per_rev"
+            } else if se.delay_samples > 0 {
+                "effects.sensors.delay_samples"
+            } else {
+                "effects.sensors (noise)"
+            };
+            return Err(need(key));
+        }
+        if let VelocitySource::DirtyDerivative { cutoff_rad_s } = se.velocity {
+            if !(cutoff_rad_s > 0.0 && cutoff_rad_s.is_finite()) {
+                return Err(bad(
+                    "effects.sensors.derivative_cutoff_hz",
+                    "must be positive",
+                ));
+            }
+            if se.v_noise_std.iter().any(|&s| s > 0.0) {
+                return Err(bad(
+                    "effects.sensors.v_noise_std",
+                    "the velocity is estimated from position (velocity = \"dirty-derivative\"); put the noise on q",
+                ));
+            }
+        }
+        if let Some(d) = self.gravity_divider {
+            if !sampled {
+                return Err(need("effects.gravity_rate_hz"));
+            }
+            if d == 0 {
+                return Err(bad("effects.gravity_rate_hz", "must be positive"));
+            }
+            if law.gravity_term().is_none() {
+                return Err(bad(
+                    "effects.gravity_rate_hz",
+                    format!("the law `{law}` has no gravity term to update at a second rate"),
+                ));
+            }
+        }
+        if let Some(f) = &self.friction {
+            check_vec("effects.friction.viscous", &f.viscous, true, false)?;
+            check_vec("effects.friction.coulomb", &f.coulomb, true, false)?;
+            check_vec("effects.friction.stiction", &f.stiction, true, false)?;
+            if let Some(j) = (0..N).find(|&j| f.stiction[j] < f.coulomb[j]) {
+                return Err(bad(
+                    "effects.friction.stiction",
+                    format!(
+                        "joint {}: the breakaway level must be at least the Coulomb level",
+                        j + 1
+                    ),
+                ));
+            }
+            if !(f.stribeck_velocity > 0.0 && f.stribeck_velocity.is_finite()) {
+                return Err(bad(
+                    "effects.friction.stribeck_velocity",
+                    "must be positive",
+                ));
+            }
+            if !(f.smoothing >= 0.0 && f.smoothing.is_finite()) {
+                return Err(bad("effects.friction.smoothing", "must be >= 0"));
+            }
+        }
+        if let Some(e) = &self.elasticity {
+            check_vec("effects.elasticity.stiffness", &e.stiffness, false, false)?;
+            check_vec(
+                "effects.elasticity.motor_inertia",
+                &e.motor_inertia,
+                false,
+                false,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Seconds each joint spent at its torque limit in a recorded run (the samples with `|tau_j| >= limit_j`,
+    /// each counted for the interval to the next sample); zeros without saturation.
+    pub fn time_saturated(&self, traj: &Trajectory) -> Vec<f64> {
+        let mut out = vec![0.0; N];
+        let Some(s) = &self.saturation else {
+            return out;
+        };
+        for i in 0..traj.len().saturating_sub(1) {
+            let dt = traj.t[i + 1] - traj.t[i];
+            let tau = traj.tau_at(i);
+            for j in 0..N {
+                if tau[j].abs() >= s.torque_limit[j] * (1.0 - 1e-12) {
+                    out[j] += dt;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The integrated state with effects: link `q`, `q'`, the dirty-derivative filter `z`, motor `theta`, `theta'`.
+/// Unused parts stay zero and add nothing to the error norm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExtState<const N: usize> {
+    /// Link positions (rad).
+    pub q: VecN<N>,
+    /// Link velocities (rad/s).
+    pub v: VecN<N>,
+    /// Filter state (rad).
+    pub z: VecN<N>,
+    /// Motor positions (rad).
+    pub th: VecN<N>,
+    /// Motor velocities (rad/s).
+    pub om: VecN<N>,
+}
+
+impl<const N: usize> OdeState for ExtState<N> {
+    #[inline]
+    fn add_scaled(&self, h: f64, k: &Self) -> Self {
+        Self {
+            q: self.q + k.q * h,
+            v: self.v + k.v * h,
+            z: self.z + k.z * h,
+            th: self.th + k.th * h,
+            om: self.om + k.om * h,
+        }
+    }
+
+    #[inline]
+    fn scale(&self, s: f64) -> Self {
+        Self {
+            q: self.q * s,
+            v: self.v * s,
+            z: self.z * s,
+            th: self.th * s,
+            om: self.om * s,
+        }
+    }
+
+    /// The RMS over the arm's `2N` components, with the extra states' scaled errors added to the sum.
+    #[inline]
+    fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
+        let mut sum = 0.0;
+        let mut part = |e: &VecN<N>, a: &VecN<N>, b: &VecN<N>| {
+            for j in 0..N {
+                let s = atol + rtol * a[j].abs().max(b[j].abs());
+                sum += (e[j] / s).powi(2);
+            }
+        };
+        part(&err.q, &y0.q, &y1.q);
+        part(&err.v, &y0.v, &y1.v);
+        part(&err.z, &y0.z, &y1.z);
+        part(&err.th, &y0.th, &y1.th);
+        part(&err.om, &y0.om, &y1.om);
+        (sum / (2 * N) as f64).sqrt()
+    }
+
+    #[inline]
+    fn is_finite(&self) -> bool {
+        [&self.q, &self.v, &self.z, &self.th, &self.om]
+            .iter()
+            .all(|x| x.iter().all(|c| c.is_finite()))
+    }
+
+    #[inline]
+    fn max_abs(&self) -> f64 {
+        self.q
+            .amax()
+            .max(self.v.amax())
+            .max(self.z.amax())
+            .max(self.th.amax())
+            .max(self.om.amax())
+    }
+}
+
+/// The loop with effects.
+struct EffectLoop<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> {
+    base: &'s ClosedLoop<'a, N, D, R>,
+    fx: &'s Effects<N>,
+    /// Sample period (s), for sampled control.
+    period: f64,
+    /// `e^{-w_c T}` of the discrete dirty derivative.
+    filter_decay: f64,
+    /// `1 - (1 - e^{-w_c T}) / (w_c T)`: the weight of the input's ramp over one sample.
+    filter_ramp: f64,
+}
+
+/// What is carried between samples.
+struct Sampled<const N: usize> {
+    rng: ChaCha8Rng,
+    /// Ring buffer of measurements `(y, y')`.
+    delay: [(VecN<N>, VecN<N>); MAX_DELAY_SAMPLES + 1],
+    z: VecN<N>,
+    y_prev: VecN<N>,
+    g_held: VecN<N>,
+    prev_tau: Option<VecN<N>>,
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(rand_distr::StandardNormal)
+}
+
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> EffectLoop<'_, '_, N, D, R> {
+    /// The measured position and velocity sources (link, or motor for motor-side feedback).
+    #[inline]
+    fn sources(&self, x: &ExtState<N>) -> (VecN<N>, VecN<N>) {
+        match &self.fx.elasticity {
+            Some(e) if e.feedback == Feedback::Motor => (x.th, x.om),
+            _ => (x.q, x.v),
+        }
+    }
+
+    #[inline]
+    fn saturate(&self, tau: VecN<N>) -> VecN<N> {
+        match &self.fx.saturation {
+            Some(s) => VecN::from_fn(|j, _| tau[j].clamp(-s.torque_limit[j], s.torque_limit[j])),
+            None => tau,
+        }
+    }
+
+    fn initial(&self, x0: &ArmState<N>) -> ExtState<N> {
+        let mut x = ExtState {
+            q: x0.q,
+            v: x0.v,
+            z: VecN::zeros(),
+            th: VecN::zeros(),
+            om: VecN::zeros(),
+        };
+        if let Some(e) = &self.fx.elasticity {
+            // The springs start loaded against gravity: theta = q + K^-1 G(q).
+            let mut ws = self.base.plant.workspace();
+            let g = self.base.plant.gravity(&mut ws, &x0.q);
+            x.th = x0.q + g.component_div(&e.stiffness);
+            x.om = x0.v;
+        }
+        if let VelocitySource::DirtyDerivative { cutoff_rad_s } = self.fx.sensors.velocity {
+            // The estimate starts at the true velocity: z = y - y' / w_c.
+            let (y, yv) = self.sources(&x);
+            x.z = y - yv / cutoff_rad_s;
+        }
+        x
+    }
+}
+
+impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
+    for EffectLoop<'_, '_, N, D, R>
+{
+    type Plant = D;
+    type Ref = R;
+    type X = ExtState<N>;
+    type Ws = PlainWs<N, D::Workspace>;
+    type Sampled = Sampled<N>;
+
+    fn plant(&self) -> &D {
+        self.base.plant
+    }
+
+    fn reference(&self) -> &R {
+        self.base.reference
+    }
+
+    fn kp(&self) -> &MatN<N> {
+        &self.base.controller.gains.kp
+    }
+
+    fn workspace(&self) -> Self::Ws {
+        self.base.plain_workspace()
+    }
+
+    fn sampled_state(&self, x0: &ExtState<N>) -> Sampled<N> {
+        let (y, yv) = self.sources(x0);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.fx.seed);
+        rng.set_stream(self.fx.stream);
+        let z = match self.fx.sensors.velocity {
+            VelocitySource::DirtyDerivative { cutoff_rad_s } => y - yv / cutoff_rad_s,
+            VelocitySource::Measured => VecN::zeros(),
+        };
+        Sampled {
+            rng,
+            delay: [(y, yv); MAX_DELAY_SAMPLES + 1],
+            z,
+            y_prev: y,
+            g_held: VecN::zeros(),
+            prev_tau: None,
+        }
+    }
+
+    #[inline]
+    fn derivative(
+        &self,
+        ws: &mut Self::Ws,
+        t: f64,
+        x: &ExtState<N>,
+        held: Option<&VecN<N>>,
+    ) -> ExtState<N> {
+        let tau = match held {
+            Some(u) => *u,
+            None => self.continuous_torque(ws, t, x),
+        };
+        let mut dx = ExtState {
+            q: x.v,
+            v: VecN::zeros(),
+            z: VecN::zeros(),
+            th: VecN::zeros(),
+            om: VecN::zeros(),
+        };
+        let mut link = match &self.fx.elasticity {
+            Some(e) => {
+                let spring = e.stiffness.component_mul(&(x.th - x.q));
+                dx.th = x.om;
+                dx.om = (tau - spring).component_div(&e.motor_inertia);
+                spring
+            }
+            None => tau,
+        };
+        if let Some(f) = &self.fx.friction {
+            link -= f.torque(&x.v);
+        }
+        dx.v = self
+            .base
+            .plant
+            .forward_dynamics(Self::plant_workspace(ws), &x.q, &x.v, &link);
+        if held.is_none() {
+            if let VelocitySource::DirtyDerivative { cutoff_rad_s } = self.fx.sensors.velocity {
+                let (y, _) = self.sources(x);
+                dx.z = (y - x.z) * cutoff_rad_s;
+            }
+        }
+        dx
+    }
+
+    #[inline]
+    fn continuous_torque(&self, ws: &mut Self::Ws, t: f64, x: &ExtState<N>) -> VecN<N> {
+        let (y, yv) = self.sources(x);
+        let v = match self.fx.sensors.velocity {
+            VelocitySource::DirtyDerivative { cutoff_rad_s } => (y - x.z) * cutoff_rad_s,
+            VelocitySource::Measured => yv,
+        };
+        self.saturate(self.base.law_torque(ws, t, &y, &v))
+    }
+
+    fn control_update(
+        &self,
+        ws: &mut Self::Ws,
+        st: &mut Sampled<N>,
+        k: usize,
+        t: f64,
+        x: &ExtState<N>,
+    ) -> VecN<N> {
+        let se = &self.fx.sensors;
+        let (mut y, mut yv) = self.sources(x);
+        if let Some(c) = &se.counts_per_rev {
+            for j in 0..N {
+                let step = std::f64::consts::TAU / c[j];
+                y[j] = (y[j] / step).round() * step;
+            }
+        }
+        for j in 0..N {
+            if se.q_noise_std[j] > 0.0 {
+                y[j] += se.q_noise_std[j] * gaussian(&mut st.rng);
+            }
+            if se.v_noise_std[j] > 0.0 {
+                yv[j] += se.v_noise_std[j] * gaussian(&mut st.rng);
+            }
+        }
+        let slots = se.delay_samples + 1;
+        st.delay[k % slots] = (y, yv);
+        if k >= se.delay_samples {
+            (y, yv) = st.delay[(k - se.delay_samples) % slots];
+        } else {
+            (y, yv) = st.delay[0];
+        }
+        let v = match se.velocity {
+            VelocitySource::DirtyDerivative { cutoff_rad_s } => {
+                if k > 0 {
+                    // Ramp-invariant step from y_{k-1} to y_k (exact for a linear input between samples).
+                    let d = self.filter_decay;
+                    st.z = st.z * d + st.y_prev * (1.0 - d) + (y - st.y_prev) * self.filter_ramp;
+                }
+                st.y_prev = y;
+                (y - st.z) * cutoff_rad_s
+            }
+            VelocitySource::Measured => yv,
+        };
+        let mut tau = self.base.law_torque(ws, t, &y, &v);
+        if let Some(div) = self.fx.gravity_divider {
+            let at = match self.base.controller.law.gravity_term() {
+                Some(GravityTerm::Desired) => self.base.cached_reference(ws, t).q,
+                _ => y,
+            };
+            let g_now = self.base.model.gravity(self.base.model_ws(ws), &at);
+            if k % div == 0 {
+                st.g_held = g_now;
+            }
+            tau += st.g_held - g_now;
+        }
+        if let (Some(s), Some(prev)) = (&self.fx.saturation, st.prev_tau) {
+            if let Some(rate) = &s.rate_limit {
+                for j in 0..N {
+                    let d = rate[j] * self.period;
+                    tau[j] = tau[j].clamp(prev[j] - d, prev[j] + d);
+                }
+            }
+        }
+        let tau = self.saturate(tau);
+        st.prev_tau = Some(tau);
+        tau
+    }
+
+    #[inline]
+    fn arm(x: &ExtState<N>) -> ArmState<N> {
+        ArmState { q: x.q, v: x.v }
+    }
+
+    #[inline]
+    fn reference_sample(&self, ws: &mut Self::Ws, t: f64) -> RefSample<N> {
+        self.base.cached_reference(ws, t)
+    }
+
+    #[inline]
+    fn plant_workspace(ws: &mut Self::Ws) -> &mut D::Workspace {
+        ClosedLoop::<N, D, R>::plant_workspace_of(ws)
+    }
+}
+
+/// Simulates `sys` with the effects `fx` from the arm state `x0` (motor and filter states derived from it: see
+/// the module docs). With no effect on, this is exactly [`crate::simulate`].
+///
+/// # Errors
+/// As [`crate::simulate`], and [`SimError::InvalidConfig`] for invalid effects.
+pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
+    sys: &ClosedLoop<'_, N, D, R>,
+    fx: &Effects<N>,
+    x0: ArmState<N>,
+    cfg: &SimConfig,
+    out: &mut Trajectory,
+) -> Result<SimStats, SimError> {
+    if fx.is_none() {
+        return run_loop(sys, x0, cfg, out);
+    }
+    cfg.validate()?;
+    fx.validate(&cfg.timing, sys.controller.law)?;
+    let period = match cfg.timing {
+        ControlTiming::Sampled { period } => period,
+        ControlTiming::Continuous => 0.0,
+    };
+    let filter_decay = match fx.sensors.velocity {
+        VelocitySource::DirtyDerivative { cutoff_rad_s } => (-cutoff_rad_s * period).exp(),
+        VelocitySource::Measured => 0.0,
+    };
+    let filter_ramp = match fx.sensors.velocity {
+        VelocitySource::DirtyDerivative { cutoff_rad_s } if period > 0.0 => {
+            let a = cutoff_rad_s * period;
+            1.0 - (1.0 - filter_decay) / a
+        }
+        _ => 0.0,
+    };
+    let lp = EffectLoop {
+        base: sys,
+        fx,
+        period,
+        filter_decay,
+        filter_ramp,
+    };
+    let x = lp.initial(&x0);
+    run_loop(&lp, x, cfg, out)
+}
