@@ -29,6 +29,9 @@ pub enum Command {
     Dynamics(DynamicsArgs),
     /// Joints, limits, masses, the tree and warnings of a URDF robot.
     Inspect(InspectArgs),
+    /// Run a sweep file (grid and random axes over a base scenario) on all cores: results.csv and figures;
+    /// resumable (`--resume`), shardable (`--shard K/N`, then `sweep merge`).
+    Sweep(SweepArgs),
     /// Benchmarks.
     Bench {
         /// What to benchmark.
@@ -52,6 +55,8 @@ pub enum BenchCommand {
     Sim(BenchSimArgs),
     /// Nanoseconds per call of each dynamics algorithm on a URDF robot (seeded random states).
     Dynamics(BenchDynamicsArgs),
+    /// Sweep throughput: runs per second on one thread and on all, and where a run's time goes.
+    Sweep(BenchSweepArgs),
 }
 
 /// `armctl dynamics`.
@@ -189,6 +194,64 @@ pub struct CompareArgs {
     pub overrides: Overrides,
 }
 
+/// `armctl sweep`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SweepArgs {
+    /// `merge`: join the outputs of shards.
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
+    /// The sweep file (TOML; see scenarios/sweeps/).
+    #[arg(required = true)]
+    pub file: Option<PathBuf>,
+    /// Output folder (default: out/sweeps/<sweep name>/); `--only ID` writes into its `run-<ID>/` and compares the
+    /// run with the folder's results.csv.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue an interrupted sweep in --out: runs already in its journals are skipped.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only shard K of N (runs with id % N == K - 1), e.g. `--shard 3/8`.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Run one run alone and write the full outputs of `armctl run` for it (trajectory, metrics, figures).
+    #[arg(long)]
+    pub only: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Do not draw figures.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Print only errors (and no progress bar).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `armctl sweep` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Join shard outputs into one folder, checking that every run is present exactly once.
+    Merge(SweepMergeArgs),
+}
+
+/// `armctl sweep merge`.
+#[derive(Debug, Args)]
+pub struct SweepMergeArgs {
+    /// The shard output folders.
+    #[arg(required = true, num_args = 1..)]
+    pub dirs: Vec<PathBuf>,
+    /// The merged output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Do not draw figures.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Print only errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
 /// `armctl bench sim`.
 #[derive(Debug, Args)]
 pub struct BenchSimArgs {
@@ -203,6 +266,23 @@ pub struct BenchSimArgs {
     /// Scenario overrides.
     #[command(flatten)]
     pub overrides: Overrides,
+}
+
+/// `armctl bench sweep`.
+#[derive(Debug, Args)]
+pub struct BenchSweepArgs {
+    /// The sweep file.
+    #[arg(default_value = "scenarios/sweeps/thesis-gains.toml")]
+    pub file: PathBuf,
+    /// Runs per measurement (run ids taken in order, wrapping around).
+    #[arg(long, default_value_t = 2000)]
+    pub runs: u64,
+    /// Threads of the parallel measurement (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `armctl certify`.

@@ -2,11 +2,8 @@
 
 use crate::args::Overrides;
 use anyhow::{bail, Context, Result};
-use armctl_sim::scenario::{GainSpec, Scenario, THESIS_TOML};
+use armctl_sim::scenario::{GainSpec, Scenario, BUILTIN};
 use std::path::Path;
-
-/// Built-in scenarios: name and TOML.
-pub const BUILTIN: &[(&str, &str)] = &[("thesis", THESIS_TOML)];
 
 /// Loads the scenario named by `arg` (a file, or a built-in name; `None` = the thesis scenario).
 pub fn load(arg: Option<&str>) -> Result<Scenario> {

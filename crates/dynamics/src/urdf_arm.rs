@@ -69,6 +69,31 @@ impl<const N: usize> UrdfArm<N> {
         &self.model
     }
 
+    /// Parents of the [`UrdfArm::skeleton`] points: the base (index 0) has none, joint `i` (index `i + 1`) hangs from
+    /// its parent joint or the base, the tip (last index) from its body's joint.
+    pub fn skeleton_parents(&self) -> Vec<Option<usize>> {
+        let mut p = vec![None];
+        for j in &self.model.joints {
+            p.push(Some(j.parent.map_or(0, |k| k + 1)));
+        }
+        let tip_body = self.model.frame(&self.tip).and_then(|f| f.body);
+        p.push(Some(tip_body.map_or(0, |b| b + 1)));
+        p
+    }
+
+    /// World positions of the base, of every joint origin (in model order) and of the tip at `q`: a stick figure
+    /// of the arm, `N + 2` points.
+    pub fn skeleton(&self, ws: &mut Data, q: &VecN<N>) -> Vec<[f64; 3]> {
+        forward_kinematics(&self.model, ws, q.as_slice()).expect(LEN);
+        let mut pts = vec![[0.0; 3]];
+        for x in &ws.world_from_body {
+            pts.push([x.pos[0], x.pos[1], x.pos[2]]);
+        }
+        let tip = frame_pose(&self.model, ws, &self.tip).map_or(Vector3::zeros(), |p| p.pos);
+        pts.push([tip[0], tip[1], tip[2]]);
+        pts
+    }
+
     /// The tool frame's name.
     pub fn tip(&self) -> &str {
         &self.tip

@@ -2,6 +2,9 @@
 //!
 //! * [`files`]: atomic writes (temporary file in the same folder, then rename), `trajectory.csv`, `metrics.json`.
 //! * [`plots`]: PNG and SVG figures (fonts embedded, no system fonts needed).
+//! * `parquet` (feature `parquet`): a sweep's `results.csv` as a typed, compressed Parquet file.
+//! * [`sweep`]: sweep journals (crash-safe, resumable), the sorted results table, shard merging.
+//! * [`sweep_plots`]: heatmaps over two grid axes and empirical CDFs of sweep metrics.
 //!
 //! This crate never prints; callers decide what to tell the user.
 #![warn(missing_docs)]
@@ -10,7 +13,11 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod files;
+#[cfg(feature = "parquet")]
+pub mod parquet;
 pub mod plots;
+pub mod sweep;
+pub mod sweep_plots;
 
 use std::path::PathBuf;
 
@@ -32,6 +39,14 @@ pub enum ReportError {
         /// The figure file.
         path: PathBuf,
         /// What failed.
+        message: String,
+    },
+    /// Files of a sweep do not fit together (another sweep's journal, a duplicate or missing run).
+    #[error("`{}`: {message}", path.display())]
+    Inconsistent {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
         message: String,
     },
     /// Data that would be written is not finite.

@@ -15,7 +15,7 @@ use std::sync::Once;
 static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // The embedded font is valid; a failure would only make text invisible, never break a run.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);

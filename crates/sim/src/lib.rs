@@ -6,6 +6,8 @@
 //! * [`trajectory`]: the recorded samples (columnar, preallocated).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`scenario`]: TOML scenario files (the thesis scenario is [`scenario::THESIS_TOML`]).
+//! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
+//! * [`sweep`]: sweep files (grid and random axes over a base scenario), run ids, seeds, shards, result rows.
 #![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
@@ -16,6 +18,7 @@ pub mod effects;
 pub mod metrics;
 pub mod ode;
 pub mod scenario;
+pub mod sweep;
 pub mod trajectory;
 
 pub use closed_loop::{

@@ -22,6 +22,9 @@ use std::path::{Path, PathBuf};
 /// The thesis scenario (`scenarios/thesis.toml`), embedded in the binary.
 pub const THESIS_TOML: &str = include_str!("../../../scenarios/thesis.toml");
 
+/// Built-in scenarios by name: usable wherever a scenario file is expected.
+pub const BUILTIN: &[(&str, &str)] = &[("thesis", THESIS_TOML)];
+
 /// Errors of reading or building a scenario.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -1267,15 +1270,47 @@ impl Setup {
     pub fn run(&self) -> Result<RunOutput, SimError> {
         let mut trajectory = Trajectory::default();
         let stats = self.simulate_into(&mut trajectory)?;
-        let mut metrics = Metrics::compute(&trajectory, self.steady_fraction())
+        let metrics = self
+            .metrics_of(&trajectory)
             .expect("a successful run records at least one sample");
-        metrics.time_saturated_s = each_setup!(self, s => s.effects.time_saturated(&trajectory));
         Ok(RunOutput {
             trajectory,
             metrics,
             stats,
             info: self.info(),
         })
+    }
+
+    /// A stick figure of the arm at `q` (one entry per joint): points (world frame; the planar arm in the y-z
+    /// plane) and each point's parent index, for drawing. `None` when `q` has the wrong length.
+    pub fn skeleton(&self, q: &[f64]) -> Option<(Vec<[f64; 3]>, Vec<Option<usize>>)> {
+        if q.len() != self.dof() {
+            return None;
+        }
+        Some(match self {
+            Setup::Planar2(s) => {
+                let tr = armctl_dynamics::planar2::Trig::new(&nalgebra::Vector2::new(q[0], q[1]));
+                let (e, t) = s.plant.forward_kinematics_from(&tr);
+                (
+                    vec![[0.0; 3], [0.0, e[0], e[1]], [0.0, t[0], t[1]]],
+                    vec![None, Some(0), Some(1)],
+                )
+            }
+            Setup::Urdf1(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf2(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf3(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf4(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf5(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf6(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf7(s) => urdf_skeleton(&s.plant, q),
+        })
+    }
+
+    /// The metrics of a trajectory this setup recorded (steady window, time saturated); `None` when it is empty.
+    pub fn metrics_of(&self, trajectory: &Trajectory) -> Option<Metrics> {
+        let mut metrics = Metrics::compute(trajectory, self.steady_fraction())?;
+        metrics.time_saturated_s = each_setup!(self, s => s.effects.time_saturated(trajectory));
+        Some(metrics)
     }
 
     /// Fraction of the horizon used for steady-state metrics.
@@ -1292,6 +1327,17 @@ impl Setup {
     pub fn info(&self) -> RunInfo {
         each_setup!(self, s => info_of(s))
     }
+}
+
+fn urdf_skeleton<const N: usize>(
+    arm: &UrdfArm<N>,
+    q: &[f64],
+) -> (Vec<[f64; 3]>, Vec<Option<usize>>) {
+    let mut ws = armctl_dynamics::Dynamics::workspace(arm);
+    (
+        arm.skeleton(&mut ws, &VecN::<N>::from_column_slice(q)),
+        arm.skeleton_parents(),
+    )
 }
 
 fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) -> RunInfo {

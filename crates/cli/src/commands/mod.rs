@@ -6,6 +6,7 @@ mod check_model;
 mod compare;
 mod dynamics;
 mod run;
+mod sweep;
 mod tune;
 
 use crate::args::{BenchCommand, Cli, Command};
@@ -20,14 +21,16 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Certify(a) => certify::certify(a),
         Command::CheckModel(a) => check_model::check_model(a),
         Command::Tune(a) => tune::tune(a),
+        Command::Sweep(a) => sweep::sweep(a),
         Command::Dynamics(a) => dynamics::dynamics(a),
         Command::Inspect(a) => dynamics::inspect(a),
         Command::Bench { what } => match what {
             BenchCommand::Sim(a) => bench::sim(a),
             BenchCommand::Dynamics(a) => dynamics::bench(a),
+            BenchCommand::Sweep(a) => sweep::bench(a),
         },
         Command::Scenario { name } => {
-            let text = crate::settings::BUILTIN
+            let text = armctl_sim::scenario::BUILTIN
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, t)| *t)

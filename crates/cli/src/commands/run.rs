@@ -106,6 +106,10 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
     s.push_str(&format!("reference   {}\n", i.reference));
     s.push_str(&format!("controller  {}: {}\n", i.controller, i.law));
     s.push_str(&format!("gains       Kp = {:?}, Kd = {:?}\n", i.kp, i.kd));
+    for (k, e) in i.effects.iter().enumerate() {
+        let head = if k == 0 { "effects" } else { "" };
+        s.push_str(&format!("{head:<12}{e}\n"));
+    }
     s.push_str(&format!(
         "solver      {}, {} control; {} steps ({} rejected), {} samples, {:.3} ms\n\n",
         i.integrator,

@@ -1,0 +1,323 @@
+//! Sweep figures: a heatmap of one metric over two grid axes, and empirical CDFs of metrics over runs.
+
+use crate::files::{temp_path, write_atomic};
+use crate::plots::{register_font, save_chart, Chart, TIME_CHART};
+use crate::ReportError;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// A heatmap: `values[i][j]` at `x_values[i]`, `y_values[j]`; `None` cells (no ok run) are drawn hatched grey.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heatmap {
+    /// Title.
+    pub title: String,
+    /// x-axis name.
+    pub x_label: String,
+    /// y-axis name.
+    pub y_label: String,
+    /// Name of the coloured quantity, with unit.
+    pub value_label: String,
+    /// Tick values of the columns.
+    pub x_values: Vec<String>,
+    /// Tick values of the rows.
+    pub y_values: Vec<String>,
+    /// Cell values, `[x][y]`.
+    pub values: Vec<Vec<Option<f64>>>,
+    /// Colour on a log scale.
+    pub log: bool,
+}
+
+/// Viridis-like colour at `s` in [0, 1] (piecewise linear through five anchors).
+pub fn colormap(s: f64) -> RGBColor {
+    const A: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let s = if s.is_finite() {
+        s.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = s * 4.0;
+    let i = (x.floor() as usize).min(3);
+    let f = x - i as f64;
+    let (a, b) = (A[i], A[i + 1]);
+    let c = |p: f64, q: f64| (p + f * (q - p)).round() as u8;
+    RGBColor(c(a.0, b.0), c(a.1, b.1), c(a.2, b.2))
+}
+
+impl Heatmap {
+    /// The colour range (log10 values when `log`), from the finite (and, on a log scale, positive) cells.
+    fn range(&self) -> (f64, f64) {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for v in self.values.iter().flatten().flatten() {
+            let t = if self.log { v.log10() } else { *v };
+            if t.is_finite() {
+                lo = lo.min(t);
+                hi = hi.max(t);
+            }
+        }
+        if !lo.is_finite() {
+            return (0.0, 1.0);
+        }
+        if hi - lo < 1e-12 {
+            (lo - 0.5, hi + 0.5)
+        } else {
+            (lo, hi)
+        }
+    }
+
+    /// The cell's position in the colour range, or `None` when it has no colour.
+    pub fn level(&self, v: Option<f64>) -> Option<f64> {
+        let v = v?;
+        let (lo, hi) = self.range();
+        let t = if self.log { v.log10() } else { v };
+        t.is_finite().then(|| (t - lo) / (hi - lo))
+    }
+}
+
+fn draw_heatmap<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    h: &Heatmap,
+) -> Result<(), String> {
+    let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (w, _) = root.dim_in_pixel();
+    let (main, bar) = root.split_horizontally(w.saturating_sub(130));
+    let nx = h.x_values.len().max(1);
+    let ny = h.y_values.len().max(1);
+    let mut ctx = ChartBuilder::on(&main)
+        .caption(&h.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..nx as f64, 0f64..ny as f64)
+        .map_err(e)?;
+    let xs = h.x_values.clone();
+    let ys = h.y_values.clone();
+    let xl = move |v: &f64| {
+        let i = (v - 0.5).round();
+        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+            xs.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    let yl = move |v: &f64| {
+        let i = (v - 0.5).round();
+        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+            ys.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    ctx.configure_mesh()
+        .disable_mesh()
+        .x_labels(2 * nx + 1)
+        .y_labels(2 * ny + 1)
+        .x_label_formatter(&xl)
+        .y_label_formatter(&yl)
+        .x_desc(&h.x_label)
+        .y_desc(&h.y_label)
+        .label_style(("sans-serif", 12))
+        .axis_desc_style(("sans-serif", 15))
+        .draw()
+        .map_err(e)?;
+    for (i, col) in h.values.iter().enumerate() {
+        for (j, v) in col.iter().enumerate() {
+            let rect = [(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)];
+            match h.level(*v) {
+                Some(s) => {
+                    ctx.draw_series(std::iter::once(Rectangle::new(rect, colormap(s).filled())))
+                        .map_err(e)?;
+                }
+                None => {
+                    ctx.draw_series(std::iter::once(Rectangle::new(
+                        rect,
+                        RGBColor(200, 200, 200).filled(),
+                    )))
+                    .map_err(e)?;
+                    ctx.draw_series(std::iter::once(PathElement::new(
+                        vec![(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)],
+                        RGBColor(140, 140, 140),
+                    )))
+                    .map_err(e)?;
+                }
+            }
+        }
+    }
+    // Colour bar.
+    let (lo, hi) = h.range();
+    let mut bctx = ChartBuilder::on(&bar)
+        .margin_top(44)
+        .margin_bottom(62)
+        .margin_right(10)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..1.0, lo..hi)
+        .map_err(e)?;
+    let log = h.log;
+    bctx.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_labels(6)
+        .y_label_formatter(&|v| {
+            if log {
+                format!("{:.2e}", 10f64.powf(*v))
+            } else {
+                format!("{v:.3}")
+            }
+        })
+        .y_desc(&h.value_label)
+        .label_style(("sans-serif", 11))
+        .axis_desc_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    let steps = 64;
+    for k in 0..steps {
+        let a = lo + (hi - lo) * k as f64 / steps as f64;
+        let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
+        bctx.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            colormap((k as f64 + 0.5) / steps as f64).filled(),
+        )))
+        .map_err(e)?;
+    }
+    root.present().map_err(e)
+}
+
+/// Size of heatmaps (px).
+pub const HEATMAP_SIZE: (u32, u32) = (820, 640);
+
+/// Draws `h` to `<stem>.png` and `<stem>.svg` (atomically) and returns both paths.
+///
+/// # Errors
+/// [`ReportError::Plot`] or [`ReportError::Io`] naming the file.
+pub fn save_heatmap(h: &Heatmap, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    register_font();
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    if let Some(dir) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let tmp = temp_path(&png, ".png");
+    if let Err(message) = draw_heatmap(
+        BitMapBackend::new(&tmp, HEATMAP_SIZE).into_drawing_area(),
+        h,
+    ) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(ReportError::Plot { path: png, message });
+    }
+    std::fs::rename(&tmp, &png).map_err(|source| ReportError::Io {
+        path: png.clone(),
+        source,
+    })?;
+    let mut text = String::new();
+    draw_heatmap(
+        SVGBackend::with_string(&mut text, HEATMAP_SIZE).into_drawing_area(),
+        h,
+    )
+    .map_err(|message| ReportError::Plot {
+        path: svg.clone(),
+        message,
+    })?;
+    write_atomic(&svg, text.as_bytes())?;
+    Ok(vec![png, svg])
+}
+
+/// The empirical CDF of `values` as a step line: `(x, fraction of values <= x)`, non-finite values dropped;
+/// more than `max_points` values are thinned to evenly spaced order statistics.
+pub fn ecdf(values: &[f64], max_points: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return (Vec::new(), Vec::new());
+    }
+    let take = n.min(max_points.max(2));
+    let mut xs = Vec::with_capacity(2 * take);
+    let mut ys = Vec::with_capacity(2 * take);
+    for k in 0..take {
+        let i = if take == n {
+            k
+        } else {
+            k * (n - 1) / (take - 1)
+        };
+        let before = if xs.is_empty() {
+            0.0
+        } else {
+            *ys.last().unwrap()
+        };
+        xs.push(v[i]);
+        ys.push(before);
+        xs.push(v[i]);
+        ys.push((i + 1) as f64 / n as f64);
+    }
+    (xs, ys)
+}
+
+/// Draws the empirical CDF of `values` to `<stem>.png/.svg`; `log_x` plots log10 of the values.
+///
+/// # Errors
+/// As [`save_chart`].
+pub fn save_ecdf(
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    log_x: bool,
+    stem: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let shown: Vec<f64> = if log_x {
+        values
+            .iter()
+            .filter(|v| **v > 0.0)
+            .map(|v| v.log10())
+            .collect()
+    } else {
+        values.to_vec()
+    };
+    let (x, y) = ecdf(&shown, 4000);
+    let label = if log_x {
+        format!("log10 {x_label}")
+    } else {
+        x_label.to_string()
+    };
+    let chart = Chart::new(title, &label, "fraction of runs").line(
+        &format!("{} runs", shown.len()),
+        x,
+        y,
+        0,
+        false,
+    );
+    save_chart(&chart, stem, TIME_CHART)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TOL: f64 = 1e-12;
+
+    #[test]
+    fn ecdf_steps_reach_one_and_count_ties() {
+        let (x, y) = ecdf(&[3.0, 1.0, 2.0, 2.0, f64::NAN], 100);
+        assert_eq!(x, vec![1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 3.0, 3.0]);
+        assert!((y[1] - 0.25).abs() < TOL);
+        assert!((y[5] - 0.75).abs() < TOL);
+        assert!((y[7] - 1.0).abs() < TOL);
+    }
+
+    #[test]
+    fn colormap_ends_are_the_anchors() {
+        assert_eq!(colormap(0.0), RGBColor(68, 1, 84));
+        assert_eq!(colormap(1.0), RGBColor(253, 231, 37));
+        assert_eq!(colormap(f64::NAN), RGBColor(68, 1, 84));
+    }
+}
