@@ -158,6 +158,9 @@ pub struct RunArgs {
     /// Output folder (default: out/<scenario name>/).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Open report.html in the browser when there is one (its path is printed either way).
+    #[arg(long)]
+    pub open: bool,
     /// Do not draw figures.
     #[arg(long)]
     pub no_figures: bool,
@@ -183,6 +186,9 @@ pub struct CompareArgs {
     /// Output folder (default: out/<scenario name>/compare/).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Open report.html in the browser when there is one (its path is printed either way).
+    #[arg(long)]
+    pub open: bool,
     /// Do not draw figures.
     #[arg(long)]
     pub no_figures: bool,
@@ -220,6 +226,9 @@ pub struct SweepArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Open report.html in the browser when there is one (its path is printed either way).
+    #[arg(long)]
+    pub open: bool,
     /// Do not draw figures.
     #[arg(long)]
     pub no_figures: bool,
@@ -320,6 +329,9 @@ pub struct CertifyArgs {
     /// Output folder (default: out/<scenario name>/certify/).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Open report.html in the browser when there is one (its path is printed either way).
+    #[arg(long)]
+    pub open: bool,
     /// Do not draw figures.
     #[arg(long)]
     pub no_figures: bool,

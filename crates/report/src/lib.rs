@@ -1,6 +1,7 @@
 //! armctl-report: everything a run writes to disk, from plain data.
 //!
 //! * [`files`]: atomic writes (temporary file in the same folder, then rename), `trajectory.csv`, `metrics.json`.
+//! * [`html`]: the self-contained HTML report (inline SVG figures with hover read-outs, the arm animated).
 //! * [`plots`]: PNG and SVG figures (fonts embedded, no system fonts needed).
 //! * `parquet` (feature `parquet`): a sweep's `results.csv` as a typed, compressed Parquet file.
 //! * [`sweep`]: sweep journals (crash-safe, resumable), the sorted results table, shard merging.
@@ -13,6 +14,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod files;
+pub mod html;
 #[cfg(feature = "parquet")]
 pub mod parquet;
 pub mod plots;

@@ -323,20 +323,13 @@ fn column(traj: &Trajectory, f: impl Fn(usize) -> f64) -> Vec<f64> {
     (0..traj.len()).map(f).collect()
 }
 
-/// The standard figures of a run, into `dir`: `tracking_errors`, `error_norm` (log), `q<j>` (q_j against q_dj),
-/// `speed_errors`, `dq<j>`, `path` (planar arms: the tip in the y-z plane over the desired path), `torques`
-/// and `lyapunov` (log). Returns every file written.
-///
-/// # Errors
-/// [`ReportError`] naming the first file that fails.
-pub fn run_figures(
-    traj: &Trajectory,
-    dir: &Path,
-    planar: bool,
-) -> Result<Vec<PathBuf>, ReportError> {
+/// The standard charts of a run as `(file stem, chart, size)`: `tracking_errors`, `error_norm` (log), `q<j>` (q_j
+/// against q_dj), `speed_errors`, `dq<j>`, `path` (planar arms: the tip in the y-z plane over the desired path),
+/// `torques` and `lyapunov` (log).
+pub fn run_charts(traj: &Trajectory, planar: bool) -> Vec<(String, Chart, (u32, u32))> {
     let n = traj.n;
     let t = traj.t.clone();
-    let mut files = Vec::new();
+    let mut charts = Vec::new();
     let mut errors = Chart::new("Tracking errors e = q - q_d", "time (s)", "error (rad)");
     let mut speed = Chart::new(
         "Speed errors e' = q' - q_d'",
@@ -385,11 +378,7 @@ pub fn run_figures(
             1,
             true,
         );
-        files.extend(save_chart(
-            &q,
-            &dir.join(format!("q{}", j + 1)),
-            TIME_CHART,
-        )?);
+        charts.push((format!("q{}", j + 1), q, TIME_CHART));
         let dq = Chart::new(
             &format!("Joint {} velocity", j + 1),
             "time (s)",
@@ -409,19 +398,11 @@ pub fn run_figures(
             1,
             true,
         );
-        files.extend(save_chart(
-            &dq,
-            &dir.join(format!("dq{}", j + 1)),
-            TIME_CHART,
-        )?);
+        charts.push((format!("dq{}", j + 1), dq, TIME_CHART));
     }
-    files.extend(save_chart(
-        &errors,
-        &dir.join("tracking_errors"),
-        TIME_CHART,
-    )?);
-    files.extend(save_chart(&speed, &dir.join("speed_errors"), TIME_CHART)?);
-    files.extend(save_chart(&torques, &dir.join("torques"), TIME_CHART)?);
+    charts.push(("tracking_errors".to_string(), errors, TIME_CHART));
+    charts.push(("speed_errors".to_string(), speed, TIME_CHART));
+    charts.push(("torques".to_string(), torques, TIME_CHART));
     let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "|e| (rad)").line(
         "|e|",
         t.clone(),
@@ -430,7 +411,7 @@ pub fn run_figures(
         false,
     );
     norm.log_y = true;
-    files.extend(save_chart(&norm, &dir.join("error_norm"), TIME_CHART)?);
+    charts.push(("error_norm".to_string(), norm, TIME_CHART));
     let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V").line(
         "V (eq. 4.3.7)",
         t.clone(),
@@ -439,7 +420,7 @@ pub fn run_figures(
         false,
     );
     v.log_y = true;
-    files.extend(save_chart(&v, &dir.join("lyapunov"), TIME_CHART)?);
+    charts.push(("lyapunov".to_string(), v, TIME_CHART));
     if planar {
         let mut path = Chart::new("End-effector path in the y-z plane", "y (m)", "z (m)")
             .line(
@@ -457,13 +438,24 @@ pub fn run_figures(
                 false,
             );
         path.equal_aspect = true;
-        files.extend(save_chart(&path, &dir.join("path"), PATH_CHART)?);
+        charts.push(("path".to_string(), path, PATH_CHART));
     }
-    Ok(files)
+    charts
 }
 
-/// Overlaid figures of several runs of one scenario (one colour per run): `compare_error_norm` (log),
-/// `compare_torques` (|tau| norm), `compare_path` (planar arms). Returns every file written.
+/// Draws the standard figures of a run ([`run_charts`]) into `dir`; returns every file written.
+///
+/// # Errors
+/// [`ReportError`] naming the first file that fails.
+pub fn run_figures(
+    traj: &Trajectory,
+    dir: &Path,
+    planar: bool,
+) -> Result<Vec<PathBuf>, ReportError> {
+    save_all(&run_charts(traj, planar), dir)
+}
+
+/// Draws overlaid figures of several runs ([`compare_charts`]) into `dir`; returns every file written.
 ///
 /// # Errors
 /// [`ReportError`] naming the first file that fails.
@@ -472,7 +464,27 @@ pub fn compare_figures(
     dir: &Path,
     planar: bool,
 ) -> Result<Vec<PathBuf>, ReportError> {
+    save_all(&compare_charts(runs, planar), dir)
+}
+
+fn save_all(
+    charts: &[(String, Chart, (u32, u32))],
+    dir: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
     let mut files = Vec::new();
+    for (stem, chart, size) in charts {
+        files.extend(save_chart(chart, &dir.join(stem), *size)?);
+    }
+    Ok(files)
+}
+
+/// Overlaid charts of several runs of one scenario (one colour per run) as `(file stem, chart, size)`:
+/// `compare_error_norm` (log), `compare_torques` (|tau| norm), `compare_path` (planar arms).
+pub fn compare_charts(
+    runs: &[(String, &Trajectory)],
+    planar: bool,
+) -> Vec<(String, Chart, (u32, u32))> {
+    let mut charts = Vec::new();
     let mut norm = Chart::new(
         "Tracking error norm |e| (log scale)",
         "time (s)",
@@ -511,14 +523,10 @@ pub fn compare_figures(
             false,
         );
     }
-    files.extend(save_chart(
-        &norm,
-        &dir.join("compare_error_norm"),
-        TIME_CHART,
-    )?);
-    files.extend(save_chart(&tau, &dir.join("compare_torques"), TIME_CHART)?);
+    charts.push(("compare_error_norm".to_string(), norm, TIME_CHART));
+    charts.push(("compare_torques".to_string(), tau, TIME_CHART));
     if planar {
-        files.extend(save_chart(&path, &dir.join("compare_path"), PATH_CHART)?);
+        charts.push(("compare_path".to_string(), path, PATH_CHART));
     }
-    Ok(files)
+    charts
 }

@@ -1111,6 +1111,9 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
     }
 }
 
+/// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
+pub type Skeleton = (Vec<[f64; 3]>, Vec<Option<usize>>);
+
 /// A runnable scenario, by robot type (the joint count is fixed at compile time inside).
 // Built once per run and never moved in a hot path: the size difference between variants costs nothing.
 #[allow(clippy::large_enum_variant)]
@@ -1283,7 +1286,7 @@ impl Setup {
 
     /// A stick figure of the arm at `q` (one entry per joint): points (world frame; the planar arm in the y-z
     /// plane) and each point's parent index, for drawing. `None` when `q` has the wrong length.
-    pub fn skeleton(&self, q: &[f64]) -> Option<(Vec<[f64; 3]>, Vec<Option<usize>>)> {
+    pub fn skeleton(&self, q: &[f64]) -> Option<Skeleton> {
         if q.len() != self.dof() {
             return None;
         }
@@ -1329,10 +1332,7 @@ impl Setup {
     }
 }
 
-fn urdf_skeleton<const N: usize>(
-    arm: &UrdfArm<N>,
-    q: &[f64],
-) -> (Vec<[f64; 3]>, Vec<Option<usize>>) {
+fn urdf_skeleton<const N: usize>(arm: &UrdfArm<N>, q: &[f64]) -> Skeleton {
     let mut ws = armctl_dynamics::Dynamics::workspace(arm);
     (
         arm.skeleton(&mut ws, &VecN::<N>::from_column_slice(q)),

@@ -1,5 +1,6 @@
 //! `armctl certify`: the corrected Lyapunov certificate of shared/theory.md, with simulation evidence beside it.
 
+use super::run::{announce_report, open_in_browser, write_report};
 use crate::args::CertifyArgs;
 use crate::settings;
 use crate::table::{num, Table};
@@ -7,6 +8,7 @@ use anyhow::{bail, Context, Result};
 use armctl_analysis::certificate::{Knobs, Status};
 use armctl_analysis::scenario::{certify_scenario, CertifyOptions, CertifyReport};
 use armctl_report::files::write_json;
+use armctl_report::html::{CertificateView, Kind};
 use armctl_report::plots::{save_chart, Chart, TIME_CHART};
 use armctl_sim::scenario::GainSpec;
 use std::fmt::Write as _;
@@ -299,6 +301,9 @@ fn figures(r: &CertifyReport, dir: &Path) -> Result<()> {
 
 /// `armctl certify`.
 pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
+    if args.open && !args.simulate {
+        bail!("`--open` needs `--simulate`: the certificate's report.html shows the run beside it");
+    }
     let mut sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
     if let Some(s) = args.scale {
         if !(s > 0.0 && s.is_finite()) {
@@ -338,6 +343,53 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     if !args.no_figures {
         figures(&report, &dir)?;
     }
+    // With --simulate, the report shows the run beside the certificate.
+    let html = if args.simulate {
+        let setup = sc
+            .build()
+            .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+        let out = setup
+            .run()
+            .with_context(|| format!("scenario `{}` failed", sc.name))?;
+        let mut status = report.status.name().to_string();
+        if report.vacuous {
+            status.push_str(" (vacuous)");
+        }
+        let bounds = report.certificate.as_ref();
+        let mut lines = vec![("result".to_string(), report.result.clone())];
+        lines.extend(
+            report
+                .statements
+                .iter()
+                .take(4)
+                .map(|st| (String::new(), st.clone())),
+        );
+        if let Some(ev) = &report.simulation {
+            if let Ok(v) = serde_json::to_value(ev) {
+                if let Some(obj) = v.as_object() {
+                    for (k, x) in obj.iter().take(8) {
+                        if x.is_number() || x.is_string() || x.is_boolean() {
+                            lines.push((format!("simulation: {k}"), x.to_string()));
+                        }
+                    }
+                }
+            }
+        }
+        let view = CertificateView {
+            status,
+            r1: bounds.map(|b| b.r1).filter(|x| x.is_finite()),
+            r2: bounds.map(|b| b.r2).filter(|x| x.is_finite()),
+            lines,
+        };
+        Some(write_report(
+            Kind::Certify,
+            &[("run", &setup, &out)],
+            Some(&view),
+            &dir,
+        )?)
+    } else {
+        None
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -347,6 +399,14 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
             if args.no_figures { "" } else { " and figures" },
             dir.display()
         );
+        if let Some(p) = &html {
+            announce_report(p, args.open);
+        }
+    }
+    if args.json && args.open {
+        if let Some(p) = &html {
+            open_in_browser(p);
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,12 +1,13 @@
 //! `armctl compare`: several controllers on one scenario, one table, overlaid plots.
 
-use super::run::{write_outputs, SolverInfo};
+use super::run::{announce_report, open_in_browser, write_outputs, write_report, SolverInfo};
 use crate::args::CompareArgs;
 use crate::settings;
 use crate::table::{num, opt_time, Table};
 use anyhow::{Context, Result};
 use armctl_control::ControlLaw;
 use armctl_report::files::{write_atomic, write_json};
+use armctl_report::html::Kind;
 use armctl_report::plots::compare_figures;
 use armctl_sim::metrics::Metrics;
 use armctl_sim::scenario::RunInfo;
@@ -62,11 +63,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             run: out.info.clone(),
             solver: SolverInfo::new(&out.stats, wall),
         });
-        trajectories.push((
-            law.name().to_string(),
-            out.trajectory,
-            setup.planar2().is_some(),
-        ));
+        trajectories.push((law.name().to_string(), setup, out));
     }
     // Rank by the steady-state rms error.
     let mut order: Vec<usize> = (0..entries.len()).collect();
@@ -123,11 +120,20 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
     if !args.no_figures {
         let runs: Vec<(String, &armctl_sim::Trajectory)> = trajectories
             .iter()
-            .map(|(n, t, _)| (n.clone(), t))
+            .map(|(n, _, o)| (n.clone(), &o.trajectory))
             .collect();
-        let planar = trajectories.iter().all(|(_, _, p)| *p);
+        let planar = trajectories.iter().all(|(_, s, _)| s.planar2().is_some());
         compare_figures(&runs, &dir, planar)?;
     }
+    let views: Vec<(
+        &str,
+        &armctl_sim::scenario::Setup,
+        &armctl_sim::scenario::RunOutput,
+    )> = trajectories
+        .iter()
+        .map(|(n, s, o)| (n.as_str(), s, o))
+        .collect();
+    let report = write_report(Kind::Compare, &views, None, &dir)?;
     if !args.quiet {
         println!(
             "scenario {}: {} controllers, ranked by steady rms |e|\n",
@@ -136,9 +142,12 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         );
         print!("{}", table.render());
         println!(
-            "\nwrote compare.csv, compare.json, figures and one folder per controller to {}/",
+            "\nwrote compare.csv, compare.json, report.html, figures and one folder per controller to {}/",
             dir.display()
         );
+        announce_report(&report, args.open);
+    } else if args.open {
+        open_in_browser(&report);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,11 +5,14 @@ use crate::settings;
 use crate::table::{list, num, opt_time, Table};
 use anyhow::{Context, Result};
 use armctl_report::files::{trajectory_csv, write_atomic, write_json, TipColumns};
+use armctl_report::html::{
+    frame_indices, run_report, CertificateView, Frames, Kind, RunView, MAX_FRAMES,
+};
 use armctl_report::plots::run_figures;
 use armctl_sim::metrics::threshold_key;
 use armctl_sim::metrics::{Metrics, SETTLING_THRESHOLDS};
 use armctl_sim::scenario::{RunInfo, RunOutput, Setup};
-use armctl_sim::SimStats;
+use armctl_sim::{SimStats, Trajectory};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -96,6 +99,91 @@ pub fn write_outputs(
     Ok(files)
 }
 
+/// The animation frames of a run: at most [`MAX_FRAMES`] evenly spaced samples, the arm's stick figure at each.
+pub fn frames_of(setup: &Setup, traj: &Trajectory) -> Frames {
+    let idx = frame_indices(traj.len(), MAX_FRAMES);
+    let mut f = Frames::default();
+    for &i in &idx {
+        if let Some((pts, parents)) = setup.skeleton(traj.q_at(i)) {
+            f.t.push(traj.t[i]);
+            f.points.push(pts);
+            f.parents = parents;
+        }
+    }
+    f
+}
+
+/// Writes `report.html` (atomically) into `dir` and returns its path.
+pub fn write_report(
+    kind: Kind,
+    runs: &[(&str, &Setup, &RunOutput)],
+    cert: Option<&CertificateView>,
+    dir: &Path,
+) -> Result<PathBuf> {
+    let frames: Vec<Frames> = runs
+        .iter()
+        .map(|(_, setup, out)| frames_of(setup, &out.trajectory))
+        .collect();
+    let views: Vec<RunView> = runs
+        .iter()
+        .zip(&frames)
+        .map(|((label, _, out), f)| RunView {
+            label,
+            trajectory: &out.trajectory,
+            metrics: &out.metrics,
+            info: &out.info,
+            frames: f,
+        })
+        .collect();
+    let planar = runs.iter().all(|(_, s, _)| s.planar2().is_some());
+    let html = run_report(kind, &views, planar, cert);
+    let path = dir.join("report.html");
+    write_atomic(&path, html.as_bytes())?;
+    Ok(path)
+}
+
+/// Opens `path` in the user's browser when there is one (`$BROWSER`, else `xdg-open` with a display, `open` on
+/// macOS, `start` on Windows); returns whether a browser was started.
+pub fn open_in_browser(path: &Path) -> bool {
+    use std::process::{Command, Stdio};
+    let spawn = |prog: &str, args: &[&std::ffi::OsStr]| {
+        Command::new(prog)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .is_ok()
+    };
+    let p = path.as_os_str();
+    if let Ok(b) = std::env::var("BROWSER") {
+        if !b.trim().is_empty() && spawn(b.trim(), &[p]) {
+            return true;
+        }
+    }
+    if cfg!(target_os = "macos") {
+        return spawn("open", &[p]);
+    }
+    if cfg!(windows) {
+        return spawn("cmd", &["/C".as_ref(), "start".as_ref(), "".as_ref(), p]);
+    }
+    let display =
+        std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
+    display && spawn("xdg-open", &[p])
+}
+
+/// Tells the user where the report is, opening it first when asked.
+pub fn announce_report(path: &Path, open: bool) {
+    println!("report: {}", path.display());
+    if open {
+        if open_in_browser(path) {
+            println!("opened it in your browser");
+        } else {
+            println!("no browser to open it in (no display); open the file above yourself");
+        }
+    }
+}
+
 /// The terminal summary of one run.
 pub fn summary(out: &RunOutput, wall: f64) -> String {
     let m = &out.metrics;
@@ -180,13 +268,20 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
-    let files = write_outputs(&setup, &out, wall, &dir, !args.no_figures)?;
+    let mut files = write_outputs(&setup, &out, wall, &dir, !args.no_figures)?;
+    let report = write_report(Kind::Run, &[("run", &setup, &out)], None, &dir)?;
+    files.push(report.clone());
     if args.json {
         let text = std::fs::read_to_string(dir.join("metrics.json"))?;
         print!("{text}");
     } else if !args.quiet {
         print!("{}", summary(&out, wall));
         println!("\nwrote {} files to {}/", files.len(), dir.display());
+    }
+    if !args.quiet && !args.json {
+        announce_report(&report, args.open);
+    } else if args.open {
+        open_in_browser(&report);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -5,6 +5,7 @@ use crate::commands::bench::cpu_name;
 use crate::commands::run::{summary, write_outputs};
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
+use armctl_report::html::{sweep_report, SweepEcdf, SweepHeatmap, SweepRunRow, SweepView};
 use armctl_report::plots::{save_chart, Chart, TIME_CHART};
 use armctl_report::sweep::{
     assemble, done_runs, each_result, is_done, journals, Duplicates, Journal,
@@ -312,8 +313,15 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     });
     write_json(&dir.join("sweep.json"), &manifest)?;
     files.push(dir.join("sweep.json"));
-    if !args.no_figures && shard == Shard::ALL {
-        files.extend(sweep_figures(&manifest, &results, &dir)?);
+    let mut report = None;
+    if shard == Shard::ALL {
+        let data = sweep_data(&manifest, &results)?;
+        if !args.no_figures {
+            files.extend(sweep_figures(&data, &dir)?);
+        }
+        let p = write_sweep_report(&manifest, &data, &rerun_base, &dir)?;
+        files.push(p.clone());
+        report = Some(p);
     }
     files.extend(parquet(&results)?);
     if !args.quiet {
@@ -359,6 +367,11 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
             );
         }
         println!("wrote {} files to {}/", files.len(), dir.display());
+        if let Some(p) = &report {
+            crate::commands::run::announce_report(p, args.open);
+        }
+    } else if let (true, Some(p)) = (args.open, &report) {
+        crate::commands::run::open_in_browser(p);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -422,11 +435,31 @@ fn worst_run(results: &Path, rerun_base: &str, dir: &Path) -> Result<(Option<Wor
     ))
 }
 
-/// The figures of a complete sweep folder: heatmaps over the first two grid axes (the worst value over the other
-/// axes and samples; a cell with a failed run is hatched), a metric-against-axis chart for one grid axis, and
-/// empirical CDFs over the runs when there are random axes.
-pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files = Vec::new();
+/// What the figures and the report of a sweep show, read back from its results table.
+pub struct SweepData {
+    /// Heatmaps over the first two grid axes (with the runs of each cell), with their file stems.
+    pub heatmaps: Vec<(String, SweepHeatmap)>,
+    /// Metric-against-axis charts (one grid axis), with their file stems.
+    pub lines: Vec<(String, Chart)>,
+    /// Empirical CDFs (random axes), with their file stems.
+    pub ecdfs: Vec<(String, SweepEcdf)>,
+    /// The ten worst ok runs by steady max |e|.
+    pub worst: Vec<SweepRunRow>,
+    /// The first twenty failed runs.
+    pub failed: Vec<SweepRunRow>,
+}
+
+/// Reads `results` once per figure: heatmaps over the first two grid axes (the worst value over the other axes and
+/// samples; a cell with a failed run has no colour), a metric-against-axis chart for one grid axis, empirical CDFs
+/// when there are random axes, and the worst and failed runs.
+pub fn sweep_data(m: &Manifest, results: &Path) -> Result<SweepData> {
+    let mut data = SweepData {
+        heatmaps: Vec::new(),
+        lines: Vec::new(),
+        ecdfs: Vec::new(),
+        worst: Vec::new(),
+        failed: Vec::new(),
+    };
     let metrics = [
         (WORST_METRIC, "steady max |e| (rad)", "steady_error", true),
         (
@@ -436,16 +469,62 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
             false,
         ),
     ];
+    let params: Vec<String> = m
+        .grid
+        .iter()
+        .map(|g| g.key.clone())
+        .chain(m.random.iter().cloned())
+        .collect();
+    let row_of = |cols: &[String], f: &[String]| -> SweepRunRow {
+        let p: Vec<String> = params
+            .iter()
+            .filter_map(|k| {
+                cols.iter()
+                    .position(|c| c == k)
+                    .map(|i| format!("{k} = {}", short(&f[i])))
+            })
+            .collect();
+        SweepRunRow {
+            id: f[0].parse().unwrap_or(0),
+            status: f[1].clone(),
+            value: cols
+                .iter()
+                .position(|c| c == WORST_METRIC)
+                .and_then(|i| f[i].parse().ok()),
+            params: p.join(", "),
+            reason: f[2].clone(),
+        }
+    };
+    each_result(results, |cols, f| {
+        let r = row_of(cols, f);
+        if f[1] != "ok" {
+            if data.failed.len() < 20 {
+                data.failed.push(r);
+            }
+        } else if r.value.is_some() {
+            data.worst.push(r);
+            if data.worst.len() > 10 {
+                data.worst
+                    .sort_by(|a, b| b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0)));
+                data.worst.truncate(10);
+            }
+        }
+    })?;
+    data.worst
+        .sort_by(|a, b| b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0)));
     if !m.grid.is_empty() {
         let nx = m.grid[0].values.len();
         let ny = m.grid.get(1).map_or(1, |g| g.values.len());
         for (col, label, stem, log) in metrics {
-            // cell -> (worst value, any failure)
+            // cell -> (worst value, any failure, seen)
             let mut cells = vec![vec![(f64::NEG_INFINITY, false, false); ny]; nx];
+            let mut runs = vec![vec![Vec::new(); ny]; nx];
             each_result(results, |cols, f| {
                 let id: u64 = f[0].parse().unwrap_or(0);
                 let (idx, _) = m.indices(id);
                 let (i, j) = (idx[0], idx.get(1).copied().unwrap_or(0));
+                let ids: &mut Vec<u64> = &mut runs[i][j];
+                ids.push(id);
                 let c = &mut cells[i][j];
                 c.2 = true;
                 if f[1] != "ok" {
@@ -477,7 +556,7 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
                 ""
             };
             if m.grid.len() >= 2 {
-                let h = Heatmap {
+                let map = Heatmap {
                     title: format!("{}: {label}{over}", m.name),
                     x_label: m.grid[0].key.clone(),
                     y_label: m.grid[1].key.clone(),
@@ -487,7 +566,8 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
                     values,
                     log,
                 };
-                files.extend(save_heatmap(&h, &dir.join(format!("heatmap_{stem}")))?);
+                data.heatmaps
+                    .push((format!("heatmap_{stem}"), SweepHeatmap { map, runs }));
             } else {
                 let xs: Vec<f64> = m.grid[0]
                     .values
@@ -500,11 +580,7 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
                         Chart::new(&format!("{}: {label}{over}", m.name), &m.grid[0].key, label)
                             .line(label, xs, ys, 0, false);
                     chart.log_y = log;
-                    files.extend(save_chart(
-                        &chart,
-                        &dir.join(format!("{stem}_vs_axis")),
-                        TIME_CHART,
-                    )?);
+                    data.lines.push((format!("{stem}_vs_axis"), chart));
                 }
             }
         }
@@ -518,6 +594,7 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
             if f[1] != "ok" {
                 return;
             }
+            let mut peak = f64::NEG_INFINITY;
             for (k, c) in cols.iter().enumerate() {
                 let v: f64 = match f[k].parse() {
                     Ok(v) => v,
@@ -532,40 +609,138 @@ pub fn sweep_figures(m: &Manifest, results: &Path, dir: &Path) -> Result<Vec<Pat
                         never += 1;
                     }
                 } else if c.starts_with("max_abs_torque_nm_") {
-                    if c == "max_abs_torque_nm_1" {
-                        torque.push(v);
-                    } else if let Some(t) = torque.last_mut() {
-                        *t = f64::max(*t, v);
-                    }
+                    peak = peak.max(v);
                 }
             }
+            if peak.is_finite() {
+                torque.push(peak);
+            }
         })?;
+        data.ecdfs.push((
+            "ecdf_steady_error".into(),
+            SweepEcdf {
+                title: format!("{}: steady max |e| over {} ok runs", m.name, steady.len()),
+                label: "steady max |e| (rad)".into(),
+                values: steady,
+                log: true,
+            },
+        ));
+        data.ecdfs.push((
+            "ecdf_settling".into(),
+            SweepEcdf {
+                title: format!(
+                    "{}: settling time below 0.05 rad ({} runs never settle)",
+                    m.name, never
+                ),
+                label: "settling time (s)".into(),
+                values: settle,
+                log: false,
+            },
+        ));
+        data.ecdfs.push((
+            "ecdf_max_torque".into(),
+            SweepEcdf {
+                title: format!("{}: peak torque, largest over the joints", m.name),
+                label: "max_j max |tau_j| (N m)".into(),
+                values: torque,
+                log: false,
+            },
+        ));
+    }
+    Ok(data)
+}
+
+/// Draws the figures of [`sweep_data`] into `dir` as PNG and SVG.
+pub fn sweep_figures(data: &SweepData, dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for (stem, h) in &data.heatmaps {
+        files.extend(save_heatmap(&h.map, &dir.join(stem))?);
+    }
+    for (stem, c) in &data.lines {
+        files.extend(save_chart(c, &dir.join(stem), TIME_CHART)?);
+    }
+    for (stem, e) in &data.ecdfs {
         files.extend(save_ecdf(
-            &format!("{}: steady max |e| over {} ok runs", m.name, steady.len()),
-            "steady max |e| (rad)",
-            &steady,
-            true,
-            &dir.join("ecdf_steady_error"),
-        )?);
-        files.extend(save_ecdf(
-            &format!(
-                "{}: settling time below 0.05 rad ({} runs never settle)",
-                m.name, never
-            ),
-            "settling time (s)",
-            &settle,
-            false,
-            &dir.join("ecdf_settling"),
-        )?);
-        files.extend(save_ecdf(
-            &format!("{}: peak torque, largest over the joints", m.name),
-            "max_j max |tau_j| (N m)",
-            &torque,
-            false,
-            &dir.join("ecdf_max_torque"),
+            &e.title,
+            &e.label,
+            &e.values,
+            e.log,
+            &dir.join(stem),
         )?);
     }
     Ok(files)
+}
+
+/// Writes the sweep's `report.html` into `dir`.
+pub fn write_sweep_report(
+    m: &Manifest,
+    data: &SweepData,
+    rerun_base: &str,
+    dir: &Path,
+) -> Result<PathBuf> {
+    let sm = m.summary.as_ref();
+    let mut summary = vec![
+        (
+            "sweep".to_string(),
+            format!("{} ({})", m.name, m.sweep_file),
+        ),
+        ("description".into(), m.description.clone()),
+        ("runs".into(), m.total_runs.to_string()),
+        ("fingerprint".into(), m.fingerprint.clone()),
+        ("seed".into(), m.seed.to_string()),
+    ];
+    for g in &m.grid {
+        summary.push((
+            format!("grid axis {}", g.key),
+            format!(
+                "{} values, {} to {}",
+                g.values.len(),
+                short(&g.values[0]),
+                short(&g.values[g.values.len() - 1])
+            ),
+        ));
+    }
+    if !m.random.is_empty() {
+        summary.push((
+            "random axes".into(),
+            format!(
+                "{} ({} samples per grid point)",
+                m.random.join(", "),
+                m.samples
+            ),
+        ));
+    }
+    if let Some(s) = sm {
+        summary.push((
+            "status".into(),
+            format!("{} ok, {} diverged, {} error", s.ok, s.diverged, s.error),
+        ));
+        if s.runs_this_invocation > 0 {
+            summary.push((
+                "throughput".into(),
+                format!(
+                    "{} runs in {:.2} s on {} threads ({:.0} runs/s)",
+                    s.runs_this_invocation, s.wall_s, s.threads, s.runs_per_s
+                ),
+            ));
+        }
+    }
+    if !m.merged_from.is_empty() {
+        summary.push(("merged from".into(), m.merged_from.join(", ")));
+    }
+    let view = SweepView {
+        name: m.name.clone(),
+        summary,
+        rerun_template: format!("{rerun_base} --only {{ID}} --out {}", dir.display()),
+        heatmaps: data.heatmaps.iter().map(|(_, h)| h.clone()).collect(),
+        ecdfs: data.ecdfs.iter().map(|(_, e)| e.clone()).collect(),
+        worst: data.worst.clone(),
+        failed: data.failed.clone(),
+        total: m.total_runs,
+    };
+    let path = dir.join("report.html");
+    armctl_report::files::write_atomic(&path, sweep_report(&view).as_bytes())?;
+    Ok(path)
 }
 
 /// A tick label of at most 6 significant digits.
@@ -747,9 +922,12 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
     });
     write_json(&args.out.join("sweep.json"), &m)?;
     let mut files = vec![results.clone(), args.out.join("sweep.json")];
+    let data = sweep_data(&m, &results)?;
     if !args.no_figures {
-        files.extend(sweep_figures(&m, &results, &args.out)?);
+        files.extend(sweep_figures(&data, &args.out)?);
     }
+    let report = write_sweep_report(&m, &data, &rerun_base, &args.out)?;
+    files.push(report.clone());
     files.extend(parquet(&results)?);
     if !args.quiet {
         println!(
@@ -769,6 +947,7 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
             );
         }
         println!("wrote {} files to {}/", files.len(), args.out.display());
+        println!("report: {}", report.display());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,1207 @@
+//! Self-contained HTML reports: one file with inline styles, script, SVG figures and data; it opens offline.
+//!
+//! [`run_report`] (for `run`, `compare` and `certify --simulate`) holds a header with the scenario and the headline
+//! numbers, an animation of the arm drawn to scale (play/pause, speed, time slider; URDF arms as a 3-D stick figure
+//! projected on a chosen view plane), and every figure of the run as inline SVG with hover read-outs.
+//! [`sweep_report`] holds the sweep's summary, heatmaps (each cell names its runs), empirical CDFs and the runs to
+//! reproduce. The page exposes `window.armctlReport` (current frame, play state, figure count) for browser tests.
+
+use crate::plots::{compare_charts, run_charts, Chart, PALETTE};
+use crate::sweep_plots::{colormap, ecdf, Heatmap};
+use armctl_sim::metrics::{threshold_key, Metrics, SETTLING_THRESHOLDS};
+use armctl_sim::scenario::RunInfo;
+use armctl_sim::trajectory::Trajectory;
+use serde_json::{json, Value};
+use std::fmt::Write as _;
+
+/// Frames of the animation: times and, per frame, the stick-figure points (world frame).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Frames {
+    /// Frame times (s).
+    pub t: Vec<f64>,
+    /// Points per frame (same count every frame).
+    pub points: Vec<Vec<[f64; 3]>>,
+    /// Parent of each point (`None`: the base).
+    pub parents: Vec<Option<usize>>,
+}
+
+/// One simulated run as the report shows it.
+#[derive(Debug, Clone, Copy)]
+pub struct RunView<'a> {
+    /// Legend label (the controller, for `compare`).
+    pub label: &'a str,
+    /// The recorded samples.
+    pub trajectory: &'a Trajectory,
+    /// Its metrics.
+    pub metrics: &'a Metrics,
+    /// What was run.
+    pub info: &'a RunInfo,
+    /// The animation frames.
+    pub frames: &'a Frames,
+}
+
+/// The certificate's headline, for `certify --simulate`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CertificateView {
+    /// `CERTIFIED`, `NOT CERTIFIED`, ...
+    pub status: String,
+    /// Ultimate bound on |e| (rad), when finite.
+    pub r1: Option<f64>,
+    /// Ultimate bound on |e'| (rad/s), when finite.
+    pub r2: Option<f64>,
+    /// Further lines `(name, value)`.
+    pub lines: Vec<(String, String)>,
+}
+
+/// What kind of report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// One run.
+    Run,
+    /// Several controllers on one scenario.
+    Compare,
+    /// A certificate with its simulation.
+    Certify,
+}
+
+/// Largest number of points kept per plotted series (more are thinned by stride, keeping the last).
+pub const MAX_POINTS: usize = 800;
+/// Largest number of animation frames.
+pub const MAX_FRAMES: usize = 400;
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Evenly spaced sample indices: at most `max` of `0..n`, always including the last.
+pub fn frame_indices(n: usize, max: usize) -> Vec<usize> {
+    if n == 0 {
+        return Vec::new();
+    }
+    if n <= max {
+        return (0..n).collect();
+    }
+    let mut v: Vec<usize> = (0..max).map(|k| k * (n - 1) / (max - 1)).collect();
+    v.dedup();
+    v
+}
+
+/// A number with 6 significant digits for embedded data (`null` when not finite).
+fn jnum(x: f64) -> Value {
+    if x.is_finite() {
+        let s = format!("{x:.5e}");
+        Value::from(s.parse::<f64>().unwrap_or(x))
+    } else {
+        Value::Null
+    }
+}
+
+fn hex(c: usize) -> String {
+    let p = PALETTE[c % PALETTE.len()];
+    format!("#{:02x}{:02x}{:02x}", p.0, p.1, p.2)
+}
+
+fn fmt_num(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        format!("{v:.3e}")
+    } else {
+        let s = format!("{v:.4}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// "Nice" tick values covering `[lo, hi]`.
+fn ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
+    if log {
+        let (a, b) = (lo.floor() as i32, hi.ceil() as i32);
+        let step = ((b - a) / 6).max(1);
+        return (a..=b)
+            .step_by(step as usize)
+            .map(f64::from)
+            .filter(|e| *e >= lo - 1e-9 && *e <= hi + 1e-9)
+            .collect();
+    }
+    let span = hi - lo;
+    if span <= 0.0 || !span.is_finite() {
+        return vec![lo];
+    }
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 6.0)
+        .unwrap_or(10.0 * mag);
+    let mut v = Vec::new();
+    let mut x = (lo / step).ceil() * step;
+    while x <= hi + 1e-9 * span {
+        v.push(if x.abs() < 1e-12 * span { 0.0 } else { x });
+        x += step;
+    }
+    v
+}
+
+/// An inline SVG chart with hover data: `(svg markup, hover JSON)`.
+fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
+    let (w, h) = (f64::from(size.0.min(900)), f64::from(size.1.min(640)));
+    let (w, h) = if c.equal_aspect {
+        (460.0, 460.0)
+    } else {
+        (w.min(760.0), h.min(320.0))
+    };
+    let (l, r, t, b) = (70.0, 14.0, 30.0, 44.0);
+    let (pw, ph) = (w - l - r, h - t - b);
+    let yv = |y: f64| if c.log_y { y.log10() } else { y };
+    let mut x0 = f64::INFINITY;
+    let mut x1 = f64::NEG_INFINITY;
+    let mut y0 = f64::INFINITY;
+    let mut y1 = f64::NEG_INFINITY;
+    for s in &c.series {
+        for (&x, &y) in s.x.iter().zip(&s.y) {
+            if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(yv(y));
+                y1 = y1.max(yv(y));
+            }
+        }
+    }
+    for (g, _) in &c.guides {
+        if g.is_finite() && (!c.log_y || *g > 0.0) {
+            y0 = y0.min(yv(*g));
+            y1 = y1.max(yv(*g));
+        }
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 - x0 <= 0.0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 - y0 <= 0.0 {
+        y0 -= 0.5;
+        y1 += 0.5;
+    }
+    if !c.log_y {
+        let pad = 0.05 * (y1 - y0);
+        y0 -= pad;
+        y1 += pad;
+    }
+    if c.equal_aspect {
+        let pad = 0.05 * (x1 - x0).max(y1 - y0);
+        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let half = 0.5 * (x1 - x0).max(y1 - y0) + pad;
+        (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
+    }
+    let px = |x: f64| l + (x - x0) / (x1 - x0) * pw;
+    let py = |y: f64| t + ph - (y - y0) / (y1 - y0) * ph;
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg class="chart" id="{id}" viewBox="0 0 {w} {h}" width="{w}" height="{h}" data-l="{l}" data-t="{t}" data-pw="{pw}" data-ph="{ph}" data-x0="{x0}" data-x1="{x1}" data-y0="{y0}" data-y1="{y1}" data-log="{}" data-xy="{}" role="img" aria-label="{}">"#,
+        c.log_y,
+        c.equal_aspect,
+        esc(&c.title)
+    );
+    let _ = write!(
+        s,
+        r##"<rect x="{l}" y="{t}" width="{pw}" height="{ph}" fill="#fff" stroke="#bbb"/>"##
+    );
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="18" class="ct">{}</text>"#,
+        w / 2.0,
+        esc(&c.title)
+    );
+    for xt in ticks(x0, x1, false) {
+        let x = px(xt);
+        let _ = write!(
+            s,
+            r##"<line x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{:.1}" stroke="#eee"/><text x="{x:.1}" y="{:.1}" class="tx">{}</text>"##,
+            t + ph,
+            t + ph + 14.0,
+            fmt_num(xt)
+        );
+    }
+    for yt in ticks(y0, y1, c.log_y) {
+        let y = py(yt);
+        let label = if c.log_y {
+            format!("1e{}", yt as i32)
+        } else {
+            fmt_num(yt)
+        };
+        let _ = write!(
+            s,
+            r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#eee"/><text x="{:.1}" y="{:.1}" class="ty">{label}</text>"##,
+            l + pw,
+            l - 5.0,
+            y + 4.0
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{:.1}" y="{:.1}" class="xl">{}</text><text transform="translate(14 {:.1}) rotate(-90)" class="yl">{}</text>"#,
+        l + pw / 2.0,
+        h - 6.0,
+        esc(&c.x_label),
+        t + ph / 2.0,
+        esc(&c.y_label)
+    );
+    let _ = write!(
+        s,
+        r#"<clipPath id="{id}-clip"><rect x="{l}" y="{t}" width="{pw}" height="{ph}"/></clipPath><g clip-path="url(#{id}-clip)">"#
+    );
+    for (g, _) in &c.guides {
+        if g.is_finite() && (!c.log_y || *g > 0.0) {
+            let y = py(yv(*g));
+            let _ = write!(
+                s,
+                r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#777" stroke-dasharray="3 4"/>"##,
+                l + pw
+            );
+        }
+    }
+    let mut hover = Vec::new();
+    for se in &c.series {
+        let idx = frame_indices(se.x.len().min(se.y.len()), MAX_POINTS);
+        let mut pts = String::new();
+        let (mut hx, mut hy) = (Vec::new(), Vec::new());
+        for &i in &idx {
+            let (x, y) = (se.x[i], se.y[i]);
+            hx.push(jnum(x));
+            hy.push(jnum(y));
+            if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
+                let _ = write!(pts, "{:.1},{:.1} ", px(x), py(yv(y)));
+            }
+        }
+        let color = hex(se.color);
+        let dash = if se.dashed {
+            r#" stroke-dasharray="6 4""#
+        } else {
+            ""
+        };
+        let _ = write!(
+            s,
+            r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="1.6"{dash}/>"#,
+            pts.trim_end()
+        );
+        hover.push((se.label.clone(), color, hx, hy));
+    }
+    s.push_str("</g>");
+    // Legend.
+    let mut ly = t + 12.0;
+    for se in &c.series {
+        let _ = write!(
+            s,
+            r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{}" stroke-width="2"/><text x="{:.1}" y="{:.1}" class="lg">{}</text>"#,
+            l + pw - 130.0,
+            l + pw - 110.0,
+            hex(se.color),
+            l + pw - 105.0,
+            ly + 4.0,
+            esc(&se.label)
+        );
+        ly += 15.0;
+    }
+    for (g, label) in &c.guides {
+        if g.is_finite() {
+            let _ = write!(
+                s,
+                r##"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="#777" stroke-dasharray="3 4"/><text x="{:.1}" y="{:.1}" class="lg">{}</text>"##,
+                l + pw - 130.0,
+                l + pw - 110.0,
+                l + pw - 105.0,
+                ly + 4.0,
+                esc(label)
+            );
+            ly += 15.0;
+        }
+    }
+    let _ = write!(
+        s,
+        r##"<line class="cursor" x1="0" y1="{t}" x2="0" y2="{:.1}" stroke="#333" stroke-width="0.8" visibility="hidden"/></svg>"##,
+        t + ph
+    );
+    // Series that share their abscissae (time charts) store them once.
+    let shared = hover.windows(2).all(|w| w[0].2 == w[1].2);
+    let series: Vec<Value> = hover
+        .iter()
+        .enumerate()
+        .map(|(k, (label, color, hx, hy))| {
+            if shared && k > 0 {
+                json!({"label": label, "color": color, "y": hy})
+            } else {
+                json!({"label": label, "color": color, "x": hx, "y": hy})
+            }
+        })
+        .collect();
+    (
+        s,
+        json!({"id": id, "title": c.title, "xlabel": c.x_label, "series": series}),
+    )
+}
+
+/// The order figures appear in.
+fn figure_rank(stem: &str) -> usize {
+    const ORDER: [&str; 9] = [
+        "tracking_errors",
+        "error_norm",
+        "compare_error_norm",
+        "path",
+        "compare_path",
+        "torques",
+        "compare_torques",
+        "speed_errors",
+        "lyapunov",
+    ];
+    ORDER.iter().position(|o| *o == stem).unwrap_or(ORDER.len())
+}
+
+fn kv_table(rows: &[(String, String)]) -> String {
+    let mut s = String::from("<table class=\"kv\">");
+    for (k, v) in rows {
+        let _ = write!(s, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(v));
+    }
+    s.push_str("</table>");
+    s
+}
+
+fn list(v: &[f64]) -> String {
+    v.iter().map(|x| fmt_num(*x)).collect::<Vec<_>>().join(", ")
+}
+
+fn matrix(m: &[Vec<f64>]) -> String {
+    let diag = m
+        .iter()
+        .enumerate()
+        .all(|(i, r)| r.iter().enumerate().all(|(j, x)| i == j || *x == 0.0));
+    if diag {
+        format!(
+            "diag({})",
+            list(&m.iter().enumerate().map(|(i, r)| r[i]).collect::<Vec<_>>())
+        )
+    } else {
+        m.iter().map(|r| list(r)).collect::<Vec<_>>().join("; ")
+    }
+}
+
+fn settling(m: &Metrics, h: f64) -> String {
+    match m.settling_time_s.get(&threshold_key(h)) {
+        Some(Some(t)) => format!("{} s", fmt_num(*t)),
+        _ => "never".into(),
+    }
+}
+
+fn headline(m: &Metrics) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    for h in SETTLING_THRESHOLDS {
+        rows.push((
+            format!("settling, max_j |e_j| < {} rad", threshold_key(h)),
+            settling(m, h),
+        ));
+    }
+    let st = &m.steady;
+    rows.push((
+        format!(
+            "steady band ({} to {} s): rms |e|, max |e|",
+            fmt_num(st.window_s[0]),
+            fmt_num(st.window_s[1])
+        ),
+        format!(
+            "{} rad, {} rad",
+            fmt_num(st.rms_error_norm_rad),
+            fmt_num(st.max_error_norm_rad)
+        ),
+    ));
+    rows.push(("steady max |e_j| (rad)".into(), list(&st.max_abs_error_rad)));
+    rows.push((
+        "steady max |e'| (rad/s)".into(),
+        fmt_num(st.max_velocity_error_norm_rad_s),
+    ));
+    rows.push((
+        "steady max tip error (m)".into(),
+        fmt_num(st.max_cartesian_error_m),
+    ));
+    rows.push(("max |tau_j| (N m)".into(), list(&m.max_abs_torque_nm)));
+    if m.time_saturated_s.iter().any(|x| *x > 0.0) {
+        rows.push(("time saturated (s)".into(), list(&m.time_saturated_s)));
+    }
+    rows.push(("final V".into(), fmt_num(m.final_lyapunov)));
+    rows
+}
+
+fn scenario_rows(i: &RunInfo) -> Vec<(String, String)> {
+    let mut rows = vec![
+        ("scenario".to_string(), i.scenario.clone()),
+        ("robot".into(), i.robot.clone()),
+        ("reference".into(), i.reference.clone()),
+        ("controller".into(), format!("{}: {}", i.controller, i.law)),
+        ("Kp".into(), matrix(&i.kp)),
+        ("Kd".into(), matrix(&i.kd)),
+        ("integrator".into(), i.integrator.clone()),
+        ("control".into(), i.control.clone()),
+        ("horizon".into(), format!("{} s", fmt_num(i.t_end))),
+        (
+            "q(0), q'(0)".into(),
+            format!("[{}], [{}]", list(&i.q0), list(&i.v0)),
+        ),
+    ];
+    if i.effects.is_empty() {
+        rows.push(("effects".into(), "none (ideal loop)".into()));
+    } else {
+        for (k, e) in i.effects.iter().enumerate() {
+            rows.push((if k == 0 { "effects" } else { "" }.into(), e.clone()));
+        }
+    }
+    rows
+}
+
+fn page(title: &str, body: &str, data: &Value) -> String {
+    let data = data.to_string().replace("</", "<\\/");
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\
+         <title>{}</title><style>{STYLE}</style></head><body>{body}\
+         <div id=\"tip\" class=\"tooltip\"></div>\
+         <script id=\"data\" type=\"application/json\">{data}</script><script>{SCRIPT}</script></body></html>\n",
+        esc(title)
+    )
+}
+
+/// The report of one or several runs of a scenario (`run`, `compare`, `certify --simulate`); `planar` draws the
+/// arm in its y-z plane, else as a 3-D stick figure with a view-plane selector.
+pub fn run_report(
+    kind: Kind,
+    runs: &[RunView],
+    planar: bool,
+    cert: Option<&CertificateView>,
+) -> String {
+    let Some(first) = runs.first() else {
+        return page("armctl report", "<p>No run.</p>", &json!({}));
+    };
+    let title = match kind {
+        Kind::Run => format!("armctl run: {}", first.info.scenario),
+        Kind::Compare => format!("armctl compare: {}", first.info.scenario),
+        Kind::Certify => format!("armctl certify: {}", first.info.scenario),
+    };
+    let mut body = format!(
+        "<header><h1>{}</h1><p class=\"desc\">{}</p></header>",
+        esc(&title),
+        esc(&first.info.reference)
+    );
+    body.push_str("<section class=\"top\"><div><h2>Scenario</h2>");
+    body.push_str(&kv_table(&scenario_rows(first.info)));
+    body.push_str("</div><div>");
+    if let Some(c) = cert {
+        let mut rows = vec![("status".to_string(), c.status.clone())];
+        if let Some(r1) = c.r1 {
+            rows.push((
+                "r1* (ultimate bound on |e|)".into(),
+                format!("{} rad", fmt_num(r1)),
+            ));
+        }
+        if let Some(r2) = c.r2 {
+            rows.push((
+                "r2* (ultimate bound on |e'|)".into(),
+                format!("{} rad/s", fmt_num(r2)),
+            ));
+        }
+        rows.extend(c.lines.iter().cloned());
+        let class = if c.status.starts_with("CERTIFIED") {
+            "ok"
+        } else {
+            "bad"
+        };
+        let _ = write!(
+            body,
+            "<h2>Certificate <span class=\"badge {class}\">{}</span></h2>",
+            esc(&c.status)
+        );
+        body.push_str(&kv_table(&rows));
+    }
+    if kind == Kind::Compare {
+        let mut order: Vec<usize> = (0..runs.len()).collect();
+        order.sort_by(|&a, &b| {
+            runs[a]
+                .metrics
+                .steady
+                .rms_error_norm_rad
+                .total_cmp(&runs[b].metrics.steady.rms_error_norm_rad)
+        });
+        body.push_str("<h2>Ranking (steady rms |e|)</h2><table class=\"rank\"><tr><th>#</th><th>controller</th><th>steady rms |e| (rad)</th><th>steady max |e| (rad)</th><th>settling &lt; 0.05 rad</th><th>max |tau_j| (N m)</th></tr>");
+        for (k, &i) in order.iter().enumerate() {
+            let m = runs[i].metrics;
+            let _ = write!(
+                body,
+                "<tr><td>{}</td><td><span class=\"sw\" style=\"background:{}\"></span>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                k + 1,
+                hex(i),
+                esc(runs[i].label),
+                fmt_num(m.steady.rms_error_norm_rad),
+                fmt_num(m.steady.max_error_norm_rad),
+                settling(m, 0.05),
+                list(&m.max_abs_torque_nm)
+            );
+        }
+        body.push_str("</table>");
+    } else {
+        body.push_str("<h2>Headline numbers</h2>");
+        body.push_str(&kv_table(&headline(first.metrics)));
+    }
+    body.push_str("</div></section>");
+
+    // Animation.
+    body.push_str(
+        "<section><h2>The arm in motion</h2><div class=\"anim\"><svg id=\"arm\" viewBox=\"0 0 560 460\" width=\"560\" height=\"460\"></svg>\
+         <div class=\"controls\"><button id=\"play\" type=\"button\">Play</button>\
+         <label>speed <select id=\"speed\"><option value=\"0.1\">0.1x</option><option value=\"0.25\">0.25x</option>\
+         <option value=\"0.5\">0.5x</option><option value=\"1\" selected>1x</option><option value=\"2\">2x</option></select></label>\
+         <input id=\"slider\" type=\"range\" min=\"0\" max=\"0\" value=\"0\" step=\"1\"><span id=\"time\">t = 0 s</span>",
+    );
+    if !planar {
+        body.push_str(
+            "<label>view <select id=\"view\"><option value=\"iso\" selected>isometric</option>\
+             <option value=\"xz\">front (x-z)</option><option value=\"yz\">side (y-z)</option>\
+             <option value=\"xy\">top (x-y)</option></select></label>",
+        );
+    }
+    body.push_str("</div><p class=\"note\">Drawn to scale");
+    body.push_str(if planar {
+        " in the arm's y-z plane"
+    } else {
+        ", the joints' origins projected on the chosen plane"
+    });
+    body.push_str(": dashed the desired tip path, solid the traced tip path.</p></div></section>");
+
+    // Figures.
+    let charts = if kind == Kind::Compare {
+        let pairs: Vec<(String, &Trajectory)> = runs
+            .iter()
+            .map(|r| (r.label.to_string(), r.trajectory))
+            .collect();
+        let mut c = compare_charts(&pairs, planar);
+        // Per-joint error overlays.
+        for j in 0..first.trajectory.n {
+            let mut ch = Chart::new(
+                &format!("Joint {} tracking error", j + 1),
+                "time (s)",
+                &format!("e{} (rad)", j + 1),
+            );
+            for (k, r) in runs.iter().enumerate() {
+                let tr = r.trajectory;
+                ch = ch.line(
+                    r.label,
+                    tr.t.clone(),
+                    (0..tr.len()).map(|i| tr.error(i, j)).collect(),
+                    k,
+                    false,
+                );
+            }
+            c.push((format!("compare_e{}", j + 1), ch, crate::plots::TIME_CHART));
+        }
+        c
+    } else {
+        let mut c = run_charts(first.trajectory, planar);
+        if let (Some(cert), Some((_, norm, _))) =
+            (cert, c.iter_mut().find(|(s, _, _)| s == "error_norm"))
+        {
+            if let Some(r1) = cert.r1 {
+                norm.guides
+                    .push((r1, format!("certified r1* = {} rad", fmt_num(r1))));
+            }
+        }
+        c
+    };
+    let mut charts = charts;
+    charts.sort_by_key(|(s, _, _)| figure_rank(s));
+    body.push_str("<section><h2>Figures</h2><p class=\"note\">Hover a figure to read its values.</p><div class=\"figs\">");
+    let mut hover = Vec::new();
+    for (k, (stem, chart, size)) in charts.iter().enumerate() {
+        let (svg, h) = svg_chart(&format!("fig{k}"), chart, *size);
+        let _ = write!(body, "<figure data-stem=\"{}\">{svg}</figure>", esc(stem));
+        hover.push(h);
+    }
+    body.push_str("</div></section>");
+    body.push_str(&footer());
+
+    // Animation data.
+    let colors: Vec<String> = (0..runs.len()).map(hex).collect();
+    let anim_runs: Vec<Value> = runs
+        .iter()
+        .map(|r| {
+            let pts: Vec<Vec<Value>> = r
+                .frames
+                .points
+                .iter()
+                .map(|f| f.iter().flat_map(|p| p.iter().map(|x| jnum(*x))).collect())
+                .collect();
+            json!({"label": r.label, "points": pts})
+        })
+        .collect();
+    let tr = first.trajectory;
+    let idx = frame_indices(tr.len(), 800);
+    let desired: Vec<Value> = idx
+        .iter()
+        .flat_map(|&i| tr.tip_ref[i].iter().map(|x| jnum(*x)).collect::<Vec<_>>())
+        .collect();
+    let parents: Vec<Value> = first
+        .frames
+        .parents
+        .iter()
+        .map(|p| p.map_or(Value::Null, Value::from))
+        .collect();
+    let data = json!({
+        "kind": format!("{kind:?}").to_lowercase(),
+        "planar": planar,
+        "figures": charts.len(),
+        "charts": hover,
+        "anim": {
+            "planar": planar,
+            "t": first.frames.t.iter().map(|x| jnum(*x)).collect::<Vec<_>>(),
+            "parents": parents,
+            "runs": anim_runs,
+            "colors": colors,
+            "desired": desired,
+        }
+    });
+    page(&title, &body, &data)
+}
+
+fn footer() -> String {
+    format!(
+        "<footer>Written by armctl {} (self-contained: no network access needed).</footer>",
+        env!("CARGO_PKG_VERSION")
+    )
+}
+
+/// One run of a sweep worth reproducing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRunRow {
+    /// Run id.
+    pub id: u64,
+    /// `ok`, `diverged`, `error`.
+    pub status: String,
+    /// The shown metric (steady max |e|), when ok.
+    pub value: Option<f64>,
+    /// Axis values, `key = value`.
+    pub params: String,
+    /// Reason when not ok.
+    pub reason: String,
+}
+
+/// A heatmap with the run ids of each cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepHeatmap {
+    /// The map.
+    pub map: Heatmap,
+    /// Run ids per cell, `[x][y]`.
+    pub runs: Vec<Vec<Vec<u64>>>,
+}
+
+/// An empirical CDF to show.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepEcdf {
+    /// Title.
+    pub title: String,
+    /// x label.
+    pub label: String,
+    /// The values.
+    pub values: Vec<f64>,
+    /// Log10 of the values on the x axis.
+    pub log: bool,
+}
+
+/// Everything a sweep report shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepView {
+    /// Sweep name.
+    pub name: String,
+    /// Summary rows.
+    pub summary: Vec<(String, String)>,
+    /// The command that re-runs run `{ID}` alone.
+    pub rerun_template: String,
+    /// Heatmaps.
+    pub heatmaps: Vec<SweepHeatmap>,
+    /// ECDFs.
+    pub ecdfs: Vec<SweepEcdf>,
+    /// The worst runs.
+    pub worst: Vec<SweepRunRow>,
+    /// Failed runs.
+    pub failed: Vec<SweepRunRow>,
+    /// Runs in the sweep.
+    pub total: u64,
+}
+
+fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
+    let h = &hm.map;
+    let nx = h.x_values.len().max(1);
+    let ny = h.y_values.len().max(1);
+    let (l, t, cw, chh) = (
+        80.0,
+        34.0,
+        (520.0 / nx as f64).min(60.0),
+        (380.0 / ny as f64).min(44.0),
+    );
+    let (pw, ph) = (cw * nx as f64, chh * ny as f64);
+    let (w, hh) = (l + pw + 110.0, t + ph + 60.0);
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg class="chart heat" id="{id}" viewBox="0 0 {w} {hh}" width="{w}" height="{hh}" role="img" aria-label="{}"><text x="{}" y="18" class="ct">{}</text>"#,
+        esc(&h.title),
+        w / 2.0,
+        esc(&h.title)
+    );
+    for (i, col) in h.values.iter().enumerate() {
+        for (j, v) in col.iter().enumerate() {
+            let x = l + i as f64 * cw;
+            let y = t + ph - (j + 1) as f64 * chh;
+            let fill = match h.level(*v) {
+                Some(lv) => {
+                    let c = colormap(lv);
+                    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+                }
+                None => "#c8c8c8".into(),
+            };
+            let ids = hm
+                .runs
+                .get(i)
+                .and_then(|c| c.get(j))
+                .cloned()
+                .unwrap_or_default();
+            let id_text = if ids.len() <= 6 {
+                ids.iter()
+                    .map(u64::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            } else {
+                format!("{} to {} ({} runs)", ids[0], ids[ids.len() - 1], ids.len())
+            };
+            let val = v.map_or("a run failed".to_string(), fmt_num);
+            let first = ids.first().copied().unwrap_or(0);
+            let _ = write!(
+                s,
+                r##"<rect class="cell" x="{x:.1}" y="{y:.1}" width="{cw:.1}" height="{chh:.1}" fill="{fill}" stroke="#fff" data-run="{first}"><title>{} = {}, {} = {}: {} = {val}; runs {id_text}; re-run: {}</title></rect>"##,
+                esc(&h.x_label),
+                esc(&h.x_values[i]),
+                esc(&h.y_label),
+                esc(h.y_values.get(j).map_or("", |s| s.as_str())),
+                esc(&h.value_label),
+                esc(&rerun.replace("{ID}", &first.to_string()))
+            );
+        }
+    }
+    for (i, xv) in h.x_values.iter().enumerate() {
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" class="tx">{}</text>"#,
+            l + (i as f64 + 0.5) * cw,
+            t + ph + 14.0,
+            esc(xv)
+        );
+    }
+    for (j, yv) in h.y_values.iter().enumerate() {
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" class="ty">{}</text>"#,
+            l - 5.0,
+            t + ph - (j as f64 + 0.5) * chh + 4.0,
+            esc(yv)
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{:.1}" y="{:.1}" class="xl">{}</text><text transform="translate(14 {:.1}) rotate(-90)" class="yl">{}</text>"#,
+        l + pw / 2.0,
+        t + ph + 36.0,
+        esc(&h.x_label),
+        t + ph / 2.0,
+        esc(&h.y_label)
+    );
+    // Colour bar.
+    let bx = l + pw + 20.0;
+    for k in 0..32 {
+        let c = colormap((k as f64 + 0.5) / 32.0);
+        let _ = write!(
+            s,
+            r##"<rect x="{bx:.1}" y="{:.1}" width="16" height="{:.2}" fill="#{:02x}{:02x}{:02x}"/>"##,
+            t + ph - (k + 1) as f64 * ph / 32.0,
+            ph / 32.0 + 0.5,
+            c.0,
+            c.1,
+            c.2
+        );
+    }
+    let finite: Vec<f64> = h.values.iter().flatten().flatten().copied().collect();
+    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if lo.is_finite() {
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" class="lg">{}</text><text x="{:.1}" y="{:.1}" class="lg">{}</text>"#,
+            bx + 20.0,
+            t + 8.0,
+            fmt_num(hi),
+            bx + 20.0,
+            t + ph,
+            fmt_num(lo)
+        );
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{l}" y="{:.1}" class="lg">grey: no value (a run failed, or it never got there){}</text>"#,
+        t + ph + 50.0,
+        if h.log { "; colour on a log scale" } else { "" }
+    );
+    s.push_str("</svg>");
+    s
+}
+
+fn run_rows(rows: &[SweepRunRow], rerun: &str, with_value: bool) -> String {
+    let mut s = String::from("<table class=\"rank\"><tr><th>run</th><th>status</th>");
+    s.push_str(if with_value {
+        "<th>steady max |e| (rad)</th>"
+    } else {
+        "<th>reason</th>"
+    });
+    s.push_str("<th>parameters</th><th>re-run alone</th></tr>");
+    for r in rows {
+        let _ = write!(
+            s,
+            "<tr id=\"run-{}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td><code>{}</code></td></tr>",
+            r.id,
+            r.id,
+            esc(&r.status),
+            if with_value {
+                r.value.map_or(String::new(), fmt_num)
+            } else {
+                esc(&r.reason)
+            },
+            esc(&r.params),
+            esc(&rerun.replace("{ID}", &r.id.to_string()))
+        );
+    }
+    s.push_str("</table>");
+    s
+}
+
+/// The report of a sweep.
+pub fn sweep_report(v: &SweepView) -> String {
+    let title = format!("armctl sweep: {}", v.name);
+    let mut body = format!("<header><h1>{}</h1></header>", esc(&title));
+    body.push_str("<section class=\"top\"><div><h2>Summary</h2>");
+    body.push_str(&kv_table(&v.summary));
+    let _ = write!(
+        body,
+        "</div><div><h2>Reproduce any run</h2><p>Every run has a stable id (0 to {}) and its own seed. \
+         <label>run id <input id=\"runid\" type=\"number\" min=\"0\" max=\"{}\" value=\"{}\"></label></p>\
+         <p><code id=\"rerun\" data-template=\"{}\">{}</code></p></div></section>",
+        v.total.saturating_sub(1),
+        v.total.saturating_sub(1),
+        v.worst.first().map_or(0, |r| r.id),
+        esc(&v.rerun_template),
+        esc(&v.rerun_template.replace(
+            "{ID}",
+            &v.worst.first().map_or(0, |r| r.id).to_string()
+        ))
+    );
+    let mut hover = Vec::new();
+    let mut nfig = 0;
+    body.push_str("<section><h2>Figures</h2><p class=\"note\">Hover a heatmap cell for its runs and the command that re-runs one; hover a curve to read it.</p><div class=\"figs\">");
+    for (k, hm) in v.heatmaps.iter().enumerate() {
+        let _ = write!(
+            body,
+            "<figure data-stem=\"heatmap{k}\">{}</figure>",
+            heatmap_svg(&format!("heat{k}"), hm, &v.rerun_template)
+        );
+        nfig += 1;
+    }
+    for (k, e) in v.ecdfs.iter().enumerate() {
+        let shown: Vec<f64> = if e.log {
+            e.values
+                .iter()
+                .filter(|x| **x > 0.0)
+                .map(|x| x.log10())
+                .collect()
+        } else {
+            e.values.clone()
+        };
+        let (x, y) = ecdf(&shown, 2000);
+        let label = if e.log {
+            format!("log10 {}", e.label)
+        } else {
+            e.label.clone()
+        };
+        let chart = Chart::new(&e.title, &label, "fraction of runs").line(
+            &format!("{} runs", shown.len()),
+            x,
+            y,
+            0,
+            false,
+        );
+        let (svg, h) = svg_chart(&format!("ecdf{k}"), &chart, crate::plots::TIME_CHART);
+        let _ = write!(body, "<figure data-stem=\"ecdf{k}\">{svg}</figure>");
+        hover.push(h);
+        nfig += 1;
+    }
+    body.push_str("</div></section>");
+    if !v.worst.is_empty() {
+        body.push_str("<section><h2>Worst runs (steady max |e|)</h2>");
+        body.push_str(&run_rows(&v.worst, &v.rerun_template, true));
+        body.push_str("</section>");
+    }
+    if !v.failed.is_empty() {
+        body.push_str("<section><h2>Failed runs</h2>");
+        body.push_str(&run_rows(&v.failed, &v.rerun_template, false));
+        body.push_str("</section>");
+    }
+    body.push_str(&footer());
+    let data = json!({"kind": "sweep", "figures": nfig, "charts": hover});
+    page(&title, &body, &data)
+}
+
+const STYLE: &str = r#"
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,"DejaVu Sans",sans-serif;margin:0 auto;max-width:1560px;padding:0 18px 24px;color:#222;background:#fafafa}
+h1{font-size:1.45em;margin:16px 0 2px}h2{font-size:1.1em;margin:14px 0 6px}
+.desc{color:#555;margin:0 0 8px}
+section{background:#fff;border:1px solid #e3e3e3;border-radius:6px;padding:8px 14px;margin:10px 0}
+.top{display:flex;flex-wrap:wrap;gap:28px}.top>div{flex:1 1 420px}
+table{border-collapse:collapse;font-size:.9em}th,td{padding:2px 8px;text-align:left;vertical-align:top}
+.kv th{color:#555;font-weight:normal;white-space:nowrap}.rank th{border-bottom:1px solid #ccc}.rank td{border-bottom:1px solid #f0f0f0}
+.badge{padding:1px 8px;border-radius:10px;font-size:.85em}.badge.ok{background:#d9f2dc;color:#175c1f}.badge.bad{background:#f8dcdc;color:#7a1616}
+.sw{display:inline-block;width:10px;height:10px;margin-right:6px;border-radius:2px}
+.anim{display:flex;flex-direction:column;align-items:flex-start}
+#arm{background:#fcfcfc;border:1px solid #ddd;max-width:100%;height:auto}
+.controls{display:flex;flex-wrap:wrap;align-items:center;gap:12px;margin:8px 0}
+#slider{width:320px}#time{font-variant-numeric:tabular-nums;min-width:8em}
+button{padding:3px 14px}
+.figs{display:flex;flex-wrap:wrap;gap:10px}figure{margin:0}
+svg.chart{max-width:100%;height:auto}
+.ct{font-size:13px;text-anchor:middle;font-weight:600}.tx{font-size:10px;text-anchor:middle;fill:#444}.ty{font-size:10px;text-anchor:end;fill:#444}
+.xl{font-size:11px;text-anchor:middle}.yl{font-size:11px;text-anchor:middle}.lg{font-size:10px;fill:#333}
+.cell:hover{stroke:#000;stroke-width:1.5}
+.tooltip{position:fixed;pointer-events:none;background:rgba(255,255,255,.95);border:1px solid #999;border-radius:4px;padding:4px 7px;font-size:12px;display:none;white-space:pre;z-index:9}
+.note{color:#666;font-size:.85em;margin:4px 0}code{font-size:.85em;background:#f3f3f3;padding:1px 4px;border-radius:3px}
+footer{color:#888;font-size:.8em;margin:12px 0}
+"#;
+
+const SCRIPT: &str = r#"
+(function () {
+  'use strict';
+  var D = JSON.parse(document.getElementById('data').textContent);
+  var R = { frame: 0, playing: false, frames: 0, figures: D.figures || 0, errors: [] };
+  window.armctlReport = R;
+  var tip = document.getElementById('tip');
+  var NS = 'http://www.w3.org/2000/svg';
+  function fmt(v) {
+    if (v === null || v === undefined) return '-';
+    var a = Math.abs(v);
+    if (a !== 0 && (a < 1e-3 || a >= 1e5)) return v.toExponential(4);
+    return String(Math.round(v * 1e6) / 1e6);
+  }
+
+  // Hover read-outs of the charts.
+  (D.charts || []).forEach(function (c) {
+    var svg = document.getElementById(c.id);
+    if (!svg || !c.series.length) return;
+    var g = svg.dataset, l = +g.l, t = +g.t, pw = +g.pw, ph = +g.ph;
+    var x0 = +g.x0, x1 = +g.x1, y0 = +g.y0, y1 = +g.y1, log = g.log === 'true', xy = g.xy === 'true';
+    var cursor = svg.querySelector('.cursor');
+    function nearest(xs, x) {
+      var lo = 0, hi = xs.length - 1;
+      while (hi - lo > 1) { var m = (lo + hi) >> 1; if (xs[m] === null || xs[m] < x) lo = m; else hi = m; }
+      return Math.abs(xs[lo] - x) <= Math.abs(xs[hi] - x) ? lo : hi;
+    }
+    svg.addEventListener('mousemove', function (ev) {
+      var r = svg.getBoundingClientRect();
+      var sx = (ev.clientX - r.left) * (svg.viewBox.baseVal.width / r.width);
+      var sy = (ev.clientY - r.top) * (svg.viewBox.baseVal.height / r.height);
+      if (sx < l || sx > l + pw || sy < t || sy > t + ph) { tip.style.display = 'none'; cursor.setAttribute('visibility', 'hidden'); return; }
+      var x = x0 + (sx - l) / pw * (x1 - x0);
+      var lines;
+      if (xy) {
+        var y = y0 + (t + ph - sy) / ph * (y1 - y0);
+        lines = [c.xlabel + ' = ' + fmt(x), 'y = ' + fmt(log ? Math.pow(10, y) : y)];
+      } else {
+        lines = [c.xlabel + ' = ' + fmt(x)];
+        c.series.forEach(function (s) { var xs = s.x || c.series[0].x; var i = nearest(xs, x); lines.push(s.label + ': ' + fmt(s.y[i])); });
+      }
+      cursor.setAttribute('x1', sx); cursor.setAttribute('x2', sx); cursor.setAttribute('visibility', 'visible');
+      tip.textContent = lines.join('\n');
+      tip.style.left = (ev.clientX + 14) + 'px'; tip.style.top = (ev.clientY + 10) + 'px'; tip.style.display = 'block';
+    });
+    svg.addEventListener('mouseleave', function () { tip.style.display = 'none'; cursor.setAttribute('visibility', 'hidden'); });
+  });
+
+  // Sweep: the re-run command of any run id.
+  var runid = document.getElementById('runid'), rerun = document.getElementById('rerun');
+  if (runid && rerun) {
+    runid.addEventListener('input', function () { rerun.textContent = rerun.dataset.template.replace('{ID}', runid.value); });
+  }
+  document.querySelectorAll('rect.cell').forEach(function (cell) {
+    cell.addEventListener('click', function () {
+      if (runid) { runid.value = cell.dataset.run; runid.dispatchEvent(new Event('input')); }
+    });
+  });
+
+  // The arm.
+  var A = D.anim, arm = document.getElementById('arm');
+  if (!A || !arm) return;
+  var T = A.t, nf = T.length, np = A.parents.length;
+  R.frames = nf;
+  var slider = document.getElementById('slider'), play = document.getElementById('play');
+  var speed = document.getElementById('speed'), timeEl = document.getElementById('time');
+  var view = document.getElementById('view');
+  slider.max = String(Math.max(nf - 1, 0));
+  var W = 560, H = 460, M = 24, proj, sc, ox, oy;
+  function project(x, y, z) {
+    if (A.planar) return [y, z];
+    var v = view ? view.value : 'iso';
+    if (v === 'xz') return [x, z];
+    if (v === 'yz') return [y, z];
+    if (v === 'xy') return [x, y];
+    return [(x - y) * 0.8660254, z + (x + y) * 0.25];
+  }
+  function fit() {
+    var u0 = Infinity, u1 = -Infinity, v0 = Infinity, v1 = -Infinity;
+    function add(p) { if (p[0] < u0) u0 = p[0]; if (p[0] > u1) u1 = p[0]; if (p[1] < v0) v0 = p[1]; if (p[1] > v1) v1 = p[1]; }
+    A.runs.forEach(function (r) {
+      for (var f = 0; f < nf; f += Math.max(1, Math.floor(nf / 100))) {
+        var P = r.points[f];
+        for (var k = 0; k < np; k++) add(project(P[3 * k], P[3 * k + 1], P[3 * k + 2]));
+      }
+    });
+    for (var i = 0; i + 2 < A.desired.length; i += 3) add(project(A.desired[i], A.desired[i + 1], A.desired[i + 2]));
+    if (!isFinite(u0)) { u0 = -1; u1 = 1; v0 = -1; v1 = 1; }
+    var span = Math.max(u1 - u0, v1 - v0, 1e-9);
+    sc = Math.min((W - 2 * M) / span, (H - 2 * M) / span);
+    ox = W / 2 - sc * (u0 + u1) / 2; oy = H / 2 + sc * (v0 + v1) / 2;
+  }
+  function px(p) { return [ox + sc * p[0], oy - sc * p[1]]; }
+  function el(name, attrs, parent) {
+    var e = document.createElementNS(NS, name);
+    for (var k in attrs) e.setAttribute(k, attrs[k]);
+    (parent || arm).appendChild(e);
+    return e;
+  }
+  var desired, base, layers;
+  function build() {
+    while (arm.firstChild) arm.removeChild(arm.firstChild);
+    fit();
+    var pts = [];
+    for (var i = 0; i + 2 < A.desired.length; i += 3) {
+      var q = px(project(A.desired[i], A.desired[i + 1], A.desired[i + 2]));
+      if (isFinite(q[0]) && isFinite(q[1])) pts.push(q[0].toFixed(1) + ',' + q[1].toFixed(1));
+    }
+    desired = el('polyline', { points: pts.join(' '), fill: 'none', stroke: '#999', 'stroke-dasharray': '5 4', 'stroke-width': 1.2, id: 'desired' });
+    var b = px(project(0, 0, 0));
+    base = el('rect', { x: b[0] - 9, y: b[1] - 3, width: 18, height: 6, fill: '#555' });
+    var span = (W - 2 * M) / sc, bar = Math.pow(10, Math.floor(Math.log10(span / 4)));
+    if (span / 4 / bar >= 5) bar *= 5; else if (span / 4 / bar >= 2) bar *= 2;
+    el('line', { x1: 14, y1: H - 12, x2: 14 + bar * sc, y2: H - 12, stroke: '#333', 'stroke-width': 2, id: 'scalebar' });
+    el('text', { x: 14, y: H - 18, 'font-size': 11, fill: '#333' }).textContent = (+bar.toPrecision(3)) + ' m';
+    layers = A.runs.map(function (r, ri) {
+      var color = A.colors[ri];
+      var g = el('g', { 'class': 'arm-run', 'data-label': r.label });
+      var trace = el('polyline', { fill: 'none', stroke: color, 'stroke-width': 1.4, 'stroke-opacity': 0.7, 'class': 'trace' }, g);
+      var links = [], joints = [];
+      for (var k = 0; k < np; k++) {
+        if (A.parents[k] !== null) links.push([k, el('line', { stroke: color, 'stroke-width': 5, 'stroke-linecap': 'round', 'class': 'link', 'stroke-opacity': 0.85 }, g)]);
+      }
+      for (var k2 = 0; k2 < np; k2++) joints.push(el('circle', { r: k2 === np - 1 ? 3.5 : 5, fill: '#fff', stroke: color, 'stroke-width': 2, 'class': 'joint' }, g));
+      return { r: r, trace: trace, links: links, joints: joints, tips: [] };
+    });
+    layers.forEach(function (L) {
+      for (var f = 0; f < nf; f++) {
+        var P = L.r.points[f], k = np - 1;
+        var q = px(project(P[3 * k], P[3 * k + 1], P[3 * k + 2]));
+        L.tips.push(q[0].toFixed(1) + ',' + q[1].toFixed(1));
+      }
+    });
+    if (A.runs.length > 1) {
+      A.runs.forEach(function (r, ri) {
+        el('text', { x: 8, y: 16 + 14 * ri, fill: A.colors[ri], 'font-size': 12 }).textContent = r.label;
+      });
+    }
+    draw(R.frame);
+  }
+  function draw(f) {
+    f = Math.max(0, Math.min(nf - 1, f | 0));
+    R.frame = f;
+    layers.forEach(function (L) {
+      var P = L.r.points[f], q = [];
+      for (var k = 0; k < np; k++) q.push(px(project(P[3 * k], P[3 * k + 1], P[3 * k + 2])));
+      L.links.forEach(function (lk) {
+        var a = q[A.parents[lk[0]]], b = q[lk[0]];
+        lk[1].setAttribute('x1', a[0].toFixed(1)); lk[1].setAttribute('y1', a[1].toFixed(1));
+        lk[1].setAttribute('x2', b[0].toFixed(1)); lk[1].setAttribute('y2', b[1].toFixed(1));
+      });
+      L.joints.forEach(function (c, k) { c.setAttribute('cx', q[k][0].toFixed(1)); c.setAttribute('cy', q[k][1].toFixed(1)); });
+      L.trace.setAttribute('points', L.tips.slice(0, f + 1).join(' '));
+    });
+    slider.value = String(f);
+    timeEl.textContent = 't = ' + (T[f] || 0).toFixed(3) + ' s';
+  }
+  R.setFrame = draw;
+  var simT = 0, last = null;
+  function tick(now) {
+    if (!R.playing) { last = null; return; }
+    if (last !== null) simT += (now - last) / 1000 * parseFloat(speed.value);
+    last = now;
+    if (simT > T[nf - 1]) simT = 0;
+    var f = R.frame;
+    while (f + 1 < nf && T[f + 1] <= simT) f++;
+    if (T[f] > simT) { f = 0; while (f + 1 < nf && T[f + 1] <= simT) f++; }
+    draw(f);
+    requestAnimationFrame(tick);
+  }
+  function setPlaying(on) {
+    R.playing = on;
+    play.textContent = on ? 'Pause' : 'Play';
+    if (on) { simT = T[R.frame] || 0; if (R.frame >= nf - 1) { simT = 0; } requestAnimationFrame(tick); }
+  }
+  R.play = function () { setPlaying(true); };
+  R.pause = function () { setPlaying(false); };
+  play.addEventListener('click', function () { setPlaying(!R.playing); });
+  slider.addEventListener('input', function () { draw(parseInt(slider.value, 10)); simT = T[R.frame] || 0; });
+  if (view) view.addEventListener('change', build);
+  build();
+})();
+"#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(ticks(0.0, 5.0, false), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        let t = ticks(-0.013, 0.021, false);
+        assert!(t.len() >= 3 && t.len() <= 7, "{t:?}");
+        assert_eq!(ticks(-6.2, -1.1, true), vec![-6.0, -5.0, -4.0, -3.0, -2.0]);
+    }
+
+    #[test]
+    fn frame_indices_keep_the_ends() {
+        assert_eq!(frame_indices(5, 10), vec![0, 1, 2, 3, 4]);
+        let v = frame_indices(5001, 400);
+        assert_eq!(v.len(), 400);
+        assert_eq!((v[0], v[399]), (0, 5000));
+        assert!(frame_indices(0, 3).is_empty());
+    }
+
+    #[test]
+    fn text_is_escaped() {
+        assert_eq!(esc("a<b & \"c\">"), "a&lt;b &amp; &quot;c&quot;&gt;");
+    }
+}
