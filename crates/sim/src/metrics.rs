@@ -69,6 +69,38 @@ pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
     }
 }
 
+/// [`settling_time`] for several thresholds in one backward pass over the samples.
+pub fn settling_times(traj: &Trajectory, thresholds: &[f64]) -> Vec<Option<f64>> {
+    let n = traj.len();
+    let mut last_above: Vec<Option<usize>> = vec![None; thresholds.len()];
+    let mut open = thresholds.len();
+    for i in (0..n).rev() {
+        if open == 0 {
+            break;
+        }
+        let m = traj.max_abs_error(i);
+        for (k, h) in thresholds.iter().enumerate() {
+            if last_above[k].is_none() && m >= *h {
+                last_above[k] = Some(i);
+                open -= 1;
+            }
+        }
+    }
+    thresholds
+        .iter()
+        .zip(last_above)
+        .map(|(&h, last)| match last {
+            None => Some(traj.t.first().copied().unwrap_or(0.0)),
+            Some(i) if i + 1 == n => None,
+            Some(i) => {
+                let (m0, m1) = (traj.max_abs_error(i), traj.max_abs_error(i + 1));
+                let frac = if m0 > m1 { (m0 - h) / (m0 - m1) } else { 0.0 };
+                Some(traj.t[i] + frac * (traj.t[i + 1] - traj.t[i]))
+            }
+        })
+        .collect()
+}
+
 /// Formats a threshold the way `metrics.json` keys it (`0.05` -> `"0.05"`, `1e-4` -> `"0.0001"`).
 pub fn threshold_key(h: f64) -> String {
     let s = format!("{h:.10}");
@@ -88,8 +120,11 @@ impl Metrics {
         let (t0, t1) = (traj.t[0], traj.t[len - 1]);
         let start = t1 - steady_fraction.clamp(0.0, 1.0) * (t1 - t0);
         let mut settling_time_s = BTreeMap::new();
-        for h in SETTLING_THRESHOLDS {
-            settling_time_s.insert(threshold_key(h), settling_time(traj, h));
+        for (h, t) in SETTLING_THRESHOLDS
+            .iter()
+            .zip(settling_times(traj, &SETTLING_THRESHOLDS))
+        {
+            settling_time_s.insert(threshold_key(*h), t);
         }
         let mut max_abs_error_rad = vec![0.0f64; n];
         let mut max_abs_torque_nm = vec![0.0f64; n];
@@ -107,14 +142,16 @@ impl Metrics {
                 }
             }
             if in_window {
-                let en = traj.error_norm(i);
-                sum_sq += en * en;
+                // Squared norms; sqrt is monotone and correctly rounded, so max(sqrt) = sqrt(max) exactly.
+                let en2 = traj.error_norm_squared(i);
+                sum_sq += en2;
                 count += 1;
-                max_norm = max_norm.max(en);
-                max_vel = max_vel.max(traj.velocity_error_norm(i));
-                max_cart = max_cart.max(traj.cartesian_error(i));
+                max_norm = max_norm.max(en2);
+                max_vel = max_vel.max(traj.velocity_error_norm_squared(i));
+                max_cart = max_cart.max(traj.cartesian_error_squared(i));
             }
         }
+        let (max_norm, max_vel, max_cart) = (max_norm.sqrt(), max_vel.sqrt(), max_cart.sqrt());
         Some(Self {
             settling_time_s,
             max_abs_error_rad,
@@ -131,5 +168,54 @@ impl Metrics {
             final_error_norm_rad: traj.error_norm(len - 1),
             time_saturated_s: vec![0.0; n],
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A decaying, oscillating two-joint error with a late bump.
+    fn synthetic() -> Trajectory {
+        let mut tr = Trajectory::with_capacity(2, 2001);
+        for i in 0..2001 {
+            let t = i as f64 * 1e-3;
+            let e1 = 0.3 * (-3.0 * t).exp() * (25.0 * t).cos();
+            let e2 = 0.1 * (-1.0 * t).exp() + if (1.5..1.52).contains(&t) { 0.04 } else { 0.0 };
+            tr.t.push(t);
+            tr.q.extend_from_slice(&[e1, e2]);
+            tr.q_ref.extend_from_slice(&[0.0, 0.0]);
+            tr.v.extend_from_slice(&[0.0, 0.0]);
+            tr.v_ref.extend_from_slice(&[0.0, 0.0]);
+            tr.tau.extend_from_slice(&[0.0, 0.0]);
+            tr.tip.push([0.0; 3]);
+            tr.tip_ref.push([0.0; 3]);
+            tr.lyapunov.push(0.0);
+        }
+        tr
+    }
+
+    #[test]
+    fn one_pass_settling_times_equal_the_single_threshold_ones() {
+        let tr = synthetic();
+        let hs = [0.5, 0.2, 0.05, 0.02, 0.01, 0.001, 1e-9];
+        let all = settling_times(&tr, &hs);
+        for (h, t) in hs.iter().zip(&all) {
+            assert_eq!(*t, settling_time(&tr, *h), "threshold {h}");
+        }
+        assert_eq!(all[0], Some(0.0));
+        assert_eq!(all[6], None);
+    }
+
+    #[test]
+    fn squared_norm_maxima_equal_the_norm_maxima() {
+        let tr = synthetic();
+        let m = Metrics::compute(&tr, 0.6).unwrap();
+        let start = m.steady.window_s[0];
+        let max_norm = (0..tr.len())
+            .filter(|&i| tr.t[i] >= start - 1e-12)
+            .map(|i| tr.error_norm(i))
+            .fold(0.0, f64::max);
+        assert_eq!(m.steady.max_error_norm_rad, max_norm);
     }
 }

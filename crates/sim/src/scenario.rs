@@ -509,6 +509,25 @@ impl Scenario {
         Self::from_toml(THESIS_TOML, "scenarios/thesis.toml").expect("the embedded scenario parses")
     }
 
+    /// [`Scenario::build`], reusing the loop reference (for a Cartesian path: its inverse kinematics and table)
+    /// built last on this thread when everything it depends on (reference, robot, horizon, table settings) is the
+    /// same. Sweeps build thousands of scenarios that differ only in gains, initial states or effects; the result
+    /// is identical to `build`.
+    ///
+    /// # Errors
+    /// As [`Scenario::build`].
+    pub fn build_reusing_references(&self) -> Result<Setup, ScenarioError> {
+        struct Off;
+        impl Drop for Off {
+            fn drop(&mut self) {
+                REUSE.with(|r| r.set(false));
+            }
+        }
+        REUSE.with(|r| r.set(true));
+        let _off = Off;
+        self.build()
+    }
+
     /// Resolves and validates everything into a runnable setup.
     ///
     /// # Errors
@@ -590,12 +609,13 @@ impl Scenario {
         }
         .map_err(|e| invalid(key, format!("`{}`: {e}", path.display())))?;
         let smoothing = r.coulomb_smoothing.unwrap_or(0.0);
+        let file_key = format!("{key}|{:?}|{:016x}", self.robot, fnv1a(text.as_bytes()));
         macro_rules! arm {
             ($n:literal, $variant:ident) => {{
                 let arm = UrdfArm::<$n>::new(model, r.tip.as_deref(), smoothing)?;
-                let exact = match &self.reference {
-                    ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(&arm)?,
-                    other => self.joint_reference::<$n>(other)?,
+                let exact = || match &self.reference {
+                    ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(&arm),
+                    other => self.joint_reference::<$n>(other),
                 };
                 let estimate = match &self.effects.model_error {
                     Some(me) => {
@@ -609,7 +629,13 @@ impl Scenario {
                 let efforts: Vec<Option<f64>> =
                     arm.model().joints.iter().map(|j| j.effort).collect();
                 let fx = self.effects::<$n>(&efforts)?;
-                Ok(Setup::$variant(self.finish(arm, estimate, exact, fx)?))
+                Ok(Setup::$variant(self.finish(
+                    arm.clone(),
+                    estimate,
+                    file_key.clone(),
+                    exact,
+                    fx,
+                )?))
             }};
         }
         match model.nv() {
@@ -662,27 +688,30 @@ impl Scenario {
             None => None,
         };
         let arm = Planar2::new(params)?;
-        let exact: Box<dyn Reference<2>> = match &self.reference {
-            ReferenceSection::Circle {
-                center,
-                radius,
-                frequency_hz,
-                phase,
-                branch,
-            } => Box::new(PlanarCircle::new(
-                arm.clone(),
-                CircleParams {
-                    center: *center,
-                    radius: *radius,
-                    frequency_hz: *frequency_hz,
-                    phase: *phase,
-                    branch: *branch,
-                },
-            )?),
-            other => self.joint_reference::<2>(other)?,
+        let key = format!("planar2|{:?}", arm.params());
+        let exact = || -> Result<Box<dyn Reference<2>>, ScenarioError> {
+            Ok(match &self.reference {
+                ReferenceSection::Circle {
+                    center,
+                    radius,
+                    frequency_hz,
+                    phase,
+                    branch,
+                } => Box::new(PlanarCircle::new(
+                    arm.clone(),
+                    CircleParams {
+                        center: *center,
+                        radius: *radius,
+                        frequency_hz: *frequency_hz,
+                        phase: *phase,
+                        branch: *branch,
+                    },
+                )?),
+                other => self.joint_reference::<2>(other)?,
+            })
         };
         let fx = self.effects::<2>(&[None, None])?;
-        self.finish(arm, estimate, exact, fx)
+        self.finish(arm.clone(), estimate, key, exact, fx)
     }
 
     fn ik_reference<const N: usize>(
@@ -961,16 +990,44 @@ impl Scenario {
         &self,
         plant: D,
         model: Option<D>,
-        exact: Box<dyn Reference<N>>,
+        key: String,
+        exact: impl FnOnce() -> Result<Box<dyn Reference<N>>, ScenarioError>,
         effects: crate::effects::Effects<N>,
     ) -> Result<ArmSetup<N, D>, ScenarioError> {
         let cfg = self.sim_config()?;
         effects.validate(&cfg.timing, self.controller.law)?;
+        let key = format!(
+            "{N}|{key}|{:?}|{}|{}|{}",
+            self.reference,
+            cfg.t_end,
+            self.simulation.reference_table,
+            self.simulation.reference_table_dt
+        );
+        let bundle = reuse_reference(key, || {
+            let exact = exact()?;
+            exact.validate(0.0, cfg.t_end)?;
+            let start = exact.sample(0.0);
+            let description = exact.describe();
+            let reference = if self.simulation.reference_table && !exact.is_set_point() {
+                LoopReference::Table(Tabulated::new(
+                    exact,
+                    0.0,
+                    cfg.t_end,
+                    self.simulation.reference_table_dt,
+                )?)
+            } else {
+                LoopReference::Exact(exact)
+            };
+            Ok(std::sync::Arc::new(ReferenceBundle {
+                reference: std::sync::Arc::new(reference),
+                start,
+                description,
+            }))
+        })?;
         let gains = Gains::new(
             mat_n::<N>("controller.kp", &self.controller.kp)?,
             mat_n::<N>("controller.kd", &self.controller.kd)?,
         )?;
-        exact.validate(0.0, cfg.t_end)?;
         let x0 = if self.initial.on_reference {
             if self.initial.q.is_some() || self.initial.v.is_some() {
                 return Err(invalid(
@@ -978,7 +1035,7 @@ impl Scenario {
                     "cannot be combined with `initial.q` or `initial.v`",
                 ));
             }
-            let r = exact.sample(0.0);
+            let r = bundle.start;
             ArmState { q: r.q, v: r.v }
         } else {
             ArmState {
@@ -992,28 +1049,17 @@ impl Scenario {
                 },
             }
         };
-        let description = exact.describe();
-        let reference = if self.simulation.reference_table && !exact.is_set_point() {
-            LoopReference::Table(Tabulated::new(
-                exact,
-                0.0,
-                cfg.t_end,
-                self.simulation.reference_table_dt,
-            )?)
-        } else {
-            LoopReference::Exact(exact)
-        };
         Ok(ArmSetup {
             name: self.name.clone(),
             description: self.description.clone(),
-            reference_description: description,
+            reference_description: bundle.description.clone(),
             plant,
             model,
             controller: Controller {
                 law: self.controller.law,
                 gains,
             },
-            reference,
+            reference: bundle.reference.clone(),
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,
@@ -1111,6 +1157,58 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
     }
 }
 
+/// The loop reference of a setup with what `finish` needs from the exact one.
+struct ReferenceBundle<const N: usize> {
+    reference: std::sync::Arc<LoopReference<N>>,
+    start: armctl_control::RefSample<N>,
+    description: String,
+}
+
+thread_local! {
+    /// Whether [`Scenario::build_reusing_references`] is running on this thread.
+    static REUSE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// The last reference built on this thread with reuse on, by key.
+    static LAST_REFERENCE: std::cell::RefCell<Option<(String, Box<dyn std::any::Any>)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Builds the reference bundle with `make`, or, inside [`Scenario::build_reusing_references`], returns the one built
+/// last on this thread when `key` (everything the reference depends on) is the same.
+fn reuse_reference<const N: usize>(
+    key: String,
+    make: impl FnOnce() -> Result<std::sync::Arc<ReferenceBundle<N>>, ScenarioError>,
+) -> Result<std::sync::Arc<ReferenceBundle<N>>, ScenarioError> {
+    if !REUSE.with(|r| r.get()) {
+        return make();
+    }
+    let hit = LAST_REFERENCE.with(|c| {
+        c.borrow().as_ref().and_then(|(k, b)| {
+            (*k == key)
+                .then(|| {
+                    b.downcast_ref::<std::sync::Arc<ReferenceBundle<N>>>()
+                        .cloned()
+                })
+                .flatten()
+        })
+    });
+    if let Some(b) = hit {
+        return Ok(b);
+    }
+    let b = make()?;
+    LAST_REFERENCE.with(|c| *c.borrow_mut() = Some((key, Box::new(b.clone()))));
+    Ok(b)
+}
+
+/// FNV-1a over bytes (a file's identity in a cache key).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
 /// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
 pub type Skeleton = (Vec<[f64; 3]>, Vec<Option<usize>>);
 
@@ -1167,7 +1265,7 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     /// Control law and gains.
     pub controller: Controller<N>,
     /// The reference used in the loop (tabulated unless disabled).
-    pub reference: LoopReference<N>,
+    pub reference: std::sync::Arc<LoopReference<N>>,
     /// Initial state.
     pub x0: ArmState<N>,
     /// Simulation settings.
@@ -1188,7 +1286,7 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             plant: &self.plant,
             model: self.model.as_ref().unwrap_or(&self.plant),
             controller: self.controller,
-            reference: &self.reference,
+            reference: &*self.reference,
         };
         crate::effects::simulate_with_effects(&sys, &self.effects, self.x0, &self.cfg, out)
     }

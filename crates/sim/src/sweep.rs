@@ -1081,7 +1081,10 @@ impl Sweep {
             metrics: None,
             steps: 0,
         };
-        let setup = match self.scenario(&point).and_then(|sc| sc.build()) {
+        let setup = match self
+            .scenario(&point)
+            .and_then(|sc| sc.build_reusing_references())
+        {
             Ok(s) => s,
             Err(e) => return fail(point, Status::Error, e.to_string()),
         };
@@ -1379,6 +1382,27 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("t.toml") && e.contains("axes"), "{e}");
+    }
+
+    #[test]
+    fn reused_references_give_the_same_runs_as_fresh_builds() {
+        let mut sc = Scenario::thesis();
+        sc.simulation.t_end = 0.5;
+        let _warm = sc.build_reusing_references().unwrap();
+        let mut other = sc.clone();
+        other.controller.kp = GainSpec::Diagonal(vec![1600.0, 1200.0]);
+        let reused = other.build_reusing_references().unwrap().run().unwrap();
+        let fresh = other.build().unwrap().run().unwrap();
+        assert_eq!(reused.trajectory.q, fresh.trajectory.q);
+        assert_eq!(reused.metrics, fresh.metrics);
+        // A different circle is a different reference: nothing stale is reused.
+        if let crate::scenario::ReferenceSection::Circle { radius, .. } = &mut other.reference {
+            *radius = 0.05;
+        }
+        let reused = other.build_reusing_references().unwrap().run().unwrap();
+        let fresh = other.build().unwrap().run().unwrap();
+        assert_eq!(reused.trajectory.q_ref, fresh.trajectory.q_ref);
+        assert_eq!(reused.metrics, fresh.metrics);
     }
 
     #[test]

@@ -116,6 +116,24 @@ impl Trajectory {
             .fold(0.0, f64::max)
     }
 
+    /// `|e|^2` at sample `i`.
+    pub fn error_norm_squared(&self, i: usize) -> f64 {
+        (0..self.n).map(|j| self.error(i, j).powi(2)).sum::<f64>()
+    }
+
+    /// `|e'|^2` at sample `i`.
+    pub fn velocity_error_norm_squared(&self, i: usize) -> f64 {
+        (0..self.n)
+            .map(|j| self.velocity_error(i, j).powi(2))
+            .sum::<f64>()
+    }
+
+    /// Squared distance between the tip and the reference tip at sample `i` (m^2).
+    pub fn cartesian_error_squared(&self, i: usize) -> f64 {
+        let (a, b) = (self.tip[i], self.tip_ref[i]);
+        (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+    }
+
     /// `|e|` (Euclidean) at sample `i`.
     pub fn error_norm(&self, i: usize) -> f64 {
         (0..self.n)

@@ -1011,7 +1011,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
         let point = sweep.point(id).map_err(anyhow::Error::msg)?;
         let sc = sweep.scenario(&point)?;
         let t1 = Instant::now();
-        let setup = sc.build()?;
+        let setup = sc.build_reusing_references()?;
         let t2 = Instant::now();
         let stats = setup.simulate_into(&mut traj);
         let t3 = Instant::now();
