@@ -82,15 +82,15 @@ fn benches(c: &mut Criterion) {
     });
     let setup = Scenario::thesis().build().unwrap();
     let mut traj = Trajectory::default();
-    setup.simulate_into(&mut traj).unwrap();
+    setup.simulate_into_cold(&mut traj).unwrap();
     c.bench_function("thesis/run_5s_default", |b| {
-        b.iter(|| black_box(setup.simulate_into(&mut traj).unwrap()))
+        b.iter(|| black_box(setup.simulate_into_cold(&mut traj).unwrap()))
     });
     let mut exact = Scenario::thesis();
     exact.simulation.reference_table = false;
     let exact = exact.build().unwrap();
     c.bench_function("thesis/run_5s_exact_reference", |b| {
-        b.iter(|| black_box(exact.simulate_into(&mut traj).unwrap()))
+        b.iter(|| black_box(exact.simulate_into_cold(&mut traj).unwrap()))
     });
 }
 

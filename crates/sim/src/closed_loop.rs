@@ -466,6 +466,8 @@ struct Recorder<'b, 'c, const N: usize, L: LoopSystem<N>> {
     out: &'c mut Trajectory,
     next: usize,
     count: usize,
+    /// `FK(q_d)` on the record grid from an earlier run with the same reference and plant (a sweep reuses it).
+    tip_ref: Option<&'b [[f64; 3]]>,
 }
 
 impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
@@ -523,7 +525,10 @@ impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
             });
         }
         let tip = plant.tip_position(pws, &x.q);
-        let tip_ref = plant.tip_position(pws, &r.q);
+        let tip_ref = match self.tip_ref.and_then(|c| c.get(self.next)) {
+            Some(p) => nalgebra::Vector3::new(p[0], p[1], p[2]),
+            None => plant.tip_position(pws, &r.q),
+        };
         let o = &mut *self.out;
         o.t.push(t);
         o.q.extend_from_slice(x.q.as_slice());
@@ -585,6 +590,17 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
+    run_loop_with(sys, x0, cfg, out, None)
+}
+
+/// [`run_loop`] with `FK(q_d)` on the record grid given (`tip_ref[k]` at sample `k`) instead of recomputed.
+pub(crate) fn run_loop_with<const N: usize, L: LoopSystem<N>>(
+    sys: &L,
+    x0: L::X,
+    cfg: &SimConfig,
+    out: &mut Trajectory,
+    tip_ref: Option<&[[f64; 3]]>,
+) -> Result<SimStats, SimError> {
     cfg.validate()?;
     sys.reference().validate(0.0, cfg.t_end)?;
     check_state(0.0, &x0, L::arm, cfg.blowup_limit)?;
@@ -603,6 +619,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         out,
         next: 0,
         count,
+        tip_ref,
     };
     let mut stats = SimStats::default();
     let mut dopri = match cfg.integrator {

@@ -19,7 +19,7 @@
 //! saturation, extra friction, elasticity and the dirty derivative apply; the others are an error there.
 
 use crate::closed_loop::{
-    run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
+    run_loop_with, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
 };
 use crate::ode::OdeState;
 use crate::trajectory::Trajectory;
@@ -767,8 +767,24 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
+    simulate_with_effects_and(sys, fx, x0, cfg, out, None)
+}
+
+/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed (see `run_loop_with`).
+pub(crate) fn simulate_with_effects_and<
+    const N: usize,
+    D: Dynamics<N>,
+    R: Reference<N> + ?Sized,
+>(
+    sys: &ClosedLoop<'_, N, D, R>,
+    fx: &Effects<N>,
+    x0: ArmState<N>,
+    cfg: &SimConfig,
+    out: &mut Trajectory,
+    tip_ref: Option<&[[f64; 3]]>,
+) -> Result<SimStats, SimError> {
     if fx.is_none() {
-        return run_loop(sys, x0, cfg, out);
+        return run_loop_with(sys, x0, cfg, out, tip_ref);
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
@@ -795,5 +811,5 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
         filter_ramp,
     };
     let x = lp.initial(&x0);
-    run_loop(&lp, x, cfg, out)
+    run_loop_with(&lp, x, cfg, out, tip_ref)
 }

@@ -181,7 +181,7 @@ mod tests {
         for i in 0..2001 {
             let t = i as f64 * 1e-3;
             let e1 = 0.3 * (-3.0 * t).exp() * (25.0 * t).cos();
-            let e2 = 0.1 * (-1.0 * t).exp() + if (1.5..1.52).contains(&t) { 0.04 } else { 0.0 };
+            let e2 = 0.1 * (-t).exp() + if (1.5..1.52).contains(&t) { 0.04 } else { 0.0 };
             tr.t.push(t);
             tr.q.extend_from_slice(&[e1, e2]);
             tr.q_ref.extend_from_slice(&[0.0, 0.0]);

@@ -1020,6 +1020,7 @@ impl Scenario {
             };
             Ok(std::sync::Arc::new(ReferenceBundle {
                 reference: std::sync::Arc::new(reference),
+                tip_ref: Default::default(),
                 start,
                 description,
             }))
@@ -1060,6 +1061,7 @@ impl Scenario {
                 gains,
             },
             reference: bundle.reference.clone(),
+            tip_ref: bundle.tip_ref.clone(),
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,
@@ -1160,6 +1162,7 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
 /// The loop reference of a setup with what `finish` needs from the exact one.
 struct ReferenceBundle<const N: usize> {
     reference: std::sync::Arc<LoopReference<N>>,
+    tip_ref: std::sync::Arc<TipRefCache>,
     start: armctl_control::RefSample<N>,
     description: String,
 }
@@ -1274,7 +1277,12 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub steady_fraction: f64,
     /// Real-world effects (none by default).
     pub effects: crate::effects::Effects<N>,
+    /// `FK(q_d)` on the record grid, filled by the first complete run (shared by setups with the same reference).
+    tip_ref: std::sync::Arc<TipRefCache>,
 }
+
+/// `FK(q_d)` on a record grid (keyed by the bits of `record_dt`), written once.
+type TipRefCache = std::sync::OnceLock<(u64, Vec<[f64; 3]>)>;
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     /// Runs the simulation into `out` (its allocation is reused).
@@ -1282,13 +1290,44 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     /// # Errors
     /// Any [`SimError`] of [`simulate`].
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        self.simulate_into_with(out, true)
+    }
+
+    /// [`ArmSetup::simulate_into`] without the reference tip path of earlier runs: what one cold run costs (the
+    /// benchmark entry point).
+    ///
+    /// # Errors
+    /// Any [`SimError`] of [`simulate`].
+    pub fn simulate_into_cold(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        self.simulate_into_with(out, false)
+    }
+
+    fn simulate_into_with(&self, out: &mut Trajectory, reuse: bool) -> Result<SimStats, SimError> {
         let sys = ClosedLoop {
             plant: &self.plant,
             model: self.model.as_ref().unwrap_or(&self.plant),
             controller: self.controller,
             reference: &*self.reference,
         };
-        crate::effects::simulate_with_effects(&sys, &self.effects, self.x0, &self.cfg, out)
+        let key = self.cfg.record_dt.to_bits();
+        let cached = self
+            .tip_ref
+            .get()
+            .filter(|(k, _)| reuse && *k == key)
+            .map(|(_, v)| v.as_slice());
+        let stats = crate::effects::simulate_with_effects_and(
+            &sys,
+            &self.effects,
+            self.x0,
+            &self.cfg,
+            out,
+            cached,
+        )?;
+        if reuse && self.tip_ref.get().is_none() {
+            // The first complete run fills the cache (one allocation per setup, never per run).
+            let _ = self.tip_ref.set((key, out.tip_ref.clone()));
+        }
+        Ok(stats)
     }
 }
 
@@ -1362,6 +1401,15 @@ impl Setup {
     /// Any [`SimError`].
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
         each_setup!(self, s => s.simulate_into(out))
+    }
+
+    /// Simulates into `out` as one cold run: no reference tip path reused from earlier runs of this setup (see
+    /// [`ArmSetup::simulate_into_cold`]).
+    ///
+    /// # Errors
+    /// Any [`SimError`].
+    pub fn simulate_into_cold(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        each_setup!(self, s => s.simulate_into_cold(out))
     }
 
     /// Runs the scenario and computes its metrics.

@@ -1393,15 +1393,21 @@ mod tests {
         other.controller.kp = GainSpec::Diagonal(vec![1600.0, 1200.0]);
         let reused = other.build_reusing_references().unwrap().run().unwrap();
         let fresh = other.build().unwrap().run().unwrap();
-        assert_eq!(reused.trajectory.q, fresh.trajectory.q);
+        assert_eq!(reused.trajectory, fresh.trajectory);
         assert_eq!(reused.metrics, fresh.metrics);
+        // The reference tip path recorded by the first run is reused by the next, exactly.
+        let setup = other.build_reusing_references().unwrap();
+        let mut buf = Trajectory::default();
+        setup.simulate_into(&mut buf).unwrap();
+        setup.simulate_into(&mut buf).unwrap();
+        assert_eq!(buf, fresh.trajectory);
         // A different circle is a different reference: nothing stale is reused.
         if let crate::scenario::ReferenceSection::Circle { radius, .. } = &mut other.reference {
             *radius = 0.05;
         }
         let reused = other.build_reusing_references().unwrap().run().unwrap();
         let fresh = other.build().unwrap().run().unwrap();
-        assert_eq!(reused.trajectory.q_ref, fresh.trajectory.q_ref);
+        assert_eq!(reused.trajectory, fresh.trajectory);
         assert_eq!(reused.metrics, fresh.metrics);
     }
 

@@ -43,15 +43,22 @@ fn repeated_runs_do_not_allocate() {
         let setup = sc.build().unwrap();
         let mut traj = Trajectory::default();
         setup.simulate_into(&mut traj).unwrap();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        let stats = setup.simulate_into(&mut traj).unwrap();
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
-        assert!(stats.ode.accepted > 1000);
-        assert_eq!(
-            after - before,
-            0,
-            "{integrator} (control rate {rate:?}): {} allocations in a run",
-            after - before
-        );
+        // Warm (the reference tip path of the first run reused) and cold runs alike.
+        for cold in [false, true] {
+            let before = ALLOCATIONS.load(Ordering::SeqCst);
+            let stats = if cold {
+                setup.simulate_into_cold(&mut traj).unwrap()
+            } else {
+                setup.simulate_into(&mut traj).unwrap()
+            };
+            let after = ALLOCATIONS.load(Ordering::SeqCst);
+            assert!(stats.ode.accepted > 1000);
+            assert_eq!(
+                after - before,
+                0,
+                "{integrator} (control rate {rate:?}, cold {cold}): {} allocations in a run",
+                after - before
+            );
+        }
     }
 }
