@@ -168,6 +168,11 @@ fn compare_certify_urdf_and_sweep_reports() {
         html.contains("--only 9 --out"),
         "the worst run is re-runnable"
     );
+    assert_eq!(
+        html.matches("<rect class=\"worst\"").count(),
+        2,
+        "the worst run is outlined on both maps"
+    );
 }
 
 #[test]

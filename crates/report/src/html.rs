@@ -828,6 +828,14 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
         t + ph / 2.0,
         esc(&h.y_label)
     );
+    if let Some((i, j)) = h.highlight {
+        let _ = write!(
+            s,
+            r##"<rect class="worst" x="{:.1}" y="{:.1}" width="{cw:.1}" height="{chh:.1}" fill="none" stroke="#dc1414" stroke-width="3" pointer-events="none"/>"##,
+            l + i as f64 * cw,
+            t + ph - (j + 1) as f64 * chh
+        );
+    }
     // Colour bar.
     let bx = l + pw + 20.0;
     for k in 0..32 {
@@ -859,7 +867,7 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
     }
     let _ = write!(
         s,
-        r#"<text x="{l}" y="{:.1}" class="lg">grey: no value (a run failed, or it never got there){}</text>"#,
+        r#"<text x="{l}" y="{:.1}" class="lg">grey: no value (a run failed, or it never got there); red outline: the worst run{}</text>"#,
         t + ph + 50.0,
         if h.log { "; colour on a log scale" } else { "" }
     );

@@ -26,6 +26,8 @@ pub struct Heatmap {
     pub values: Vec<Vec<Option<f64>>>,
     /// Colour on a log scale.
     pub log: bool,
+    /// A cell to outline in red (the worst run's), `(x, y)`.
+    pub highlight: Option<(usize, usize)>,
 }
 
 /// Viridis-like colour at `s` in [0, 1] (piecewise linear through five anchors).
@@ -150,6 +152,14 @@ fn draw_heatmap<DB: DrawingBackend>(
                 }
             }
         }
+    }
+    if let Some((i, j)) = h.highlight {
+        let rect = [(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)];
+        ctx.draw_series(std::iter::once(Rectangle::new(
+            rect,
+            ShapeStyle::from(&RGBColor(220, 20, 20)).stroke_width(3),
+        )))
+        .map_err(e)?;
     }
     // Colour bar.
     let (lo, hi) = h.range();

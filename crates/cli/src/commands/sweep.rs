@@ -565,6 +565,10 @@ pub fn sweep_data(m: &Manifest, results: &Path) -> Result<SweepData> {
                     y_values: m.grid[1].values.iter().map(|s| short(s)).collect(),
                     values,
                     log,
+                    highlight: data.worst.first().map(|w| {
+                        let (idx, _) = m.indices(w.id);
+                        (idx[0], idx[1])
+                    }),
                 };
                 data.heatmaps
                     .push((format!("heatmap_{stem}"), SweepHeatmap { map, runs }));
