@@ -433,6 +433,50 @@ fn tune_and_check_model() {
     }
     let o = armctl(&["tune", "--poles", "1,2;-1,-2"], &dir);
     assert!(!o.status.success() && stderr(&o).contains("negative real parts"));
+    // General arms: sampled (ESTIMATE) constants for the certified scale, pole placement with the full M(q0).
+    for (file, n) in [
+        ("scenarios/planar2-urdf.toml", 2),
+        ("scenarios/panda-circle.toml", 7),
+    ] {
+        let o = armctl(
+            &[
+                "tune",
+                &format!("{}/../../{file}", env!("CARGO_MANIFEST_DIR")),
+                "--bandwidth",
+                "25",
+                "--json",
+            ],
+            &dir,
+        );
+        assert!(o.status.success(), "{file}: {}", stderr(&o));
+        let t: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert!(t["robot_constants"].as_str().unwrap().contains("ESTIMATE"));
+        let (got, want) = (
+            t["characteristic_polynomial"].as_array().unwrap(),
+            t["requested_polynomial"].as_array().unwrap(),
+        );
+        assert_eq!(got.len(), 2 * n + 1);
+        for (g, w) in got.iter().zip(want) {
+            let (g, w) = (g.as_f64().unwrap(), w.as_f64().unwrap());
+            assert!((g - w).abs() <= 1e-9 * w.abs(), "{file}: {g} vs {w}");
+        }
+        assert_eq!(t["kp"].as_array().unwrap().len(), n);
+    }
+    let o = armctl(
+        &[
+            "tune",
+            &format!(
+                "{}/../../scenarios/planar2-urdf.toml",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+            "--bandwidth",
+            "25",
+            "--at",
+            "0,0,0",
+        ],
+        &dir,
+    );
+    assert!(!o.status.success() && stderr(&o).contains("expected 2 joint angles"));
     let o = armctl(&["check-model", "--samples", "200"], &dir);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);

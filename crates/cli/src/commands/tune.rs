@@ -5,13 +5,15 @@ use crate::settings;
 use crate::table::{num, Table};
 use anyhow::{bail, Context, Result};
 use armctl_analysis::certificate::{min_scale, GainBounds, Inputs, Knobs, Variant};
-use armctl_analysis::constants::{planar2_constants, trajectory_constants};
+use armctl_analysis::constants::{
+    planar2_constants, sampled_constants, trajectory_constants, RobotConstants,
+};
 use armctl_analysis::tune::{
     characteristic_polynomial, closed_loop_matrix, eigenvalues, lyapunov_equation, place_poles,
     requested_polynomial, scale_for_r1, PolePair,
 };
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::Setup;
+use armctl_sim::scenario::{ArmSetup, Setup};
 use nalgebra::DMatrix;
 use std::process::ExitCode;
 
@@ -60,16 +62,78 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    let Setup::Planar2(s) = &setup else {
-        anyhow::bail!(
-            "`{}` needs the closed-form 2-link arm (model = \"planar2\") for now",
-            std::env::args().nth(1).unwrap_or_default()
-        );
-    };
+    const SAMPLED: &str = "sampled at 2000 seeded configurations (ESTIMATE)";
+    match &setup {
+        Setup::Planar2(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            planar2_constants(&s.plant),
+            "closed form",
+        ),
+        Setup::Urdf1(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf2(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf3(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf4(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf5(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf6(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+        Setup::Urdf7(s) => tune_arm(
+            &sc.name,
+            &args,
+            s,
+            sampled_constants(&s.plant, 2000, 1),
+            SAMPLED,
+        ),
+    }
+}
+
+/// `tune` on one arm with its robot constants (`constants`: how they were obtained).
+fn tune_arm<const N: usize, D: Dynamics<N>>(
+    name: &str,
+    args: &TuneArgs,
+    s: &ArmSetup<N, D>,
+    rc: RobotConstants,
+    constants: &str,
+) -> Result<ExitCode> {
     let mut out = serde_json::Map::new();
     // Certified scales of the scenario's gains.
     let exact = s.reference.exact();
-    let rc = planar2_constants(&s.plant);
     let tc = trajectory_constants(exact, 0.0, s.cfg.t_end, 5e-6);
     let inp = Inputs {
         robot: &rc,
@@ -86,10 +150,12 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let g = GainBounds::from_gains(&s.controller.gains);
     let smin = min_scale(&inp, &g, &knobs, Variant::GravityTracking);
     out.insert("s_min".into(), serde_json::json!(smin));
+    out.insert("robot_constants".into(), serde_json::json!(constants));
     let mut text = String::new();
+    text.push_str(&format!("robot constants: {constants}\n"));
     text.push_str(&format!(
         "scenario {} ({}), alpha = {}: smallest uniform scale of the gains that certifies (theory.md 11.1): {}\n",
-        sc.name,
+        name,
         s.controller.law,
         knobs.alpha,
         smin.map_or("none".into(), num)
@@ -111,7 +177,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             if !(w > 0.0) {
                 bail!("`--bandwidth` must be positive, got {w}");
             }
-            Some(vec![PolePair::Real(-w, -w); 2])
+            Some(vec![PolePair::Real(-w, -w); N])
         }
         (None, None) => None,
     };
@@ -126,26 +192,26 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
                             .with_context(|| format!("`--at`: `{x}`"))
                     })
                     .collect::<Result<_>>()?;
-                if v.len() != 2 {
-                    bail!("`--at`: expected 2 joint angles, got {}", v.len());
+                if v.len() != N {
+                    bail!("`--at`: expected {N} joint angles, got {}", v.len());
                 }
-                nalgebra::Vector2::new(v[0], v[1])
+                armctl_dynamics::VecN::<N>::from_column_slice(&v)
             }
             None => s.x0.q,
         };
-        let m2 = s.plant.mass_matrix(&mut s.plant.workspace(), &q0);
-        let m = DMatrix::from_iterator(2, 2, m2.iter().copied());
+        let mq = s.plant.mass_matrix(&mut s.plant.workspace(), &q0);
+        let m = DMatrix::from_iterator(N, N, mq.iter().copied());
         let (kp, kd) = place_poles(&m, &pairs)?;
         let acl = closed_loop_matrix(&m, &kp, &kd)?;
         let achieved = eigenvalues(&acl);
-        let p = lyapunov_equation(&acl, &DMatrix::identity(4, 4))?;
+        let p = lyapunov_equation(&acl, &DMatrix::identity(2 * N, 2 * N))?;
         let mut t = Table::new(&["achieved pole", "re", "im"]);
         for (k, z) in achieved.iter().enumerate() {
             t.row(vec![format!("{}", k + 1), num(z.re), num(z.im)]);
         }
         text.push_str(&format!(
-            "\npole placement on the model linearised at q0 = ({}, {}): x' = A x + B tau, B = [0; M(q0)^-1]\n",
-            q0[0], q0[1]
+            "\npole placement on the model linearised at q0 = ({}): x' = A x + B tau, B = [0; M(q0)^-1]\n",
+            q0.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ")
         ));
         text.push_str(&format!(
             "Kp = {}\nKd = {}\n",
