@@ -232,8 +232,8 @@ fn tune_arm<const N: usize, D: Dynamics<N>>(
         out.insert("characteristic_polynomial".into(), serde_json::json!(got));
         out.insert("requested_polynomial".into(), serde_json::json!(want));
         text.push_str(&format!(
-            "Lyapunov equation A_cl' P + P A_cl = -I: P = {}\n",
-            matrix_text(&p)
+            "Lyapunov equation A_cl' P + P A_cl = -I: P = {}\n(entries below 1e-12 of the largest, solver round-off, shown as 0; JSON keeps them)\n",
+            matrix_text(&p.map(|x| if x.abs() < 1e-12 * p.amax() { 0.0 } else { x }))
         ));
         text.push_str(&format!(
             "use them with: armctl run --kp '{}' --kd '{}'\n",
