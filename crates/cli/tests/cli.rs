@@ -1,26 +1,13 @@
 //! End-to-end tests of the `armctl` binary: outputs of `run` and `compare`, `bench sim --json`, and the error
 //! messages for bad input (each must name the file, key, flag or time).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn armctl(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_armctl"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("armctl runs")
-}
+use common::{armctl, stderr};
+use std::path::{Path, PathBuf};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("armctl-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::temp_dir("cli", name)
 }
 
 const HEADER: &str = "t,q1,q2,qd1,qd2,dq1,dq2,dqd1,dqd2,e1,e2,de1,de2,tau1,tau2,y,z,yd,zd,V";

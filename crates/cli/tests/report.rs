@@ -2,31 +2,14 @@
 //! and the animation data, small, no network resources; `--open` starts `$BROWSER` on it. (The browser itself is
 //! exercised by `scripts/browser_check.py` in `.ci/run`.)
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn armctl(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_armctl"));
-    c.args(args).current_dir(dir).env_remove("BROWSER");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("armctl runs")
-}
+use common::{armctl_env as armctl, text};
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("armctl-report-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    common::temp_dir("report", name)
 }
 
 /// The largest report a 5 s run may give.

@@ -1,38 +1,14 @@
 //! End-to-end tests of `armctl sweep`: the shipped sweeps, sharding and merging, resuming after a kill, `--only`,
 //! and the errors for bad sweep files and options.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+mod common;
 
-fn armctl(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_armctl"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("armctl runs")
-}
+use common::{armctl, repo, text};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("armctl-sweep-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn repo(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(rel)
-        .display()
-        .to_string()
+    common::temp_dir("sweep", name)
 }
 
 fn read(p: &Path) -> String {

@@ -7,8 +7,8 @@
 //! reproduce. The page exposes `window.armctlReport` (current frame, play state, figure count) for browser tests.
 
 use crate::plots::{compare_charts, run_charts, Chart, PALETTE};
-use crate::sweep_plots::{colormap, ecdf, Heatmap};
-use armctl_sim::metrics::{threshold_key, Metrics, SETTLING_THRESHOLDS};
+use crate::sweep_plots::{colormap, ecdf_chart, Heatmap};
+use armctl_sim::metrics::{rank_by_steady_rms, threshold_key, Metrics, SETTLING_THRESHOLDS};
 use armctl_sim::scenario::RunInfo;
 use armctl_sim::trajectory::Trajectory;
 use serde_json::{json, Value};
@@ -530,14 +530,7 @@ pub fn run_report(
         body.push_str(&kv_table(&rows));
     }
     if kind == Kind::Compare {
-        let mut order: Vec<usize> = (0..runs.len()).collect();
-        order.sort_by(|&a, &b| {
-            runs[a]
-                .metrics
-                .steady
-                .rms_error_norm_rad
-                .total_cmp(&runs[b].metrics.steady.rms_error_norm_rad)
-        });
+        let order = rank_by_steady_rms(runs.iter().map(|r| r.metrics));
         body.push_str("<h2>Ranking (steady rms |e|)</h2><table class=\"rank\"><tr><th>#</th><th>controller</th><th>steady rms |e| (rad)</th><th>steady max |e| (rad)</th><th>settling &lt; 0.05 rad</th><th>max |tau_j| (N m)</th></tr>");
         for (k, &i) in order.iter().enumerate() {
             let m = runs[i].metrics;
@@ -935,28 +928,7 @@ pub fn sweep_report(v: &SweepView) -> String {
         nfig += 1;
     }
     for (k, e) in v.ecdfs.iter().enumerate() {
-        let shown: Vec<f64> = if e.log {
-            e.values
-                .iter()
-                .filter(|x| **x > 0.0)
-                .map(|x| x.log10())
-                .collect()
-        } else {
-            e.values.clone()
-        };
-        let (x, y) = ecdf(&shown, 2000);
-        let label = if e.log {
-            format!("log10 {}", e.label)
-        } else {
-            e.label.clone()
-        };
-        let chart = Chart::new(&e.title, &label, "fraction of runs").line(
-            &format!("{} runs", shown.len()),
-            x,
-            y,
-            0,
-            false,
-        );
+        let chart = ecdf_chart(&e.title, &e.label, &e.values, e.log, 2000);
         let (svg, h) = svg_chart(&format!("ecdf{k}"), &chart, crate::plots::TIME_CHART);
         let _ = write!(body, "<figure data-stem=\"ecdf{k}\">{svg}</figure>");
         hover.push(h);

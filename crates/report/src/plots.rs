@@ -15,7 +15,7 @@ use std::sync::Once;
 static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-pub(crate) fn register_font() {
+fn register_font() {
     REGISTER.call_once(|| {
         // The embedded font is valid; a failure would only make text invisible, never break a run.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
@@ -268,12 +268,24 @@ fn draw_chart<DB: DrawingBackend>(
     }
 }
 
-/// Draws `chart` to `<stem>.png` and `<stem>.svg` (each written atomically) and returns both paths.
+/// A figure that draws itself on any plotters backend (so that one writer makes its PNG and its SVG).
+pub(crate) trait Figure {
+    /// Draws on `root`; the error is a message.
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+impl Figure for Chart {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_chart(root, self)
+    }
+}
+
+/// Draws `fig` to `<stem>.png` and `<stem>.svg` (each written atomically) at `size` and returns both paths.
 ///
 /// # Errors
 /// [`ReportError::Plot`] or [`ReportError::Io`] naming the file.
-pub fn save_chart(
-    chart: &Chart,
+pub(crate) fn save_figure(
+    fig: &impl Figure,
     stem: &Path,
     size: (u32, u32),
 ) -> Result<Vec<PathBuf>, ReportError> {
@@ -292,10 +304,7 @@ pub fn save_chart(
     };
     // PNG: the bitmap backend infers the format from the extension, so the temporary file keeps it.
     let tmp_png = temp_path(&png, ".png");
-    let drawn = draw_chart(
-        BitMapBackend::new(&tmp_png, size).into_drawing_area(),
-        chart,
-    );
+    let drawn = fig.draw(BitMapBackend::new(&tmp_png, size).into_drawing_area());
     if let Err(m) = drawn {
         let _ = std::fs::remove_file(&tmp_png);
         return Err(plot_err(&png, m));
@@ -305,13 +314,22 @@ pub fn save_chart(
         source,
     })?;
     let mut text = String::new();
-    draw_chart(
-        SVGBackend::with_string(&mut text, size).into_drawing_area(),
-        chart,
-    )
-    .map_err(|m| plot_err(&svg, m))?;
+    fig.draw(SVGBackend::with_string(&mut text, size).into_drawing_area())
+        .map_err(|m| plot_err(&svg, m))?;
     write_atomic(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
+}
+
+/// Draws `chart` to `<stem>.png` and `<stem>.svg` (each written atomically) and returns both paths.
+///
+/// # Errors
+/// [`ReportError::Plot`] or [`ReportError::Io`] naming the file.
+pub fn save_chart(
+    chart: &Chart,
+    stem: &Path,
+    size: (u32, u32),
+) -> Result<Vec<PathBuf>, ReportError> {
+    save_figure(chart, stem, size)
 }
 
 /// Size of time charts (px).

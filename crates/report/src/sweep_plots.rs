@@ -1,7 +1,6 @@
 //! Sweep figures: a heatmap of one metric over two grid axes, and empirical CDFs of metrics over runs.
 
-use crate::files::{temp_path, write_atomic};
-use crate::plots::{register_font, save_chart, Chart, TIME_CHART};
+use crate::plots::{save_chart, save_figure, Chart, Figure, TIME_CHART};
 use crate::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -83,6 +82,18 @@ impl Heatmap {
     }
 }
 
+/// Tick labels of a cell axis: `values[i]` at the cell centre `i + 0.5`, nothing elsewhere.
+fn cell_labels(values: &[String]) -> impl Fn(&f64) -> String + '_ {
+    move |v: &f64| {
+        let i = (v - 0.5).round();
+        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
+            values.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    }
+}
+
 fn draw_heatmap<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     h: &Heatmap,
@@ -100,24 +111,8 @@ fn draw_heatmap<DB: DrawingBackend>(
         .y_label_area_size(70)
         .build_cartesian_2d(0f64..nx as f64, 0f64..ny as f64)
         .map_err(e)?;
-    let xs = h.x_values.clone();
-    let ys = h.y_values.clone();
-    let xl = move |v: &f64| {
-        let i = (v - 0.5).round();
-        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-            xs.get(i as usize).cloned().unwrap_or_default()
-        } else {
-            String::new()
-        }
-    };
-    let yl = move |v: &f64| {
-        let i = (v - 0.5).round();
-        if (v - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-            ys.get(i as usize).cloned().unwrap_or_default()
-        } else {
-            String::new()
-        }
-    };
+    let xl = cell_labels(&h.x_values);
+    let yl = cell_labels(&h.y_values);
     ctx.configure_mesh()
         .disable_mesh()
         .x_labels(2 * nx + 1)
@@ -208,38 +203,13 @@ pub const HEATMAP_SIZE: (u32, u32) = (820, 640);
 /// # Errors
 /// [`ReportError::Plot`] or [`ReportError::Io`] naming the file.
 pub fn save_heatmap(h: &Heatmap, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
-    register_font();
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
-    if let Some(dir) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
+    save_figure(h, stem, HEATMAP_SIZE)
+}
+
+impl Figure for Heatmap {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_heatmap(root, self)
     }
-    let tmp = temp_path(&png, ".png");
-    if let Err(message) = draw_heatmap(
-        BitMapBackend::new(&tmp, HEATMAP_SIZE).into_drawing_area(),
-        h,
-    ) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(ReportError::Plot { path: png, message });
-    }
-    std::fs::rename(&tmp, &png).map_err(|source| ReportError::Io {
-        path: png.clone(),
-        source,
-    })?;
-    let mut text = String::new();
-    draw_heatmap(
-        SVGBackend::with_string(&mut text, HEATMAP_SIZE).into_drawing_area(),
-        h,
-    )
-    .map_err(|message| ReportError::Plot {
-        path: svg.clone(),
-        message,
-    })?;
-    write_atomic(&svg, text.as_bytes())?;
-    Ok(vec![png, svg])
 }
 
 /// The empirical CDF of `values` as a step line: `(x, fraction of values <= x)`, non-finite values dropped;
@@ -284,6 +254,22 @@ pub fn save_ecdf(
     log_x: bool,
     stem: &Path,
 ) -> Result<Vec<PathBuf>, ReportError> {
+    save_chart(
+        &ecdf_chart(title, x_label, values, log_x, 4000),
+        stem,
+        TIME_CHART,
+    )
+}
+
+/// The chart of the empirical CDF of `values` ([`ecdf`] with at most `max_points` steps); `log_x` plots log10 of
+/// the positive values.
+pub fn ecdf_chart(
+    title: &str,
+    x_label: &str,
+    values: &[f64],
+    log_x: bool,
+    max_points: usize,
+) -> Chart {
     let shown: Vec<f64> = if log_x {
         values
             .iter()
@@ -293,20 +279,19 @@ pub fn save_ecdf(
     } else {
         values.to_vec()
     };
-    let (x, y) = ecdf(&shown, 4000);
+    let (x, y) = ecdf(&shown, max_points);
     let label = if log_x {
         format!("log10 {x_label}")
     } else {
         x_label.to_string()
     };
-    let chart = Chart::new(title, &label, "fraction of runs").line(
+    Chart::new(title, &label, "fraction of runs").line(
         &format!("{} runs", shown.len()),
         x,
         y,
         0,
         false,
-    );
-    save_chart(&chart, stem, TIME_CHART)
+    )
 }
 
 #[cfg(test)]

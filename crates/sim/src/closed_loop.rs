@@ -579,22 +579,14 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    run_loop(sys, x0, cfg, out)
+    run_loop(sys, x0, cfg, out, None)
 }
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
-/// output or RK4 landing on the record grid, divergence checks, recording.
+/// output or RK4 landing on the record grid, divergence checks, recording. `tip_ref`, when given, is `FK(q_d)` on
+/// the record grid (`tip_ref[k]` at sample `k`) from an earlier run with the same reference and plant, recorded
+/// instead of recomputed.
 pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
-    sys: &L,
-    x0: L::X,
-    cfg: &SimConfig,
-    out: &mut Trajectory,
-) -> Result<SimStats, SimError> {
-    run_loop_with(sys, x0, cfg, out, None)
-}
-
-/// [`run_loop`] with `FK(q_d)` on the record grid given (`tip_ref[k]` at sample `k`) instead of recomputed.
-pub(crate) fn run_loop_with<const N: usize, L: LoopSystem<N>>(
     sys: &L,
     x0: L::X,
     cfg: &SimConfig,

@@ -19,7 +19,7 @@
 //! saturation, extra friction, elasticity and the dirty derivative apply; the others are an error there.
 
 use crate::closed_loop::{
-    run_loop_with, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
+    run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
 };
 use crate::ode::OdeState;
 use crate::trajectory::Trajectory;
@@ -770,7 +770,7 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     simulate_with_effects_and(sys, fx, x0, cfg, out, None)
 }
 
-/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed (see `run_loop_with`).
+/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed (see `closed_loop::run_loop`).
 pub(crate) fn simulate_with_effects_and<
     const N: usize,
     D: Dynamics<N>,
@@ -784,7 +784,7 @@ pub(crate) fn simulate_with_effects_and<
     tip_ref: Option<&[[f64; 3]]>,
 ) -> Result<SimStats, SimError> {
     if fx.is_none() {
-        return run_loop_with(sys, x0, cfg, out, tip_ref);
+        return run_loop(sys, x0, cfg, out, tip_ref);
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
@@ -811,5 +811,5 @@ pub(crate) fn simulate_with_effects_and<
         filter_ramp,
     };
     let x = lp.initial(&x0);
-    run_loop_with(&lp, x, cfg, out, tip_ref)
+    run_loop(&lp, x, cfg, out, tip_ref)
 }

@@ -101,6 +101,17 @@ pub fn settling_times(traj: &Trajectory, thresholds: &[f64]) -> Vec<Option<f64>>
         .collect()
 }
 
+/// The order in which `compare` ranks runs: by steady rms |e|, smallest first (ties keep their order).
+pub fn rank_by_steady_rms<'a>(metrics: impl IntoIterator<Item = &'a Metrics>) -> Vec<usize> {
+    let rms: Vec<f64> = metrics
+        .into_iter()
+        .map(|m| m.steady.rms_error_norm_rad)
+        .collect();
+    let mut order: Vec<usize> = (0..rms.len()).collect();
+    order.sort_by(|&a, &b| rms[a].total_cmp(&rms[b]));
+    order
+}
+
 /// Formats a threshold the way `metrics.json` keys it (`0.05` -> `"0.05"`, `1e-4` -> `"0.0001"`).
 pub fn threshold_key(h: f64) -> String {
     let s = format!("{h:.10}");

@@ -609,12 +609,12 @@ impl Scenario {
         }
         .map_err(|e| invalid(key, format!("`{}`: {e}", path.display())))?;
         let smoothing = r.coulomb_smoothing.unwrap_or(0.0);
-        let file_key = format!("{key}|{:?}|{:016x}", self.robot, fnv1a(text.as_bytes()));
+        let file_key = || format!("{key}|{:?}|{:016x}", self.robot, fnv1a(text.as_bytes()));
         macro_rules! arm {
             ($n:literal, $variant:ident) => {{
                 let arm = UrdfArm::<$n>::new(model, r.tip.as_deref(), smoothing)?;
-                let exact = || match &self.reference {
-                    ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(&arm),
+                let exact = |arm: &UrdfArm<$n>| match &self.reference {
+                    ReferenceSection::CartesianCircle { .. } => self.ik_reference::<$n>(arm),
                     other => self.joint_reference::<$n>(other),
                 };
                 let estimate = match &self.effects.model_error {
@@ -630,9 +630,9 @@ impl Scenario {
                     arm.model().joints.iter().map(|j| j.effort).collect();
                 let fx = self.effects::<$n>(&efforts)?;
                 Ok(Setup::$variant(self.finish(
-                    arm.clone(),
+                    arm,
                     estimate,
-                    file_key.clone(),
+                    |_: &UrdfArm<$n>| file_key(),
                     exact,
                     fx,
                 )?))
@@ -688,8 +688,7 @@ impl Scenario {
             None => None,
         };
         let arm = Planar2::new(params)?;
-        let key = format!("planar2|{:?}", arm.params());
-        let exact = || -> Result<Box<dyn Reference<2>>, ScenarioError> {
+        let exact = |arm: &Planar2| -> Result<Box<dyn Reference<2>>, ScenarioError> {
             Ok(match &self.reference {
                 ReferenceSection::Circle {
                     center,
@@ -711,7 +710,8 @@ impl Scenario {
             })
         };
         let fx = self.effects::<2>(&[None, None])?;
-        self.finish(arm.clone(), estimate, key, exact, fx)
+        let key = |arm: &Planar2| format!("planar2|{:?}", arm.params());
+        self.finish(arm, estimate, key, exact, fx)
     }
 
     fn ik_reference<const N: usize>(
@@ -990,21 +990,24 @@ impl Scenario {
         &self,
         plant: D,
         model: Option<D>,
-        key: String,
-        exact: impl FnOnce() -> Result<Box<dyn Reference<N>>, ScenarioError>,
+        key: impl FnOnce(&D) -> String,
+        exact: impl FnOnce(&D) -> Result<Box<dyn Reference<N>>, ScenarioError>,
         effects: crate::effects::Effects<N>,
     ) -> Result<ArmSetup<N, D>, ScenarioError> {
         let cfg = self.sim_config()?;
         effects.validate(&cfg.timing, self.controller.law)?;
-        let key = format!(
-            "{N}|{key}|{:?}|{}|{}|{}",
-            self.reference,
-            cfg.t_end,
-            self.simulation.reference_table,
-            self.simulation.reference_table_dt
-        );
+        let key = || {
+            format!(
+                "{N}|{}|{:?}|{}|{}|{}",
+                key(&plant),
+                self.reference,
+                cfg.t_end,
+                self.simulation.reference_table,
+                self.simulation.reference_table_dt
+            )
+        };
         let bundle = reuse_reference(key, || {
-            let exact = exact()?;
+            let exact = exact(&plant)?;
             exact.validate(0.0, cfg.t_end)?;
             let start = exact.sample(0.0);
             let description = exact.describe();
@@ -1178,12 +1181,13 @@ thread_local! {
 /// Builds the reference bundle with `make`, or, inside [`Scenario::build_reusing_references`], returns the one built
 /// last on this thread when `key` (everything the reference depends on) is the same.
 fn reuse_reference<const N: usize>(
-    key: String,
+    key: impl FnOnce() -> String,
     make: impl FnOnce() -> Result<std::sync::Arc<ReferenceBundle<N>>, ScenarioError>,
 ) -> Result<std::sync::Arc<ReferenceBundle<N>>, ScenarioError> {
     if !REUSE.with(|r| r.get()) {
         return make();
     }
+    let key = key();
     let hit = LAST_REFERENCE.with(|c| {
         c.borrow().as_ref().and_then(|(k, b)| {
             (*k == key)
@@ -1202,8 +1206,8 @@ fn reuse_reference<const N: usize>(
     Ok(b)
 }
 
-/// FNV-1a over bytes (a file's identity in a cache key).
-fn fnv1a(bytes: &[u8]) -> u64 {
+/// FNV-1a over bytes (a file's identity in a cache key, a sweep's fingerprint).
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in bytes {
         h ^= u64::from(*b);

@@ -397,12 +397,9 @@ pub struct Sweep {
     seed_is_an_axis: bool,
 }
 
-/// SplitMix64's finaliser: a bijective 64-bit mix.
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+/// The first output of SplitMix64 seeded with `z`: a bijective 64-bit mix.
+fn mix(z: u64) -> u64 {
+    armctl_dynamics::sampling::SplitMix64::new(z).next_u64()
 }
 
 fn hash3(a: u64, b: u64, c: u64) -> u64 {
@@ -412,16 +409,6 @@ fn hash3(a: u64, b: u64, c: u64) -> u64 {
 /// Uniform in the open interval (0, 1) from 64 random bits.
 fn open_unit(bits: u64) -> f64 {
     ((bits >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-}
-
-/// FNV-1a over bytes.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
 }
 
 /// Domain tags of the hashes.
@@ -438,6 +425,20 @@ pub struct Point {
     pub values: Vec<toml::Value>,
     /// The run's noise seed (`effects.seed`).
     pub seed: u64,
+}
+
+/// Run `id` of a sweep with grid axes of `sizes` (first slowest) and `samples` draws per grid point: its grid
+/// indices (row-major) and its sample index.
+pub fn split_id(id: u64, samples: u64, sizes: &[usize]) -> (Vec<usize>, u64) {
+    let sample = id % samples;
+    let mut g = id / samples;
+    let mut idx = vec![0; sizes.len()];
+    for (a, &n) in sizes.iter().enumerate().rev() {
+        let n = n as u64;
+        idx[a] = (g % n) as usize;
+        g /= n;
+    }
+    (idx, sample)
 }
 
 /// How a run ended.
@@ -873,7 +874,7 @@ impl Sweep {
             base,
             base_dir,
             lhs,
-            fingerprint: fnv1a(fp_text.as_bytes()),
+            fingerprint: crate::scenario::fnv1a(fp_text.as_bytes()),
             seed_is_an_axis,
         };
         // Validate: the base alone, then each axis at its first value, must build.
@@ -943,15 +944,8 @@ impl Sweep {
 
     /// The grid indices of run `id` (one per grid axis) and its sample index.
     pub fn grid_indices(&self, id: u64) -> (Vec<usize>, u64) {
-        let sample = id % self.samples;
-        let mut g = id / self.samples;
-        let mut idx = vec![0; self.grid.len()];
-        for (a, axis) in self.grid.iter().enumerate().rev() {
-            let n = axis.values.len() as u64;
-            idx[a] = (g % n) as usize;
-            g /= n;
-        }
-        (idx, sample)
+        let sizes: Vec<usize> = self.grid.iter().map(|g| g.values.len()).collect();
+        split_id(id, self.samples, &sizes)
     }
 
     /// The point of run `id`.

@@ -9,6 +9,7 @@ use armctl_control::ControlLaw;
 use armctl_report::files::{write_atomic, write_json};
 use armctl_report::html::Kind;
 use armctl_report::plots::compare_figures;
+use armctl_sim::metrics::rank_by_steady_rms;
 use armctl_sim::metrics::Metrics;
 use armctl_sim::scenario::RunInfo;
 use serde::Serialize;
@@ -66,14 +67,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         trajectories.push((law.name().to_string(), setup, out));
     }
     // Rank by the steady-state rms error.
-    let mut order: Vec<usize> = (0..entries.len()).collect();
-    order.sort_by(|&a, &b| {
-        entries[a]
-            .metrics
-            .steady
-            .rms_error_norm_rad
-            .total_cmp(&entries[b].metrics.steady.rms_error_norm_rad)
-    });
+    let order = rank_by_steady_rms(entries.iter().map(|e| &e.metrics));
     let mut table = Table::new(&[
         "rank",
         "controller",

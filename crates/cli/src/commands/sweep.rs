@@ -148,15 +148,8 @@ impl Manifest {
 
     /// Grid indices and sample of `id` (as [`Sweep::grid_indices`]).
     fn indices(&self, id: u64) -> (Vec<usize>, u64) {
-        let sample = id % self.samples;
-        let mut g = id / self.samples;
-        let mut idx = vec![0; self.grid.len()];
-        for (a, axis) in self.grid.iter().enumerate().rev() {
-            let n = axis.values.len() as u64;
-            idx[a] = (g % n) as usize;
-            g /= n;
-        }
-        (idx, sample)
+        let sizes: Vec<usize> = self.grid.iter().map(|g| g.values.len()).collect();
+        armctl_sim::sweep::split_id(id, self.samples, &sizes)
     }
 }
 
@@ -181,11 +174,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     if let Some(id) = args.only {
         return only(&sweep, &file, id, &dir, &args);
     }
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let threads = threads_or_all(args.threads);
     if threads == 0 {
         bail!("`--threads` must be at least 1");
     }
@@ -293,7 +282,8 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     )?;
     let mut files = vec![results.clone()];
     let rerun_base = format!("armctl sweep {}", file.display());
-    let (worst, first_failed) = worst_run(&results, &rerun_base, &dir)?;
+    let (worst_rows, failed_rows) = notable_runs(&manifest, &results)?;
+    let (worst, first_failed) = manifest_runs(&worst_rows, &failed_rows, &rerun_base, &dir);
     manifest.state = "complete".into();
     manifest.summary = Some(Summary {
         runs: counts.rows,
@@ -315,7 +305,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     files.push(dir.join("sweep.json"));
     let mut report = None;
     if shard == Shard::ALL {
-        let data = sweep_data(&manifest, &results)?;
+        let data = sweep_data(&manifest, &results, (worst_rows, failed_rows))?;
         if !args.no_figures {
             files.extend(sweep_figures(&data, &dir)?);
         }
@@ -376,6 +366,15 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--threads`, or all cores.
+fn threads_or_all(threads: Option<usize>) -> usize {
+    threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    })
+}
+
 /// One run, with a panic turned into an error row (one bad run never stops the sweep).
 fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory) -> RunRecord {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| sweep.run(id, traj))) {
@@ -404,71 +403,27 @@ fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory) -> RunRecord {
 
 const WORST_METRIC: &str = "steady_max_error_norm_rad";
 
-/// The worst ok run by steady max |e|, and the first failed runs.
-fn worst_run(results: &Path, rerun_base: &str, dir: &Path) -> Result<(Option<Worst>, Vec<u64>)> {
-    let mut worst: Option<(u64, f64)> = None;
-    let mut failed = Vec::new();
-    each_result(results, |cols, f| {
-        let id: u64 = f[0].parse().unwrap_or(0);
-        if f[1] != "ok" {
-            if failed.len() < 5 {
-                failed.push(id);
-            }
-            return;
-        }
-        if let Some(c) = cols.iter().position(|c| c == WORST_METRIC) {
-            if let Ok(v) = f[c].parse::<f64>() {
-                if worst.is_none_or(|(_, w)| v > w) {
-                    worst = Some((id, v));
-                }
-            }
-        }
-    })?;
-    Ok((
-        worst.map(|(id, v)| Worst {
-            run_id: id,
+/// The worst run and the first failed run ids as the manifest records them, from [`notable_runs`].
+fn manifest_runs(
+    worst: &[SweepRunRow],
+    failed: &[SweepRunRow],
+    rerun_base: &str,
+    dir: &Path,
+) -> (Option<Worst>, Vec<u64>) {
+    (
+        worst.first().map(|w| Worst {
+            run_id: w.id,
             metric: WORST_METRIC.into(),
-            value: v,
-            rerun: format!("{rerun_base} --only {id} --out {}", dir.display()),
+            value: w.value.unwrap_or(f64::NAN),
+            rerun: format!("{rerun_base} --only {} --out {}", w.id, dir.display()),
         }),
-        failed,
-    ))
+        failed.iter().take(5).map(|r| r.id).collect(),
+    )
 }
 
-/// What the figures and the report of a sweep show, read back from its results table.
-pub struct SweepData {
-    /// Heatmaps over the first two grid axes (with the runs of each cell), with their file stems.
-    pub heatmaps: Vec<(String, SweepHeatmap)>,
-    /// Metric-against-axis charts (one grid axis), with their file stems.
-    pub lines: Vec<(String, Chart)>,
-    /// Empirical CDFs (random axes), with their file stems.
-    pub ecdfs: Vec<(String, SweepEcdf)>,
-    /// The ten worst ok runs by steady max |e|.
-    pub worst: Vec<SweepRunRow>,
-    /// The first twenty failed runs.
-    pub failed: Vec<SweepRunRow>,
-}
-
-/// Reads `results` once per figure: heatmaps over the first two grid axes (the worst value over the other axes and
-/// samples; a cell with a failed run has no colour), a metric-against-axis chart for one grid axis, empirical CDFs
-/// when there are random axes, and the worst and failed runs.
-pub fn sweep_data(m: &Manifest, results: &Path) -> Result<SweepData> {
-    let mut data = SweepData {
-        heatmaps: Vec::new(),
-        lines: Vec::new(),
-        ecdfs: Vec::new(),
-        worst: Vec::new(),
-        failed: Vec::new(),
-    };
-    let metrics = [
-        (WORST_METRIC, "steady max |e| (rad)", "steady_error", true),
-        (
-            "settling_s_0.05",
-            "settling time below 0.05 rad (s)",
-            "settling",
-            false,
-        ),
-    ];
+/// The runs worth a look, in one pass over `results`: the ten worst ok runs by steady max |e| (largest first, ties in
+/// id order) and the first twenty failed runs.
+fn notable_runs(m: &Manifest, results: &Path) -> Result<(Vec<SweepRunRow>, Vec<SweepRunRow>)> {
     let params: Vec<String> = m
         .grid
         .iter()
@@ -495,23 +450,66 @@ pub fn sweep_data(m: &Manifest, results: &Path) -> Result<SweepData> {
             reason: f[2].clone(),
         }
     };
+    let (mut worst, mut failed): (Vec<SweepRunRow>, Vec<SweepRunRow>) = (Vec::new(), Vec::new());
+    let by_value = |a: &SweepRunRow, b: &SweepRunRow| {
+        b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0))
+    };
     each_result(results, |cols, f| {
         let r = row_of(cols, f);
         if f[1] != "ok" {
-            if data.failed.len() < 20 {
-                data.failed.push(r);
+            if failed.len() < 20 {
+                failed.push(r);
             }
         } else if r.value.is_some() {
-            data.worst.push(r);
-            if data.worst.len() > 10 {
-                data.worst
-                    .sort_by(|a, b| b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0)));
-                data.worst.truncate(10);
+            worst.push(r);
+            if worst.len() > 10 {
+                worst.sort_by(by_value);
+                worst.truncate(10);
             }
         }
     })?;
-    data.worst
-        .sort_by(|a, b| b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0)));
+    worst.sort_by(by_value);
+    Ok((worst, failed))
+}
+
+/// What the figures and the report of a sweep show, read back from its results table.
+pub struct SweepData {
+    /// Heatmaps over the first two grid axes (with the runs of each cell), with their file stems.
+    pub heatmaps: Vec<(String, SweepHeatmap)>,
+    /// Metric-against-axis charts (one grid axis), with their file stems.
+    pub lines: Vec<(String, Chart)>,
+    /// Empirical CDFs (random axes), with their file stems.
+    pub ecdfs: Vec<(String, SweepEcdf)>,
+    /// The ten worst ok runs by steady max |e|.
+    pub worst: Vec<SweepRunRow>,
+    /// The first twenty failed runs.
+    pub failed: Vec<SweepRunRow>,
+}
+
+/// Reads `results` once per figure: heatmaps over the first two grid axes (the worst value over the other axes and
+/// samples; a cell with a failed run has no colour), a metric-against-axis chart for one grid axis and empirical
+/// CDFs when there are random axes; `notable` ([`notable_runs`]) gives the worst and failed runs.
+pub fn sweep_data(
+    m: &Manifest,
+    results: &Path,
+    notable: (Vec<SweepRunRow>, Vec<SweepRunRow>),
+) -> Result<SweepData> {
+    let mut data = SweepData {
+        heatmaps: Vec::new(),
+        lines: Vec::new(),
+        ecdfs: Vec::new(),
+        worst: notable.0,
+        failed: notable.1,
+    };
+    let metrics = [
+        (WORST_METRIC, "steady max |e| (rad)", "steady_error", true),
+        (
+            "settling_s_0.05",
+            "settling time below 0.05 rad (s)",
+            "settling",
+            false,
+        ),
+    ];
     if !m.grid.is_empty() {
         let nx = m.grid[0].values.len();
         let ny = m.grid.get(1).map_or(1, |g| g.values.len());
@@ -900,7 +898,8 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
     m.merged_from = args.dirs.iter().map(|d| d.display().to_string()).collect();
     m.state = "complete".into();
     let rerun_base = format!("armctl sweep {}", m.sweep_file);
-    let (worst, first_failed) = worst_run(&results, &rerun_base, &args.out)?;
+    let (worst_rows, failed_rows) = notable_runs(&m, &results)?;
+    let (worst, first_failed) = manifest_runs(&worst_rows, &failed_rows, &rerun_base, &args.out);
     let (wall, done, threads) =
         manifests
             .iter()
@@ -926,7 +925,7 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
     });
     write_json(&args.out.join("sweep.json"), &m)?;
     let mut files = vec![results.clone(), args.out.join("sweep.json")];
-    let data = sweep_data(&m, &results)?;
+    let data = sweep_data(&m, &results, (worst_rows, failed_rows))?;
     if !args.no_figures {
         files.extend(sweep_figures(&data, &args.out)?);
     }
@@ -979,13 +978,14 @@ struct PhaseTimes {
 
 fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
     let total = sweep.total();
+    let params = sweep.param_names().len();
     let start = Instant::now();
     let checksum: usize = pool.install(|| {
         (0..runs)
             .into_par_iter()
             .map_init(Trajectory::default, |traj, k| {
                 let rec = sweep.run(k % total, traj);
-                rec.csv_line(sweep.dof, sweep.param_names().len()).len()
+                rec.csv_line(sweep.dof, params).len()
             })
             .sum()
     });
@@ -999,11 +999,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
         bail!("`--runs` must be at least 1");
     }
     let sweep = Sweep::from_file(&args.file)?;
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let threads = threads_or_all(args.threads);
     let total = sweep.total();
     // Phases, one thread.
     let mut ph = PhaseTimes::default();
