@@ -336,3 +336,103 @@ fn perturbed_urdf_thesis_arm_equals_the_perturbed_closed_form() {
         .to_string()
         .contains("positive"));
 }
+
+/// A branching tree with a prismatic joint, a skew axis and rotated origins: every path of the joint transforms and
+/// of the world-frame algorithms (joints on different branches, composite sums over subtrees).
+const TREE_URDF: &str = r#"<robot name="tree">
+  <link name="base"/>
+  <link name="a"><inertial><origin xyz="0.1 0.02 0.3" rpy="0.1 0.2 0.3"/><mass value="2.0"/>
+    <inertia ixx="0.05" ixy="0.001" ixz="0.002" iyy="0.04" iyz="0.003" izz="0.03"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0.2 0 0.05"/><mass value="1.2"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.025"/></inertial></link>
+  <link name="c"><inertial><origin xyz="0 0.15 0"/><mass value="0.8"/>
+    <inertia ixx="0.01" ixy="0.0005" ixz="0" iyy="0.012" iyz="0" izz="0.011"/></inertial></link>
+  <link name="d"><inertial><origin xyz="0.05 0.05 0.1"/><mass value="0.5"/>
+    <inertia ixx="0.004" ixy="0" ixz="0.0002" iyy="0.005" iyz="0" izz="0.006"/></inertial></link>
+  <link name="e"><inertial><origin xyz="0 0 0.1"/><mass value="0.3"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="j_a" type="revolute"><parent link="base"/><child link="a"/><origin xyz="0 0 0.2" rpy="0 0 0.4"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j_b" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0.3 0 0.4" rpy="1.5707963 0 0"/>
+    <axis xyz="0 -1 0"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <joint name="j_c" type="continuous"><parent link="a"/><child link="c"/><origin xyz="-0.1 0.2 0.3" rpy="0.3 -0.2 0.1"/>
+    <axis xyz="0.6 0 0.8"/></joint>
+  <joint name="j_d" type="prismatic"><parent link="c"/><child link="d"/><origin xyz="0 0.3 0"/>
+    <axis xyz="0 1 0"/><limit lower="-0.5" upper="0.5" effort="10" velocity="1"/></joint>
+  <joint name="j_e" type="revolute"><parent link="b"/><child link="e"/><origin xyz="0.25 0 0" rpy="0 0.7 0"/>
+    <axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+</robot>"#;
+
+/// The Coriolis matrix and gravity of the world-frame algorithms against their defining identities, on the Panda,
+/// the UR5 and a branching tree: `C v = nle - G`, `Mdot = C + C^T` (central differences of CRBA along `v`),
+/// `C(q, x) y = C(q, y) x` (Christoffel symmetry, which with the first identity makes `C` unique), and the
+/// dedicated gravity pass equal to `rnea(q, 0, 0)`.
+#[test]
+fn coriolis_and_gravity_satisfy_their_identities() {
+    // Central differences of CRBA with step H: truncation O(H^2) plus rounding O(eps / H).
+    const H: f64 = 1e-6;
+    const FD_TOL: f64 = 1e-7;
+    let tree = urdf::parse(TREE_URDF, Vector3::new(0.0, 0.0, -9.81)).unwrap();
+    assert_eq!(tree.nv(), 5);
+    let mut models = vec![tree];
+    for name in ["panda", "ur5"] {
+        let text = std::fs::read_to_string(assets(&format!("urdf/{name}.urdf"))).unwrap();
+        models.push(urdf::parse(&text, Vector3::new(0.3, -0.2, -9.81)).unwrap());
+    }
+    let mut s = 11u64;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    for model in &models {
+        let n = model.nv();
+        let mut data = Data::new(model);
+        for _ in 0..20 {
+            let q: Vec<f64> = (0..n).map(|_| 3.0 * next()).collect();
+            let v: Vec<f64> = (0..n).map(|_| 2.0 * next()).collect();
+            let x: Vec<f64> = (0..n).map(|_| 2.0 * next()).collect();
+            let zero = vec![0.0; n];
+            let what = &model.name;
+            let g = gravity(model, &mut data, &q).unwrap().to_vec();
+            close(
+                &format!("{what} G"),
+                &g,
+                rnea(model, &mut data, &q, &zero, &zero).unwrap(),
+            );
+            let nle = nonlinear_effects(model, &mut data, &q, &v)
+                .unwrap()
+                .to_vec();
+            let c = coriolis_matrix(model, &mut data, &q, &v).unwrap().to_vec();
+            let cv: Vec<f64> = (0..n)
+                .map(|r| (0..n).map(|k| c[r * n + k] * v[k]).sum())
+                .collect();
+            let h: Vec<f64> = nle.iter().zip(&g).map(|(a, b)| a - b).collect();
+            close(&format!("{what} C v"), &cv, &h);
+            // C(q, v) x against C(q, x) v.
+            let cx = coriolis_matrix(model, &mut data, &q, &x).unwrap().to_vec();
+            let c_v_x: Vec<f64> = (0..n)
+                .map(|r| (0..n).map(|k| c[r * n + k] * x[k]).sum())
+                .collect();
+            let c_x_v: Vec<f64> = (0..n)
+                .map(|r| (0..n).map(|k| cx[r * n + k] * v[k]).sum())
+                .collect();
+            close(&format!("{what} symmetry"), &c_v_x, &c_x_v);
+            let plus: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a + H * b).collect();
+            let minus: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a - H * b).collect();
+            let mp = crba(model, &mut data, &plus).unwrap().to_vec();
+            let mm = crba(model, &mut data, &minus).unwrap().to_vec();
+            let mdot = mass_matrix_dot(model, &mut data, &q, &v).unwrap().to_vec();
+            let scale = mdot.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+            for k in 0..n * n {
+                let fd = (mp[k] - mm[k]) / (2.0 * H);
+                assert!(
+                    (fd - mdot[k]).abs() <= FD_TOL * scale,
+                    "{what} Mdot[{k}]: {} vs finite differences {fd}",
+                    mdot[k]
+                );
+            }
+        }
+    }
+}

@@ -12,7 +12,7 @@ use super::check_len;
 use super::crba::crba;
 use super::rnea::nonlinear_effects;
 use crate::model::spatial::Transform;
-use crate::model::{joint_transform, motion_subspace, Data, Model};
+use crate::model::{motion_subspace, parent_from_body, Data, Model};
 use crate::DynamicsError;
 use nalgebra::{Matrix6, Vector3, Vector6};
 
@@ -48,7 +48,7 @@ pub fn aba<'d>(
     check_len("tau", tau.len(), n)?;
     for i in 0..n {
         let j = &model.joints[i];
-        let x = j.origin.then(&joint_transform(j, q[i]));
+        let x = parent_from_body(j, q[i]);
         data.parent_from_body[i] = x;
         let pv = j
             .parent

@@ -1,94 +1,22 @@
-//! The Christoffel-consistent Coriolis matrix `C(q, v)` and `Mdot = C + C^T`, by the bilinear form of RNEA.
+//! The Christoffel-consistent Coriolis matrix `C(q, v)` and `Mdot = C + C^T`, O(n^2), in world coordinates.
 //!
-//! `h(v) = rnea(q, v, 0) - rnea(q, 0, 0) = C(q, v) v` is a quadratic form in `v` whose symmetric bilinear form is
-//! `Gamma(x, y) = C(q, x) y` with the Christoffel symbols `c_ijk` (symmetric in `i, j`). Column `j` of `C(q, v)` is
-//! `Gamma(v, e_j)`, computed by one bilinear RNEA pass on the transforms of `q` (computed once): `nv` passes without
-//! gravity or joint accelerations, O(n^2). This is the `C` that makes `Mdot - 2C` skew-symmetric.
-//! Reads `Model`; writes `data.coriolis` (row-major nv x nv), `data.mass_dot`, and, through RNEA, the RNEA fields.
+//! With world-frame Jacobians `J_k` of the bodies, `M = sum_k J_k^T I_k J_k`, and
+//! `C = sum_k J_k^T (I_k dJ_k/dt + B_k J_k)` with `B_k = (dI_k/dt + K(I_k V_k)) / 2`, where `dI/dt = V x* I - I V x`
+//! and `K(F)` is the skew map `x -> x x* F`. Then `C + C^T = Mdot` (the `K` parts cancel) and
+//! `C v = sum_k J_k^T (I_k Jdot_k v + V_k x* I_k V_k)` (the velocity-product forces), and `C(q, x) y` is symmetric
+//! in `x, y`: the Christoffel symbols. Summing over the subtree of the deeper joint `i` of a pair gives, with the
+//! composites `Ic_i`, `dIc_i/dt` and momentum `Fc_i = sum I_k V_k`,
+//! `C_ji = S_j . (Ic_i dS_i + Bc_i S_i)` and `C_ij = dS_j . (Ic_i S_i) + S_j . (Bc_i^T S_i)` for `j = i` and every
+//! ancestor `j` of `i` (`Bc_i S = (dIc_i/dt S + S x* Fc_i) / 2`, `Bc_i^T S = (dIc_i/dt S - S x* Fc_i) / 2`).
+//! Reads `Model`; writes `data.coriolis` (row-major nv x nv), `data.mass_dot`, and the world-frame fields of the
+//! forward pass (`data.vel`, `data.acc`, `data.force`, `data.composite`, `data.composite_rate`, `data.subspace`).
+//! Cross-checked against Pinocchio's reference vectors, `C v = nle - G`, `Mdot = C + C^T` by finite differences of
+//! CRBA, and the symmetry `C(q, x) y = C(q, y) x`.
 
 use super::check_len;
+use super::world::{pair, world_velocities};
 use crate::model::{Data, Model};
 use crate::DynamicsError;
-
-/// One pass of the symmetric bilinear form of RNEA's velocity terms, `Gamma(x, y)` with `Gamma(v, v) = C(q, v) v`,
-/// on the transforms already in `data.parent_from_body`: velocities `V_x`, `V_y` propagate linearly, the
-/// velocity-product acceleration is `(V_x x S y_i + V_y x S x_i) / 2` and the bias force
-/// `(V_x x* I V_y + V_y x* I V_x) / 2`; no gravity, no joint acceleration. The result goes to `out` (nv).
-fn bilinear_pass(model: &Model, data: &mut Data, x: &[f64], y: &[f64], out: &mut [f64]) {
-    let n = model.nv();
-    let zero = nalgebra::Vector3::zeros();
-    for i in 0..n {
-        let j = &model.joints[i];
-        let xf = data.parent_from_body[i];
-        let (sw, sv) = crate::model::motion_subspace(j);
-        let (pvx, pvy, pa) = match j.parent {
-            Some(p) => (data.vel[p], data.force[p], data.acc[p]),
-            None => ((zero, zero), (zero, zero), (zero, zero)),
-        };
-        // data.vel holds V_x, data.force (temporarily) V_y, data.acc the bilinear acceleration.
-        let (wx0, vx0) = xf.motion_to_child(&pvx.0, &pvx.1);
-        let (wy0, vy0) = xf.motion_to_child(&pvy.0, &pvy.1);
-        let (wx, vx) = (wx0 + sw * x[i], vx0 + sv * x[i]);
-        let (wy, vy) = (wy0 + sw * y[i], vy0 + sv * y[i]);
-        let (aw0, av0) = xf.motion_to_child(&pa.0, &pa.1);
-        let (cwy, cvy) = (sw * y[i], sv * y[i]);
-        let (cwx, cvx) = (sw * x[i], sv * x[i]);
-        let aw = aw0 + (wx.cross(&cwy) + wy.cross(&cwx)) * 0.5;
-        let av = av0 + (wx.cross(&cvy) + vx.cross(&cwy) + wy.cross(&cvx) + vy.cross(&cwx)) * 0.5;
-        data.vel[i] = (wx, vx);
-        data.force[i] = (wy, vy);
-        data.acc[i] = (aw, av);
-    }
-    // Forces, tip to base: f_i = I a_i + (V_x x* I V_y + V_y x* I V_x) / 2, accumulated into the parents.
-    for i in 0..n {
-        let inertia = &model.inertias[i];
-        let (wx, vx) = data.vel[i];
-        let (wy, vy) = data.force[i];
-        let (aw, av) = data.acc[i];
-        let (hnx, hfx) = inertia.apply(&wx, &vx);
-        let (hny, hfy) = inertia.apply(&wy, &vy);
-        let (fa_n, fa_f) = inertia.apply(&aw, &av);
-        let bn = (wx.cross(&hny) + vx.cross(&hfy) + wy.cross(&hnx) + vy.cross(&hfx)) * 0.5;
-        let bf = (wx.cross(&hfy) + wy.cross(&hfx)) * 0.5;
-        // Reuse data.acc for the force (the accelerations are no longer needed below this body's children,
-        // which were all visited first in the forward order).
-        data.acc[i] = (fa_n + bn, fa_f + bf);
-    }
-    for i in (0..n).rev() {
-        let j = &model.joints[i];
-        let (sw, sv) = crate::model::motion_subspace(j);
-        let (fnn, ff) = data.acc[i];
-        out[i] = sw.dot(&fnn) + sv.dot(&ff);
-        if let Some(p) = j.parent {
-            let (pn, pf) = data.parent_from_body[i].force_to_parent(&fnn, &ff);
-            data.acc[p].0 += pn;
-            data.acc[p].1 += pf;
-        }
-    }
-}
-
-fn columns(
-    model: &Model,
-    data: &mut Data,
-    q: &[f64],
-    v: &[f64],
-    s: &mut [f64],
-) -> Result<(), DynamicsError> {
-    let n = model.nv();
-    super::kinematics::forward_kinematics(model, data, q)?;
-    let (e, rest) = s.split_at_mut(n);
-    let col = &mut rest[..n];
-    e.fill(0.0);
-    for j in 0..n {
-        e[j] = 1.0;
-        bilinear_pass(model, data, v, e, col);
-        e[j] = 0.0;
-        for k in 0..n {
-            data.coriolis[k * n + j] = col[k];
-        }
-    }
-    Ok(())
-}
 
 /// `C(q, v)` (nv x nv, row-major) into `data.coriolis`.
 ///
@@ -103,11 +31,35 @@ pub fn coriolis_matrix<'d>(
     let n = model.nv();
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
-    // The scratch buffer is moved out for the duration (no allocation) and put back.
-    let mut scratch = std::mem::take(&mut data.scratch);
-    let result = columns(model, data, q, v, &mut scratch);
-    data.scratch = scratch;
-    result?;
+    world_velocities(model, data, q, v);
+    data.coriolis.fill(0.0);
+    for i in (0..n).rev() {
+        let (s, ds) = (data.subspace[i], data.acc[i]);
+        let (ic, rate, fc) = (data.composite[i], data.composite_rate[i], data.force[i]);
+        let f2 = ic.apply(&s.0, &s.1);
+        let ids = ic.apply(&ds.0, &ds.1);
+        let rate_s = rate.apply(&s.0, &s.1);
+        // S x* Fc = (s_w x n + s_v x f, s_w x f).
+        let k = (s.0.cross(&fc.0) + s.1.cross(&fc.1), s.0.cross(&fc.1));
+        let f1 = (
+            ids.0 + (rate_s.0 + k.0) * 0.5,
+            ids.1 + (rate_s.1 + k.1) * 0.5,
+        );
+        let f3 = ((rate_s.0 - k.0) * 0.5, (rate_s.1 - k.1) * 0.5);
+        data.coriolis[i * n + i] = pair(&s, &f1);
+        let mut j = i;
+        while let Some(p) = model.joints[j].parent {
+            j = p;
+            data.coriolis[j * n + i] = pair(&data.subspace[j], &f1);
+            data.coriolis[i * n + j] = pair(&data.acc[j], &f2) + pair(&data.subspace[j], &f3);
+        }
+        if let Some(p) = model.joints[i].parent {
+            data.composite[p] = data.composite[p].add(&ic);
+            data.composite_rate[p] = data.composite_rate[p].add(&rate);
+            data.force[p].0 += fc.0;
+            data.force[p].1 += fc.1;
+        }
+    }
     Ok(&data.coriolis)
 }
 

@@ -4,7 +4,7 @@
 
 use super::check_len;
 use crate::model::spatial::Transform;
-use crate::model::{joint_transform, Data, Model};
+use crate::model::{parent_from_body, Data, Model};
 use crate::DynamicsError;
 
 /// Updates the body transforms for `q` (nv).
@@ -14,7 +14,7 @@ use crate::DynamicsError;
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(), DynamicsError> {
     check_len("q", q.len(), model.nv())?;
     for (i, j) in model.joints.iter().enumerate() {
-        let x = j.origin.then(&joint_transform(j, q[i]));
+        let x = parent_from_body(j, q[i]);
         data.parent_from_body[i] = x;
         data.world_from_body[i] = match j.parent {
             Some(p) => data.world_from_body[p].then(&x),

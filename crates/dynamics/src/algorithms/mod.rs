@@ -7,6 +7,7 @@ pub mod ik;
 pub mod jacobian;
 pub mod kinematics;
 pub mod rnea;
+mod world;
 
 use crate::DynamicsError;
 

@@ -6,7 +6,7 @@
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
 use super::check_len;
-use crate::model::{joint_transform, motion_subspace, Data, Model};
+use crate::model::{motion_subspace, parent_from_body, project, Data, Model};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
@@ -28,7 +28,7 @@ pub fn rnea<'d>(
     let base_acc = (Vector3::zeros(), -model.gravity);
     for i in 0..n {
         let j = &model.joints[i];
-        let x = j.origin.then(&joint_transform(j, q[i]));
+        let x = parent_from_body(j, q[i]);
         data.parent_from_body[i] = x;
         let (pv, pa) = match j.parent {
             Some(p) => (data.vel[p], data.acc[p]),
@@ -52,9 +52,8 @@ pub fn rnea<'d>(
     }
     for i in (0..n).rev() {
         let j = &model.joints[i];
-        let (sw, sv) = motion_subspace(j);
         let (fnn, ff) = data.force[i];
-        data.tau[i] = sw.dot(&fnn) + sv.dot(&ff);
+        data.tau[i] = project(j, &fnn, &ff);
         if let Some(p) = j.parent {
             let (pn, pf) = data.parent_from_body[i].force_to_parent(&fnn, &ff);
             data.force[p].0 += pn;
@@ -64,34 +63,65 @@ pub fn rnea<'d>(
     Ok(&data.tau)
 }
 
-/// `rnea(q, v, 0)`, or `rnea(q, 0, 0)` without `v`, with the zero vectors taken from `data.scratch` (moved out for
-/// the call and put back, so nothing allocates whatever nv is).
+/// `rnea(q, v, 0)`, with the zero vector taken from `data.scratch` (moved out for the call and put back, so nothing
+/// allocates whatever nv is).
 fn rnea_zero_acceleration<'d>(
     model: &Model,
     data: &'d mut Data,
     q: &[f64],
-    v: Option<&[f64]>,
+    v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
     let n = model.nv();
     let mut scratch = std::mem::take(&mut data.scratch);
     let zeros = &mut scratch[..n];
     zeros.fill(0.0);
-    let result = rnea(model, data, q, v.unwrap_or(zeros), zeros).map(|_| ());
+    let result = rnea(model, data, q, v, zeros).map(|_| ());
     data.scratch = scratch;
     result?;
     Ok(&data.tau)
 }
 
-/// Generalized gravity `G(q) = rnea(q, 0, 0)` into `data.tau`.
+/// Generalized gravity `G(q) = rnea(q, 0, 0)` into `data.tau`, by a pass that carries only what gravity needs.
+///
+/// With `v = a = 0` every body's spatial acceleration is the pure linear `gamma_i = R_i^T (-g)` (gravity expressed
+/// in body `i`), so the force the subtree of body `i` transmits through its joint is `(H_i x gamma_i, m_i gamma_i)`
+/// with the subtree's mass `m_i` and first moment `H_i` about the body origin: forward pass `gamma_i`, backward
+/// pass `m_i, H_i` (`H_p += R_i H_i + p_i m_i`) and `G_i = S_i^T (H_i x gamma_i, m_i gamma_i)`.
+/// Writes `data.parent_from_body`, `data.acc` (`gamma_i` as the linear part) and `data.composite` (`m_i`, `H_i`).
 ///
 /// # Errors
-/// As [`rnea`].
+/// [`DynamicsError::Dimension`] when `q` has the wrong length.
 pub fn gravity<'d>(
     model: &Model,
     data: &'d mut Data,
     q: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    rnea_zero_acceleration(model, data, q, None)
+    let n = model.nv();
+    check_len("q", q.len(), n)?;
+    for i in 0..n {
+        let j = &model.joints[i];
+        let x = parent_from_body(j, q[i]);
+        let up = match j.parent {
+            Some(p) => data.acc[p].1,
+            None => -model.gravity,
+        };
+        data.acc[i].1 = x.rot.tr_mul(&up);
+        data.parent_from_body[i] = x;
+        data.composite[i].m = model.inertias[i].m;
+        data.composite[i].h = model.inertias[i].h;
+    }
+    for i in (0..n).rev() {
+        let j = &model.joints[i];
+        let (m, h) = (data.composite[i].m, data.composite[i].h);
+        let up = data.acc[i].1;
+        data.tau[i] = project(j, &h.cross(&up), &(up * m));
+        if let Some(p) = j.parent {
+            let x = &data.parent_from_body[i];
+            data.composite[p].m += m;
+            data.composite[p].h += x.rot * h + x.pos * m;
+        }
+    }
+    Ok(&data.tau)
 }
 
 /// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau`.
@@ -104,5 +134,5 @@ pub fn nonlinear_effects<'d>(
     q: &[f64],
     v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    rnea_zero_acceleration(model, data, q, Some(v))
+    rnea_zero_acceleration(model, data, q, v)
 }

@@ -126,8 +126,12 @@ pub struct Data {
     pub force: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Joint torques (nv), written by RNEA.
     pub tau: Vec<f64>,
-    /// Composite inertias (CRBA).
+    /// Composite inertias (CRBA and the Coriolis matrix: world frame; gravity: mass and first moment only).
     pub composite: Vec<Inertia>,
+    /// Composite inertia rates `dI/dt` in the world frame (Coriolis matrix).
+    pub composite_rate: Vec<Inertia>,
+    /// Joint motion subspaces `S_i` in world coordinates (CRBA, Coriolis matrix).
+    pub subspace: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Joint-space inertia, row-major nv x nv (CRBA; its Cholesky factor after `forward_dynamics_cholesky`).
     pub mass: Vec<f64>,
     /// Articulated inertias (ABA).
@@ -159,6 +163,8 @@ impl Data {
             force: vec![zero; n],
             tau: vec![0.0; n],
             composite: vec![Inertia::zero(); n],
+            composite_rate: vec![Inertia::zero(); n],
+            subspace: vec![zero; n],
             mass: vec![0.0; n * n],
             coriolis: vec![0.0; n * n],
             mass_dot: vec![0.0; n * n],
@@ -171,18 +177,47 @@ impl Data {
     }
 }
 
-/// The joint's own motion at position `q`: `(rotation, translation)` from the joint frame to the body frame.
-#[inline]
-pub(crate) fn joint_transform(j: &Joint, q: f64) -> Transform {
+/// The transform from the parent body to body `i` at joint position `q`: the fixed `origin` followed by the joint's
+/// own motion (rotation by `q` about the axis, or translation by `q` along it).
+///
+/// Axes along a coordinate direction (the usual URDF `0 0 1`, `1 0 0`, `0 -1 0`, ...) take a short path that mixes
+/// two columns of the origin's rotation; other axes use Rodrigues' formula. Both are exact up to rounding.
+#[inline(always)]
+pub(crate) fn parent_from_body(j: &Joint, q: f64) -> Transform {
+    let o = &j.origin;
     match j.kind {
-        JointType::Revolute => Transform {
-            rot: spatial::axis_angle(&j.axis, q),
-            pos: Vector3::zeros(),
-        },
         JointType::Prismatic => Transform {
-            rot: nalgebra::Matrix3::identity(),
-            pos: j.axis * q,
+            rot: o.rot,
+            pos: o.pos + o.rot * (j.axis * q),
         },
+        JointType::Revolute => {
+            let a = &j.axis;
+            // (first, second) columns rotated into each other, in the order of a right-handed turn.
+            let plane = if a.x == 0.0 && a.y == 0.0 {
+                Some((0, 1, a.z))
+            } else if a.y == 0.0 && a.z == 0.0 {
+                Some((1, 2, a.x))
+            } else if a.x == 0.0 && a.z == 0.0 {
+                Some((2, 0, a.y))
+            } else {
+                None
+            };
+            match plane {
+                Some((u, w, sign)) if sign.abs() == 1.0 => {
+                    let (s, c) = crate::trig::sin_cos(q);
+                    let s = s * sign;
+                    let (cu, cw) = (o.rot.column(u).into_owned(), o.rot.column(w).into_owned());
+                    let mut rot = o.rot;
+                    rot.set_column(u, &(cu * c + cw * s));
+                    rot.set_column(w, &(cw * c - cu * s));
+                    Transform { rot, pos: o.pos }
+                }
+                _ => Transform {
+                    rot: o.rot * spatial::axis_angle(a, q),
+                    pos: o.pos,
+                },
+            }
+        }
     }
 }
 
@@ -192,5 +227,14 @@ pub(crate) fn motion_subspace(j: &Joint) -> (Vector3<f64>, Vector3<f64>) {
     match j.kind {
         JointType::Revolute => (j.axis, Vector3::zeros()),
         JointType::Prismatic => (Vector3::zeros(), j.axis),
+    }
+}
+
+/// `S^T f`: the component of the force `(n, f)` (body frame) along the joint's motion subspace.
+#[inline(always)]
+pub(crate) fn project(j: &Joint, n: &Vector3<f64>, f: &Vector3<f64>) -> f64 {
+    match j.kind {
+        JointType::Revolute => j.axis.dot(n),
+        JointType::Prismatic => j.axis.dot(f),
     }
 }

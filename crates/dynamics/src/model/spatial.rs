@@ -118,16 +118,37 @@ impl Inertia {
     }
 
     /// The same inertia expressed in the parent frame of `x` (the inertia lives in `x`'s child frame).
+    ///
+    /// `h' = R h + m p` and `I' = R I R^T + 2 (p . z) 1 - (p z^T + z p^T)` with `z = R h + m p / 2` (the parallel-axis
+    /// shift of the first moment and the mass in one symmetric term); `R I R^T` is formed entry by entry for the
+    /// six distinct entries, `(R I R^T)_ab = r_a . (I r_b)` with the rows `r_a` of `R`.
+    #[inline]
     pub fn to_parent(&self, x: &Transform) -> Inertia {
         let rh = x.rot * self.h;
-        let r = &x.pos;
-        let shift = k_matrix(r) * self.m + Matrix3::identity() * (2.0 * r.dot(&rh))
-            - r * rh.transpose()
-            - rh * r.transpose();
+        let p = &x.pos;
+        let z = rh + p * (0.5 * self.m);
+        let pz = 2.0 * p.dot(&z);
+        let rows = [
+            Vector3::new(x.rot[(0, 0)], x.rot[(0, 1)], x.rot[(0, 2)]),
+            Vector3::new(x.rot[(1, 0)], x.rot[(1, 1)], x.rot[(1, 2)]),
+            Vector3::new(x.rot[(2, 0)], x.rot[(2, 1)], x.rot[(2, 2)]),
+        ];
+        let ir = [self.i * rows[0], self.i * rows[1], self.i * rows[2]];
+        let mut i = Matrix3::zeros();
+        for a in 0..3 {
+            for b in a..3 {
+                let mut e = rows[a].dot(&ir[b]) - (p[a] * z[b] + z[a] * p[b]);
+                if a == b {
+                    e += pz;
+                }
+                i[(a, b)] = e;
+                i[(b, a)] = e;
+            }
+        }
         Inertia {
             m: self.m,
-            h: rh + r * self.m,
-            i: x.rot * self.i * x.rot.transpose() + shift,
+            h: rh + p * self.m,
+            i,
         }
     }
 

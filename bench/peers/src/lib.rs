@@ -1,0 +1,54 @@
+//! Shared set-up of the peer benchmarks: the robots, their tip frames and the seeded random states, identical to the
+//! states of `scripts/peers/pinocchio_timing.cpp` (same generator, same order), so that every engine is timed on
+//! the same inputs.
+#![warn(missing_docs)]
+
+use armctl_dynamics::model::{urdf, Model};
+use nalgebra::Vector3;
+
+/// The robots of the comparison (files `assets/urdf/NAME.urdf`) and the frame their Jacobian benchmark uses.
+pub const ROBOTS: [(&str, &str); 3] = [
+    ("planar2", "tip"),
+    ("ur5", "tool0"),
+    ("panda", "panda_hand_tcp"),
+];
+
+/// Number of states each benchmark cycles through.
+pub const STATES: usize = 64;
+
+/// Path of the bundled URDF `name`.
+pub fn urdf_path(name: &str) -> String {
+    format!(
+        "{}/../../assets/urdf/{name}.urdf",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// armctl's model of the bundled robot `name`, gravity `(0, 0, -9.81)`.
+///
+/// # Panics
+/// When the bundled file is missing or invalid (a broken checkout).
+pub fn model(name: &str) -> Model {
+    let text = std::fs::read_to_string(urdf_path(name)).expect("bundled URDF");
+    urdf::parse(&text, Vector3::new(0.0, 0.0, -9.81)).expect("bundled URDF parses")
+}
+
+/// `STATES` states `[q, v, a]` of `n` joints: a 64-bit LCG seeded with 7, the top 53 bits mapped to `[-1, 1)`,
+/// `q = 3 u`, `v = 2 u`, `a = 2 u`, drawn in that order state by state.
+pub fn states(n: usize) -> Vec<[Vec<f64>; 3]> {
+    let mut s = 7u64;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    (0..STATES)
+        .map(|_| {
+            let q = (0..n).map(|_| 3.0 * next()).collect();
+            let v = (0..n).map(|_| 2.0 * next()).collect();
+            let a = (0..n).map(|_| 2.0 * next()).collect();
+            [q, v, a]
+        })
+        .collect()
+}
