@@ -467,3 +467,110 @@ pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
         l_m: 2.0 * kc,
     }
 }
+
+/// Robot constants of a URDF/DH arm: RIGOROUS by interval branch-and-bound ([`crate::rigorous`]) where the search
+/// gives a usable bound, else the sampled ESTIMATEs of [`sampled_constants`], with the reason in the method.
+///
+/// `lambda_m`, `lambda_M` and `k_C` come from one search over the joints not attached to the base; they are used
+/// together when the rigorous `lambda_m` is positive (a non-positive lower bound proves nothing), else all three are
+/// the estimates and the method names the rigorous bounds reached. `k_g` and `G-bar` come from a search over every
+/// joint; their bounds are valid whatever the budget, so they are RIGOROUS whenever the search runs. Each method
+/// states the boxes evaluated and the gap to the best value sampled at box centres.
+pub fn model_constants<const N: usize>(
+    arm: &armctl_dynamics::urdf_arm::UrdfArm<N>,
+    rigor: &crate::rigorous::RigorOptions,
+) -> RobotConstants {
+    use crate::rigorous::{gravity_bounds, inertia_bounds, Bound};
+    let sampled = sampled_constants(arm, 2000, 1);
+    let model = arm.model();
+    let describe = |b: &Bound, boxes: usize, converged: bool, what: &str| {
+        format!(
+            "interval branch-and-bound over {what}: {boxes} boxes, {}; within {:.1} % of the best value at a box centre ({})",
+            if converged { "converged" } else { "budget reached" },
+            100.0 * b.gap(),
+            fmt_sig(b.sample),
+        )
+    };
+    let mut rc = sampled.clone();
+    match inertia_bounds::<N>(model, rigor) {
+        Ok(ib) if ib.lambda_m.bound > 0.0 => {
+            let what = format!(
+                "{} joint angles (base joints omitted: M does not depend on them)",
+                ib.dims
+            );
+            rc.lambda_m = Labeled::new(
+                ib.lambda_m.bound,
+                Label::Rigorous,
+                describe(&ib.lambda_m, ib.boxes, ib.converged, &what),
+            );
+            rc.lambda_big_m = Labeled::new(
+                ib.lambda_big_m.bound,
+                Label::Rigorous,
+                describe(&ib.lambda_big_m, ib.boxes, ib.converged, &what),
+            );
+            rc.k_c = Labeled::new(
+                ib.k_c.bound,
+                Label::Rigorous,
+                format!(
+                    "Gamma-bound sqrt(sum_k |Gamma_k|^2), {}",
+                    describe(&ib.k_c, ib.boxes, ib.converged, &what)
+                ),
+            );
+            rc.l_m = 2.0 * ib.k_c.bound;
+        }
+        Ok(ib) => {
+            let note = format!(
+                "; the rigorous search ({} boxes over {} angles) reached only lambda_m >= {}, lambda_M <= {}, k_C <= {}",
+                ib.boxes,
+                ib.dims,
+                fmt_sig(ib.lambda_m.bound),
+                fmt_sig(ib.lambda_big_m.bound),
+                fmt_sig(ib.k_c.bound)
+            );
+            rc.lambda_m.method.push_str(&note);
+            rc.lambda_big_m.method.push_str(&note);
+            rc.k_c.method.push_str(&note);
+        }
+        Err(e) => {
+            let note = format!("; no rigorous bound: {e}");
+            rc.lambda_m.method.push_str(&note);
+            rc.lambda_big_m.method.push_str(&note);
+            rc.k_c.method.push_str(&note);
+        }
+    }
+    match gravity_bounds::<N>(model, rigor) {
+        Ok(gb) => {
+            let what = format!("all {N} joint angles");
+            rc.k_g = Labeled::new(
+                gb.k_g.bound,
+                Label::Rigorous,
+                format!(
+                    "|dG/dq|_2 from interval derivatives, {}",
+                    describe(&gb.k_g, gb.boxes, gb.converged, &what)
+                ),
+            );
+            rc.g_bar = Labeled::new(
+                gb.g_bar.bound,
+                Label::Rigorous,
+                describe(&gb.g_bar, gb.boxes, gb.converged, &what),
+            );
+        }
+        Err(e) => {
+            rc.k_g.method.push_str(&format!("; no rigorous bound: {e}"));
+            rc.g_bar
+                .method
+                .push_str(&format!("; no rigorous bound: {e}"));
+        }
+    }
+    rc
+}
+
+/// Five significant digits, for method strings.
+fn fmt_sig(x: f64) -> String {
+    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) {
+        format!("{x:.4e}")
+    } else {
+        let digits = (4 - x.abs().max(1e-300).log10().floor() as i32).clamp(0, 8) as usize;
+        format!("{x:.digits$}")
+    }
+}

@@ -19,6 +19,8 @@ pub mod certificate;
 pub mod check_model;
 pub mod constants;
 pub mod evidence;
+pub mod interval;
+pub mod rigorous;
 pub mod scenario;
 pub mod tune;
 

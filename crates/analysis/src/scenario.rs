@@ -31,6 +31,8 @@ pub struct CertifyOptions {
     pub velocity_limit: Option<f64>,
     /// Sampling interval of the trajectory constants (s).
     pub trajectory_dt: f64,
+    /// Branch-and-bound budget of the rigorous robot constants of URDF/DH arms.
+    pub rigor: crate::rigorous::RigorOptions,
 }
 
 impl Default for CertifyOptions {
@@ -41,6 +43,7 @@ impl Default for CertifyOptions {
             simulate: false,
             velocity_limit: None,
             trajectory_dt: 5e-6,
+            rigor: crate::rigorous::RigorOptions::default(),
         }
     }
 }
@@ -178,7 +181,7 @@ pub fn certify_scenario(
             let tc =
                 trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
             let extras = Extras {
-                rc: crate::constants::sampled_constants(&s.plant, 2000, 1),
+                rc: crate::constants::model_constants(&s.plant, &opts.rigor),
                 delta_g_bar: None,
                 k1_tight: None,
                 min_det_j: None,

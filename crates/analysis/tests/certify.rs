@@ -256,3 +256,94 @@ fn set_points_use_takegaki_arimoto() {
     let ev = r.simulation.unwrap();
     assert!(ev.observed_rate.unwrap() > 0.0);
 }
+
+/// The interval branch-and-bound constants of the thesis arm as URDF bracket the closed form's EXACT values from the
+/// safe side and lie within the search tolerance of them; the URDF scenario's certificate labels them RIGOROUS.
+#[test]
+fn rigorous_urdf_constants_bracket_the_closed_form() {
+    use armctl_analysis::constants::{model_constants, planar2_constants, Label};
+    use armctl_analysis::rigorous::RigorOptions;
+    // The search stops within 2 % of its samples; the Gamma-bound on k_C is itself looser than the exact k_C.
+    const SEARCH_TOL: f64 = 0.021;
+    const GAMMA_BOUND_RATIO: f64 = 1.25;
+    let path = format!(
+        "{}/../../scenarios/planar2-urdf.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let setup = sc.build().unwrap();
+    let armctl_sim::scenario::Setup::Urdf2(s) = &setup else {
+        panic!("planar2-urdf builds a 2-joint URDF arm");
+    };
+    let rigorous = model_constants(&s.plant, &RigorOptions::default());
+    let exact = planar2_constants(&Planar2::thesis());
+    for (name, r, e) in [
+        ("lambda_M", &rigorous.lambda_big_m, &exact.lambda_big_m),
+        ("k_g", &rigorous.k_g, &exact.k_g),
+        ("G-bar", &rigorous.g_bar, &exact.g_bar),
+    ] {
+        assert_eq!(r.label, Label::Rigorous, "{name}: {}", r.method);
+        assert!(
+            r.value >= e.value && r.value <= e.value * (1.0 + SEARCH_TOL),
+            "{name}: {} vs {}",
+            r.value,
+            e.value
+        );
+    }
+    let (r, e) = (&rigorous.lambda_m, &exact.lambda_m);
+    assert_eq!(r.label, Label::Rigorous);
+    assert!(
+        r.value <= e.value && r.value >= e.value * (1.0 - SEARCH_TOL),
+        "lambda_m {} vs {}",
+        r.value,
+        e.value
+    );
+    let (r, e) = (&rigorous.k_c, &exact.k_c);
+    assert_eq!(r.label, Label::Rigorous);
+    assert!(
+        r.value >= e.value && r.value <= e.value * GAMMA_BOUND_RATIO,
+        "k_C {} vs {}",
+        r.value,
+        e.value
+    );
+
+    let report = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+    let json = serde_json::to_value(&report).unwrap();
+    for key in ["lambda_m", "lambda_M", "k_C"] {
+        assert_eq!(json["constants"][key]["label"], "RIGOROUS", "{key}");
+    }
+}
+
+/// Where the search cannot give a positive `lambda_m` within its budget (the Panda's six angles), the inertia
+/// constants fall back to labelled ESTIMATEs that say what the rigorous search reached; gravity stays RIGOROUS.
+#[test]
+fn seven_joint_arm_falls_back_to_labelled_estimates() {
+    use armctl_analysis::constants::{model_constants, Label};
+    use armctl_analysis::rigorous::RigorOptions;
+    let path = format!(
+        "{}/../../scenarios/panda-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let setup = sc.build().unwrap();
+    let armctl_sim::scenario::Setup::Urdf7(s) = &setup else {
+        panic!("panda-circle builds a 7-joint URDF arm");
+    };
+    let opts = RigorOptions {
+        max_boxes: 200,
+        ..RigorOptions::default()
+    };
+    let rc = model_constants(&s.plant, &opts);
+    assert_eq!(rc.lambda_m.label, Label::Estimate);
+    assert!(
+        rc.lambda_m.method.contains("rigorous search"),
+        "{}",
+        rc.lambda_m.method
+    );
+    assert_eq!(rc.k_g.label, Label::Rigorous);
+    assert!(
+        rc.k_g.method.contains("budget reached"),
+        "{}",
+        rc.k_g.method
+    );
+}

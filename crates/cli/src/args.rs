@@ -323,6 +323,10 @@ pub struct CertifyArgs {
     /// Velocity limit (rad/s) for the VACUOUS test on r2*.
     #[arg(long)]
     pub velocity_limit: Option<f64>,
+    /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms (RIGOROUS when the
+    /// search gives a usable bound; more boxes, tighter bounds, longer runs).
+    #[arg(long, default_value_t = 1000)]
+    pub rigor_boxes: usize,
     /// Print certificate.json to stdout instead of the report.
     #[arg(long)]
     pub json: bool,
@@ -351,6 +355,9 @@ pub struct CheckModelArgs {
     /// Seed of the sample states.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms.
+    #[arg(long, default_value_t = 1000)]
+    pub rigor_boxes: usize,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

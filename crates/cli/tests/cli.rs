@@ -437,7 +437,14 @@ fn tune_and_check_model() {
         );
         assert!(o.status.success(), "{file}: {}", stderr(&o));
         let t: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        assert!(t["robot_constants"].as_str().unwrap().contains("ESTIMATE"));
+        // Two joints: the interval search bounds M rigorously; seven: it falls back to labelled estimates.
+        let how = t["robot_constants"].as_str().unwrap();
+        let want = if n == 2 {
+            "lambda_m RIGOROUS"
+        } else {
+            "lambda_m ESTIMATE"
+        };
+        assert!(how.contains(want), "{file}: {how}");
         let (got, want) = (
             t["characteristic_polynomial"].as_array().unwrap(),
             t["requested_polynomial"].as_array().unwrap(),
@@ -612,6 +619,8 @@ fn run_takes_urdf_scenarios() {
     assert!(o.status.success(), "{}", stderr(&o));
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(c["status"], "CERTIFIED (numerical constants)");
-    assert_eq!(c["constants"]["lambda_m"]["label"], "ESTIMATE");
+    // Interval branch-and-bound bounds the URDF thesis arm's inertia rigorously; v_d and a_d stay sampled.
+    assert_eq!(c["constants"]["lambda_m"]["label"], "RIGOROUS");
+    assert_eq!(c["constants"]["v_d"]["label"], "ESTIMATE");
     assert_eq!(c["simulation"]["violations_4_4"], 0);
 }

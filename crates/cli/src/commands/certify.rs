@@ -332,6 +332,10 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         optimize: args.optimize,
         simulate: args.simulate,
         velocity_limit: args.velocity_limit,
+        rigor: armctl_analysis::rigorous::RigorOptions {
+            max_boxes: args.rigor_boxes,
+            ..Default::default()
+        },
         ..CertifyOptions::default()
     };
     let report = certify_scenario(&sc, &opts).with_context(|| format!("scenario `{}`", sc.name))?;

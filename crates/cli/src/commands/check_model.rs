@@ -5,7 +5,8 @@ use crate::settings;
 use crate::table::{num, Table};
 use anyhow::{Context, Result};
 use armctl_analysis::check_model::check_model as run_checks;
-use armctl_analysis::constants::planar2_constants;
+use armctl_analysis::constants::{model_constants, planar2_constants};
+use armctl_analysis::rigorous::RigorOptions;
 use armctl_dynamics::Dynamics;
 use armctl_sim::scenario::Setup;
 use std::process::ExitCode;
@@ -24,7 +25,19 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
         };
     }
     let (checks, robot) = checks!(Planar2, Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
-    let constants = setup.planar2().map(planar2_constants);
+    let rigor = RigorOptions {
+        max_boxes: args.rigor_boxes,
+        ..RigorOptions::default()
+    };
+    macro_rules! constants {
+        ($($v:ident),*) => {
+            match &setup {
+                Setup::Planar2(s) => planar2_constants(&s.plant),
+                $(Setup::$v(s) => model_constants(&s.plant, &rigor),)*
+            }
+        };
+    }
+    let constants = constants!(Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
     let all_pass = checks.iter().all(|c| c.pass);
     if args.json {
         let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "pass": all_pass});
@@ -44,24 +57,22 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             ]);
         }
         print!("{}", t.render());
-        match &constants {
-            Some(constants) => {
-                let mut t = Table::new(&["constant", "value", "label", "method"]);
-                for (n, l) in [
-                    ("lambda_m", &constants.lambda_m),
-                    ("lambda_M", &constants.lambda_big_m),
-                    ("k_C", &constants.k_c),
-                    ("k_g", &constants.k_g),
-                    ("G-bar", &constants.g_bar),
-                ] {
-                    t.row(vec![n.into(), num(l.value), l.label.name().into(), l.method.clone()]);
-                }
-                print!("\n{}", t.render());
-            }
-            None => println!(
-                "\nrobot constants (lambda_m, lambda_M, k_C, k_g): computed for the closed-form arm only, not yet for URDF arms"
-            ),
+        let mut t = Table::new(&["constant", "value", "label", "method"]);
+        for (n, l) in [
+            ("lambda_m", &constants.lambda_m),
+            ("lambda_M", &constants.lambda_big_m),
+            ("k_C", &constants.k_c),
+            ("k_g", &constants.k_g),
+            ("G-bar", &constants.g_bar),
+        ] {
+            t.row(vec![
+                n.into(),
+                num(l.value),
+                l.label.name().into(),
+                l.method.clone(),
+            ]);
         }
+        print!("\n{}", t.render());
     }
     Ok(if all_pass {
         ExitCode::SUCCESS

@@ -6,8 +6,9 @@ use crate::table::{num, Table};
 use anyhow::{bail, Context, Result};
 use armctl_analysis::certificate::{min_scale, GainBounds, Inputs, Knobs, Variant};
 use armctl_analysis::constants::{
-    planar2_constants, sampled_constants, trajectory_constants, RobotConstants,
+    model_constants, planar2_constants, trajectory_constants, RobotConstants,
 };
+use armctl_analysis::rigorous::RigorOptions;
 use armctl_analysis::tune::{
     characteristic_polynomial, closed_loop_matrix, eigenvalues, lyapunov_equation, place_poles,
     requested_polynomial, scale_for_r1, PolePair,
@@ -62,7 +63,18 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    const SAMPLED: &str = "sampled at 2000 seeded configurations (ESTIMATE)";
+    macro_rules! urdf {
+        ($s:expr) => {{
+            let rc = model_constants(&$s.plant, &RigorOptions::default());
+            let how = format!(
+                "lambda_m {}, lambda_M {}, k_C {} (interval branch-and-bound where it gives a usable bound, else sampled)",
+                rc.lambda_m.label.name(),
+                rc.lambda_big_m.label.name(),
+                rc.k_c.label.name()
+            );
+            tune_arm(&sc.name, &args, $s, rc, &how)
+        }};
+    }
     match &setup {
         Setup::Planar2(s) => tune_arm(
             &sc.name,
@@ -71,55 +83,13 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             planar2_constants(&s.plant),
             "closed form",
         ),
-        Setup::Urdf1(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf2(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf3(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf4(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf5(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf6(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
-        Setup::Urdf7(s) => tune_arm(
-            &sc.name,
-            &args,
-            s,
-            sampled_constants(&s.plant, 2000, 1),
-            SAMPLED,
-        ),
+        Setup::Urdf1(s) => urdf!(s),
+        Setup::Urdf2(s) => urdf!(s),
+        Setup::Urdf3(s) => urdf!(s),
+        Setup::Urdf4(s) => urdf!(s),
+        Setup::Urdf5(s) => urdf!(s),
+        Setup::Urdf6(s) => urdf!(s),
+        Setup::Urdf7(s) => urdf!(s),
     }
 }
 

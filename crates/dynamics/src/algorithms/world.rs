@@ -1,9 +1,9 @@
-//! The world-frame forward pass shared by CRBA and the Coriolis matrix.
+//! The world-frame forward pass of the Coriolis matrix.
 //!
 //! Every quantity here is expressed in world (base) coordinates about the world origin: body poses, joint motion
 //! subspaces `S_i` (Plücker coordinates: `(axis, p x axis)` for a revolute joint through `p`, `(0, axis)` for a
 //! prismatic one) and body inertias. In these coordinates `M = sum_k J_k^T I_k J_k` with `J_k` the columns `S_j` of
-//! the joints that carry body `k`, and the dot products `S_j^T F` of the CRBA need no transform along the chain.
+//! the joints that carry body `k`, and dot products `S_j . F` need no transform along the chain.
 //! With a velocity, it also gives the body twists `V_i = V_p + S_i v_i`, `dS_i/dt = V_i x S_i`, the momenta
 //! `I_i V_i` and the inertia rates `dI_i/dt` that the Coriolis matrix needs.
 

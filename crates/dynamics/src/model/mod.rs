@@ -126,11 +126,11 @@ pub struct Data {
     pub force: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Joint torques (nv), written by RNEA.
     pub tau: Vec<f64>,
-    /// Composite inertias (CRBA and the Coriolis matrix: world frame; gravity: mass and first moment only).
+    /// Composite inertias (CRBA: body frames; Coriolis matrix: world frame; gravity: mass and first moment only).
     pub composite: Vec<Inertia>,
     /// Composite inertia rates `dI/dt` in the world frame (Coriolis matrix).
     pub composite_rate: Vec<Inertia>,
-    /// Joint motion subspaces `S_i` in world coordinates (CRBA, Coriolis matrix).
+    /// Joint motion subspaces `S_i` in world coordinates (Coriolis matrix).
     pub subspace: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Joint-space inertia, row-major nv x nv (CRBA; its Cholesky factor after `forward_dynamics_cholesky`).
     pub mass: Vec<f64>,

@@ -1,0 +1,869 @@
+//! RIGOROUS robot constants of any URDF/DH model by interval arithmetic and branch-and-bound (theory.md §8.1-8.3).
+//!
+//! The model algorithms are written once more here, generic over the scalar ([`Num`]): the composite rigid body
+//! algorithm for `M(q)` and the gravity pass for `G(q)`. Run on [`Jet`]`<`[`Interval`]`, N>` over a box `Q` of joint
+//! angles they enclose `M` (or `G`) and every partial derivative over the whole box; run on [`Interval`] at the
+//! box centre `c` they enclose the centre value. From these, per box:
+//! * `M(Q)` is enclosed by the naive evaluation met with the mean-value form `M(c) + sum_l dM/dq_l(Q) [-r_l, r_l]`,
+//!   an interval matrix `[A +- R]`; Weyl's inequality gives `lambda_min >= lambda_min(A) - |R|_F` and
+//!   `lambda_max <= lambda_max(A) + |R|_F`.
+//! * The Christoffel matrices `(Gamma_k)_ij = (d_i M_kj + d_j M_ki - d_k M_ij) / 2` are enclosed from the derivative
+//!   parts, and `k_C <= sqrt(sum_k |Gamma_k|_2^2)` (§8.2) with `|Gamma_k|_2 <= |mid|_2 + |R_k|_F`.
+//! * `G(Q)` by the mean-value form, `|G| <= sqrt(sum_i max|G_i|^2)`, and `dG/dq` (the symmetric Hessian of the
+//!   potential) as for `Gamma_k`, which bounds `k_g`.
+//!
+//! The symmetric eigenvalues of the midpoint matrices are computed in floating point and moved outwards by
+//! [`EIG_MARGIN`] times the matrix's Frobenius norm (a backward-stable solver is off by a few `n eps |A|`).
+//! `M` and `C` do not depend on the angles of joints attached to the base, so those coordinates are fixed at 0.
+//! Branch-and-bound: the box whose bound is furthest (relatively) from the best value sampled so far at box centres
+//! is bisected along the coordinate with the largest `width x |dM/dq_l|`; the search stops when every box is within
+//! the tolerance of the samples (so the bound is within the tolerance of the true extremum) or at the box budget.
+//! The result is the bound over all remaining boxes: valid whatever the budget, only looser when it runs out.
+
+use crate::interval::{Interval, Jet, Num};
+use armctl_dynamics::model::{JointType, Model};
+use nalgebra::DMatrix;
+use std::collections::BinaryHeap;
+
+/// Relative outward move of floating-point eigenvalues, times the Frobenius norm of the matrix.
+pub const EIG_MARGIN: f64 = 1e-12;
+
+type V3<T> = [T; 3];
+type M3<T> = [[T; 3]; 3];
+
+fn v_add<T: Num>(a: V3<T>, b: V3<T>) -> V3<T> {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+fn v_scale<T: Num>(a: V3<T>, s: T) -> V3<T> {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+fn dot<T: Num>(a: V3<T>, b: V3<T>) -> T {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross<T: Num>(a: V3<T>, b: V3<T>) -> V3<T> {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn m_v<T: Num>(m: &M3<T>, v: V3<T>) -> V3<T> {
+    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+}
+
+fn mt_v<T: Num>(m: &M3<T>, v: V3<T>) -> V3<T> {
+    std::array::from_fn(|c| m[0][c] * v[0] + m[1][c] * v[1] + m[2][c] * v[2])
+}
+
+fn cst_v<T: Num>(v: &nalgebra::Vector3<f64>) -> V3<T> {
+    [T::cst(v.x), T::cst(v.y), T::cst(v.z)]
+}
+
+/// A transform (rows of the rotation, origin) in the generic scalar.
+#[derive(Clone, Copy)]
+struct Xf<T> {
+    rot: M3<T>,
+    pos: V3<T>,
+}
+
+/// A spatial inertia (mass, first moment, rotational inertia about the origin) in the generic scalar.
+#[derive(Clone, Copy)]
+struct In<T> {
+    m: T,
+    h: V3<T>,
+    i: M3<T>,
+}
+
+impl<T: Num> In<T> {
+    fn of(i: &armctl_dynamics::model::spatial::Inertia) -> Self {
+        In {
+            m: T::cst(i.m),
+            h: cst_v(&i.h),
+            i: std::array::from_fn(|r| std::array::from_fn(|c| T::cst(i.i[(r, c)]))),
+        }
+    }
+
+    fn add(&self, o: &Self) -> Self {
+        In {
+            m: self.m + o.m,
+            h: v_add(self.h, o.h),
+            i: std::array::from_fn(|r| v_add(self.i[r], o.i[r])),
+        }
+    }
+
+    /// In the parent frame of `x`: `h' = R h + m p`, `I' = R I R^T + 2 (p . z) 1 - p z^T - z p^T`, `z = R h + m p / 2`.
+    fn moved_to_parent(&self, x: &Xf<T>) -> Self {
+        let rh = m_v(&x.rot, self.h);
+        let p = x.pos;
+        let z = v_add(rh, v_scale(p, self.m.scale(0.5)));
+        let pz = dot(p, z).scale(2.0);
+        // (R I R^T)_ab = r_a . (I r_b), with r_a the rows of R.
+        let ir: [V3<T>; 3] = std::array::from_fn(|b| m_v(&self.i, x.rot[b]));
+        let i = std::array::from_fn(|a| {
+            std::array::from_fn(|b| {
+                let e = dot(x.rot[a], ir[b]) - (p[a] * z[b] + z[a] * p[b]);
+                if a == b {
+                    e + pz
+                } else {
+                    e
+                }
+            })
+        });
+        In {
+            m: self.m,
+            h: v_add(rh, v_scale(p, self.m)),
+            i,
+        }
+    }
+}
+
+/// Parent-to-body transform of joint `j` at `q`: origin then Rodrigues' rotation (or the translation).
+fn joint_xf<T: Num>(j: &armctl_dynamics::model::Joint, q: T) -> Xf<T> {
+    let o = &j.origin;
+    let orot: M3<f64> = std::array::from_fn(|r| std::array::from_fn(|c| o.rot[(r, c)]));
+    let opos = cst_v(&o.pos);
+    match j.kind {
+        JointType::Revolute => {
+            let (s, c) = q.sin_cos();
+            let one_c = T::cst(1.0) - c;
+            let a = [j.axis.x, j.axis.y, j.axis.z];
+            let k = [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]];
+            let k2: M3<f64> = std::array::from_fn(|r| {
+                std::array::from_fn(|c| (0..3).map(|m| k[r][m] * k[m][c]).sum())
+            });
+            // Rj = 1 + s K + (1 - cos) K^2; then O Rj, skipping the zero constants.
+            let term = |r: usize, c: usize| {
+                let mut e = T::cst(if r == c { 1.0 } else { 0.0 });
+                if k[r][c] != 0.0 {
+                    e = e + s.scale(k[r][c]);
+                }
+                if k2[r][c] != 0.0 {
+                    e = e + one_c.scale(k2[r][c]);
+                }
+                e
+            };
+            let rj: M3<T> = std::array::from_fn(|r| std::array::from_fn(|c| term(r, c)));
+            let rot = std::array::from_fn(|r| {
+                std::array::from_fn(|c| {
+                    let mut e = T::cst(0.0);
+                    for m in 0..3 {
+                        if orot[r][m] != 0.0 {
+                            e = e + rj[m][c].scale(orot[r][m]);
+                        }
+                    }
+                    e
+                })
+            });
+            Xf { rot, pos: opos }
+        }
+        JointType::Prismatic => {
+            let rot = std::array::from_fn(|r| std::array::from_fn(|c| T::cst(orot[r][c])));
+            let d = m_v(&rot, cst_v(&j.axis));
+            Xf {
+                rot,
+                pos: v_add(opos, v_scale(d, q)),
+            }
+        }
+    }
+}
+
+/// `S^T (n, f)` for joint `j`.
+fn project<T: Num>(j: &armctl_dynamics::model::Joint, n: V3<T>, f: V3<T>) -> T {
+    let a = cst_v(&j.axis);
+    match j.kind {
+        JointType::Revolute => dot(a, n),
+        JointType::Prismatic => dot(a, f),
+    }
+}
+
+/// Workspace of the generic algorithms.
+struct Ws<T> {
+    xf: Vec<Xf<T>>,
+    comp: Vec<In<T>>,
+    up: Vec<V3<T>>,
+    out: Vec<T>,
+}
+
+impl<T: Num> Ws<T> {
+    fn new(n: usize) -> Self {
+        let z = T::cst(0.0);
+        let zv = [z; 3];
+        Ws {
+            xf: vec![
+                Xf {
+                    rot: [zv; 3],
+                    pos: zv
+                };
+                n
+            ],
+            comp: vec![
+                In {
+                    m: z,
+                    h: zv,
+                    i: [zv; 3]
+                };
+                n
+            ],
+            up: vec![zv; n],
+            out: vec![z; n * n],
+        }
+    }
+
+    /// `M(q)` into `out` (row-major n x n), as `armctl_dynamics::algorithms::crba`.
+    fn crba(&mut self, model: &Model, q: &[T]) {
+        let n = model.nv();
+        for (i, j) in model.joints.iter().enumerate() {
+            self.xf[i] = joint_xf(j, q[i]);
+            self.comp[i] = In::of(&model.inertias[i]);
+        }
+        self.out.iter_mut().for_each(|x| *x = T::cst(0.0));
+        for i in (0..n).rev() {
+            let ic = self.comp[i];
+            let j = &model.joints[i];
+            let a = cst_v(&j.axis);
+            let (mut fnn, mut ff) = match j.kind {
+                JointType::Revolute => (m_v(&ic.i, a), v_scale(cross(ic.h, a), T::cst(-1.0))),
+                JointType::Prismatic => (cross(ic.h, a), v_scale(a, ic.m)),
+            };
+            self.out[i * n + i] = project(j, fnn, ff);
+            let mut k = i;
+            while let Some(p) = model.joints[k].parent {
+                let x = &self.xf[k];
+                let fp = m_v(&x.rot, ff);
+                fnn = v_add(m_v(&x.rot, fnn), cross(x.pos, fp));
+                ff = fp;
+                let m = project(&model.joints[p], fnn, ff);
+                self.out[i * n + p] = m;
+                self.out[p * n + i] = m;
+                k = p;
+            }
+            if let Some(p) = j.parent {
+                let moved = ic.moved_to_parent(&self.xf[i]);
+                self.comp[p] = self.comp[p].add(&moved);
+            }
+        }
+    }
+
+    /// `G(q)` into `out[..n]`, as `armctl_dynamics::algorithms::rnea::gravity`.
+    fn gravity(&mut self, model: &Model, q: &[T]) {
+        let n = model.nv();
+        for (i, j) in model.joints.iter().enumerate() {
+            let x = joint_xf(j, q[i]);
+            let up = match j.parent {
+                Some(p) => self.up[p],
+                None => cst_v(&(-model.gravity)),
+            };
+            self.up[i] = mt_v(&x.rot, up);
+            self.xf[i] = x;
+            let c = In::of(&model.inertias[i]);
+            self.comp[i].m = c.m;
+            self.comp[i].h = c.h;
+        }
+        for i in (0..n).rev() {
+            let j = &model.joints[i];
+            let (m, h, up) = (self.comp[i].m, self.comp[i].h, self.up[i]);
+            self.out[i] = project(j, cross(h, up), v_scale(up, m));
+            if let Some(p) = j.parent {
+                let x = self.xf[i];
+                self.comp[p].m = self.comp[p].m + m;
+                self.comp[p].h = v_add(self.comp[p].h, v_add(m_v(&x.rot, h), v_scale(x.pos, m)));
+            }
+        }
+    }
+}
+
+/// Budget and tolerance of the branch-and-bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigorOptions {
+    /// Stop when every bound is within this relative distance of the best sampled value.
+    pub tol: f64,
+    /// Most boxes evaluated per search.
+    pub max_boxes: usize,
+    /// Which of (lambda_m, lambda_M, k_C) drive the inertia search.
+    pub active: [bool; 3],
+}
+
+impl Default for RigorOptions {
+    fn default() -> Self {
+        Self {
+            tol: 0.02,
+            max_boxes: 1000,
+            active: [true; 3],
+        }
+    }
+}
+
+/// A rigorous bound, the best value sampled at box centres on the other side of it, and the search's size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bound {
+    /// The rigorous bound (a lower bound for an infimum, an upper bound for a supremum).
+    pub bound: f64,
+    /// The best value found at a box centre: the true extremum lies between it and `bound`.
+    pub sample: f64,
+}
+
+impl Bound {
+    /// `|bound - sample| / |sample|`: how far the bound may be from the true extremum, relatively.
+    pub fn gap(&self) -> f64 {
+        (self.bound - self.sample).abs() / self.sample.abs().max(f64::MIN_POSITIVE)
+    }
+}
+
+/// The rigorous inertia and Coriolis constants of a model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InertiaBounds {
+    /// `inf lambda_min(M)` (lower bound).
+    pub lambda_m: Bound,
+    /// `sup lambda_max(M)` (upper bound).
+    pub lambda_big_m: Bound,
+    /// `k_C` by the Gamma-bound (upper bound).
+    pub k_c: Bound,
+    /// Boxes evaluated.
+    pub boxes: usize,
+    /// Whether every bound reached the tolerance within the budget.
+    pub converged: bool,
+    /// Number of coordinates searched (joints not attached to the base).
+    pub dims: usize,
+}
+
+/// The rigorous gravity constants of a model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GravityBounds {
+    /// `sup |dG/dq|_2` (upper bound).
+    pub k_g: Bound,
+    /// `sup |G|` (upper bound).
+    pub g_bar: Bound,
+    /// Boxes evaluated.
+    pub boxes: usize,
+    /// Whether both bounds reached the tolerance within the budget.
+    pub converged: bool,
+}
+
+/// Why rigorous constants cannot be computed for a model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigorError {
+    /// A prismatic joint without position limits has an unbounded range.
+    #[error("joint '{0}' is prismatic without position limits: its range is unbounded")]
+    UnboundedJoint(String),
+    /// Interval evaluation produced no finite bound (a degenerate model).
+    #[error("the interval evaluation did not give a finite bound")]
+    NotFinite,
+}
+
+/// The coordinate range searched for joint `j`.
+fn range(j: &armctl_dynamics::model::Joint) -> Result<(f64, f64), RigorError> {
+    match j.kind {
+        JointType::Revolute => Ok((-std::f64::consts::PI, std::f64::consts::PI)),
+        JointType::Prismatic => j
+            .limits
+            .ok_or_else(|| RigorError::UnboundedJoint(j.name.clone())),
+    }
+}
+
+/// A box of the search, ordered by its priority (excess over the samples).
+struct Leaf {
+    key: f64,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Per-constant bounds of this box (meaning set by the search).
+    bounds: [f64; 3],
+    split: usize,
+}
+
+impl PartialEq for Leaf {
+    fn eq(&self, o: &Self) -> bool {
+        self.key == o.key
+    }
+}
+impl Eq for Leaf {}
+impl PartialOrd for Leaf {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Leaf {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.key.total_cmp(&o.key)
+    }
+}
+
+/// Midpoint matrix and an upper bound of the Frobenius norm of the radius matrix of an interval matrix.
+fn mid_rad(m: &[Interval], n: usize) -> (DMatrix<f64>, f64) {
+    let mut r2 = 0.0f64;
+    let mid = DMatrix::from_fn(n, n, |r, c| {
+        let e = m[r * n + c];
+        r2 += e.radius() * e.radius();
+        e.mid()
+    });
+    (mid, r2.sqrt().next_up() * (1.0 + 1e-15))
+}
+
+/// `(lambda_min, lambda_max)` of a symmetric matrix, moved outwards by the eigen-solver margin.
+fn eig_range(a: &DMatrix<f64>) -> (f64, f64) {
+    let sym = (a + a.transpose()) * 0.5;
+    let margin = EIG_MARGIN * sym.norm() + f64::MIN_POSITIVE;
+    let e = sym.symmetric_eigenvalues();
+    (e.min() - margin, e.max() + margin)
+}
+
+/// Bounds of the eigenvalues of every symmetric matrix in the interval matrix `m` (n x n, row-major), by relative
+/// perturbation of the midpoint `A = L L^T` (Cholesky): every member is `M = L (1 + F) L^T` with
+/// `F = L^-1 E L^-T`, `|E| <= R` entrywise, so `|F|_2 <= phi = | |L^-1| R |L^-1|^T |_F` and
+/// `(1 - phi) lambda_min(A) <= lambda_min(M)`, `lambda_max(M) <= (1 + phi) lambda_max(A)`. Relative to `A`, the
+/// uncertainty of the large (shoulder) entries does not swamp the small (wrist) eigenvalues. When `A` is not
+/// positive definite or `phi >= 1`, the plain Weyl bounds `lambda(A) -+ |R|_F` are returned. `L^-1` is computed in
+/// floating point; `phi` is inflated by a relative 1e-10, far above the rounding of these small products.
+fn eig_bounds(m: &[Interval], n: usize) -> (f64, f64) {
+    let (mid, rad) = mid_rad(m, n);
+    let (emin, emax) = eig_range(&mid);
+    let weyl = (emin - rad, emax + rad);
+    let Some(chol) = mid.clone().cholesky() else {
+        return weyl;
+    };
+    let Some(linv) = chol.l().try_inverse() else {
+        return weyl;
+    };
+    let abs_linv = linv.abs();
+    let r = DMatrix::from_fn(n, n, |i, j| m[i * n + j].radius());
+    let f = &abs_linv * r * abs_linv.transpose();
+    let phi = f.norm() * (1.0 + 1e-10);
+    if phi >= 1.0 {
+        return weyl;
+    }
+    let rel = ((1.0 - phi) * emin, (1.0 + phi) * emax);
+    (rel.0.max(weyl.0), rel.1.min(weyl.1))
+}
+
+/// The spectral norm of a symmetric matrix, rounded up by the solver margin.
+fn sym_norm(a: &DMatrix<f64>) -> f64 {
+    let (lo, hi) = eig_range(a);
+    lo.abs().max(hi.abs())
+}
+
+/// The Christoffel matrices from the partial derivatives `dm[(a * n + b) * n + l] = d M_ab / d q_l`.
+fn christoffel<T: Num>(dm: &[T], n: usize, k: usize, i: usize, j: usize) -> T {
+    let d = |a: usize, b: usize, l: usize| dm[(a * n + b) * n + l];
+    (d(k, j, i) + d(k, i, j) - d(i, j, k)).scale(0.5)
+}
+
+/// Rigorous `lambda_m`, `lambda_M` and `k_C` of `model` (`N = model.nv()`).
+///
+/// # Errors
+/// [`RigorError`] for a prismatic joint without limits or a non-finite evaluation.
+///
+/// # Panics
+/// When `N != model.nv()` (a caller error).
+pub fn inertia_bounds<const N: usize>(
+    model: &Model,
+    opts: &RigorOptions,
+) -> Result<InertiaBounds, RigorError> {
+    assert_eq!(model.nv(), N, "inertia_bounds::<N> with N = nv");
+    let n = N;
+    let mut lo = vec![0.0; n];
+    let mut hi = vec![0.0; n];
+    let mut dims = 0;
+    for (i, j) in model.joints.iter().enumerate() {
+        if j.parent.is_some() {
+            (lo[i], hi[i]) = range(j)?;
+            dims += 1;
+        }
+    }
+    let mut jet_ws = Ws::<Jet<Interval, N>>::new(n);
+    let mut iv_ws = Ws::<Interval>::new(n);
+    let mut pt_ws = Ws::<Jet<f64, N>>::new(n);
+    let mut menc = vec![Interval::point(0.0); n * n];
+    let mut dm = vec![Interval::point(0.0); n * n * n];
+    let mut dm_pt = vec![0.0; n * n * n];
+    // Bounds per box: [lambda_min lower, lambda_max upper, k_C upper]; samples: the same at the centre.
+    let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
+        let qj: Vec<Jet<Interval, N>> = (0..n)
+            .map(|i| Jet::var(Interval::new(lo[i], hi[i]), i))
+            .collect();
+        jet_ws.crba(model, &qj);
+        let qc: Vec<f64> = (0..n).map(|i| 0.5 * lo[i] + 0.5 * hi[i]).collect();
+        let qci: Vec<Interval> = qc.iter().map(|&x| Interval::point(x)).collect();
+        iv_ws.crba(model, &qci);
+        let r: Vec<Interval> = (0..n)
+            .map(|i| Interval::symmetric((qc[i] - lo[i]).max(hi[i] - qc[i]).next_up()))
+            .collect();
+        let mut influence = vec![0.0; n];
+        for e in 0..n * n {
+            let jet = jet_ws.out[e];
+            let mut mv = iv_ws.out[e];
+            for l in 0..n {
+                mv = mv + jet.d[l] * r[l];
+                influence[l] += jet.d[l].mag() * (hi[l] - lo[l]);
+                dm[e * n + l] = jet.d[l];
+            }
+            menc[e] = jet.v.meet(mv);
+        }
+        let (emin, emax) = eig_bounds(&menc, n);
+        let mut kc2 = 0.0;
+        let mut gam = vec![Interval::point(0.0); n * n];
+        for k in 0..n {
+            for i in 0..n {
+                for j in 0..n {
+                    gam[i * n + j] = christoffel(&dm, n, k, i, j);
+                }
+            }
+            let (gmid, grad) = mid_rad(&gam, n);
+            let b = sym_norm(&gmid) + grad;
+            kc2 += b * b;
+        }
+        // Samples at the centre: floating-point M and Gamma.
+        let qp: Vec<Jet<f64, N>> = (0..n).map(|i| Jet::var(qc[i], i)).collect();
+        pt_ws.crba(model, &qp);
+        let mc = DMatrix::from_fn(n, n, |r, c| pt_ws.out[r * n + c].v);
+        let e = mc.symmetric_eigenvalues();
+        for e in 0..n * n {
+            for l in 0..n {
+                dm_pt[e * n + l] = pt_ws.out[e].d[l];
+            }
+        }
+        let mut kc_s2 = 0.0;
+        for k in 0..n {
+            let g = DMatrix::from_fn(n, n, |i, j| christoffel(&dm_pt, n, k, i, j));
+            let e = g.symmetric_eigenvalues();
+            let s = e.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+            kc_s2 += s * s;
+        }
+        let split = (0..n)
+            .filter(|&l| hi[l] > lo[l])
+            .max_by(|&a, &b| influence[a].total_cmp(&influence[b]))
+            .unwrap_or(0);
+        (
+            [emin, emax, kc2.sqrt().next_up()],
+            [e.min(), e.max(), kc_s2.sqrt()],
+            split,
+        )
+    };
+    let (result, boxes, converged) =
+        branch_and_bound(&mut eval, lo, hi, opts, [false, true, true], opts.active)?;
+    Ok(InertiaBounds {
+        lambda_m: result[0],
+        lambda_big_m: result[1],
+        k_c: result[2],
+        boxes,
+        converged,
+        dims,
+    })
+}
+
+/// Rigorous `k_g` and `G-bar` of `model` over every joint's range (`N = model.nv()`).
+///
+/// # Errors
+/// As [`inertia_bounds`].
+///
+/// # Panics
+/// When `N != model.nv()`.
+pub fn gravity_bounds<const N: usize>(
+    model: &Model,
+    opts: &RigorOptions,
+) -> Result<GravityBounds, RigorError> {
+    assert_eq!(model.nv(), N, "gravity_bounds::<N> with N = nv");
+    let n = N;
+    let mut lo = vec![0.0; n];
+    let mut hi = vec![0.0; n];
+    for (i, j) in model.joints.iter().enumerate() {
+        (lo[i], hi[i]) = range(j)?;
+    }
+    let mut jet_ws = Ws::<Jet<Interval, N>>::new(n);
+    let mut iv_ws = Ws::<Interval>::new(n);
+    let mut pt_ws = Ws::<Jet<f64, N>>::new(n);
+    let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
+        let qj: Vec<Jet<Interval, N>> = (0..n)
+            .map(|i| Jet::var(Interval::new(lo[i], hi[i]), i))
+            .collect();
+        jet_ws.gravity(model, &qj);
+        let qc: Vec<f64> = (0..n).map(|i| 0.5 * lo[i] + 0.5 * hi[i]).collect();
+        let qci: Vec<Interval> = qc.iter().map(|&x| Interval::point(x)).collect();
+        iv_ws.gravity(model, &qci);
+        let r: Vec<Interval> = (0..n)
+            .map(|i| Interval::symmetric((qc[i] - lo[i]).max(hi[i] - qc[i]).next_up()))
+            .collect();
+        let mut g2 = 0.0;
+        let mut influence = vec![0.0; n];
+        let mut dg = vec![Interval::point(0.0); n * n];
+        for i in 0..n {
+            let jet = jet_ws.out[i];
+            let mut mv = iv_ws.out[i];
+            for l in 0..n {
+                mv = mv + jet.d[l] * r[l];
+                influence[l] += jet.d[l].mag() * (hi[l] - lo[l]);
+                dg[i * n + l] = jet.d[l];
+            }
+            let m = jet.v.meet(mv).mag();
+            g2 += m * m;
+        }
+        let (mid, rad) = mid_rad(&dg, n);
+        let kg = sym_norm(&mid) + rad;
+        let qp: Vec<Jet<f64, N>> = (0..n).map(|i| Jet::var(qc[i], i)).collect();
+        pt_ws.gravity(model, &qp);
+        let gs = (0..n).map(|i| pt_ws.out[i].v.powi(2)).sum::<f64>().sqrt();
+        let dgs = DMatrix::from_fn(n, n, |i, l| pt_ws.out[i].d[l]);
+        let kgs = dgs.singular_values().max();
+        let split = (0..n)
+            .filter(|&l| hi[l] > lo[l])
+            .max_by(|&a, &b| influence[a].total_cmp(&influence[b]))
+            .unwrap_or(0);
+        // Slot 0 is unused (an infimum slot); it is kept equal to its sample so it never drives the search.
+        ([1.0, kg, g2.sqrt().next_up()], [1.0, kgs, gs], split)
+    };
+    let (result, boxes, converged) = branch_and_bound(
+        &mut eval,
+        lo,
+        hi,
+        opts,
+        [false, true, true],
+        [false, true, true],
+    )?;
+    Ok(GravityBounds {
+        k_g: result[1],
+        g_bar: result[2],
+        boxes,
+        converged,
+    })
+}
+
+/// One box evaluation: `(lo, hi)` to (bounds, centre samples, coordinate to split).
+type BoxEval<'a> = dyn FnMut(&[f64], &[f64]) -> ([f64; 3], [f64; 3], usize) + 'a;
+
+/// The search: `eval(lo, hi)` returns per-box bounds, centre samples and the coordinate to split. Slot `s` is a
+/// supremum when `sup[s]`, else an infimum. Returns the bounds over all leaves, the boxes evaluated and whether the
+/// tolerance was met.
+fn branch_and_bound(
+    eval: &mut BoxEval<'_>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    opts: &RigorOptions,
+    sup: [bool; 3],
+    active: [bool; 3],
+) -> Result<([Bound; 3], usize, bool), RigorError> {
+    let mut best = [0.0f64; 3];
+    let mut have = false;
+    let excess = |b: &[f64; 3], best: &[f64; 3]| -> f64 {
+        (0..3)
+            .filter(|&s| active[s])
+            .map(|s| {
+                let scale = best[s].abs().max(f64::MIN_POSITIVE);
+                if sup[s] {
+                    (b[s] - best[s]) / scale
+                } else {
+                    (best[s] - b[s]) / scale
+                }
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut heap = BinaryHeap::new();
+    let mut boxes = 0usize;
+    let mut push = |lo: Vec<f64>,
+                    hi: Vec<f64>,
+                    heap: &mut BinaryHeap<Leaf>,
+                    best: &mut [f64; 3],
+                    have: &mut bool,
+                    boxes: &mut usize|
+     -> Result<(), RigorError> {
+        let (bounds, samples, split) = eval(&lo, &hi);
+        *boxes += 1;
+        if bounds.iter().any(|b| !b.is_finite()) {
+            return Err(RigorError::NotFinite);
+        }
+        for s in 0..3 {
+            let better = if sup[s] {
+                samples[s] > best[s]
+            } else {
+                samples[s] < best[s]
+            };
+            if !*have || better {
+                best[s] = samples[s];
+            }
+        }
+        *have = true;
+        heap.push(Leaf {
+            key: f64::INFINITY,
+            lo,
+            hi,
+            bounds,
+            split,
+        });
+        Ok(())
+    };
+    push(lo, hi, &mut heap, &mut best, &mut have, &mut boxes)?;
+    let mut converged = false;
+    while let Some(mut leaf) = heap.pop() {
+        let e = excess(&leaf.bounds, &best);
+        if let Some(top) = heap.peek() {
+            if e < top.key {
+                // Stale key: re-queue with the current excess (keys only ever decrease).
+                leaf.key = e;
+                heap.push(leaf);
+                continue;
+            }
+        }
+        if e <= opts.tol {
+            leaf.key = e;
+            heap.push(leaf);
+            converged = true;
+            break;
+        }
+        if boxes + 2 > opts.max_boxes || leaf.hi[leaf.split] <= leaf.lo[leaf.split] {
+            leaf.key = e;
+            heap.push(leaf);
+            break;
+        }
+        let s = leaf.split;
+        let m = 0.5 * leaf.lo[s] + 0.5 * leaf.hi[s];
+        let (mut hi_a, mut lo_b) = (leaf.hi.clone(), leaf.lo.clone());
+        hi_a[s] = m;
+        lo_b[s] = m;
+        push(leaf.lo, hi_a, &mut heap, &mut best, &mut have, &mut boxes)?;
+        push(lo_b, leaf.hi, &mut heap, &mut best, &mut have, &mut boxes)?;
+    }
+    let mut result = [Bound {
+        bound: 0.0,
+        sample: 0.0,
+    }; 3];
+    for s in 0..3 {
+        let bound = heap.iter().map(|l| l.bounds[s]).fold(
+            if sup[s] {
+                f64::NEG_INFINITY
+            } else {
+                f64::INFINITY
+            },
+            |a, b| {
+                if sup[s] {
+                    a.max(b)
+                } else {
+                    a.min(b)
+                }
+            },
+        );
+        result[s] = Bound {
+            bound,
+            sample: best[s],
+        };
+    }
+    Ok((result, boxes, converged))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armctl_dynamics::algorithms::{crba::crba, rnea::gravity};
+    use armctl_dynamics::model::{urdf, Data};
+
+    const TOL: f64 = 1e-11;
+
+    fn model(name: &str) -> Model {
+        let path = format!(
+            "{}/../../assets/urdf/{name}.urdf",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        urdf::parse(
+            &std::fs::read_to_string(path).unwrap(),
+            nalgebra::Vector3::new(0.0, 0.0, -9.81),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn generic_algorithms_in_f64_equal_the_engine() {
+        for name in ["planar2", "ur5", "panda"] {
+            let m = model(name);
+            let n = m.nv();
+            let mut d = Data::new(&m);
+            let mut ws = Ws::<f64>::new(n);
+            let q: Vec<f64> = (0..n).map(|i| 0.7 * i as f64 - 1.3).collect();
+            ws.crba(&m, &q);
+            let want = crba(&m, &mut d, &q).unwrap();
+            for k in 0..n * n {
+                assert!((ws.out[k] - want[k]).abs() < TOL, "{name} M[{k}]");
+            }
+            ws.gravity(&m, &q);
+            let want = gravity(&m, &mut d, &q).unwrap();
+            for k in 0..n {
+                assert!((ws.out[k] - want[k]).abs() < TOL * 100.0, "{name} G[{k}]");
+            }
+        }
+    }
+
+    /// Every sampled `M(q)`, `G(q)` and their central-difference derivatives lie in the enclosures of random boxes.
+    #[test]
+    fn interval_enclosures_contain_sampled_values() {
+        const N: usize = 6;
+        const H: f64 = 1e-6;
+        const FD_SLACK: f64 = 1e-5;
+        let m = model("ur5");
+        let mut d = Data::new(&m);
+        let mut ws = Ws::<Jet<Interval, N>>::new(N);
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(5);
+        for _ in 0..30 {
+            let lo: Vec<f64> = (0..N).map(|_| rng.symmetric(3.0)).collect();
+            let w: Vec<f64> = (0..N).map(|_| 0.4 * (rng.symmetric(1.0) + 1.0)).collect();
+            let q: Vec<Jet<Interval, N>> = (0..N)
+                .map(|i| Jet::var(Interval::new(lo[i], lo[i] + w[i]), i))
+                .collect();
+            ws.crba(&m, &q);
+            let enc_m: Vec<_> = ws.out.clone();
+            ws.gravity(&m, &q);
+            let enc_g: Vec<_> = ws.out[..N].to_vec();
+            for _ in 0..10 {
+                let x: Vec<f64> = (0..N)
+                    .map(|i| lo[i] + w[i] * 0.5 * (rng.symmetric(1.0) + 1.0))
+                    .collect();
+                let mx = crba(&m, &mut d, &x).unwrap().to_vec();
+                let gx = gravity(&m, &mut d, &x).unwrap().to_vec();
+                for k in 0..N * N {
+                    assert!(
+                        enc_m[k].v.contains(mx[k]),
+                        "M[{k}] = {} outside {:?}",
+                        mx[k],
+                        enc_m[k].v
+                    );
+                }
+                for k in 0..N {
+                    assert!(enc_g[k].v.contains(gx[k]), "G[{k}]");
+                }
+                for l in 0..N {
+                    let (mut xp, mut xm) = (x.clone(), x.clone());
+                    xp[l] += H;
+                    xm[l] -= H;
+                    let mp = crba(&m, &mut d, &xp).unwrap().to_vec();
+                    let mm = crba(&m, &mut d, &xm).unwrap().to_vec();
+                    for k in 0..N * N {
+                        let fd = (mp[k] - mm[k]) / (2.0 * H);
+                        let e = enc_m[k].d[l];
+                        assert!(
+                            e.lo - FD_SLACK <= fd && fd <= e.hi + FD_SLACK,
+                            "dM[{k}]/dq{l} = {fd} outside {e:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn interval_sin_cos_enclose_the_functions() {
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(9);
+        for _ in 0..2000 {
+            let a = rng.symmetric(10.0);
+            let w = 3.0 * (rng.symmetric(1.0) + 1.0);
+            let (s, c) = Interval::new(a, a + w).sin_cos();
+            for k in 0..=20 {
+                let x = (a + w * k as f64 / 20.0).min(a + w);
+                assert!(
+                    s.contains(x.sin()) && c.contains(x.cos()),
+                    "x = {x} in [{a}, {}]: sin {} in {s:?}, cos {} in {c:?}",
+                    a + w,
+                    x.sin(),
+                    x.cos()
+                );
+            }
+        }
+    }
+}
