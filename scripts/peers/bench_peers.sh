@@ -31,16 +31,25 @@ if [ ! -x "$bin" ] || [ "$root/scripts/peers/pinocchio_timing.cpp" -nt "$bin" ];
         -lpinocchio_parsers -lpinocchio_default -lurdfdom_model -lconsole_bridge -lboost_filesystem -lboost_serialization
 fi
 
+
+# The machine may be shared: Pinocchio runs three times (before and after criterion's run and once more) and the
+# table takes its fastest time per entry, which favours Pinocchio if anything.
+pinocchio() {
+    for spec in "planar2 tip" "ur5 tool0" "panda panda_hand_tcp"; do
+        set -- $spec
+        "$bin" "$1" "$root/assets/urdf/$1.urdf" "$2"
+    done
+}
+echo "Pinocchio (1/3) ..." >&2
+pinocchio >"$out/pinocchio.json"
+
 echo "criterion: armctl and dynibo ..." >&2
 extra=()
 if [ "${QUICK:-0}" = 1 ]; then extra=(--warm-up-time 0.5 --measurement-time 1); fi
 (cd "$root/bench/peers" && cargo bench --bench peers -- "${extra[@]}" >"$out/criterion.log" 2>&1)
 
-echo "Pinocchio ..." >&2
-: >"$out/pinocchio.json"
-for spec in "planar2 tip" "ur5 tool0" "panda panda_hand_tcp"; do
-    set -- $spec
-    "$bin" "$1" "$root/assets/urdf/$1.urdf" "$2" >>"$out/pinocchio.json"
-done
+echo "Pinocchio (2/3, 3/3) ..." >&2
+pinocchio >>"$out/pinocchio.json"
+pinocchio >>"$out/pinocchio.json"
 
 $py "$root/scripts/peers/table.py" "$root/bench/peers/target/criterion" "$out/pinocchio.json" | tee "$out/table.md"

@@ -1,7 +1,8 @@
 """Joins criterion's medians (armctl, dynibo) and the Pinocchio timing program's output into one Markdown table.
 
 Usage: table.py CRITERION_DIR PINOCCHIO_JSONL
-The ratio column is the fastest peer's time over armctl's (above 1: armctl is faster).
+PINOCCHIO_JSONL may hold several runs; the fastest time of each entry is used. The ratio column is the fastest
+peer's time over armctl's (above 1: armctl is faster).
 """
 import json
 import os
@@ -38,10 +39,12 @@ def main():
         for line in f:
             if line.strip():
                 row = json.loads(line)
-                pin[row["robot"]] = row["ns_per_call"]
+                best = pin.setdefault(row["robot"], {})
+                for alg, ns in row["ns_per_call"].items():
+                    best[alg] = min(ns, best.get(alg, ns))
     print(f"ns per call (median), {cpu_name()}, {os.cpu_count()} logical cores; "
           "armctl and dynibo: criterion, Rust release + thin LTO, baseline x86-64; "
-          "Pinocchio 4.1: C++ -O3, baseline x86-64.\n")
+          "Pinocchio 4.1: C++ -O3, baseline x86-64, fastest of three runs.\n")
     print("| robot | algorithm | armctl | Pinocchio | dynibo | fastest peer / armctl |")
     print("|---|---|---:|---:|---:|---:|")
     for robot in ROBOTS:

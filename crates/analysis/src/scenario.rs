@@ -271,7 +271,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
             detail: if extras.closed_form {
                 "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into()
             } else {
-                "Christoffel C by the bilinear form of RNEA; checked by `armctl check-model`".into()
+                "Christoffel C by the world-frame composite-inertia pass; checked by `armctl check-model`".into()
             },
         },
         Assumption {

@@ -1,7 +1,7 @@
 //! A URDF (or any [`Model`]) arm behind the [`Dynamics`] trait, with the joint count `N` fixed at compile time.
 //!
 //! The workspace is the model's [`Data`]; every call runs the corresponding algorithm (CRBA for `M`, RNEA for `G`
-//! and `C v + G`, a bilinear RNEA for `C`, ABA for forward dynamics). Friction is URDF `<dynamics>`: viscous
+//! and `C v + G`, the world-frame O(n^2) Coriolis pass for `C`, ABA for forward dynamics). Friction is URDF `<dynamics>`: viscous
 //! `damping * v` plus Coulomb `friction * tanh(v / eps)` (`eps = coulomb_smoothing`; 0 selects `sign(v)`).
 
 use crate::algorithms::aba::aba;

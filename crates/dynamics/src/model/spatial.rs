@@ -128,23 +128,13 @@ impl Inertia {
         let p = &x.pos;
         let z = rh + p * (0.5 * self.m);
         let pz = 2.0 * p.dot(&z);
-        let rows = [
-            Vector3::new(x.rot[(0, 0)], x.rot[(0, 1)], x.rot[(0, 2)]),
-            Vector3::new(x.rot[(1, 0)], x.rot[(1, 1)], x.rot[(1, 2)]),
-            Vector3::new(x.rot[(2, 0)], x.rot[(2, 1)], x.rot[(2, 2)]),
-        ];
-        let ir = [self.i * rows[0], self.i * rows[1], self.i * rows[2]];
-        let mut i = Matrix3::zeros();
-        for a in 0..3 {
-            for b in a..3 {
-                let mut e = rows[a].dot(&ir[b]) - (p[a] * z[b] + z[a] * p[b]);
-                if a == b {
-                    e += pz;
-                }
-                i[(a, b)] = e;
-                i[(b, a)] = e;
-            }
-        }
+        // Columns of (I R^T) are I r_b for the rows r_b of R; entry (a, b) of R I R^T is r_a . (I r_b).
+        let rt = x.rot.transpose();
+        let irt = self.i * rt;
+        let e = |a: usize, b: usize| rt.column(a).dot(&irt.column(b)) - (p[a] * z[b] + z[a] * p[b]);
+        let (e00, e11, e22) = (e(0, 0) + pz, e(1, 1) + pz, e(2, 2) + pz);
+        let (e01, e02, e12) = (e(0, 1), e(0, 2), e(1, 2));
+        let i = Matrix3::new(e00, e01, e02, e01, e11, e12, e02, e12, e22);
         Inertia {
             m: self.m,
             h: rh + p * self.m,
