@@ -751,10 +751,16 @@ pub fn tube_localisation(
         last = Some((
             Tightening {
                 method: format!(
-                    "tube localisation{} (theory.md 7.3): K1 = {k1:.4}, lambda_m = {:.5}, lambda_M = {:.5}",
+                    "tube localisation{} (theory.md 7.3): K1 = {k1:.4}, lambda_m = {:.5}, lambda_M = {:.5} ({} tube constants)",
                     if with_level_set { " with level sets" } else { "" },
                     rc.lambda_m.value,
-                    rc.lambda_big_m.value
+                    rc.lambda_big_m.value,
+                    [&rc.lambda_m, &rc.lambda_big_m, &rc.k_c]
+                        .iter()
+                        .map(|l| l.label)
+                        .max()
+                        .unwrap_or(crate::constants::Label::Exact)
+                        .name()
                 ),
                 r1: Some(next),
                 r2,

@@ -574,3 +574,149 @@ fn fmt_sig(x: f64) -> String {
         format!("{x:.digits$}")
     }
 }
+
+/// `|M(q) a + C(q, v) v|` of any model.
+fn k1_term<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    model: &D,
+    ws: &mut D::Workspace,
+    q: &armctl_dynamics::VecN<N>,
+    v: &armctl_dynamics::VecN<N>,
+    a: &armctl_dynamics::VecN<N>,
+) -> f64 {
+    (model.mass_matrix(ws, q) * a + model.coriolis_matrix(ws, q, v) * v).norm()
+}
+
+/// The Gamma-bound `sqrt(sum_k |Gamma_k(q)|_2^2)` on `k_C` at one configuration, `(Gamma_k)_ij = c_ijk`.
+fn gamma_bound<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    model: &D,
+    ws: &mut D::Workspace,
+    q: &armctl_dynamics::VecN<N>,
+) -> f64 {
+    use armctl_dynamics::VecN;
+    let cs: Vec<_> = (0..N)
+        .map(|i| {
+            let mut ei = VecN::<N>::zeros();
+            ei[i] = 1.0;
+            model.coriolis_matrix(ws, q, &ei)
+        })
+        .collect();
+    let mut sum = 0.0;
+    for k in 0..N {
+        let gk = nalgebra::DMatrix::from_fn(N, N, |i, j| 0.5 * (cs[i][(k, j)] + cs[j][(k, i)]));
+        let norm = gk
+            .symmetric_eigenvalues()
+            .iter()
+            .fold(0.0f64, |a, x| a.max(x.abs()));
+        sum += norm * norm;
+    }
+    sum.sqrt()
+}
+
+/// How a sampled constant samples: `time + 1` instants of the trajectory window, `points` configurations (or
+/// offsets) per instant, drawn from `seed`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sampling {
+    /// Time intervals of the window (`time + 1` instants).
+    pub time: usize,
+    /// Configurations or offsets per instant.
+    pub points: usize,
+    /// Seed of the draws.
+    pub seed: u64,
+}
+
+/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (theory.md §7.4) of any model, sampled: the
+/// reference at `sampling.time + 1` instants of the trajectory window times `sampling.points` seeded configurations with
+/// the base joint at 0 (`M` and `C` do not depend on it). No Lipschitz inflation (that needs a bound on the
+/// derivative of `C` in `q`), so it is an ESTIMATE; returns the value and its method.
+pub fn sampled_k1_tight<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    model: &D,
+    reference: &dyn Reference<N>,
+    tc: &TrajectoryConstants,
+    sampling: Sampling,
+) -> (f64, String) {
+    use armctl_dynamics::VecN;
+    let (time_samples, q_samples) = (sampling.time, sampling.points);
+    let mut rng = armctl_dynamics::sampling::SplitMix64::new(sampling.seed);
+    let qs: Vec<VecN<N>> = (0..q_samples)
+        .map(|_| {
+            let mut q = VecN::<N>::from_fn(|_, _| rng.symmetric(std::f64::consts::PI));
+            q[0] = 0.0;
+            q
+        })
+        .collect();
+    let mut ws = model.workspace();
+    let [t0, t1] = tc.window;
+    let ht = (t1 - t0) / time_samples.max(1) as f64;
+    let mut best = 0.0f64;
+    for i in 0..=time_samples {
+        let s = reference.sample(t0 + i as f64 * ht);
+        for q in &qs {
+            best = best.max(k1_term(model, &mut ws, q, &s.v, &s.a));
+        }
+    }
+    (
+        best,
+        format!(
+            "sampled at {} instants x {q_samples} seeded configurations, no inflation (ESTIMATE)",
+            time_samples + 1
+        ),
+    )
+}
+
+/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= E}` (theory.md §7.3) of any model, sampled: the
+/// reference at `sampling.time + 1` instants times `sampling.points` seeded offsets `e` in the ball (directions uniform,
+/// radii `E u^(1/N)`, plus `e = 0`). `lambda_m`, `lambda_M` and `k_C` (the Gamma-bound per configuration) are
+/// ESTIMATEs; `k_g`, `G-bar` stay the global ones of `rc`.
+pub fn sampled_tube_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    model: &D,
+    reference: &dyn Reference<N>,
+    rc: &RobotConstants,
+    tc: &TrajectoryConstants,
+    e_max: f64,
+    sampling: Sampling,
+) -> (RobotConstants, f64) {
+    use armctl_dynamics::VecN;
+    let (time_samples, ball_samples) = (sampling.time, sampling.points);
+    let mut rng = armctl_dynamics::sampling::SplitMix64::new(sampling.seed);
+    let mut offsets = vec![VecN::<N>::zeros()];
+    for _ in 0..ball_samples {
+        // A Gaussian direction by Box-Muller, scaled to a radius with the ball's volume distribution.
+        let dir = VecN::<N>::from_fn(|_, _| {
+            let (u1, u2) = (rng.next_f64().max(f64::MIN_POSITIVE), rng.next_f64());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        });
+        let r = e_max * rng.next_f64().powf(1.0 / N as f64);
+        offsets.push(dir * (r / dir.norm().max(f64::MIN_POSITIVE)));
+    }
+    let mut ws = model.workspace();
+    let [t0, t1] = tc.window;
+    let ht = (t1 - t0) / time_samples.max(1) as f64;
+    let (mut lm, mut lbig, mut kc, mut k1) = (f64::INFINITY, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..=time_samples {
+        let s = reference.sample(t0 + i as f64 * ht);
+        for e in &offsets {
+            let q = s.q + e;
+            let m = model.mass_matrix(&mut ws, &q);
+            let ev =
+                nalgebra::DMatrix::from_iterator(N, N, m.iter().copied()).symmetric_eigenvalues();
+            lm = lm.min(ev.min());
+            lbig = lbig.max(ev.max());
+            kc = kc.max(gamma_bound(model, &mut ws, &q));
+            k1 = k1.max((m * s.a + model.coriolis_matrix(&mut ws, &q, &s.v) * s.v).norm());
+        }
+    }
+    let method = format!(
+        "tube |e| <= {e_max:.4}, sampled at {} instants x {} offsets, no inflation",
+        time_samples + 1,
+        offsets.len()
+    );
+    let mut tube = rc.clone();
+    tube.lambda_m = Labeled::new(lm, Label::Estimate, method.clone());
+    tube.lambda_big_m = Labeled::new(lbig, Label::Estimate, method.clone());
+    tube.k_c = Labeled::new(
+        kc,
+        Label::Estimate,
+        format!("Gamma-bound per configuration, {method}"),
+    );
+    (tube, k1)
+}

@@ -180,12 +180,37 @@ pub fn certify_scenario(
             let s = $s;
             let tc =
                 trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
+            let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
+            let (plant, reference) = (&s.plant, s.reference.exact());
+            let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
             let extras = Extras {
-                rc: crate::constants::model_constants(&s.plant, &opts.rigor),
                 delta_g_bar: None,
-                k1_tight: None,
+                k1_tight: Some(crate::constants::sampled_k1_tight(
+                    plant,
+                    reference,
+                    &tc,
+                    crate::constants::Sampling {
+                        time: 400,
+                        points: 400,
+                        seed: 7,
+                    },
+                )),
                 min_det_j: None,
-                tube: None,
+                tube: Some(Box::new(move |e| {
+                    crate::constants::sampled_tube_constants(
+                        plant,
+                        reference,
+                        &rc_tube,
+                        &tc_tube,
+                        e,
+                        crate::constants::Sampling {
+                            time: 100,
+                            points: 20,
+                            seed: 11,
+                        },
+                    )
+                })),
+                rc,
                 closed_form: false,
             };
             certify_arm(sc, s, tc, extras, opts)
@@ -204,7 +229,10 @@ pub fn certify_scenario(
             let arm = &s.plant;
             let extras = Extras {
                 delta_g_bar: Some(planar2_delta_g_bar(arm, reference, &tc)),
-                k1_tight: Some(planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000)),
+                k1_tight: Some((
+                    planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000),
+                    "sup over a (t, q2) grid with Lipschitz inflation".to_string(),
+                )),
                 min_det_j: circle
                     .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
                 tube: Some(Box::new(move |e| {
@@ -234,7 +262,8 @@ type TubeConstants<'a> = Box<dyn Fn(f64) -> (RobotConstants, f64) + 'a>;
 struct Extras<'a> {
     rc: RobotConstants,
     delta_g_bar: Option<Labeled>,
-    k1_tight: Option<f64>,
+    /// `K1_tight` and how it was computed.
+    k1_tight: Option<(f64, String)>,
     min_det_j: Option<f64>,
     tube: Option<TubeConstants<'a>>,
     closed_form: bool,
@@ -484,17 +513,19 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         if let Some(vr) = velocity_rebound(&rc, &g, &cert.derived, r1_best) {
             report.tightenings.push(vr);
         }
-        if let (Variant::GravityTracking, Some(k1)) = (variant, extras.k1_tight) {
+        if let (Variant::GravityTracking, Some((k1, how))) = (variant, &extras.k1_tight) {
+            let k1 = *k1;
             let mut tight = inp.clone();
-            tight.k1_override = Some(Labeled::derived(
-                k1,
-                &[&tc.v_d, &tc.a_d],
-                "sup over a (t, q2) grid with Lipschitz inflation (theory.md 7.4)",
-            ));
+            let closed = extras.closed_form;
+            tight.k1_override = Some(if closed {
+                Labeled::derived(k1, &[&tc.v_d, &tc.a_d], how.clone())
+            } else {
+                Labeled::new(k1, Label::Estimate, how.clone())
+            });
             let ct = certify_tracking(&tight, &g, &k, variant);
             if let Some(bt) = ct.bounds {
                 report.tightenings.push(Tightening {
-                    method: format!("tight K1 = {k1:.4} (theory.md 7.4)"),
+                    method: format!("tight K1 = {k1:.4}, {how} (theory.md 7.4)"),
                     r1: Some(bt.r1),
                     r2: Some(bt.r2),
                     rate: Some(bt.rate),

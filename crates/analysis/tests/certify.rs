@@ -347,3 +347,48 @@ fn seven_joint_arm_falls_back_to_labelled_estimates() {
         rc.k_g.method
     );
 }
+
+/// The sampled n-DOF tightenings (tight K1, tube localisation) on the thesis circle through URDF + IK agree with the
+/// closed form's gridded and inflated ones within a few per cent, and say that they are estimates.
+#[test]
+fn sampled_tightenings_of_urdf_arms_match_the_closed_form() {
+    // Sampling without inflation lands below the closed form, whose tube constants also take the whole q2 range of
+    // the tube (a box around the ball): up to 10 % smaller radii, never larger beyond the sampling noise.
+    const BELOW: f64 = 0.10;
+    const ABOVE: f64 = 0.01;
+    let path = format!(
+        "{}/../../scenarios/planar2-urdf-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let urdf = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let closed = Scenario::thesis();
+    let rows = |sc: &Scenario| {
+        let report = certify_scenario(sc, &CertifyOptions::default()).unwrap();
+        let json = serde_json::to_value(&report).unwrap();
+        json["tightenings"].as_array().unwrap().clone()
+    };
+    let (u, c) = (rows(&urdf), rows(&closed));
+    for prefix in [
+        "tight K1",
+        "tube localisation (",
+        "tube localisation with level sets",
+    ] {
+        let find = |rows: &[serde_json::Value]| {
+            rows.iter()
+                .find(|r| r["method"].as_str().unwrap().starts_with(prefix))
+                .unwrap_or_else(|| panic!("no `{prefix}` row"))
+                .clone()
+        };
+        let (ru, rc) = (find(&u), find(&c));
+        assert!(
+            ru["method"].as_str().unwrap().contains("ESTIMATE"),
+            "{}",
+            ru["method"]
+        );
+        let (a, b) = (ru["r1"].as_f64().unwrap(), rc["r1"].as_f64().unwrap());
+        assert!(
+            a >= (1.0 - BELOW) * b && a <= (1.0 + ABOVE) * b,
+            "{prefix}: URDF r1 {a} vs closed form {b}"
+        );
+    }
+}
