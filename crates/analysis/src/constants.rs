@@ -720,3 +720,35 @@ pub fn sampled_tube_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     );
     (tube, k1)
 }
+
+/// The smallest manipulability `w(q) = prod_k sigma_k(J_p(q))` of the tip's position Jacobian `J_p` (3 x n, world
+/// axes) over the reference on `[t0, t1]`, sampled every `dt` at least: the product of the `min(3, n)` largest
+/// singular values, which is `sqrt(det(J_p J_p^T))` for `n >= 3` (Yoshikawa's measure), `|det J|` for a square task
+/// Jacobian and, for a planar arm whose task plane holds the path, the closed form's `|det J|` (theory.md §8.4
+/// asks for it along a Cartesian path: it is where the inverse kinematics behind `q_d'`, `q_d''` is ill-conditioned).
+///
+/// Returns `None` when the tip frame is unknown.
+pub fn min_manipulability<const N: usize>(
+    arm: &armctl_dynamics::urdf_arm::UrdfArm<N>,
+    reference: &dyn Reference<N>,
+    t0: f64,
+    t1: f64,
+    dt: f64,
+) -> Option<f64> {
+    use armctl_dynamics::algorithms::{jacobian::frame_jacobian, kinematics::forward_kinematics};
+    let model = arm.model();
+    let mut data = armctl_dynamics::model::Data::new(model);
+    let count = ((t1 - t0) / dt).ceil().max(1.0) as usize;
+    let rank = N.min(3);
+    let mut best = f64::INFINITY;
+    for k in 0..=count {
+        let q = reference.sample(t0 + (t1 - t0) * k as f64 / count as f64).q;
+        forward_kinematics(model, &mut data, q.as_slice()).ok()?;
+        let j = frame_jacobian(model, &mut data, arm.tip()).ok()?;
+        let jp = nalgebra::DMatrix::from_row_slice(3, N, &j[..3 * N]);
+        let mut sv: Vec<f64> = jp.singular_values().iter().copied().collect();
+        sv.sort_by(|a, b| b.total_cmp(a));
+        best = best.min(sv.iter().take(rank).product());
+    }
+    Some(best)
+}

@@ -132,7 +132,8 @@ pub struct CertifyReport {
     pub tightenings: Vec<Tightening>,
     /// Set-point results (§9.1, §9.2), when the reference is a set point.
     pub set_point: Option<SetPointResult>,
-    /// Smallest `|det J|` along a Cartesian path (m^2).
+    /// Along a Cartesian path: the smallest `|det J|` (closed-form arm), or the smallest manipulability
+    /// `prod sigma_k(J_p)` of the tip's position Jacobian (URDF/DH arms; equal to `|det J|` for a square task).
     pub min_det_j: Option<f64>,
     /// Simulation evidence (not a proof).
     pub simulation: Option<Evidence>,
@@ -181,10 +182,26 @@ pub fn certify_scenario(
             let tc =
                 trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
             let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
+            let cartesian = matches!(
+                sc.reference,
+                armctl_sim::scenario::ReferenceSection::Circle { .. }
+                    | armctl_sim::scenario::ReferenceSection::CartesianCircle { .. }
+            );
             let (plant, reference) = (&s.plant, s.reference.exact());
             let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
             let extras = Extras {
                 delta_g_bar: None,
+                min_det_j: cartesian
+                    .then(|| {
+                        crate::constants::min_manipulability(
+                            plant,
+                            reference,
+                            0.0,
+                            s.cfg.t_end,
+                            1e-4,
+                        )
+                    })
+                    .flatten(),
                 k1_tight: Some(crate::constants::sampled_k1_tight(
                     plant,
                     reference,
@@ -195,7 +212,6 @@ pub fn certify_scenario(
                         seed: 7,
                     },
                 )),
-                min_det_j: None,
                 tube: Some(Box::new(move |e| {
                     crate::constants::sampled_tube_constants(
                         plant,

@@ -362,12 +362,22 @@ fn sampled_tightenings_of_urdf_arms_match_the_closed_form() {
     );
     let urdf = Scenario::from_file(std::path::Path::new(&path)).unwrap();
     let closed = Scenario::thesis();
-    let rows = |sc: &Scenario| {
-        let report = certify_scenario(sc, &CertifyOptions::default()).unwrap();
-        let json = serde_json::to_value(&report).unwrap();
-        json["tightenings"].as_array().unwrap().clone()
+    let report = |sc: &Scenario| {
+        serde_json::to_value(certify_scenario(sc, &CertifyOptions::default()).unwrap()).unwrap()
     };
-    let (u, c) = (rows(&urdf), rows(&closed));
+    let (ju, jc) = (report(&urdf), report(&closed));
+    // The manipulability of the URDF arm's position Jacobian is the closed form's |det J| on the same path.
+    const DET_TOL: f64 = 1e-6;
+    let (du, dc) = (
+        ju["min_det_j"].as_f64().unwrap(),
+        jc["min_det_j"].as_f64().unwrap(),
+    );
+    assert!(
+        (du - dc).abs() <= DET_TOL * dc,
+        "min |det J|: URDF {du} vs closed form {dc}"
+    );
+    let u = ju["tightenings"].as_array().unwrap().clone();
+    let c = jc["tightenings"].as_array().unwrap().clone();
     for prefix in [
         "tight K1",
         "tube localisation (",

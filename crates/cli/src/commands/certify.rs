@@ -171,7 +171,11 @@ pub fn render(r: &CertifyReport) -> String {
         let _ = write!(s, "\n{}", t.render());
     }
     if let Some(d) = r.min_det_j {
-        let _ = writeln!(s, "smallest |det J| along the path: {} m^2", num(d));
+        let _ = writeln!(
+            s,
+            "smallest |det J| along the path (product of the tip position Jacobian's min(3, n) singular values, m^min(3, n)): {}",
+            num(d)
+        );
     }
     if let Some(ev) = &r.simulation {
         let _ = writeln!(
