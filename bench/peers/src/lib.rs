@@ -33,22 +33,8 @@ pub fn model(name: &str) -> Model {
     urdf::parse(&text, Vector3::new(0.0, 0.0, -9.81)).expect("bundled URDF parses")
 }
 
-/// `STATES` states `[q, v, a]` of `n` joints: a 64-bit LCG seeded with 7, the top 53 bits mapped to `[-1, 1)`,
-/// `q = 3 u`, `v = 2 u`, `a = 2 u`, drawn in that order state by state.
+/// `STATES` seeded states `[q, v, a]` of `n` joints ([`armctl_dynamics::sampling::benchmark_states`] from seed 7,
+/// the sequence the Pinocchio timing program draws too).
 pub fn states(n: usize) -> Vec<[Vec<f64>; 3]> {
-    let mut s = 7u64;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
-    (0..STATES)
-        .map(|_| {
-            let q = (0..n).map(|_| 3.0 * next()).collect();
-            let v = (0..n).map(|_| 2.0 * next()).collect();
-            let a = (0..n).map(|_| 2.0 * next()).collect();
-            [q, v, a]
-        })
-        .collect()
+    armctl_dynamics::sampling::benchmark_states(n, STATES, 7)
 }

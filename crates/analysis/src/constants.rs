@@ -527,15 +527,14 @@ pub fn model_constants<const N: usize>(
                 fmt_sig(ib.lambda_big_m.bound),
                 fmt_sig(ib.k_c.bound)
             );
-            rc.lambda_m.method.push_str(&note);
-            rc.lambda_big_m.method.push_str(&note);
-            rc.k_c.method.push_str(&note);
+            for c in [&mut rc.lambda_m, &mut rc.lambda_big_m, &mut rc.k_c] {
+                c.method.push_str(&note);
+            }
         }
         Err(e) => {
-            let note = format!("; no rigorous bound: {e}");
-            rc.lambda_m.method.push_str(&note);
-            rc.lambda_big_m.method.push_str(&note);
-            rc.k_c.method.push_str(&note);
+            for c in [&mut rc.lambda_m, &mut rc.lambda_big_m, &mut rc.k_c] {
+                c.method.push_str(&format!("; no rigorous bound: {e}"));
+            }
         }
     }
     match gravity_bounds::<N>(model, rigor) {
@@ -556,10 +555,9 @@ pub fn model_constants<const N: usize>(
             );
         }
         Err(e) => {
-            rc.k_g.method.push_str(&format!("; no rigorous bound: {e}"));
-            rc.g_bar
-                .method
-                .push_str(&format!("; no rigorous bound: {e}"));
+            for c in [&mut rc.k_g, &mut rc.g_bar] {
+                c.method.push_str(&format!("; no rigorous bound: {e}"));
+            }
         }
     }
     rc

@@ -450,6 +450,31 @@ fn christoffel<T: Num>(dm: &[T], n: usize, k: usize, i: usize, j: usize) -> T {
     (d(k, j, i) + d(k, i, j) - d(i, j, k)).scale(0.5)
 }
 
+/// The variables of one box `[lo, hi]`: the coordinates as jets over the box, the centre (as numbers and as point
+/// intervals) and the offsets from the centre, `[-r, r]` with `r` rounded up.
+struct BoxVars<const N: usize> {
+    jets: Vec<Jet<Interval, N>>,
+    centre: Vec<f64>,
+    centre_iv: Vec<Interval>,
+    offset: Vec<Interval>,
+}
+
+impl<const N: usize> BoxVars<N> {
+    fn new(lo: &[f64], hi: &[f64]) -> Self {
+        let centre: Vec<f64> = (0..N).map(|i| 0.5 * lo[i] + 0.5 * hi[i]).collect();
+        BoxVars {
+            jets: (0..N)
+                .map(|i| Jet::var(Interval::new(lo[i], hi[i]), i))
+                .collect(),
+            centre_iv: centre.iter().map(|&x| Interval::point(x)).collect(),
+            offset: (0..N)
+                .map(|i| Interval::symmetric((centre[i] - lo[i]).max(hi[i] - centre[i]).next_up()))
+                .collect(),
+            centre,
+        }
+    }
+}
+
 /// Rigorous `lambda_m`, `lambda_M` and `k_C` of `model` (`N = model.nv()`).
 ///
 /// # Errors
@@ -480,16 +505,10 @@ pub fn inertia_bounds<const N: usize>(
     let mut dm_pt = vec![0.0; n * n * n];
     // Bounds per box: [lambda_min lower, lambda_max upper, k_C upper]; samples: the same at the centre.
     let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
-        let qj: Vec<Jet<Interval, N>> = (0..n)
-            .map(|i| Jet::var(Interval::new(lo[i], hi[i]), i))
-            .collect();
-        jet_ws.crba(model, &qj);
-        let qc: Vec<f64> = (0..n).map(|i| 0.5 * lo[i] + 0.5 * hi[i]).collect();
-        let qci: Vec<Interval> = qc.iter().map(|&x| Interval::point(x)).collect();
-        iv_ws.crba(model, &qci);
-        let r: Vec<Interval> = (0..n)
-            .map(|i| Interval::symmetric((qc[i] - lo[i]).max(hi[i] - qc[i]).next_up()))
-            .collect();
+        let bx = BoxVars::<N>::new(lo, hi);
+        jet_ws.crba(model, &bx.jets);
+        iv_ws.crba(model, &bx.centre_iv);
+        let (qc, r) = (&bx.centre, &bx.offset);
         let mut influence = vec![0.0; n];
         for e in 0..n * n {
             let jet = jet_ws.out[e];
@@ -575,16 +594,10 @@ pub fn gravity_bounds<const N: usize>(
     let mut iv_ws = Ws::<Interval>::new(n);
     let mut pt_ws = Ws::<Jet<f64, N>>::new(n);
     let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
-        let qj: Vec<Jet<Interval, N>> = (0..n)
-            .map(|i| Jet::var(Interval::new(lo[i], hi[i]), i))
-            .collect();
-        jet_ws.gravity(model, &qj);
-        let qc: Vec<f64> = (0..n).map(|i| 0.5 * lo[i] + 0.5 * hi[i]).collect();
-        let qci: Vec<Interval> = qc.iter().map(|&x| Interval::point(x)).collect();
-        iv_ws.gravity(model, &qci);
-        let r: Vec<Interval> = (0..n)
-            .map(|i| Interval::symmetric((qc[i] - lo[i]).max(hi[i] - qc[i]).next_up()))
-            .collect();
+        let bx = BoxVars::<N>::new(lo, hi);
+        jet_ws.gravity(model, &bx.jets);
+        iv_ws.gravity(model, &bx.centre_iv);
+        let (qc, r) = (&bx.centre, &bx.offset);
         let mut g2 = 0.0;
         let mut influence = vec![0.0; n];
         let mut dg = vec![Interval::point(0.0); n * n];

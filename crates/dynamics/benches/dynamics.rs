@@ -27,22 +27,7 @@ fn robot(name: &str) -> Model {
 }
 
 fn states(n: usize) -> Vec<[Vec<f64>; 3]> {
-    let mut s = 7u64;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
-    (0..64)
-        .map(|_| {
-            [
-                (0..n).map(|_| 3.0 * next()).collect(),
-                (0..n).map(|_| 2.0 * next()).collect(),
-                (0..n).map(|_| 2.0 * next()).collect(),
-            ]
-        })
-        .collect()
+    armctl_dynamics::sampling::benchmark_states(n, 64, 7)
 }
 
 fn benches(c: &mut Criterion) {

@@ -32,3 +32,25 @@ impl SplitMix64 {
         scale * (2.0 * self.next_f64() - 1.0)
     }
 }
+
+/// Seeded joint states `[q, v, a]` for benchmarks and cross-engine timing: a 64-bit linear congruential generator
+/// (Knuth's MMIX constants) whose top 53 bits map to `[-1, 1)`, `q = 3 u`, `v = 2 u`, `a = 2 u`, drawn state by
+/// state in that order. `scripts/peers/pinocchio_timing.cpp` implements the same sequence, so armctl, dynibo and
+/// Pinocchio are timed on identical inputs.
+pub fn benchmark_states(n: usize, count: usize, seed: u64) -> Vec<[Vec<f64>; 3]> {
+    let mut s = seed;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    (0..count)
+        .map(|_| {
+            let q = (0..n).map(|_| 3.0 * next()).collect();
+            let v = (0..n).map(|_| 2.0 * next()).collect();
+            let a = (0..n).map(|_| 2.0 * next()).collect();
+            [q, v, a]
+        })
+        .collect()
+}

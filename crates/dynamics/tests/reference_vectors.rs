@@ -379,20 +379,10 @@ fn coriolis_and_gravity_satisfy_their_identities() {
         let text = std::fs::read_to_string(assets(&format!("urdf/{name}.urdf"))).unwrap();
         models.push(urdf::parse(&text, Vector3::new(0.3, -0.2, -9.81)).unwrap());
     }
-    let mut s = 11u64;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
     for model in &models {
         let n = model.nv();
         let mut data = Data::new(model);
-        for _ in 0..20 {
-            let q: Vec<f64> = (0..n).map(|_| 3.0 * next()).collect();
-            let v: Vec<f64> = (0..n).map(|_| 2.0 * next()).collect();
-            let x: Vec<f64> = (0..n).map(|_| 2.0 * next()).collect();
+        for [q, v, x] in armctl_dynamics::sampling::benchmark_states(n, 20, 11) {
             let zero = vec![0.0; n];
             let what = &model.name;
             let g = gravity(model, &mut data, &q).unwrap().to_vec();
