@@ -1,10 +1,13 @@
 //! Composite rigid body algorithm: the joint-space inertia `M(q)`, O(n^2).
 //!
-//! Forward pass: the parent-to-body transforms. Backward pass: composite inertias
-//! `Ic_i = I_i + sum_children X_c^T Ic_c X_c` in body frames; `M_ii = S_i . F` with `F = Ic_i S_i`, then `F` is
-//! carried towards the base (`F <- X^* F`, one force transform per step) and `M_ij = M_ji = S_j . F` for every
-//! ancestor `j`. Rows of joints on different branches stay zero.
-//! Reads `Model`; writes `data.parent_from_body`, `data.composite`, `data.mass` (row-major, full symmetric).
+//! Backward pass over the bodies, tip to base. At body `i` its composite inertia `Ic_i` is complete; the column
+//! force `F_i = Ic_i S_i` (body frame) gives `M_ii = S_i . F_i`. The forces of every column of the subtree of `i`
+//! (contiguous in the depth-first numbering) are then in frame `i`; they move to the parent frame together
+//! (`F_c <- X_i^* F_c`, independent columns, so the transforms overlap in the pipeline), and
+//! `M_pc = M_cp = S_p . F_c` for the parent `p`. Finally `Ic_p += X_i^T Ic_i X_i`. Entries of joints on different
+//! branches stay zero.
+//! Reads `Model`; writes `data.parent_from_body`, `data.composite`, `data.force` (the column forces) and
+//! `data.mass` (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
 
 use super::check_len;
@@ -29,21 +32,23 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
     }
     for i in (0..n).rev() {
         let ic = data.composite[i];
-        let (sw, sv) = motion_subspace(&model.joints[i]);
-        let (mut fnn, mut ff) = ic.apply(&sw, &sv);
-        data.mass[i * n + i] = project(&model.joints[i], &fnn, &ff);
-        let mut k = i;
-        while let Some(p) = model.joints[k].parent {
-            let (pn, pf) = data.parent_from_body[k].force_to_parent(&fnn, &ff);
-            fnn = pn;
-            ff = pf;
-            let m = project(&model.joints[p], &fnn, &ff);
-            data.mass[i * n + p] = m;
-            data.mass[p * n + i] = m;
-            k = p;
-        }
-        if let Some(p) = model.joints[i].parent {
-            let moved = ic.to_parent(&data.parent_from_body[i]);
+        let j = &model.joints[i];
+        let (sw, sv) = motion_subspace(j);
+        let f = ic.apply(&sw, &sv);
+        data.mass[i * n + i] = project(j, &f.0, &f.1);
+        data.force[i] = f;
+        if let Some(p) = j.parent {
+            let x = data.parent_from_body[i];
+            let jp = &model.joints[p];
+            let end = data.subtree_end[i];
+            for (c, fc) in data.force[i..end].iter_mut().enumerate() {
+                *fc = x.force_to_parent(&fc.0, &fc.1);
+                let m = project(jp, &fc.0, &fc.1);
+                let c = i + c;
+                data.mass[p * n + c] = m;
+                data.mass[c * n + p] = m;
+            }
+            let moved = ic.to_parent(&x);
             data.composite[p] = data.composite[p].add(&moved);
         }
     }

@@ -146,6 +146,9 @@ pub struct Data {
     pub jacobian: Vec<f64>,
     /// Scratch space (6 nv) for algorithms that need temporary joint-space vectors.
     pub scratch: Vec<f64>,
+    /// One past the last body of each body's subtree (depth-first numbering makes subtrees contiguous); structural,
+    /// set by `Data::new`.
+    pub subtree_end: Vec<usize>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
 }
@@ -170,6 +173,15 @@ impl Data {
             mass_dot: vec![0.0; n * n],
             jacobian: vec![0.0; 6 * n],
             scratch: vec![0.0; 6 * n],
+            subtree_end: {
+                let mut end: Vec<usize> = (1..=n).collect();
+                for i in (0..n).rev() {
+                    if let Some(p) = model.joints[i].parent {
+                        end[p] = end[p].max(end[i]);
+                    }
+                }
+                end
+            },
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
