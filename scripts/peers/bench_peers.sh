@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # armctl, dynibo and Pinocchio C++ timed in one run on the same robots and seeded states, then one table.
 #
-#   bash scripts/peers/bench_peers.sh            # everything (about 8 minutes on 2 cores, half of it compiling)
+#   bash scripts/peers/bench_peers.sh            # everything (about 15 minutes on 2 cores)
 #   QUICK=1 bash scripts/peers/bench_peers.sh    # shorter criterion runs
 #
 # Pinocchio comes from the `pin` wheel (plus the Eigen and urdfdom headers it leaves out); the timing program is
 # compiled with -O3 for the baseline x86-64 target, the target armctl's own numbers use. (-march=native builds
 # crash in the wheel's URDF parser: its library was built with another Eigen alignment.) Output: target/peers/
-# (pinocchio.json, criterion's estimates under bench/peers/target/criterion, table.md).
+# (pinocchio.json and criterion.jsonl with every round's medians, table.md).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 out="$root/target/peers"
@@ -32,24 +32,24 @@ if [ ! -x "$bin" ] || [ "$root/scripts/peers/pinocchio_timing.cpp" -nt "$bin" ];
 fi
 
 
-# The machine may be shared: Pinocchio runs three times (before and after criterion's run and once more) and the
-# table takes its fastest time per entry, which favours Pinocchio if anything.
+# The machine may be shared, so the engines take turns: three rounds of (Pinocchio, then criterion's armctl and
+# dynibo groups), and the table takes each entry's fastest median over the rounds, the same rule for all three.
 pinocchio() {
     for spec in "planar2 tip" "ur5 tool0" "panda panda_hand_tcp"; do
         set -- $spec
         "$bin" "$1" "$root/assets/urdf/$1.urdf" "$2"
     done
 }
-echo "Pinocchio (1/3) ..." >&2
-pinocchio >"$out/pinocchio.json"
-
-echo "criterion: armctl and dynibo ..." >&2
 extra=()
 if [ "${QUICK:-0}" = 1 ]; then extra=(--warm-up-time 0.5 --measurement-time 1); fi
-(cd "$root/bench/peers" && cargo bench --bench peers -- "${extra[@]}" >"$out/criterion.log" 2>&1)
+: >"$out/pinocchio.json"
+: >"$out/criterion.jsonl"
+for round in 1 2 3; do
+    echo "round $round/3: Pinocchio ..." >&2
+    pinocchio >>"$out/pinocchio.json"
+    echo "round $round/3: criterion (armctl, dynibo) ..." >&2
+    (cd "$root/bench/peers" && cargo bench --bench peers -- "${extra[@]}" >"$out/criterion.log" 2>&1)
+    $py "$root/scripts/peers/table.py" --collect "$root/bench/peers/target/criterion" >>"$out/criterion.jsonl"
+done
 
-echo "Pinocchio (2/3, 3/3) ..." >&2
-pinocchio >>"$out/pinocchio.json"
-pinocchio >>"$out/pinocchio.json"
-
-$py "$root/scripts/peers/table.py" "$root/bench/peers/target/criterion" "$out/pinocchio.json" | tee "$out/table.md"
+$py "$root/scripts/peers/table.py" "$out/criterion.jsonl" "$out/pinocchio.json" | tee "$out/table.md"

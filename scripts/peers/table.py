@@ -1,8 +1,9 @@
 """Joins criterion's medians (armctl, dynibo) and the Pinocchio timing program's output into one Markdown table.
 
-Usage: table.py CRITERION_DIR PINOCCHIO_JSONL
-PINOCCHIO_JSONL may hold several runs; the fastest time of each entry is used. The ratio column is the fastest
-peer's time over armctl's (above 1: armctl is faster).
+Usage: table.py --collect CRITERION_DIR   prints one JSON line of criterion's medians ({"group/function": ns})
+       table.py CRITERION_JSONL PINOCCHIO_JSONL
+Both files may hold several rounds; each entry's fastest median is used. The ratio column is the fastest peer's
+time over armctl's (above 1: armctl is faster).
 """
 import json
 import os
@@ -24,16 +25,33 @@ def cpu_name():
     return platform.processor() or "unknown CPU"
 
 
-def criterion_median(root, group, function):
-    path = os.path.join(root, group, function, "new", "estimates.json")
-    if not os.path.exists(path):
-        return None
+def collect(root):
+    medians = {}
+    for group in sorted(os.listdir(root)):
+        for function in ("armctl", "dynibo"):
+            path = os.path.join(root, group, function, "new", "estimates.json")
+            if os.path.exists(path):
+                with open(path) as f:
+                    medians[f"{group}/{function}"] = json.load(f)["median"]["point_estimate"]
+    print(json.dumps(medians))
+
+
+def fastest(path):
+    best = {}
     with open(path) as f:
-        return json.load(f)["median"]["point_estimate"]
+        for line in f:
+            if line.strip():
+                for key, ns in json.loads(line).items():
+                    best[key] = min(ns, best.get(key, ns))
+    return best
 
 
 def main():
-    crit, pin_path = sys.argv[1], sys.argv[2]
+    if sys.argv[1] == "--collect":
+        collect(sys.argv[2])
+        return
+    crit, pin_path = fastest(sys.argv[1]), sys.argv[2]
+    criterion_median = lambda group, function: crit.get(f"{group}/{function}")
     pin = {}
     with open(pin_path) as f:
         for line in f:
@@ -44,14 +62,14 @@ def main():
                     best[alg] = min(ns, best.get(alg, ns))
     print(f"ns per call (median), {cpu_name()}, {os.cpu_count()} logical cores; "
           "armctl and dynibo: criterion, Rust release + thin LTO, baseline x86-64; "
-          "Pinocchio 4.1: C++ -O3, baseline x86-64, fastest of three runs.\n")
+          "Pinocchio 4.1: C++ -O3, baseline x86-64; each entry the fastest of three rounds.\n")
     print("| robot | algorithm | armctl | Pinocchio | dynibo | fastest peer / armctl |")
     print("|---|---|---:|---:|---:|---:|")
     for robot in ROBOTS:
         for alg in ALGORITHMS:
             group = f"{alg}_{robot}"
-            ours = criterion_median(crit, group, "armctl")
-            dyn = criterion_median(crit, group, "dynibo")
+            ours = criterion_median(group, "armctl")
+            dyn = criterion_median(group, "dynibo")
             p = pin.get(robot, {}).get(alg)
             peers = [x for x in (p, dyn) if x is not None]
             ratio = f"{min(peers) / ours:.2f}" if ours and peers else "-"

@@ -81,14 +81,18 @@ impl Interval {
         self.lo.abs().max(self.hi.abs())
     }
 
-    /// The intersection with `o`, when both are known to contain the same value (so it is never empty).
+    /// The intersection with `o`, when both are known to contain the same value (so it is never empty; if rounding
+    /// or a bug made them disjoint, the hull is returned instead).
     pub fn meet(self, o: Interval) -> Interval {
         let (lo, hi) = (self.lo.max(o.lo), self.hi.min(o.hi));
         if lo <= hi {
             Interval { lo, hi }
         } else {
-            // Only rounding can make two enclosures of one value disjoint; keep the safe hull of the gap.
-            Interval { lo: hi, hi: lo }
+            // Two valid enclosures of one value always overlap; should they not, keep the hull (never less safe).
+            Interval {
+                lo: self.lo.min(o.lo),
+                hi: self.hi.max(o.hi),
+            }
         }
     }
 

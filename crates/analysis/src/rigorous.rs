@@ -415,8 +415,9 @@ fn eig_range(a: &DMatrix<f64>) -> (f64, f64) {
 /// `F = L^-1 E L^-T`, `|E| <= R` entrywise, so `|F|_2 <= phi = | |L^-1| R |L^-1|^T |_F` and
 /// `(1 - phi) lambda_min(A) <= lambda_min(M)`, `lambda_max(M) <= (1 + phi) lambda_max(A)`. Relative to `A`, the
 /// uncertainty of the large (shoulder) entries does not swamp the small (wrist) eigenvalues. When `A` is not
-/// positive definite or `phi >= 1`, the plain Weyl bounds `lambda(A) -+ |R|_F` are returned. `L^-1` is computed in
-/// floating point; `phi` is inflated by a relative 1e-10, far above the rounding of these small products.
+/// positive definite or `phi >= 1`, the plain Weyl bounds `lambda(A) -+ |R|_F` are returned. `L` and `L^-1` are
+/// computed in floating point: `R` takes twice the residual `|A - L L^T|` on top, and `phi` is inflated by a
+/// relative 1e-10, far above the rounding of these small products.
 fn eig_bounds(m: &[Interval], n: usize) -> (f64, f64) {
     let (mid, rad) = mid_rad(m, n);
     let (emin, emax) = eig_range(&mid);
@@ -428,7 +429,10 @@ fn eig_bounds(m: &[Interval], n: usize) -> (f64, f64) {
         return weyl;
     };
     let abs_linv = linv.abs();
-    let r = DMatrix::from_fn(n, n, |i, j| m[i * n + j].radius());
+    // The radius, plus the factorisation's residual |A - L L^T| (M = L (1 + F) L^T must hold exactly).
+    let l = chol.l();
+    let residual = (&mid - &l * l.transpose()).abs();
+    let r = DMatrix::from_fn(n, n, |i, j| m[i * n + j].radius() + residual[(i, j)] * 2.0);
     let f = &abs_linv * r * abs_linv.transpose();
     let phi = f.norm() * (1.0 + 1e-10);
     if phi >= 1.0 {
@@ -555,7 +559,8 @@ pub fn inertia_bounds<const N: usize>(
             .max_by(|&a, &b| influence[a].total_cmp(&influence[b]))
             .unwrap_or(0);
         (
-            [emin, emax, kc2.sqrt().next_up()],
+            // The relative 1e-12 covers the rounding of the sum of squares and of the square root.
+            [emin, emax, (kc2 * (1.0 + 1e-12)).sqrt()],
             [e.min(), e.max(), kc_s2.sqrt()],
             split,
         )
@@ -624,7 +629,11 @@ pub fn gravity_bounds<const N: usize>(
             .max_by(|&a, &b| influence[a].total_cmp(&influence[b]))
             .unwrap_or(0);
         // Slot 0 is unused (an infimum slot); it is kept equal to its sample so it never drives the search.
-        ([1.0, kg, g2.sqrt().next_up()], [1.0, kgs, gs], split)
+        (
+            [1.0, kg, (g2 * (1.0 + 1e-12)).sqrt()],
+            [1.0, kgs, gs],
+            split,
+        )
     };
     let (result, boxes, converged) = branch_and_bound(
         &mut eval,
