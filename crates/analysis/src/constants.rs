@@ -418,22 +418,7 @@ pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
         let e = nalgebra::DMatrix::from_iterator(N, N, m.iter().copied()).symmetric_eigenvalues();
         lm = lm.min(e.min());
         lbig = lbig.max(e.max());
-        // Gamma_k[i][j] = c_ijk = C(q, e_i)[k][j].
-        let cs: Vec<_> = (0..N)
-            .map(|i| {
-                let mut ei = VecN::<N>::zeros();
-                ei[i] = 1.0;
-                model.coriolis_matrix(&mut ws, &q, &ei)
-            })
-            .collect();
-        let mut sum = 0.0;
-        for k in 0..N {
-            let gk = nalgebra::DMatrix::from_fn(N, N, |i, j| 0.5 * (cs[i][(k, j)] + cs[j][(k, i)]));
-            let ev = gk.symmetric_eigenvalues();
-            let norm = ev.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-            sum += norm * norm;
-        }
-        kc = kc.max(sum.sqrt());
+        kc = kc.max(gamma_bound(model, &mut ws, &q));
         let g = model.gravity(&mut ws, &full);
         gbar = gbar.max(g.norm());
         let mut dg = nalgebra::DMatrix::<f64>::zeros(N, N);
@@ -573,17 +558,6 @@ fn fmt_sig(x: f64) -> String {
     }
 }
 
-/// `|M(q) a + C(q, v) v|` of any model.
-fn k1_term<const N: usize, D: armctl_dynamics::Dynamics<N>>(
-    model: &D,
-    ws: &mut D::Workspace,
-    q: &armctl_dynamics::VecN<N>,
-    v: &armctl_dynamics::VecN<N>,
-    a: &armctl_dynamics::VecN<N>,
-) -> f64 {
-    (model.mass_matrix(ws, q) * a + model.coriolis_matrix(ws, q, v) * v).norm()
-}
-
 /// The Gamma-bound `sqrt(sum_k |Gamma_k(q)|_2^2)` on `k_C` at one configuration, `(Gamma_k)_ij = c_ijk`.
 fn gamma_bound<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     model: &D,
@@ -591,6 +565,7 @@ fn gamma_bound<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     q: &armctl_dynamics::VecN<N>,
 ) -> f64 {
     use armctl_dynamics::VecN;
+    // Gamma_k[i][j] = c_ijk = C(q, e_i)[k][j], symmetrised in i, j.
     let cs: Vec<_> = (0..N)
         .map(|i| {
             let mut ei = VecN::<N>::zeros();
@@ -649,7 +624,9 @@ pub fn sampled_k1_tight<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     for i in 0..=time_samples {
         let s = reference.sample(t0 + i as f64 * ht);
         for q in &qs {
-            best = best.max(k1_term(model, &mut ws, q, &s.v, &s.a));
+            let f =
+                model.mass_matrix(&mut ws, q) * s.a + model.coriolis_matrix(&mut ws, q, &s.v) * s.v;
+            best = best.max(f.norm());
         }
     }
     (

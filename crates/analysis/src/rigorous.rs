@@ -283,8 +283,6 @@ pub struct RigorOptions {
     pub tol: f64,
     /// Most boxes evaluated per search.
     pub max_boxes: usize,
-    /// Which of (lambda_m, lambda_M, k_C) drive the inertia search.
-    pub active: [bool; 3],
 }
 
 impl Default for RigorOptions {
@@ -292,7 +290,6 @@ impl Default for RigorOptions {
         Self {
             tol: 0.02,
             max_boxes: 1000,
-            active: [true; 3],
         }
     }
 }
@@ -566,7 +563,7 @@ pub fn inertia_bounds<const N: usize>(
         )
     };
     let (result, boxes, converged) =
-        branch_and_bound(&mut eval, lo, hi, opts, [false, true, true], opts.active)?;
+        branch_and_bound(&mut eval, lo, hi, opts, [false, true, true], [true; 3])?;
     Ok(InertiaBounds {
         lambda_m: result[0],
         lambda_big_m: result[1],
@@ -628,7 +625,7 @@ pub fn gravity_bounds<const N: usize>(
             .filter(|&l| hi[l] > lo[l])
             .max_by(|&a, &b| influence[a].total_cmp(&influence[b]))
             .unwrap_or(0);
-        // Slot 0 is unused (an infimum slot); it is kept equal to its sample so it never drives the search.
+        // Slot 0 (an infimum slot) is unused: the search is driven by slots 1 and 2 only.
         (
             [1.0, kg, (g2 * (1.0 + 1e-12)).sqrt()],
             [1.0, kgs, gs],

@@ -188,7 +188,7 @@ pub fn certify_scenario(
                     | armctl_sim::scenario::ReferenceSection::CartesianCircle { .. }
             );
             let (plant, reference) = (&s.plant, s.reference.exact());
-            let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
+            let (rc_tube, tc_tube, tc_k1) = (rc.clone(), tc.clone(), tc.clone());
             let extras = Extras {
                 delta_g_bar: None,
                 min_det_j: cartesian
@@ -202,16 +202,18 @@ pub fn certify_scenario(
                         )
                     })
                     .flatten(),
-                k1_tight: Some(crate::constants::sampled_k1_tight(
-                    plant,
-                    reference,
-                    &tc,
-                    crate::constants::Sampling {
-                        time: 400,
-                        points: 400,
-                        seed: 7,
-                    },
-                )),
+                k1_tight: Some(Box::new(move || {
+                    crate::constants::sampled_k1_tight(
+                        plant,
+                        reference,
+                        &tc_k1,
+                        crate::constants::Sampling {
+                            time: 400,
+                            points: 400,
+                            seed: 7,
+                        },
+                    )
+                })),
                 tube: Some(Box::new(move |e| {
                     crate::constants::sampled_tube_constants(
                         plant,
@@ -242,13 +244,16 @@ pub fn certify_scenario(
                 armctl_sim::scenario::ReferenceSection::Circle { .. }
             );
             let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
+            let (rc_k1, tc_k1) = (rc.clone(), tc.clone());
             let arm = &s.plant;
             let extras = Extras {
                 delta_g_bar: Some(planar2_delta_g_bar(arm, reference, &tc)),
-                k1_tight: Some((
-                    planar2_k1_tight(arm, reference, &rc, &tc, 4000, 2000),
-                    "sup over a (t, q2) grid with Lipschitz inflation".to_string(),
-                )),
+                k1_tight: Some(Box::new(move || {
+                    (
+                        planar2_k1_tight(arm, reference, &rc_k1, &tc_k1, 4000, 2000),
+                        "sup over a (t, q2) grid with Lipschitz inflation".to_string(),
+                    )
+                })),
                 min_det_j: circle
                     .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
                 tube: Some(Box::new(move |e| {
@@ -274,12 +279,14 @@ pub fn certify_scenario(
 /// Robot constants and `K1` over the tube `|e| <= E`, as a function of `E`.
 type TubeConstants<'a> = Box<dyn Fn(f64) -> (RobotConstants, f64) + 'a>;
 
+/// `K1_tight` and how it was computed, evaluated only when the certificate uses it (the tracking variant).
+type K1Tight<'a> = Box<dyn Fn() -> (f64, String) + 'a>;
+
 /// What the closed-form arm adds to a certificate (exact constants and the planar tightenings).
 struct Extras<'a> {
     rc: RobotConstants,
     delta_g_bar: Option<Labeled>,
-    /// `K1_tight` and how it was computed.
-    k1_tight: Option<(f64, String)>,
+    k1_tight: Option<K1Tight<'a>>,
     min_det_j: Option<f64>,
     tube: Option<TubeConstants<'a>>,
     closed_form: bool,
@@ -529,8 +536,8 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         if let Some(vr) = velocity_rebound(&rc, &g, &cert.derived, r1_best) {
             report.tightenings.push(vr);
         }
-        if let (Variant::GravityTracking, Some((k1, how))) = (variant, &extras.k1_tight) {
-            let k1 = *k1;
+        if let (Variant::GravityTracking, Some(k1_tight)) = (variant, &extras.k1_tight) {
+            let (k1, how) = k1_tight();
             let mut tight = inp.clone();
             let closed = extras.closed_form;
             tight.k1_override = Some(if closed {

@@ -63,24 +63,6 @@ pub fn rnea<'d>(
     Ok(&data.tau)
 }
 
-/// `rnea(q, v, 0)`, with the zero vector taken from `data.scratch` (moved out for the call and put back, so nothing
-/// allocates whatever nv is).
-fn rnea_zero_acceleration<'d>(
-    model: &Model,
-    data: &'d mut Data,
-    q: &[f64],
-    v: &[f64],
-) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
-    let mut scratch = std::mem::take(&mut data.scratch);
-    let zeros = &mut scratch[..n];
-    zeros.fill(0.0);
-    let result = rnea(model, data, q, v, zeros).map(|_| ());
-    data.scratch = scratch;
-    result?;
-    Ok(&data.tau)
-}
-
 /// Generalized gravity `G(q) = rnea(q, 0, 0)` into `data.tau`, by a pass that carries only what gravity needs.
 ///
 /// With `v = a = 0` every body's spatial acceleration is the pure linear `gamma_i = R_i^T (-g)` (gravity expressed
@@ -124,7 +106,8 @@ pub fn gravity<'d>(
     Ok(&data.tau)
 }
 
-/// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau`.
+/// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau`, with the zero acceleration taken from
+/// `data.scratch` (moved out for the call and put back, so nothing allocates whatever nv is).
 ///
 /// # Errors
 /// As [`rnea`].
@@ -134,5 +117,12 @@ pub fn nonlinear_effects<'d>(
     q: &[f64],
     v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    rnea_zero_acceleration(model, data, q, v)
+    let n = model.nv();
+    let mut scratch = std::mem::take(&mut data.scratch);
+    let zeros = &mut scratch[..n];
+    zeros.fill(0.0);
+    let result = rnea(model, data, q, v, zeros).map(|_| ());
+    data.scratch = scratch;
+    result?;
+    Ok(&data.tau)
 }
