@@ -9,6 +9,7 @@
 //! `Mdot` and frame Jacobians (`crate::algorithms`).
 
 pub mod dh;
+pub mod factored;
 pub mod spatial;
 pub mod urdf;
 
@@ -114,7 +115,7 @@ impl Model {
 /// Workspace of the algorithms; `Data::new` allocates, the algorithms never do.
 #[derive(Debug, Clone)]
 pub struct Data {
-    /// Parent-to-body transform of each body at the last `q` (written by every algorithm).
+    /// Parent-to-body transform of each body at the last `q` (written by every algorithm but CRBA).
     pub parent_from_body: Vec<Transform>,
     /// World pose of each body (written by [`crate::algorithms::kinematics::forward_kinematics`]).
     pub world_from_body: Vec<Transform>,
@@ -151,6 +152,13 @@ pub struct Data {
     pub subtree_end: Vec<usize>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
+    /// Structure of each joint's transform (axis along a coordinate direction, kind of origin rotation), found by
+    /// [`factored::classify`] in `Data::new` and used by CRBA. Like `subtree_end` it belongs to the model the
+    /// workspace was made for: a `Data` serves that model and copies of it that keep the joints' axes and origin
+    /// rotations (such as [`crate::perturb`]'s).
+    pub structure: Vec<factored::JointStructure>,
+    /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
+    pub chain: bool,
 }
 
 impl Data {
@@ -185,6 +193,12 @@ impl Data {
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
+            structure: model.joints.iter().map(factored::classify).collect(),
+            chain: model
+                .joints
+                .iter()
+                .enumerate()
+                .all(|(i, j)| j.parent == i.checked_sub(1)),
         }
     }
 }
