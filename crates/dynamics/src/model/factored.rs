@@ -188,6 +188,110 @@ impl Rot {
     }
 }
 
+/// A rotation step with its kind known at compile time, so that a loop over many columns carries no branch
+/// ([`Factored::move_columns`]).
+trait Step: Copy {
+    /// `x <- R x` for `L` vectors at once (`x[a][l]`: coordinate `a` of vector `l`).
+    fn vec<const L: usize>(self, x: &mut [[f64; L]; 3]);
+}
+
+#[derive(Clone, Copy)]
+struct NoTurn;
+#[derive(Clone, Copy)]
+struct Turn<const U: usize, const W: usize>(f64, f64);
+#[derive(Clone, Copy)]
+struct Full(Matrix3<f64>);
+
+impl Step for NoTurn {
+    #[inline(always)]
+    fn vec<const L: usize>(self, _: &mut [[f64; L]; 3]) {}
+}
+impl<const U: usize, const W: usize> Step for Turn<U, W> {
+    #[inline(always)]
+    fn vec<const L: usize>(self, x: &mut [[f64; L]; 3]) {
+        let (c, s) = (self.0, self.1);
+        for l in 0..L {
+            let (xu, xw) = (x[U][l], x[W][l]);
+            x[U][l] = c * xu - s * xw;
+            x[W][l] = s * xu + c * xw;
+        }
+    }
+}
+impl Step for Full {
+    #[inline(always)]
+    fn vec<const L: usize>(self, x: &mut [[f64; L]; 3]) {
+        let r = &self.0;
+        for l in 0..L {
+            let (a, b, c) = (x[0][l], x[1][l], x[2][l]);
+            x[0][l] = r[(0, 0)] * a + r[(0, 1)] * b + r[(0, 2)] * c;
+            x[1][l] = r[(1, 0)] * a + r[(1, 1)] * b + r[(1, 2)] * c;
+            x[2][l] = r[(2, 0)] * a + r[(2, 1)] * b + r[(2, 2)] * c;
+        }
+    }
+}
+
+impl Step for Rot {
+    #[inline(always)]
+    fn vec<const L: usize>(self, x: &mut [[f64; L]; 3]) {
+        match self {
+            Rot::None => {}
+            Rot::X(c, s) => Turn::<1, 2>(c, s).vec(x),
+            Rot::Y(c, s) => Turn::<2, 0>(c, s).vec(x),
+            Rot::Z(c, s) => Turn::<0, 1>(c, s).vec(x),
+            Rot::Matrix(r) => Full(r).vec(x),
+        }
+    }
+}
+
+/// Forces stored by component: `cols[0..3]` the moments, `cols[3..6]` the forces, one entry per column, all of
+/// the same length.
+pub type Columns<'a> = [&'a mut [f64]; 6];
+
+/// Moves the `L` columns starting at `c0` to the parent frame: `x <- b a x` for both halves, then `n += pos x f`.
+#[inline(always)]
+fn move_lanes<A: Step, B: Step, const L: usize>(
+    a: A,
+    b: B,
+    pos: &Vector3<f64>,
+    cols: &mut Columns<'_>,
+    c0: usize,
+) {
+    let mut n = [[0.0; L]; 3];
+    let mut f = [[0.0; L]; 3];
+    for r in 0..3 {
+        n[r].copy_from_slice(&cols[r][c0..c0 + L]);
+        f[r].copy_from_slice(&cols[r + 3][c0..c0 + L]);
+    }
+    a.vec(&mut n);
+    a.vec(&mut f);
+    b.vec(&mut n);
+    b.vec(&mut f);
+    let (px, py, pz) = (pos.x, pos.y, pos.z);
+    for l in 0..L {
+        n[0][l] += py * f[2][l] - pz * f[1][l];
+        n[1][l] += pz * f[0][l] - px * f[2][l];
+        n[2][l] += px * f[1][l] - py * f[0][l];
+    }
+    for r in 0..3 {
+        cols[r][c0..c0 + L].copy_from_slice(&n[r]);
+        cols[r + 3][c0..c0 + L].copy_from_slice(&f[r]);
+    }
+}
+
+/// Moves every column of `cols` to the parent frame, two at a time (one SSE2 register per coordinate pair).
+#[inline(always)]
+fn move_all<A: Step, B: Step>(a: A, b: B, pos: &Vector3<f64>, mut cols: Columns<'_>) {
+    let len = cols[0].len();
+    let mut c = 0;
+    while c + 2 <= len {
+        move_lanes::<A, B, 2>(a, b, pos, &mut cols, c);
+        c += 2;
+    }
+    if c < len {
+        move_lanes::<A, B, 1>(a, b, pos, &mut cols, c);
+    }
+}
+
 /// `R I R^T` for symmetric `I`: the six distinct entries `r_a . (I r_b)` with the rows `r_a` of `R`.
 #[inline]
 pub(crate) fn rotate_symmetric(r: &Matrix3<f64>, i: &Matrix3<f64>) -> Matrix3<f64> {
@@ -214,10 +318,10 @@ impl Factored {
         let o = &j.origin;
         let origin = match st.origin {
             OriginKind::Identity => Rot::None,
-            OriginKind::Axis(k) => {
-                let (u, w) = ((k + 1) % 3, (k + 2) % 3);
-                Rot::about(k, o.rot[(u, u)], o.rot[(w, u)])
-            }
+            // Cosine and sine at (u, u) and (w, u) for (k, u, w) cyclic.
+            OriginKind::Axis(0) => Rot::X(o.rot[(1, 1)], o.rot[(2, 1)]),
+            OriginKind::Axis(1) => Rot::Y(o.rot[(2, 2)], o.rot[(0, 2)]),
+            OriginKind::Axis(_) => Rot::Z(o.rot[(0, 0)], o.rot[(1, 0)]),
             OriginKind::General => Rot::Matrix(o.rot),
         };
         match st.motion {
@@ -258,6 +362,32 @@ impl Factored {
         self.first.vec2(&mut n, &mut f);
         self.second.vec2(&mut n, &mut f);
         (n + self.pos.cross(&f), f)
+    }
+
+    /// [`Self::force_to_parent`] for every column of `cols` (forces stored by component). The kinds of the two
+    /// rotation steps are matched once for all the columns, so that the loop is straight-line code.
+    #[inline(always)]
+    pub fn move_columns(&self, cols: Columns<'_>) {
+        let p = &self.pos;
+        // Straight-line loops for a joint turn about a coordinate axis with an origin that is the identity or a
+        // turn about a coordinate axis; any other pair of steps takes one loop that branches per column.
+        macro_rules! second {
+            ($a:expr) => {
+                match self.second {
+                    Rot::None => move_all($a, NoTurn, p, cols),
+                    Rot::X(c, s) => move_all($a, Turn::<1, 2>(c, s), p, cols),
+                    Rot::Y(c, s) => move_all($a, Turn::<2, 0>(c, s), p, cols),
+                    Rot::Z(c, s) => move_all($a, Turn::<0, 1>(c, s), p, cols),
+                    Rot::Matrix(_) => move_all(self.first, self.second, p, cols),
+                }
+            };
+        }
+        match self.first {
+            Rot::X(c, s) => second!(Turn::<1, 2>(c, s)),
+            Rot::Y(c, s) => second!(Turn::<2, 0>(c, s)),
+            Rot::Z(c, s) => second!(Turn::<0, 1>(c, s)),
+            Rot::None | Rot::Matrix(_) => move_all(self.first, self.second, p, cols),
+        }
     }
 
     /// The same inertia expressed in the parent frame: rotated (`h' = R h`, `I' = R I R^T`), then its origin
@@ -362,6 +492,23 @@ mod tests {
                         let fx = Factored::new(&j, &st, q);
                         let (a, b) = (x.force_to_parent(&n, &f), fx.force_to_parent(&n, &f));
                         assert!((a.0 - b.0).norm() < TOL && (a.1 - b.1).norm() < TOL);
+                        // Three columns (a pair and a single) by component: column k is (n, f) * (k + 1).
+                        let mut store = [[0.0; 3]; 6];
+                        for (r, row) in store.iter_mut().enumerate() {
+                            for (k, e) in row.iter_mut().enumerate() {
+                                *e = if r < 3 { n[r] } else { f[r - 3] } * (k + 1) as f64;
+                            }
+                        }
+                        let [s0, s1, s2, s3, s4, s5] = &mut store;
+                        fx.move_columns([s0, s1, s2, s3, s4, s5]);
+                        for k in 0..3 {
+                            let w = (k + 1) as f64;
+                            let m = x.force_to_parent(&(n * w), &(f * w));
+                            for r in 0..3 {
+                                assert!((store[r][k] - m.0[r]).abs() < TOL);
+                                assert!((store[r + 3][k] - m.1[r]).abs() < TOL);
+                            }
+                        }
                         let (a, b) = (ic.to_parent(&x), fx.inertia_to_parent(&ic));
                         assert!((a.m - b.m).abs() < TOL);
                         assert!((a.h - b.h).norm() < TOL);
