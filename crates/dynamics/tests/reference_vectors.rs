@@ -173,21 +173,37 @@ fn urdf_thesis_arm_equals_the_closed_form() {
     }
 }
 
+/// CRBA (elementary-step transforms, column forces by component) against RNEA (full 3 x 3 transforms) with unit
+/// accelerations and no gravity, on the Panda, the UR5 and the branching tree (joints on different branches, a
+/// prismatic joint, a skew axis, general and single-axis origin rotations).
 #[test]
 fn crba_equals_rnea_with_unit_accelerations() {
-    let text = std::fs::read_to_string(assets("urdf/panda.urdf")).unwrap();
-    let model = urdf::parse(&text, Vector3::zeros()).unwrap();
-    let n = model.nv();
-    let mut data = Data::new(&model);
-    let q: Vec<f64> = (0..n).map(|i| 0.3 * i as f64 - 0.9).collect();
-    let zero = vec![0.0; n];
-    let m = crba(&model, &mut data, &q).unwrap().to_vec();
-    for c in 0..n {
-        let mut e = vec![0.0; n];
-        e[c] = 1.0;
-        let col = rnea(&model, &mut data, &q, &zero, &e).unwrap();
-        for r in 0..n {
-            assert!((col[r] - m[r * n + c]).abs() < 1e-12, "M[{r}][{c}]");
+    let mut models = vec![urdf::parse(TREE_URDF, Vector3::zeros()).unwrap()];
+    for name in ["panda", "ur5"] {
+        let text = std::fs::read_to_string(assets(&format!("urdf/{name}.urdf"))).unwrap();
+        models.push(urdf::parse(&text, Vector3::zeros()).unwrap());
+    }
+    for model in &models {
+        let n = model.nv();
+        let mut data = Data::new(model);
+        let zero = vec![0.0; n];
+        for k in 0..5 {
+            let q: Vec<f64> = (0..n)
+                .map(|i| 0.3 * i as f64 - 0.9 + 0.7 * k as f64)
+                .collect();
+            let m = crba(model, &mut data, &q).unwrap().to_vec();
+            for c in 0..n {
+                let mut e = vec![0.0; n];
+                e[c] = 1.0;
+                let col = rnea(model, &mut data, &q, &zero, &e).unwrap();
+                for r in 0..n {
+                    assert!(
+                        (col[r] - m[r * n + c]).abs() < 1e-12,
+                        "{} M[{r}][{c}] at {q:?}",
+                        model.name
+                    );
+                }
+            }
         }
     }
 }

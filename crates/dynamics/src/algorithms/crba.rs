@@ -11,7 +11,8 @@
 //! costs about half the multiplications of full 3 x 3 products; for such joints `F_i` is a column of `Ic_i` and
 //! `S_p . F_c` one coordinate. The column forces are stored by component in `data.scratch` (six rows of nv), so
 //! that moving a subtree's columns is one straight-line loop over contiguous memory.
-//! Reads `Model` and `data.structure`; writes `data.composite`, `data.scratch` (the column forces) and `data.mass`
+//! Reads `Model` and the structural fields of `Data` (`structure`, `subtree_end`, `leaf`, `last_child`, `chain`);
+//! writes `data.composite`, `data.scratch` (the column forces) and `data.mass`
 //! (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
 
@@ -52,13 +53,17 @@ fn column_force(kind: MotionKind, axis: &Vector3<f64>, ic: &Inertia) -> [f64; 6]
 pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64], DynamicsError> {
     let n = model.nv();
     check_len("q", q.len(), n)?;
-    data.composite.copy_from_slice(&model.inertias);
     if !data.chain {
         data.mass.fill(0.0);
     }
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
     for i in (0..n).rev() {
-        let ic = data.composite[i];
+        // A leaf's composite inertia is its own; any other was started by its last child (reached first).
+        let ic = if data.leaf[i] {
+            model.inertias[i]
+        } else {
+            data.composite[i]
+        };
         let j = &model.joints[i];
         let st = data.structure[i];
         let f = column_force(st.motion, &j.axis, &ic);
@@ -91,7 +96,12 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
                 mass[c * n + p] = m;
             }
             let moved = x.inertia_to_parent(&ic);
-            data.composite[p] = data.composite[p].add(&moved);
+            let base = if data.last_child[i] {
+                &model.inertias[p]
+            } else {
+                &data.composite[p]
+            };
+            data.composite[p] = base.add(&moved);
         }
     }
     Ok(&data.mass)
