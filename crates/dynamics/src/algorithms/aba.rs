@@ -130,7 +130,7 @@ pub fn forward_dynamics_cholesky<'d>(
     for k in 0..n {
         data.tau[k] = tau[k] - data.tau[k];
     }
-    // crba overwrites parent_from_body only; tau (the right-hand side) survives.
+    // crba writes composite, scratch and mass only; tau (the right-hand side) survives.
     crba(model, data, q)?;
     let m = &mut data.mass;
     for c in 0..n {
