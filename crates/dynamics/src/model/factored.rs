@@ -12,7 +12,7 @@
 //! [`super::Data::new`] classifies every joint once ([`JointStructure`]); the angles are read from `q` and from the
 //! origin matrix at every call. The steps reproduce [`super::parent_from_body`] up to rounding (tested).
 
-use super::spatial::{axis_angle, Inertia};
+use super::spatial::{axis_angle, rotate_symmetric, Inertia};
 use super::{Joint, JointType};
 use nalgebra::{Matrix3, Vector3};
 
@@ -91,9 +91,13 @@ pub fn classify(j: &Joint) -> JointStructure {
 /// cyclic). The indices are constants so that the vectors stay in registers.
 #[inline(always)]
 fn plane_vec<const U: usize, const W: usize>(c: f64, s: f64, x: &mut Vector3<f64>) {
-    let (xu, xw) = (x[U], x[W]);
-    x[U] = c * xu - s * xw;
-    x[W] = s * xu + c * xw;
+    (x[U], x[W]) = turn(c, s, x[U], x[W]);
+}
+
+/// The two mixed coordinates of [`plane_vec`]: `(c x_u - s x_w, s x_u + c x_w)`.
+#[inline(always)]
+fn turn(c: f64, s: f64, xu: f64, xw: f64) -> (f64, f64) {
+    (c * xu - s * xw, s * xu + c * xw)
 }
 
 /// `R I R^T` for symmetric `I` and the turn of [`plane_vec`] (written back symmetric).
@@ -136,30 +140,6 @@ impl Rot {
             0 => Rot::X(c, s),
             1 => Rot::Y(c, s),
             _ => Rot::Z(c, s),
-        }
-    }
-
-    /// `R a` and `R b`.
-    #[inline(always)]
-    fn vec2(&self, a: &mut Vector3<f64>, b: &mut Vector3<f64>) {
-        match *self {
-            Rot::None => {}
-            Rot::X(c, s) => {
-                plane_vec::<1, 2>(c, s, a);
-                plane_vec::<1, 2>(c, s, b);
-            }
-            Rot::Y(c, s) => {
-                plane_vec::<2, 0>(c, s, a);
-                plane_vec::<2, 0>(c, s, b);
-            }
-            Rot::Z(c, s) => {
-                plane_vec::<0, 1>(c, s, a);
-                plane_vec::<0, 1>(c, s, b);
-            }
-            Rot::Matrix(r) => {
-                *a = r * *a;
-                *b = r * *b;
-            }
         }
     }
 
@@ -211,9 +191,7 @@ impl<const U: usize, const W: usize> Step for Turn<U, W> {
     fn vec<const L: usize>(self, x: &mut [[f64; L]; 3]) {
         let (c, s) = (self.0, self.1);
         for l in 0..L {
-            let (xu, xw) = (x[U][l], x[W][l]);
-            x[U][l] = c * xu - s * xw;
-            x[W][l] = s * xu + c * xw;
+            (x[U][l], x[W][l]) = turn(c, s, x[U][l], x[W][l]);
         }
     }
 }
@@ -292,16 +270,6 @@ fn move_all<A: Step, B: Step>(a: A, b: B, pos: &Vector3<f64>, mut cols: Columns<
     }
 }
 
-/// `R I R^T` for symmetric `I`: the six distinct entries `r_a . (I r_b)` with the rows `r_a` of `R`.
-#[inline]
-pub(crate) fn rotate_symmetric(r: &Matrix3<f64>, i: &Matrix3<f64>) -> Matrix3<f64> {
-    let rt = r.transpose();
-    let irt = i * rt;
-    let e = |a: usize, b: usize| rt.column(a).dot(&irt.column(b));
-    let (e01, e02, e12) = (e(0, 1), e(0, 2), e(1, 2));
-    Matrix3::new(e(0, 0), e01, e02, e01, e(1, 1), e12, e02, e12, e(2, 2))
-}
-
 /// The parent-from-body transform of one joint at one position, as steps: the joint's turn (`first`), then the
 /// origin's rotation (`second`), then the translation `pos` (child origin in parent coordinates).
 #[derive(Debug, Clone, Copy)]
@@ -358,10 +326,13 @@ impl Factored {
         n: &Vector3<f64>,
         f: &Vector3<f64>,
     ) -> (Vector3<f64>, Vector3<f64>) {
-        let (mut n, mut f) = (*n, *f);
-        self.first.vec2(&mut n, &mut f);
-        self.second.vec2(&mut n, &mut f);
-        (n + self.pos.cross(&f), f)
+        let mut c = [[n.x], [n.y], [n.z], [f.x], [f.y], [f.z]];
+        let [c0, c1, c2, c3, c4, c5] = &mut c;
+        self.move_columns([c0, c1, c2, c3, c4, c5]);
+        (
+            Vector3::new(c[0][0], c[1][0], c[2][0]),
+            Vector3::new(c[3][0], c[4][0], c[5][0]),
+        )
     }
 
     /// [`Self::force_to_parent`] for every column of `cols` (forces stored by component). The kinds of the two
@@ -397,25 +368,7 @@ impl Factored {
         let (mut h, mut i) = (ic.h, ic.i);
         self.first.inertia(&mut h, &mut i);
         self.second.inertia(&mut h, &mut i);
-        let p = &self.pos;
-        let z = h + p * (0.5 * ic.m);
-        let pz = 2.0 * p.dot(&z);
-        let e = |a: usize, b: usize| p[a] * z[b] + z[a] * p[b];
-        let (e01, e02, e12) = (e(0, 1), e(0, 2), e(1, 2));
-        i[(0, 0)] += pz - e(0, 0);
-        i[(1, 1)] += pz - e(1, 1);
-        i[(2, 2)] += pz - e(2, 2);
-        i[(0, 1)] -= e01;
-        i[(1, 0)] -= e01;
-        i[(0, 2)] -= e02;
-        i[(2, 0)] -= e02;
-        i[(1, 2)] -= e12;
-        i[(2, 1)] -= e12;
-        Inertia {
-            m: ic.m,
-            h: h + p * ic.m,
-            i,
-        }
+        Inertia::shifted(ic.m, &h, &i, &self.pos)
     }
 }
 

@@ -81,6 +81,16 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     Matrix3::identity() + k * s + k * k * (1.0 - c)
 }
 
+/// `R I R^T` for symmetric `I`: the six distinct entries `r_a . (I r_b)` with the rows `r_a` of `R`.
+#[inline]
+pub fn rotate_symmetric(r: &Matrix3<f64>, i: &Matrix3<f64>) -> Matrix3<f64> {
+    let rt = r.transpose();
+    let irt = i * rt;
+    let e = |a: usize, b: usize| rt.column(a).dot(&irt.column(b));
+    let (e01, e02, e12) = (e(0, 1), e(0, 2), e(1, 2));
+    Matrix3::new(e(0, 0), e01, e02, e01, e(1, 1), e12, e02, e12, e(2, 2))
+}
+
 /// `|x|^2 I - x x^T`.
 fn k_matrix(x: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() * x.norm_squared() - x * x.transpose()
@@ -117,28 +127,33 @@ impl Inertia {
         }
     }
 
-    /// The same inertia expressed in the parent frame of `x` (the inertia lives in `x`'s child frame).
-    ///
-    /// `h' = R h + m p` and `I' = R I R^T + 2 (p . z) 1 - (p z^T + z p^T)` with `z = R h + m p / 2` (the parallel-axis
-    /// shift of the first moment and the mass in one symmetric term); `R I R^T` is formed entry by entry for the
-    /// six distinct entries, `(R I R^T)_ab = r_a . (I r_b)` with the rows `r_a` of `R`.
+    /// The same inertia expressed in the parent frame of `x` (the inertia lives in `x`'s child frame): rotated
+    /// (`h' = R h`, `I' = R I R^T`, [`rotate_symmetric`]), then moved to the parent origin ([`Self::shifted`]).
     #[inline]
     pub fn to_parent(&self, x: &Transform) -> Inertia {
-        let rh = x.rot * self.h;
-        let p = &x.pos;
-        let z = rh + p * (0.5 * self.m);
+        Inertia::shifted(
+            self.m,
+            &(x.rot * self.h),
+            &rotate_symmetric(&x.rot, &self.i),
+            &x.pos,
+        )
+    }
+
+    /// The inertia of mass `m` whose first moment `h` and rotational inertia `i` are taken about a point `-p` (in
+    /// the axes of the result), re-expressed about the origin: `h' = h + m p` and
+    /// `I' = I + 2 (p . z) 1 - (p z^T + z p^T)` with `z = h + m p / 2` (the parallel-axis shift of the first moment
+    /// and the mass in one symmetric term).
+    #[inline(always)]
+    pub fn shifted(m: f64, h: &Vector3<f64>, i: &Matrix3<f64>, p: &Vector3<f64>) -> Inertia {
+        let z = h + p * (0.5 * m);
         let pz = 2.0 * p.dot(&z);
-        // Columns of (I R^T) are I r_b for the rows r_b of R; entry (a, b) of R I R^T is r_a . (I r_b).
-        let rt = x.rot.transpose();
-        let irt = self.i * rt;
-        let e = |a: usize, b: usize| rt.column(a).dot(&irt.column(b)) - (p[a] * z[b] + z[a] * p[b]);
+        let e = |a: usize, b: usize| i[(a, b)] - (p[a] * z[b] + z[a] * p[b]);
         let (e00, e11, e22) = (e(0, 0) + pz, e(1, 1) + pz, e(2, 2) + pz);
         let (e01, e02, e12) = (e(0, 1), e(0, 2), e(1, 2));
-        let i = Matrix3::new(e00, e01, e02, e01, e11, e12, e02, e12, e22);
         Inertia {
-            m: self.m,
-            h: rh + p * self.m,
-            i,
+            m,
+            h: h + p * m,
+            i: Matrix3::new(e00, e01, e02, e01, e11, e12, e02, e12, e22),
         }
     }
 
