@@ -1,7 +1,7 @@
 //! Criterion benchmarks: one group per algorithm, one entry per robot (planar2 as URDF, UR5, Panda), on seeded
 //! random states; plus the closed-form planar2 for comparison.
 
-use armctl_dynamics::algorithms::aba::aba;
+use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
 use armctl_dynamics::algorithms::coriolis::coriolis_matrix;
 use armctl_dynamics::algorithms::crba::crba;
 use armctl_dynamics::algorithms::jacobian::frame_jacobian;
@@ -59,6 +59,11 @@ fn benches(c: &mut Criterion) {
     group!("crba", |m, d, s, _tip| crba(m, &mut d, &s[0]).unwrap()[0]);
     group!("aba", |m, d, s, _tip| aba(m, &mut d, &s[0], &s[1], &s[2])
         .unwrap()[0]);
+    // Forward dynamics the other way: nle, CRBA, then a Cholesky solve (what the plant of a URDF simulation uses).
+    group!("fd_cholesky", |m, d, s, _tip| forward_dynamics_cholesky(
+        m, &mut d, &s[0], &s[1], &s[2]
+    )
+    .unwrap()[0]);
     group!("gravity", |m, d, s, _tip| gravity(m, &mut d, &s[0])
         .unwrap()[0]);
     group!("nle", |m, d, s, _tip| nonlinear_effects(
