@@ -468,12 +468,17 @@ pub fn model_constants<const N: usize>(
     use crate::rigorous::{gravity_bounds, inertia_bounds, Bound};
     let sampled = sampled_constants(arm, 2000, 1);
     let model = arm.model();
-    let describe = |b: &Bound, boxes: usize, converged: bool, what: &str| {
-        format!(
-            "interval branch-and-bound over {what}: {boxes} boxes, {}; within {:.1} % of the best value at a box centre ({})",
-            if converged { "converged" } else { "budget reached" },
-            100.0 * b.gap(),
-            fmt_sig(b.sample),
+    // A RIGOROUS constant from bound `b`, its method `prefix` followed by how the search went.
+    let rigorous = |b: &Bound, boxes: usize, converged: bool, what: &str, prefix: &str| {
+        Labeled::new(
+            b.bound,
+            Label::Rigorous,
+            format!(
+                "{prefix}interval branch-and-bound over {what}: {boxes} boxes, {}; within {:.1} % of the best value at a box centre ({})",
+                if converged { "converged" } else { "budget reached" },
+                100.0 * b.gap(),
+                fmt_sig(b.sample),
+            ),
         )
     };
     let mut rc = sampled.clone();
@@ -483,23 +488,15 @@ pub fn model_constants<const N: usize>(
                 "{} joint angles (base joints omitted: M does not depend on them)",
                 ib.dims
             );
-            rc.lambda_m = Labeled::new(
-                ib.lambda_m.bound,
-                Label::Rigorous,
-                describe(&ib.lambda_m, ib.boxes, ib.converged, &what),
-            );
-            rc.lambda_big_m = Labeled::new(
-                ib.lambda_big_m.bound,
-                Label::Rigorous,
-                describe(&ib.lambda_big_m, ib.boxes, ib.converged, &what),
-            );
-            rc.k_c = Labeled::new(
-                ib.k_c.bound,
-                Label::Rigorous,
-                format!(
-                    "Gamma-bound sqrt(sum_k |Gamma_k|^2), {}",
-                    describe(&ib.k_c, ib.boxes, ib.converged, &what)
-                ),
+            let (boxes, converged) = (ib.boxes, ib.converged);
+            rc.lambda_m = rigorous(&ib.lambda_m, boxes, converged, &what, "");
+            rc.lambda_big_m = rigorous(&ib.lambda_big_m, boxes, converged, &what, "");
+            rc.k_c = rigorous(
+                &ib.k_c,
+                boxes,
+                converged,
+                &what,
+                "Gamma-bound sqrt(sum_k |Gamma_k|^2), ",
             );
             rc.l_m = 2.0 * ib.k_c.bound;
         }
@@ -525,19 +522,15 @@ pub fn model_constants<const N: usize>(
     match gravity_bounds::<N>(model, rigor) {
         Ok(gb) => {
             let what = format!("all {N} joint angles");
-            rc.k_g = Labeled::new(
-                gb.k_g.bound,
-                Label::Rigorous,
-                format!(
-                    "|dG/dq|_2 from interval derivatives, {}",
-                    describe(&gb.k_g, gb.boxes, gb.converged, &what)
-                ),
+            let (boxes, converged) = (gb.boxes, gb.converged);
+            rc.k_g = rigorous(
+                &gb.k_g,
+                boxes,
+                converged,
+                &what,
+                "|dG/dq|_2 from interval derivatives, ",
             );
-            rc.g_bar = Labeled::new(
-                gb.g_bar.bound,
-                Label::Rigorous,
-                describe(&gb.g_bar, gb.boxes, gb.converged, &what),
-            );
+            rc.g_bar = rigorous(&gb.g_bar, boxes, converged, &what, "");
         }
         Err(e) => {
             for c in [&mut rc.k_g, &mut rc.g_bar] {

@@ -11,7 +11,7 @@
 //! costs about half the multiplications of full 3 x 3 products; for such joints `F_i` is a column of `Ic_i` and
 //! `S_p . F_c` one coordinate. The column forces are stored by component in `data.scratch` (six rows of nv), so
 //! that moving a subtree's columns is one straight-line loop over contiguous memory.
-//! Reads `Model` and the structural fields of `Data` (`structure`, `subtree_end`, `leaf`, `last_child`, `chain`);
+//! Reads `Model` and the structural fields of `Data` (`structure`, `subtree_end`, `chain`);
 //! writes `data.composite`, `data.scratch` (the column forces) and `data.mass`
 //! (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
@@ -58,8 +58,10 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
     }
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
     for i in (0..n).rev() {
-        // A leaf's composite inertia is its own; any other was started by its last child (reached first).
-        let ic = if data.leaf[i] {
+        // A leaf (its subtree is itself) has its own inertia as composite; any other body's composite was started
+        // by its last child, the one reached first.
+        let end = data.subtree_end[i];
+        let ic = if end == i + 1 {
             model.inertias[i]
         } else {
             data.composite[i]
@@ -72,7 +74,6 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
         }
         mass[i * n + i] = project(st.motion, &j.axis, |r| f[r]);
         if let Some(p) = j.parent {
-            let end = data.subtree_end[i];
             let x = Factored::new(j, &st, q[i]);
             {
                 let (c0, rest) = cols.split_at_mut(n);
@@ -96,7 +97,8 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
                 mass[c * n + p] = m;
             }
             let moved = x.inertia_to_parent(&ic);
-            let base = if data.last_child[i] {
+            // The last child's subtree ends where its parent's does.
+            let base = if end == data.subtree_end[p] {
                 &model.inertias[p]
             } else {
                 &data.composite[p]

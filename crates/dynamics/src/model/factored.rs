@@ -319,23 +319,8 @@ impl Factored {
         }
     }
 
-    /// A force `(n, f)` in body coordinates, expressed in parent coordinates: `f' = R f`, `n' = R n + p x f'`.
-    #[inline(always)]
-    pub fn force_to_parent(
-        &self,
-        n: &Vector3<f64>,
-        f: &Vector3<f64>,
-    ) -> (Vector3<f64>, Vector3<f64>) {
-        let mut c = [[n.x], [n.y], [n.z], [f.x], [f.y], [f.z]];
-        let [c0, c1, c2, c3, c4, c5] = &mut c;
-        self.move_columns([c0, c1, c2, c3, c4, c5]);
-        (
-            Vector3::new(c[0][0], c[1][0], c[2][0]),
-            Vector3::new(c[3][0], c[4][0], c[5][0]),
-        )
-    }
-
-    /// [`Self::force_to_parent`] for every column of `cols` (forces stored by component). The kinds of the two
+    /// Every force of `cols` (stored by component) expressed in parent coordinates: `f' = R f`,
+    /// `n' = R n + p x f'`. The kinds of the two
     /// rotation steps are matched once for all the columns, so that the loop is straight-line code.
     #[inline(always)]
     pub fn move_columns(&self, cols: Columns<'_>) {
@@ -443,8 +428,6 @@ mod tests {
                     for q in [-2.7, -0.4, 0.0, 0.9, 3.1] {
                         let x = parent_from_body(&j, q);
                         let fx = Factored::new(&j, &st, q);
-                        let (a, b) = (x.force_to_parent(&n, &f), fx.force_to_parent(&n, &f));
-                        assert!((a.0 - b.0).norm() < TOL && (a.1 - b.1).norm() < TOL);
                         // Three columns (a pair and a single) by component: column k is (n, f) * (k + 1).
                         let mut store = [[0.0; 3]; 6];
                         for (r, row) in store.iter_mut().enumerate() {

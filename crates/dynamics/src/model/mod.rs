@@ -159,11 +159,6 @@ pub struct Data {
     pub structure: Vec<factored::JointStructure>,
     /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
     pub chain: bool,
-    /// Per body: `true` when it is the last child of its parent in the depth-first numbering (the child a
-    /// backward pass reaches first, which starts the parent's composite inertia); structural.
-    pub last_child: Vec<bool>,
-    /// Per body: `true` when no body has it as parent; structural.
-    pub leaf: Vec<bool>,
 }
 
 impl Data {
@@ -199,15 +194,6 @@ impl Data {
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
             structure: model.joints.iter().map(factored::classify).collect(),
-            last_child: (0..n)
-                .map(|i| {
-                    let p = model.joints[i].parent;
-                    p.is_some() && !model.joints[i + 1..].iter().any(|j| j.parent == p)
-                })
-                .collect(),
-            leaf: (0..n)
-                .map(|i| !model.joints.iter().any(|j| j.parent == Some(i)))
-                .collect(),
             chain: model
                 .joints
                 .iter()
