@@ -39,12 +39,15 @@ FLAGS = [
     "--disable-dev-shm-usage",
     "--hide-scrollbars",
     "--window-size=1400,1000",
+    # Chromium 111 and later refuse DevTools websockets whose Origin header they were not told about (403); this
+    # flag lets every origin in, and the client below also sends none, so both old and new versions accept us.
+    "--remote-allow-origins=*",
 ]
 
 
 class Page:
     def __init__(self, ws_url):
-        self.ws = websocket.create_connection(ws_url, timeout=30)
+        self.ws = websocket.create_connection(ws_url, timeout=30, suppress_origin=True)
         self.next_id = 0
         self.events = []
 
@@ -128,6 +131,8 @@ def main():
                 break
         if port is None:
             sys.exit("Chromium did not start its DevTools endpoint")
+        version = json.load(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/version"))
+        print(f"browser: {version.get('Browser', '?')} (protocol {version.get('Protocol-Version', '?')})")
         targets = json.load(urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list"))
         page_target = next(t for t in targets if t.get("type") == "page")
         p = Page(page_target["webSocketDebuggerUrl"])
