@@ -1,4 +1,4 @@
-//! Robot and trajectory constants of shared/theory.md §1 and §8, each labelled with how it was obtained.
+//! Robot and trajectory constants of docs/theory.md §1 and §8, each labelled with how it was obtained.
 //!
 //! For the closed-form 2-link arm every robot constant is EXACT or RIGOROUS:
 //! * `M` is affine in `cos q2` in [-1, 1]; `lambda_min` is concave and `lambda_max` convex in `M`, so both extremes
@@ -10,9 +10,11 @@
 //! * `dG/dq` is affine in `(sin q1, sin(q1 + q2))` and `G` in `(cos q1, cos(q1 + q2))`, each ranging over the box
 //!   [-1, 1]^2 independently; norms are convex, so `k_g` and `G-bar` are their maxima at the four vertices (EXACT).
 //!
-//! Trajectory constants (§8.4) are sampled densely over the horizon (or one period) and inflated:
+//! Trajectory constants (§8.4) of closed-form references (set points, sinusoids, quintics, the analytic-IK circle)
+//! are RIGOROUS upper bounds from an interval branch-and-bound over time (`crate::reference_bounds`). Other
+//! references are sampled densely over the horizon (or one period) and inflated:
 //! `v_d <= max |q_d'| + a_d dt / 2`, `a_d <= max |q_d''| + j_d dt / 2`, with `j_d` the largest finite-difference jerk
-//! with a 25 % margin. Because `j_d` is sampled, `v_d` and `a_d` are ESTIMATEs.
+//! with a 25 % margin. Because `j_d` is sampled, those `v_d` and `a_d` are ESTIMATEs.
 
 use armctl_control::Reference;
 use armctl_dynamics::planar2::Planar2;
@@ -220,6 +222,9 @@ pub fn trajectory_constants<const N: usize>(
             window: [t0, t1],
         };
     }
+    if let Some(tc) = rigorous_trajectory_constants(reference, t0, t1, (vmax, amax), h) {
+        return tc;
+    }
     let j_d = 1.25 * jmax;
     let a_d = amax + j_d * h / 2.0;
     let v_d = vmax + a_d * h / 2.0;
@@ -235,6 +240,37 @@ pub fn trajectory_constants<const N: usize>(
         dt: h,
         window: [t0, t1],
     }
+}
+
+/// The trajectory constants of a closed-form reference by interval branch-and-bound over `[t0, t1]`
+/// (`crate::reference_bounds`), all RIGOROUS; `None` when the reference has no closed form or the search fails.
+fn rigorous_trajectory_constants<const N: usize>(
+    reference: &dyn Reference<N>,
+    t0: f64,
+    t1: f64,
+    sampled: (f64, f64),
+    dt: f64,
+) -> Option<TrajectoryConstants> {
+    use crate::reference_bounds::{sup_norm, Derivative};
+    let analytic = reference.analytic()?;
+    let v = sup_norm(&analytic, Derivative::Velocity, t0, t1)?;
+    let a = sup_norm(&analytic, Derivative::Acceleration, t0, t1)?;
+    let j = sup_norm(&analytic, Derivative::Jerk, t0, t1)?;
+    let method = |what: &str, b: &crate::reference_bounds::SupBound| {
+        format!(
+            "interval Taylor branch-and-bound of sup |{what}| on [{t0}, {t1}] s ({} boxes; largest value at a \
+             point {:.7})",
+            b.boxes, b.best
+        )
+    };
+    Some(TrajectoryConstants {
+        v_d: Labeled::new(v.upper, Label::Rigorous, method("q_d'", &v)),
+        a_d: Labeled::new(a.upper, Label::Rigorous, method("q_d''", &a)),
+        j_d: j.upper,
+        sampled,
+        dt,
+        window: [t0, t1],
+    })
 }
 
 /// Smallest `|det J| = l1 l2 |sin q2|` of the 2-link arm along a reference over `[t0, t1]` (m^2).

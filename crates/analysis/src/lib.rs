@@ -20,6 +20,7 @@ pub mod check_model;
 pub mod constants;
 pub mod evidence;
 pub mod interval;
+pub mod reference_bounds;
 pub mod rigorous;
 pub mod scenario;
 pub mod tune;

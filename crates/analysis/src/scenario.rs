@@ -13,9 +13,9 @@ use crate::constants::{
 use crate::evidence::{check_run, Evidence, Series};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::ControlLaw;
-use armctl_dynamics::{Dynamics, JointKind, VecN};
+use armctl_dynamics::{Dynamics, JointKind};
 use armctl_sim::scenario::{ArmSetup, Scenario, Setup};
-use armctl_sim::{ControlTiming, Trajectory};
+use armctl_sim::Trajectory;
 use serde::Serialize;
 
 /// Options of `armctl certify`.
@@ -292,6 +292,174 @@ struct Extras<'a> {
     closed_form: bool,
 }
 
+/// Every scenario key that takes the loop outside the theorem's plant or law (A3, theory.md §13), with why; and
+/// the notes of what a result admits (viscous damping at set points, theory.md 9.1 and 9.2).
+fn a3_breaches<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    admits_viscous: bool,
+) -> (Vec<(String, String)>, Vec<String>) {
+    let mut out: Vec<(String, String)> = Vec::new();
+    let mut admitted = Vec::new();
+    let mut push = |key: &str, why: &str| out.push((key.to_string(), why.to_string()));
+    if sc.simulation.control_rate_hz.is_some() {
+        push(
+            "simulation.control_rate_hz",
+            "samples the law and holds its torque (zero-order hold); the theorem needs continuous control",
+        );
+    }
+    let fx = &sc.effects;
+    if let Some(sat) = &fx.saturation {
+        push(
+            if sat.torque_limit.is_some() {
+                "effects.saturation.torque_limit"
+            } else {
+                "effects.saturation"
+            },
+            "clips the applied torque, so tau is no longer the law",
+        );
+        if sat.rate_limit.is_some() {
+            push(
+                "effects.saturation.rate_limit",
+                "limits the torque's rate, so tau is no longer the law",
+            );
+        }
+    }
+    if let Some(se) = &fx.sensors {
+        let on = |p: &Option<armctl_sim::scenario::PerJoint>| match p {
+            Some(armctl_sim::scenario::PerJoint::All(x)) => *x != 0.0,
+            Some(armctl_sim::scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
+            None => false,
+        };
+        if se.counts_per_rev.is_some() {
+            push(
+                "effects.sensors.counts_per_rev",
+                "quantises the measured positions; the theorem needs exact measurements",
+            );
+        }
+        if on(&se.q_noise_std) {
+            push(
+                "effects.sensors.q_noise_std",
+                "adds noise to the measured positions; the theorem needs exact measurements",
+            );
+        }
+        if on(&se.v_noise_std) {
+            push(
+                "effects.sensors.v_noise_std",
+                "adds noise to the measured velocities; the theorem needs exact measurements",
+            );
+        }
+        if se.delay_samples > 0 {
+            push(
+                "effects.sensors.delay_samples",
+                "delays the measurements; the theorem needs them current",
+            );
+        }
+        if se.velocity.as_deref() == Some("dirty-derivative") {
+            push(
+                "effects.sensors.velocity",
+                "replaces q' by a filtered derivative of q (a dynamic extension of the loop)",
+            );
+        }
+    }
+    if fx.gravity_rate_hz.is_some() {
+        push(
+            "effects.gravity_rate_hz",
+            "holds G between slow samples, so G(q) is not cancelled",
+        );
+    }
+    let mut viscous_note = |what: String| admitted.push(what);
+    if let Some(f) = &fx.friction {
+        let nonzero = |p: &Option<armctl_sim::scenario::PerJoint>| match p {
+            Some(armctl_sim::scenario::PerJoint::All(x)) => *x != 0.0,
+            Some(armctl_sim::scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
+            None => false,
+        };
+        if nonzero(&f.viscous) {
+            if admits_viscous {
+                viscous_note(
+                    "`effects.friction.viscous`: viscous damping only adds dissipation (docs/theory.md 9.1)".into(),
+                );
+            } else {
+                push(
+                    "effects.friction.viscous",
+                    "adds plant friction the law does not cancel (tracking results admit none)",
+                );
+            }
+        }
+        if nonzero(&f.coulomb) {
+            push(
+                "effects.friction.coulomb",
+                "adds Coulomb friction, which no result here admits",
+            );
+        }
+        if nonzero(&f.stiction) {
+            push(
+                "effects.friction.stiction",
+                "adds a stiction band, which no result here admits",
+            );
+        }
+    }
+    let jf = s.plant.joint_friction();
+    let names = s.plant.joint_names();
+    let planar = sc.robot.urdf.is_none() && sc.robot.dh.is_none();
+    let robot_file = if sc.robot.urdf.is_some() {
+        "robot.urdf"
+    } else {
+        "robot.dh"
+    };
+    let joints_with = |c: &armctl_dynamics::VecN<N>| -> Vec<String> {
+        (0..N)
+            .filter(|&j| c[j] != 0.0)
+            .map(|j| format!("{} = {}", names[j], c[j]))
+            .collect()
+    };
+    for (coeffs, planar_key, element, viscous) in [
+        (&jf.viscous, "robot.viscous", "<dynamics damping>", true),
+        (&jf.coulomb, "robot.coulomb", "<dynamics friction>", false),
+    ] {
+        let with = joints_with(coeffs);
+        if with.is_empty() {
+            continue;
+        }
+        let key = if planar {
+            planar_key.to_string()
+        } else {
+            format!("{robot_file} {element} ({})", with.join(", "))
+        };
+        if viscous && admits_viscous {
+            viscous_note(format!(
+                "{key}: viscous damping only adds dissipation (docs/theory.md 9.1)"
+            ));
+        } else if viscous {
+            out.push((
+                key,
+                "is plant friction the law does not cancel (tracking results admit none)".into(),
+            ));
+        } else {
+            out.push((
+                key,
+                "is Coulomb friction, which no result here admits".into(),
+            ));
+        }
+    }
+    if fx.elasticity.is_some() {
+        out.push((
+            "effects.elasticity".into(),
+            "makes the joints elastic (a fourth-order plant, not the rigid arm of the theorem)"
+                .into(),
+        ));
+    }
+    if fx.model_error.is_some() || s.model.is_some() {
+        out.push((
+            "effects.model_error".into(),
+            "gives the controller a model other than the plant, so the exact G is not cancelled"
+                .into(),
+        ));
+    }
+    (out, admitted)
+}
+
 fn certify_arm<const N: usize, D: Dynamics<N>>(
     sc: &Scenario,
     s: &ArmSetup<N, D>,
@@ -303,12 +471,14 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     let reference = s.reference.exact();
     let set_point = reference.is_set_point();
     let arm = &s.plant;
-    // Applicability (theory.md §1).
+    // Applicability (theory.md §1 and §13). The set-point results admit viscous damping (theory.md 9.1, 9.2).
     let revolute = arm.joint_kinds().iter().all(|k| *k == JointKind::Revolute);
-    let friction = [1.0, -1.0]
-        .iter()
-        .any(|&x| arm.friction(&VecN::<N>::repeat(x)).norm() > 0.0);
-    let sampled = matches!(s.cfg.timing, ControlTiming::Sampled { .. });
+    let admits_viscous = set_point
+        && matches!(
+            law,
+            ControlLaw::PdGravity | ControlLaw::PdGravityTracking | ControlLaw::PdDesiredGravity
+        );
+    let (breaches, admitted) = a3_breaches(sc, s, admits_viscous);
     let mut applicability = vec![
         Assumption {
             name: "A1".into(),
@@ -328,16 +498,23 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         },
         Assumption {
             name: "A3".into(),
-            requirement: "exact model: exact G cancelled, no friction, no saturation, exact measurements, continuous control".into(),
-            holds: !friction && s.model.is_none() && !sampled,
-            detail: if friction {
-                "the plant has friction".into()
-            } else if s.model.is_some() {
-                "the controller's model differs from the plant".into()
-            } else if sampled {
-                "the controller is sampled (zero-order hold)".into()
+            requirement: "the theorem's plant and law: exact G cancelled, no friction (set points: viscous damping \
+                          only), no saturation, exact measurements, continuous control, rigid joints"
+                .into(),
+            holds: breaches.is_empty(),
+            detail: if breaches.is_empty() {
+                let mut d = "exact model, continuous control, ideal actuators and sensors".to_string();
+                for a in &admitted {
+                    d.push_str("; ");
+                    d.push_str(a);
+                }
+                d
             } else {
-                "exact model, continuous control".into()
+                breaches
+                    .iter()
+                    .map(|(key, why)| format!("`{key}`: {why}"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
             },
         },
     ];
@@ -384,10 +561,19 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         series: None,
     };
     for a in applicability.iter().filter(|a| !a.holds) {
-        report.reasons.push(format!(
-            "{} fails: {} ({})",
-            a.name, a.requirement, a.detail
-        ));
+        if a.name == "A3" {
+            // One reason per key, so that each names what breaks the theorem.
+            for (key, why) in &breaches {
+                report
+                    .reasons
+                    .push(format!("A3 fails: `{key}` {why} (docs/theory.md 13)"));
+            }
+        } else {
+            report.reasons.push(format!(
+                "{} fails: {} ({})",
+                a.name, a.requirement, a.detail
+            ));
+        }
     }
     let variant = match (law, set_point) {
         (ControlLaw::PdGravityTracking, false) => Some(Variant::GravityTracking),
@@ -423,11 +609,19 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     }
     let Some(variant) = variant else {
         // Set-point results.
-        let sp = if law == ControlLaw::PdDesiredGravity {
+        let mut sp = if law == ControlLaw::PdDesiredGravity {
             desired_gravity_set_point(&rc, &g)
         } else {
             takegaki_arimoto(&rc, &g, &opts.knobs, &[0.1, 1.0, std::f64::consts::PI])
         };
+        if !admitted.is_empty() && !sp.rates.is_empty() {
+            // The exponential estimates of the saturated V do not cover a friction term (theory.md 9.1).
+            sp.rates.clear();
+            sp.statement.push_str(
+                "; with the plant's viscous damping the LaSalle result holds (V1' <= -q'Kd q'), the exponential \
+                 estimates are not claimed",
+            );
+        }
         report.status = sp.status;
         report.statements.push(sp.statement.clone());
         report.conditions = sp.conditions.clone();

@@ -402,3 +402,187 @@ fn sampled_tightenings_of_urdf_arms_match_the_closed_form() {
         );
     }
 }
+
+/// A thesis scenario with `effects` (TOML of the `[effects]` table), `control_rate_hz` and the planar
+/// friction coefficients set.
+fn thesis_with(
+    effects: &str,
+    rate: Option<f64>,
+    viscous: Option<[f64; 2]>,
+    coulomb: Option<[f64; 2]>,
+) -> Scenario {
+    let mut sc = Scenario::thesis();
+    sc.effects = toml::from_str(effects).unwrap_or_else(|e| panic!("{effects}: {e}"));
+    sc.simulation.control_rate_hz = rate;
+    sc.robot.viscous = viscous.map(|v| v.to_vec());
+    sc.robot.coulomb = coulomb.map(|v| v.to_vec());
+    sc
+}
+
+#[test]
+fn every_effect_outside_the_theorem_is_not_applicable_and_names_its_key() {
+    // (effects table, control rate, robot.viscous, robot.coulomb, the key that must be named)
+    type Case<'a> = (
+        &'a str,
+        Option<f64>,
+        Option<[f64; 2]>,
+        Option<[f64; 2]>,
+        &'a str,
+    );
+    let cases: &[Case] = &[
+        ("", Some(2000.0), None, None, "simulation.control_rate_hz"),
+        (
+            "saturation = { torque_limit = [20.0, 6.0] }",
+            None,
+            None,
+            None,
+            "effects.saturation.torque_limit",
+        ),
+        (
+            "saturation = { torque_limit = [200.0, 60.0], rate_limit = 1e5 }",
+            Some(2000.0),
+            None,
+            None,
+            "effects.saturation.rate_limit",
+        ),
+        (
+            "sensors = { counts_per_rev = 4096 }",
+            Some(2000.0),
+            None,
+            None,
+            "effects.sensors.counts_per_rev",
+        ),
+        (
+            "sensors = { q_noise_std = 1e-4 }",
+            Some(2000.0),
+            None,
+            None,
+            "effects.sensors.q_noise_std",
+        ),
+        (
+            "sensors = { v_noise_std = 1e-3 }",
+            Some(2000.0),
+            None,
+            None,
+            "effects.sensors.v_noise_std",
+        ),
+        (
+            "sensors = { delay_samples = 1 }",
+            Some(2000.0),
+            None,
+            None,
+            "effects.sensors.delay_samples",
+        ),
+        (
+            "sensors = { velocity = \"dirty-derivative\", derivative_cutoff_hz = 200.0 }",
+            None,
+            None,
+            None,
+            "effects.sensors.velocity",
+        ),
+        (
+            "gravity_rate_hz = 200.0",
+            Some(2000.0),
+            None,
+            None,
+            "effects.gravity_rate_hz",
+        ),
+        (
+            "friction = { viscous = 0.1 }",
+            None,
+            None,
+            None,
+            "effects.friction.viscous",
+        ),
+        (
+            "friction = { coulomb = 0.2 }",
+            None,
+            None,
+            None,
+            "effects.friction.coulomb",
+        ),
+        (
+            "friction = { coulomb = 0.2, stiction = 0.4 }",
+            None,
+            None,
+            None,
+            "effects.friction.stiction",
+        ),
+        (
+            "elasticity = { stiffness = 1e5, motor_inertia = 0.01 }",
+            None,
+            None,
+            None,
+            "effects.elasticity",
+        ),
+        (
+            "model_error = { mass = [0.1, 0.0] }",
+            None,
+            None,
+            None,
+            "effects.model_error",
+        ),
+        ("", None, Some([0.1, 0.1]), None, "robot.viscous"),
+        ("", None, None, Some([0.2, 0.1]), "robot.coulomb"),
+    ];
+    for (effects, rate, viscous, coulomb, key) in cases {
+        let sc = thesis_with(effects, *rate, *viscous, *coulomb);
+        let r = certify_scenario(&sc, &CertifyOptions::default())
+            .unwrap_or_else(|e| panic!("{key}: {e}"));
+        assert_eq!(r.status, Status::NotApplicable, "{key}: {:?}", r.reasons);
+        assert!(
+            r.reasons.iter().any(|x| x.contains(&format!("`{key}`"))),
+            "{key} not named in {:?}",
+            r.reasons
+        );
+        let a3 = r.applicability.iter().find(|a| a.name == "A3").unwrap();
+        assert!(!a3.holds && a3.detail.contains(key), "{key}: {a3:?}");
+    }
+}
+
+#[test]
+fn set_point_results_admit_viscous_damping_but_not_coulomb_friction() {
+    let set_point = |viscous, coulomb| {
+        let mut sc = thesis_with("", None, viscous, coulomb);
+        sc.reference = armctl_sim::scenario::ReferenceSection::SetPoint { q: vec![1.0, 0.5] };
+        sc.controller.law = armctl_control::ControlLaw::PdGravity;
+        certify_scenario(&sc, &CertifyOptions::default()).unwrap()
+    };
+    let viscous = set_point(Some([0.3, 0.1]), None);
+    assert_eq!(viscous.status, Status::Certified, "{:?}", viscous.reasons);
+    let a3 = viscous
+        .applicability
+        .iter()
+        .find(|a| a.name == "A3")
+        .unwrap();
+    assert!(a3.holds && a3.detail.contains("robot.viscous"), "{a3:?}");
+    // The exponential estimates of the saturated V do not cover friction: only LaSalle is claimed.
+    assert!(viscous.set_point.as_ref().unwrap().rates.is_empty());
+    let frictionless = set_point(None, None);
+    assert!(!frictionless.set_point.as_ref().unwrap().rates.is_empty());
+    let coulomb = set_point(None, Some([0.2, 0.1]));
+    assert_eq!(coulomb.status, Status::NotApplicable);
+    assert!(coulomb
+        .reasons
+        .iter()
+        .any(|x| x.contains("`robot.coulomb`")));
+    // Tracking admits no friction at all.
+    let tracking = thesis_with("", None, Some([0.3, 0.1]), None);
+    let r = certify_scenario(&tracking, &CertifyOptions::default()).unwrap();
+    assert_eq!(r.status, Status::NotApplicable);
+}
+
+#[test]
+fn the_bundled_double_pendulum_set_point_is_certified_despite_its_urdf_damping() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/double-pendulum-setpoint.toml");
+    let sc = Scenario::from_file(&path).unwrap();
+    let r = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+    assert!(
+        matches!(r.status, Status::Certified | Status::CertifiedNumerical),
+        "{:?}",
+        r.reasons
+    );
+    let a3 = r.applicability.iter().find(|a| a.name == "A3").unwrap();
+    assert!(a3.detail.contains("<dynamics damping>"), "{a3:?}");
+}

@@ -83,6 +83,11 @@ fn robot_and_trajectory_constants() {
     close("v_d sampled", tc.sampled.0, 7.3379, SAMPLED);
     close("a_d sampled", tc.sampled.1, 103.231, SAMPLED);
     assert!(tc.v_d.value >= tc.sampled.0 && tc.a_d.value >= tc.sampled.1);
+    assert_eq!(tc.v_d.label, Label::Rigorous);
+    assert_eq!(tc.a_d.label, Label::Rigorous);
+    // An upper bound of the supremum, within the search's relative tolerance of the best sample.
+    assert!(tc.v_d.value <= tc.sampled.0 * (1.0 + 1e-5));
+    assert!(tc.a_d.value <= tc.sampled.1 * (1.0 + 1e-5));
     assert_eq!(tc.window, [0.0, 0.5], "one period of the circle");
 }
 
@@ -97,8 +102,8 @@ fn thesis_certificate_section_10_2() {
     );
     assert_eq!(
         cert.status,
-        Status::CertifiedNumerical,
-        "v_d, a_d are sampled estimates"
+        Status::Certified,
+        "every input is EXACT or RIGOROUS: v_d, a_d by interval branch-and-bound over time (theory.md 8.4)"
     );
     assert!(
         !cert.vacuous,

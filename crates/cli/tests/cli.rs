@@ -300,7 +300,10 @@ fn certify_reports_the_corrected_theorem_with_evidence() {
     let o = armctl(&["certify", "--simulate", "--json", "--out", "c"], &dir);
     assert!(o.status.success(), "{}", stderr(&o));
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(c["status"], "CERTIFIED (numerical constants)");
+    // Every constant of the thesis scenario is EXACT or RIGOROUS (v_d, a_d by interval branch-and-bound).
+    assert_eq!(c["status"], "CERTIFIED");
+    assert_eq!(c["constants"]["v_d"]["label"], "RIGOROUS");
+    assert_eq!(c["constants"]["a_d"]["label"], "RIGOROUS");
     assert_eq!(c["vacuous"], false);
     for k in ["alpha", "theta", "mu", "c"] {
         assert!(c["knobs"][k].is_number(), "knobs.{k}");

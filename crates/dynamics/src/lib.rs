@@ -96,6 +96,62 @@ pub enum JointKind {
     Prismatic,
 }
 
+/// The model's own joint friction, per joint: `F_j(v) = viscous_j v_j + coulomb_j sgn_eps(v_j)` (see
+/// [`viscous_coulomb`]). From the 2-link arm's `viscous`, `coulomb` and `coulomb_smoothing`, or URDF
+/// `<dynamics damping friction>`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFriction<const N: usize> {
+    /// Viscous coefficients (N m s/rad).
+    pub viscous: VecN<N>,
+    /// Coulomb levels (N m).
+    pub coulomb: VecN<N>,
+    /// Smoothing velocity `eps` of the sign (rad/s); 0 selects the exact sign.
+    pub smoothing: f64,
+}
+
+impl<const N: usize> JointFriction<N> {
+    /// No friction.
+    pub fn none() -> Self {
+        Self {
+            viscous: VecN::zeros(),
+            coulomb: VecN::zeros(),
+            smoothing: 0.0,
+        }
+    }
+
+    /// The torque `F(v)` (N).
+    #[inline]
+    pub fn torque(&self, v: &VecN<N>) -> VecN<N> {
+        VecN::from_fn(|j, _| {
+            viscous_coulomb(self.viscous[j], self.coulomb[j], self.smoothing, v[j])
+        })
+    }
+}
+
+/// `sgn(v)` smoothed as `tanh(v / eps)` for `eps > 0`; the exact sign (0 at `v = 0`) for `eps = 0`.
+#[inline]
+pub fn smooth_sign(v: f64, eps: f64) -> f64 {
+    if eps > 0.0 {
+        (v / eps).tanh()
+    } else if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// One joint's viscous + Coulomb friction `b v + Fc sgn_eps(v)` (the law every model and effect uses).
+#[inline]
+pub fn viscous_coulomb(b: f64, fc: f64, eps: f64, v: f64) -> f64 {
+    if fc == 0.0 {
+        b * v
+    } else {
+        b * v + fc * smooth_sign(v, eps)
+    }
+}
+
 /// Equations of motion of an `N`-joint arm.
 ///
 /// All quantities are in SI units, in the joint order of the model. Implementations must provide the
@@ -123,8 +179,18 @@ pub trait Dynamics<const N: usize>: Send + Sync {
     /// Generalized gravity `G(q) = dU/dq` (N).
     fn gravity(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> VecN<N>;
 
+    /// The model's joint friction coefficients (see [`JointFriction`]).
+    fn joint_friction(&self) -> JointFriction<N>;
+
     /// Joint friction torque `F(v)` (N), opposing the motion; zero for a frictionless model.
-    fn friction(&self, v: &VecN<N>) -> VecN<N>;
+    fn friction(&self, v: &VecN<N>) -> VecN<N> {
+        self.joint_friction().torque(v)
+    }
+
+    /// Joint names, in joint order (default `joint 1`, `joint 2`, ...).
+    fn joint_names(&self) -> Vec<String> {
+        (1..=N).map(|j| format!("joint {j}")).collect()
+    }
 
     /// Potential energy `U(q)` with `dU/dq = G(q)` (J).
     fn potential_energy(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> f64;

@@ -306,22 +306,9 @@ impl Planar2 {
     #[inline]
     pub fn friction_torque(&self, v: &Vector2<f64>) -> Vector2<f64> {
         let p = &self.params;
-        let mut f = Vector2::zeros();
-        for j in 0..2 {
-            let coulomb = if p.coulomb[j] == 0.0 {
-                0.0
-            } else if p.coulomb_smoothing > 0.0 {
-                p.coulomb[j] * (v[j] / p.coulomb_smoothing).tanh()
-            } else if v[j] > 0.0 {
-                p.coulomb[j]
-            } else if v[j] < 0.0 {
-                -p.coulomb[j]
-            } else {
-                0.0
-            };
-            f[j] = p.viscous[j] * v[j] + coulomb;
-        }
-        f
+        Vector2::from_fn(|j, _| {
+            crate::viscous_coulomb(p.viscous[j], p.coulomb[j], p.coulomb_smoothing, v[j])
+        })
     }
 
     /// Forward dynamics `M^-1 (tau - C v - G - F)` with the closed-form inverse (2).
@@ -460,6 +447,14 @@ impl Dynamics<2> for Planar2 {
     }
 
     #[inline]
+    fn joint_friction(&self) -> crate::JointFriction<2> {
+        crate::JointFriction {
+            viscous: self.params.viscous.into(),
+            coulomb: self.params.coulomb.into(),
+            smoothing: self.params.coulomb_smoothing,
+        }
+    }
+
     fn friction(&self, v: &VecN<2>) -> VecN<2> {
         self.friction_torque(v)
     }

@@ -140,18 +140,24 @@ impl<const N: usize> Dynamics<N> for UrdfArm<N> {
         )
     }
 
+    fn joint_friction(&self) -> crate::JointFriction<N> {
+        crate::JointFriction {
+            viscous: VecN::from_fn(|i, _| self.model.joints[i].damping),
+            coulomb: VecN::from_fn(|i, _| self.model.joints[i].friction),
+            smoothing: self.coulomb_smoothing,
+        }
+    }
+
+    #[inline]
     fn friction(&self, v: &VecN<N>) -> VecN<N> {
         VecN::<N>::from_fn(|i, _| {
             let j = &self.model.joints[i];
-            let coulomb = if j.friction == 0.0 {
-                0.0
-            } else if self.coulomb_smoothing > 0.0 {
-                j.friction * (v[i] / self.coulomb_smoothing).tanh()
-            } else {
-                j.friction * v[i].signum() * f64::from(u8::from(v[i] != 0.0))
-            };
-            j.damping * v[i] + coulomb
+            crate::viscous_coulomb(j.damping, j.friction, self.coulomb_smoothing, v[i])
         })
+    }
+
+    fn joint_names(&self) -> Vec<String> {
+        self.model.joints.iter().map(|j| j.name.clone()).collect()
     }
 
     fn potential_energy(&self, ws: &mut Data, q: &VecN<N>) -> f64 {

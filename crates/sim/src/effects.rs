@@ -110,15 +110,7 @@ impl<const N: usize> Friction<N> {
     #[inline]
     pub fn torque(&self, v: &VecN<N>) -> VecN<N> {
         VecN::from_fn(|j, _| {
-            let s = if self.smoothing > 0.0 {
-                (v[j] / self.smoothing).tanh()
-            } else if v[j] > 0.0 {
-                1.0
-            } else if v[j] < 0.0 {
-                -1.0
-            } else {
-                0.0
-            };
+            let s = armctl_dynamics::smooth_sign(v[j], self.smoothing);
             let band = if self.stiction[j] != self.coulomb[j] {
                 (self.stiction[j] - self.coulomb[j])
                     * (-(v[j] / self.stribeck_velocity).powi(2)).exp()

@@ -8,7 +8,7 @@
 //! direction when the circle leaves the base outside, and wound with `phi` when the circle encloses the base.
 
 use super::joint::fmt_vec;
-use super::{RefSample, Reference};
+use super::{Analytic, RefSample, Reference};
 use crate::ControlError;
 use armctl_dynamics::planar2::{ElbowBranch, Planar2};
 use nalgebra::Vector2;
@@ -282,5 +282,17 @@ impl Reference<2> for PlanarCircle {
 
     fn period(&self) -> Option<f64> {
         (self.params.frequency_hz != 0.0).then(|| 1.0 / self.params.frequency_hz.abs())
+    }
+
+    fn analytic(&self) -> Option<Analytic<2>> {
+        Some(Analytic::PlanarCircle {
+            l1: self.arm.params().l1,
+            l2: self.arm.params().l2,
+            center: self.params.center,
+            radius: self.params.radius,
+            frequency_hz: self.params.frequency_hz,
+            phase: self.params.phase,
+            elbow_up: self.params.branch == ElbowBranch::ElbowUp,
+        })
     }
 }

@@ -1,6 +1,6 @@
 //! Joint-space references: set point, sinusoid, quintic point-to-point move.
 
-use super::{RefSample, Reference};
+use super::{Analytic, RefSample, Reference};
 use crate::ControlError;
 use armctl_dynamics::VecN;
 use std::f64::consts::TAU;
@@ -27,6 +27,10 @@ impl<const N: usize> Reference<N> for JointSetPoint<N> {
 
     fn describe(&self) -> String {
         format!("joint set point q* = {}", fmt_vec(self.target.as_slice()))
+    }
+
+    fn analytic(&self) -> Option<Analytic<N>> {
+        Some(Analytic::SetPoint)
     }
 }
 
@@ -122,6 +126,15 @@ impl<const N: usize> Reference<N> for JointSinusoid<N> {
         }
         f0.map(|f| 1.0 / f)
     }
+
+    fn analytic(&self) -> Option<Analytic<N>> {
+        Some(Analytic::Sinusoid {
+            offset: self.offset,
+            amplitude: self.amplitude,
+            frequency_hz: self.frequency_hz,
+            phase: self.phase,
+        })
+    }
 }
 
 /// Quintic (minimum-jerk) point-to-point move from `start` to `goal` over `duration`, beginning at `t_start`:
@@ -200,6 +213,15 @@ impl<const N: usize> Reference<N> for Quintic<N> {
             self.duration,
             self.t_start
         )
+    }
+
+    fn analytic(&self) -> Option<Analytic<N>> {
+        Some(Analytic::Quintic {
+            start: self.start,
+            goal: self.goal,
+            t_start: self.t_start,
+            duration: self.duration,
+        })
     }
 }
 
