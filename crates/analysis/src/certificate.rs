@@ -99,6 +99,10 @@ pub enum Status {
     /// An assumption A1-A5 fails, or the theory does not cover the controller.
     #[serde(rename = "NOT APPLICABLE")]
     NotApplicable,
+    /// The conditions pass, but a simulated run breaks a stated bound (docs/theory.md §15): on a case the theorem
+    /// covers, a bug.
+    #[serde(rename = "CONTRADICTED BY SIMULATION")]
+    ContradictedBySimulation,
 }
 
 impl Status {
@@ -109,6 +113,7 @@ impl Status {
             Status::CertifiedNumerical => "CERTIFIED (numerical constants)",
             Status::NotCertified => "NOT CERTIFIED",
             Status::NotApplicable => "NOT APPLICABLE",
+            Status::ContradictedBySimulation => "CONTRADICTED BY SIMULATION",
         }
     }
 }

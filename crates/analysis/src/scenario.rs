@@ -10,7 +10,7 @@ use crate::constants::{
     planar2_constants, planar2_delta_g_bar, planar2_k1_tight, planar2_min_det_j,
     trajectory_constants, Label, Labeled, RobotConstants, TrajectoryConstants,
 };
-use crate::evidence::{check_run, Evidence, Series};
+use crate::evidence::{check_run, Evidence, Series, SetPointFunction, Stated};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::ControlLaw;
 use armctl_dynamics::{Dynamics, JointKind};
@@ -632,10 +632,20 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
                 c.name, c.requirement, c.margin
             ));
         }
-        report.set_point = Some(sp);
         if opts.simulate {
-            simulate_evidence(sc, s, &opts.knobs, None, None, false, &mut report)?;
+            let stated = Stated {
+                set_point_rates: &sp.rates,
+                set_point: Some(if law == ControlLaw::PdDesiredGravity {
+                    SetPointFunction::DesiredGravity
+                } else {
+                    SetPointFunction::TakegakiArimoto
+                }),
+                ..Stated::default()
+            };
+            let certified = matches!(sp.status, Status::Certified | Status::CertifiedNumerical);
+            simulate_evidence(sc, s, &opts.knobs, &stated, false, certified, &mut report)?;
         }
+        report.set_point = Some(sp);
         return Ok(report);
     };
     report.result = match variant {
@@ -760,14 +770,21 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         }
         report.initial = Some(ib.clone());
         if opts.simulate {
-            let b = b.clone();
+            let (b, tightenings) = (b.clone(), report.tightenings.clone());
+            let stated = Stated {
+                bounds: Some(&b),
+                initial: Some(&ib),
+                tightenings: &tightenings,
+                ..Stated::default()
+            };
+            let certified = matches!(cert.status, Status::Certified | Status::CertifiedNumerical);
             simulate_evidence(
                 sc,
                 s,
                 &k,
-                Some(&b),
-                Some(&ib),
+                &stated,
                 variant == Variant::DesiredGravityTracking,
+                certified,
                 &mut report,
             )?;
         }
@@ -776,9 +793,9 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
             sc,
             s,
             &k,
-            None,
-            None,
+            &Stated::default(),
             variant == Variant::DesiredGravityTracking,
+            false,
             &mut report,
         )?;
     }
@@ -806,14 +823,16 @@ fn tight_run(
     Ok(out.trajectory)
 }
 
+/// Simulates the scenario (and, for tracking, a second run from the reference itself), checks every stated bound,
+/// and turns a certified status into CONTRADICTED BY SIMULATION when one is broken.
 #[allow(clippy::too_many_arguments)]
 fn simulate_evidence<const N: usize, D: Dynamics<N>>(
     sc: &Scenario,
     s: &ArmSetup<N, D>,
     k: &Knobs,
-    b: Option<&crate::certificate::Bounds>,
-    ib: Option<&InitialBounds>,
+    stated: &Stated,
     desired_gravity: bool,
+    certified: bool,
     report: &mut CertifyReport,
 ) -> Result<(), armctl_sim::scenario::ScenarioError> {
     let mut scv = sc.clone();
@@ -831,14 +850,71 @@ fn simulate_evidence<const N: usize, D: Dynamics<N>>(
         &s.controller.gains,
         reference,
         k,
-        b,
-        ib,
+        stated,
         &main,
         other.as_ref(),
         steady_from,
         desired_gravity,
     );
+    if certified {
+        let broken: Vec<String> = ev
+            .violations()
+            .map(|c| {
+                format!(
+                    "CONTRADICTED BY SIMULATION: {} is broken{}: simulated {:.6e} against the bound {:.6e} ({})",
+                    c.bound,
+                    c.t.map_or(String::new(), |t| format!(" at t = {t:.6} s")),
+                    c.simulated,
+                    c.stated,
+                    c.how
+                )
+            })
+            .collect();
+        if !broken.is_empty() {
+            report.status = Status::ContradictedBySimulation;
+            report.reasons.extend(broken);
+        }
+    }
     report.simulation = Some(ev);
     report.series = Some(series);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_broken_stated_bound_turns_the_status_into_contradicted_by_simulation() {
+        let sc = Scenario::thesis();
+        let mut report = certify_scenario(&sc, &CertifyOptions::default()).unwrap();
+        assert_eq!(report.status, Status::Certified);
+        let setup = sc.build().unwrap();
+        let Setup::Planar2(s) = &setup else {
+            unreachable!()
+        };
+        // A doctored certificate whose ultimate bound is far below the simulated band.
+        let mut b = report.certificate.clone().unwrap();
+        b.r1 = 1e-6;
+        let stated = Stated {
+            bounds: Some(&b),
+            ..Stated::default()
+        };
+        let knobs = report.knobs;
+        simulate_evidence(&sc, s, &knobs, &stated, false, true, &mut report).unwrap();
+        assert_eq!(report.status, Status::ContradictedBySimulation);
+        let reason = report
+            .reasons
+            .iter()
+            .find(|r| r.starts_with("CONTRADICTED BY SIMULATION"))
+            .unwrap();
+        assert!(
+            reason.contains("r1*") && reason.contains("1.000000e-6"),
+            "{reason}"
+        );
+        assert_eq!(
+            serde_json::to_value(report.status).unwrap(),
+            "CONTRADICTED BY SIMULATION"
+        );
+    }
 }

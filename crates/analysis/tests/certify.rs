@@ -78,8 +78,12 @@ fn whenever_certified_the_simulation_respects_every_bound() {
                 assert!(r.certificate.is_none());
                 rejected += 1;
             }
-            Status::NotApplicable => {
-                panic!("case {case}: unexpected NOT APPLICABLE: {:?}", r.reasons)
+            Status::NotApplicable | Status::ContradictedBySimulation => {
+                panic!(
+                    "case {case}: unexpected {}: {:?}",
+                    r.status.name(),
+                    r.reasons
+                )
             }
         }
     }

@@ -519,6 +519,8 @@ pub fn run_report(
         rows.extend(c.lines.iter().cloned());
         let class = if c.status.starts_with("CERTIFIED") {
             "ok"
+        } else if c.status.starts_with("CONTRADICTED") {
+            "contradicted"
         } else {
             "bad"
         };
@@ -958,7 +960,7 @@ section{background:#fff;border:1px solid #e3e3e3;border-radius:6px;padding:8px 1
 .top{display:flex;flex-wrap:wrap;gap:28px}.top>div{flex:1 1 420px}
 table{border-collapse:collapse;font-size:.9em}th,td{padding:2px 8px;text-align:left;vertical-align:top}
 .kv th{color:#555;font-weight:normal;white-space:nowrap}.rank th{border-bottom:1px solid #ccc}.rank td{border-bottom:1px solid #f0f0f0}
-.badge{padding:1px 8px;border-radius:10px;font-size:.85em}.badge.ok{background:#d9f2dc;color:#175c1f}.badge.bad{background:#f8dcdc;color:#7a1616}
+.badge{padding:1px 8px;border-radius:10px;font-size:.85em}.badge.ok{background:#d9f2dc;color:#175c1f}.badge.bad{background:#f8dcdc;color:#7a1616}.badge.contradicted{background:#b71c1c;color:#fff;font-weight:bold}
 .sw{display:inline-block;width:10px;height:10px;margin-right:6px;border-radius:2px}
 .anim{display:flex;flex-direction:column;align-items:flex-start}
 #arm{background:#fcfcfc;border:1px solid #ddd;max-width:100%;height:auto}

@@ -6,6 +6,7 @@ use crate::settings;
 use crate::table::{num, Table};
 use anyhow::{bail, Context, Result};
 use armctl_analysis::certificate::{Knobs, Status};
+use armctl_analysis::evidence::Verdict;
 use armctl_analysis::scenario::{certify_scenario, CertifyOptions, CertifyReport};
 use armctl_report::files::write_json;
 use armctl_report::html::{CertificateView, Kind};
@@ -227,17 +228,37 @@ pub fn render(r: &CertifyReport) -> String {
                 o(ev.ratios[1]),
                 o(ev.ratios[2])
             );
-            let bad = ev.violations_4_4
-                + ev.violations_transient
-                + ev.violations_envelope_e
-                + ev.violations_envelope_de
-                + ev.violations_sandwich;
-            if bad > 0 && matches!(r.status, Status::Certified | Status::CertifiedNumerical) {
-                let _ = writeln!(
-                    s,
-                    "  BUG: a certified bound is violated in simulation; please report this scenario and output"
-                );
+        }
+        if !ev.checks.is_empty() {
+            let mut t = Table::new(&[
+                "stated bound",
+                "run",
+                "bound",
+                "simulated",
+                "margin",
+                "at t (s)",
+                "verdict",
+            ]);
+            for c in &ev.checks {
+                t.row(vec![
+                    c.bound.clone(),
+                    c.run.clone(),
+                    num(c.stated),
+                    num(c.simulated),
+                    num(c.margin),
+                    c.t.map_or("-".to_string(), num),
+                    match c.verdict {
+                        Verdict::Holds => "holds".into(),
+                        Verdict::Violated => "VIOLATED".into(),
+                        Verdict::NotConverged => "not converged".into(),
+                    },
+                ]);
             }
+            let _ = write!(
+                s,
+                "\nevery stated bound against the simulation (docs/theory.md 15):\n{}",
+                t.render()
+            );
         }
     }
     s
@@ -372,7 +393,30 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
                 .take(4)
                 .map(|st| (String::new(), st.clone())),
         );
+        for reason in report
+            .reasons
+            .iter()
+            .filter(|r| r.starts_with("CONTRADICTED"))
+        {
+            lines.push(("VIOLATED".to_string(), reason.clone()));
+        }
         if let Some(ev) = &report.simulation {
+            for c in &ev.checks {
+                lines.push((
+                    format!("check ({}): {}", c.run, c.bound),
+                    format!(
+                        "{}: simulated {} against {}{}",
+                        match c.verdict {
+                            Verdict::Holds => "holds",
+                            Verdict::Violated => "VIOLATED",
+                            Verdict::NotConverged => "not converged",
+                        },
+                        num(c.simulated),
+                        num(c.stated),
+                        c.t.map_or(String::new(), |t| format!(" at t = {} s", num(t)))
+                    ),
+                ));
+            }
             if let Ok(v) = serde_json::to_value(ev) {
                 if let Some(obj) = v.as_object() {
                     for (k, x) in obj.iter().take(8) {
@@ -416,5 +460,13 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
             open_in_browser(p);
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(if report.status == Status::ContradictedBySimulation {
+        eprintln!(
+            "error: a stated bound is broken by the simulation (CONTRADICTED BY SIMULATION); this is a bug on a case \
+             the theorem covers: please report the scenario and this output"
+        );
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
