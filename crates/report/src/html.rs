@@ -397,8 +397,14 @@ fn matrix(m: &[Vec<f64>]) -> String {
 }
 
 fn settling(m: &Metrics, h: f64) -> String {
-    match m.settling_time_s.get(&threshold_key(h)) {
-        Some(Some(t)) => format!("{} s", fmt_num(*t)),
+    let key = threshold_key(h);
+    match (m.settling_time_s.get(&key), m.last_crossing_s.get(&key)) {
+        (Some(Some(t)), _) => format!("{} s", fmt_num(*t)),
+        (_, Some(Some(last))) => format!(
+            "never (last crossing {} s, held less than {} s)",
+            fmt_num(*last),
+            fmt_num(m.settling_hold_s)
+        ),
         _ => "never".into(),
     }
 }

@@ -1,8 +1,12 @@
 //! Metrics of a recorded run: settling times, the steady-state error band, peak errors and torques.
 //!
-//! Settling time for a threshold `h`: the time after which `max_j |e_j|` stays below `h` for the rest of the run,
-//! interpolated linearly between the last sample at or above `h` and the next one; `0` when it never reaches `h`,
-//! `None` when it is still at or above `h` at the end.
+//! Settling time for a threshold `h`: the last crossing, i.e. the time after which `max_j |e_j|` stays below `h`
+//! for the rest of the run (interpolated linearly between the last sample at or above `h` and the next one; the
+//! start when it is never at or above `h`) — but only when the error then stays below `h` for at least the
+//! *hold* time before the run ends. Otherwise the threshold has no settling time (`None`, "never"): a band that
+//! keeps touching `h` would otherwise get a "settling time" just before wherever the horizon happens to end.
+//! The hold is one reference period for periodic references and `max(10 % of the horizon, 0.1 s)` otherwise
+//! ([`default_hold`]); `metrics.json` reports it and the last crossing of every threshold.
 
 use crate::trajectory::Trajectory;
 use serde::Serialize;
@@ -31,11 +35,31 @@ pub struct SteadyMetrics {
     pub max_cartesian_error_m: f64,
 }
 
+/// Fraction of the horizon held below a threshold, for references without a period.
+pub const HOLD_FRACTION: f64 = 0.1;
+
+/// Shortest hold (s), for references without a period.
+pub const MIN_HOLD_S: f64 = 0.1;
+
+/// The hold of the settling rule: one period of a periodic reference, else `max(10 % of the horizon, 0.1 s)`.
+pub fn default_hold(period: Option<f64>, horizon: f64) -> f64 {
+    match period {
+        Some(p) if p > 0.0 && p.is_finite() => p,
+        _ => (HOLD_FRACTION * horizon).max(MIN_HOLD_S),
+    }
+}
+
 /// Metrics of a run (the keys of `metrics.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Metrics {
-    /// Settling time per threshold, keyed by the threshold in rad (`"0.05"`, ...).
+    /// Settling time per threshold, keyed by the threshold in rad (`"0.05"`, ...): the last crossing when the error
+    /// then stays below the threshold for at least `settling_hold_s`; `null` (never) otherwise.
     pub settling_time_s: BTreeMap<String, Option<f64>>,
+    /// The last time `max_j |e_j|` fell below each threshold for good (s; the start when it never reached it,
+    /// `null` when it is still above at the end), whether or not the hold was met.
+    pub last_crossing_s: BTreeMap<String, Option<f64>>,
+    /// The hold the settling rule requires (s).
+    pub settling_hold_s: f64,
     /// `max |e_j|` per joint over the whole run (rad).
     pub max_abs_error_rad: Vec<f64>,
     /// The steady window.
@@ -50,7 +74,7 @@ pub struct Metrics {
     pub time_saturated_s: Vec<f64>,
 }
 
-/// Settling time of `max_j |e_j|` below `threshold` (see the module docs).
+/// The last crossing of `max_j |e_j|` below `threshold` (see the module docs; no hold applied).
 pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
     let n = traj.len();
     let last_above = (0..n).rev().find(|&i| traj.max_abs_error(i) >= threshold);
@@ -69,7 +93,7 @@ pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
     }
 }
 
-/// [`settling_time`] for several thresholds in one backward pass over the samples.
+/// [`settling_time`] (last crossings, no hold) for several thresholds in one backward pass over the samples.
 pub fn settling_times(traj: &Trajectory, thresholds: &[f64]) -> Vec<Option<f64>> {
     let n = traj.len();
     let mut last_above: Vec<Option<usize>> = vec![None; thresholds.len()];
@@ -119,10 +143,11 @@ pub fn threshold_key(h: f64) -> String {
 }
 
 impl Metrics {
-    /// Computes the metrics of `traj`, with the steady window the last `steady_fraction` of the horizon.
+    /// Computes the metrics of `traj`, with the steady window the last `steady_fraction` of the horizon and the
+    /// settling rule's hold `hold_s` (see the module docs and [`default_hold`]).
     ///
     /// Returns `None` for an empty trajectory.
-    pub fn compute(traj: &Trajectory, steady_fraction: f64) -> Option<Self> {
+    pub fn compute(traj: &Trajectory, steady_fraction: f64, hold_s: f64) -> Option<Self> {
         let len = traj.len();
         if len == 0 {
             return None;
@@ -131,11 +156,14 @@ impl Metrics {
         let (t0, t1) = (traj.t[0], traj.t[len - 1]);
         let start = t1 - steady_fraction.clamp(0.0, 1.0) * (t1 - t0);
         let mut settling_time_s = BTreeMap::new();
+        let mut last_crossing_s = BTreeMap::new();
         for (h, t) in SETTLING_THRESHOLDS
             .iter()
             .zip(settling_times(traj, &SETTLING_THRESHOLDS))
         {
-            settling_time_s.insert(threshold_key(*h), t);
+            let held = t.filter(|&tc| t1 - tc >= hold_s * (1.0 - 1e-12));
+            settling_time_s.insert(threshold_key(*h), held);
+            last_crossing_s.insert(threshold_key(*h), t);
         }
         let mut max_abs_error_rad = vec![0.0f64; n];
         let mut max_abs_torque_nm = vec![0.0f64; n];
@@ -165,6 +193,8 @@ impl Metrics {
         let (max_norm, max_vel, max_cart) = (max_norm.sqrt(), max_vel.sqrt(), max_cart.sqrt());
         Some(Self {
             settling_time_s,
+            last_crossing_s,
+            settling_hold_s: hold_s,
             max_abs_error_rad,
             steady: SteadyMetrics {
                 window_s: [start, t1],
@@ -221,7 +251,7 @@ mod tests {
     #[test]
     fn squared_norm_maxima_equal_the_norm_maxima() {
         let tr = synthetic();
-        let m = Metrics::compute(&tr, 0.6).unwrap();
+        let m = Metrics::compute(&tr, 0.6, 0.1).unwrap();
         let start = m.steady.window_s[0];
         let max_norm = (0..tr.len())
             .filter(|&i| tr.t[i] >= start - 1e-12)

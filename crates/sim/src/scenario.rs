@@ -1461,9 +1461,15 @@ impl Setup {
 
     /// The metrics of a trajectory this setup recorded (steady window, time saturated); `None` when it is empty.
     pub fn metrics_of(&self, trajectory: &Trajectory) -> Option<Metrics> {
-        let mut metrics = Metrics::compute(trajectory, self.steady_fraction())?;
+        let hold = crate::metrics::default_hold(self.reference_period(), self.config().t_end);
+        let mut metrics = Metrics::compute(trajectory, self.steady_fraction(), hold)?;
         metrics.time_saturated_s = each_setup!(self, s => s.effects.time_saturated(trajectory));
         Some(metrics)
+    }
+
+    /// The period of the loop's reference, if periodic.
+    pub fn reference_period(&self) -> Option<f64> {
+        each_setup!(self, s => armctl_control::Reference::period(&*s.reference))
     }
 
     /// Fraction of the horizon used for steady-state metrics.

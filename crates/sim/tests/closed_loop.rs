@@ -109,6 +109,29 @@ fn thesis_metrics_show_a_band_not_convergence() {
 }
 
 #[test]
+fn settling_times_do_not_move_with_the_horizon() {
+    // The band (0.02164 rad) touches 0.02 rad every half period: a last crossing just before every horizon, so
+    // 0.02 must be "never" at every horizon, while 0.05 settles once and for all at 0.648 s.
+    let mut settle_05 = Vec::new();
+    for t_end in [3.0, 5.0, 5.3, 7.25, 10.0] {
+        let mut sc = Scenario::thesis();
+        sc.simulation.t_end = t_end;
+        let m = sc.build().unwrap().run().unwrap().metrics;
+        assert_eq!(m.settling_hold_s, 0.5, "one reference period");
+        assert_eq!(m.settling_time_s["0.02"], None, "t_end {t_end}");
+        // The last crossing is within a period of the end (or the error is above 0.02 rad at the end).
+        if let Some(last) = m.last_crossing_s["0.02"] {
+            assert!(t_end - last < 0.5, "t_end {t_end}: last crossing {last}");
+        }
+        settle_05.push(m.settling_time_s["0.05"].expect("0.05 rad settles"));
+    }
+    for t in &settle_05 {
+        assert!((t - settle_05[0]).abs() < 1e-9, "{settle_05:?}");
+    }
+    assert!((0.62..0.68).contains(&settle_05[0]));
+}
+
+#[test]
 fn feedforward_controllers_converge_to_about_1e_5_rad() {
     for law in [
         ControlLaw::PdFeedforward,
@@ -217,7 +240,7 @@ fn set_point_pd_gravity_converges_with_v1_non_increasing() {
         );
         prev = v1;
     }
-    let m = Metrics::compute(&traj, 0.2).unwrap();
+    let m = Metrics::compute(&traj, 0.2, 0.1).unwrap();
     assert!(m.final_error_norm_rad < 1e-6, "{}", m.final_error_norm_rad);
 }
 
@@ -297,13 +320,21 @@ fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
 }
 
 #[test]
-fn sampling_the_thesis_gains_at_1_khz_destabilises_the_loop() {
-    // The fast closed-loop mode is about Kd / M ~ 1900 1/s, so a 1 ms zero-order hold is too slow for it
-    // (discrete damping needs roughly (Kd / M) T < 2); at 1.5 kHz the band of the continuous loop returns.
-    let sc = Scenario::thesis();
-    let at = |hz: f64| {
-        let mut s = sc.clone();
+fn at_1_khz_the_orbit_is_stable_but_the_start_from_the_straight_arm_is_not() {
+    // `armctl check-model` computes it (docs/theory.md 14): at 1 kHz the tracking orbit's Floquet multipliers are
+    // inside the unit circle, so a run started on the reference keeps the continuous band; the start from the
+    // straight arm at rest has a fast mode |lambda| ~ 3500 1/s (Kd / M at q2 = 0) that a 1 ms hold cannot damp
+    // (it needs about |lambda| / 2 = 1.77 kHz), and its transient is thrown onto another attractor.
+    let at = |hz: f64, on_reference: bool| {
+        let mut s = Scenario::thesis();
         s.simulation.control_rate_hz = Some(hz);
+        if on_reference {
+            s.initial = armctl_sim::scenario::InitialSection {
+                q: None,
+                v: None,
+                on_reference: true,
+            };
+        }
         s.build()
             .unwrap()
             .run()
@@ -312,8 +343,9 @@ fn sampling_the_thesis_gains_at_1_khz_destabilises_the_loop() {
             .steady
             .max_error_norm_rad
     };
-    assert!(at(1_000.0) > 1.0);
-    assert!((at(1_500.0) - 0.02164).abs() < 1e-3);
+    assert!((at(1_000.0, true) - 0.0216).abs() < 2e-3);
+    assert!(at(1_000.0, false) > 1.0);
+    assert!((at(2_000.0, false) - 0.02164).abs() < 1e-3);
 }
 
 /// A reference whose sample goes non-finite after t = 0.5 s.

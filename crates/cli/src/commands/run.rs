@@ -207,12 +207,14 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
         out.stats.samples,
         wall * 1e3
     ));
-    let mut t = Table::new(&["settling: max_j |e_j| stays below", "time"]);
+    let hold = format!("settling (then held >= {} s)", num(m.settling_hold_s));
+    let mut t = Table::new(&["max_j |e_j| stays below", &hold, "last crossing"]);
     for h in SETTLING_THRESHOLDS {
         let key = threshold_key(h);
         t.row(vec![
             format!("{key} rad"),
             opt_time(m.settling_time_s[&key]),
+            opt_time(m.last_crossing_s[&key]),
         ]);
     }
     s.push_str(&t.render());
