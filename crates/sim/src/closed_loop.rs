@@ -273,9 +273,18 @@ pub(crate) trait LoopSystem<const N: usize> {
     fn workspace(&self) -> Self::Ws;
     /// The state at the sample instants' start.
     fn sampled_state(&self, x0: &Self::X) -> Self::Sampled;
-    /// `x'` at `(t, x)`, with the held torque when control is sampled.
-    fn derivative(&self, ws: &mut Self::Ws, t: f64, x: &Self::X, held: Option<&VecN<N>>)
-        -> Self::X;
+    /// `x'` at `(t, x)`, with the held torque when control is sampled; also the torque applied there.
+    fn derivative(
+        &self,
+        ws: &mut Self::Ws,
+        t: f64,
+        x: &Self::X,
+        held: Option<&VecN<N>>,
+    ) -> (Self::X, VecN<N>);
+    /// The actuators' torque limits, if they saturate.
+    fn torque_limit(&self) -> Option<VecN<N>> {
+        None
+    }
     /// The torque applied under continuous control.
     fn continuous_torque(&self, ws: &mut Self::Ws, t: f64, x: &Self::X) -> VecN<N>;
     /// The torque to hold from sample `k` at time `t`.
@@ -402,7 +411,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
         t: f64,
         x: &ArmState<N>,
         held: Option<&VecN<N>>,
-    ) -> ArmState<N> {
+    ) -> (ArmState<N>, VecN<N>) {
         let tau = match held {
             Some(u) => *u,
             None => self.law_torque(ws, t, &x.q, &x.v),
@@ -410,7 +419,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
         let a = self
             .plant
             .forward_dynamics(&mut ws.plant_ws, &x.q, &x.v, &tau);
-        ArmState { q: x.v, v: a }
+        (ArmState { q: x.v, v: a }, tau)
     }
 
     #[inline]
@@ -450,12 +459,94 @@ struct Rhs<'s, L, W, const N: usize> {
     sys: &'s L,
     ws: W,
     held: Option<VecN<N>>,
+    /// The torque of the last evaluation: for Dormand-Prince, the last stage of an accepted step is its end point
+    /// (FSAL), so the step callback reads the step's end torque here at no cost.
+    last_tau: &'s std::cell::Cell<VecN<N>>,
 }
 
 impl<const N: usize, L: LoopSystem<N>> OdeSystem<L::X> for Rhs<'_, L, L::Ws, N> {
     #[inline]
     fn derivative(&mut self, t: f64, x: &L::X) -> L::X {
-        self.sys.derivative(&mut self.ws, t, x, self.held.as_ref())
+        let (dx, tau) = self.sys.derivative(&mut self.ws, t, x, self.held.as_ref());
+        self.last_tau.set(tau);
+        dx
+    }
+}
+
+/// Peak torque and time at the limit over every applied torque of a run.
+struct TorqueStats<const N: usize> {
+    peak: VecN<N>,
+    saturated: VecN<N>,
+    limit: Option<VecN<N>>,
+}
+
+impl<const N: usize> TorqueStats<N> {
+    fn at_limit(&self, tau: &VecN<N>, j: usize) -> bool {
+        self.limit
+            .is_some_and(|l| tau[j].abs() >= l[j] * (1.0 - 1e-12))
+    }
+
+    /// A torque applied at one instant (peak only).
+    #[inline]
+    fn see(&mut self, tau: &VecN<N>) {
+        for j in 0..N {
+            self.peak[j] = self.peak[j].max(tau[j].abs());
+        }
+    }
+
+    /// A torque held over `dt` (sampled control).
+    fn held(&mut self, tau: &VecN<N>, dt: f64) {
+        self.see(tau);
+        for j in 0..N {
+            if self.at_limit(tau, j) {
+                self.saturated[j] += dt;
+            }
+        }
+    }
+
+    /// A continuous-control step `[ta, tb]` with end torques `tau_a`, `tau_b`; `torque_at(t)` evaluates the torque
+    /// on the step's dense output, used to locate a limit crossing inside the step by bisection.
+    fn step(
+        &mut self,
+        ta: f64,
+        tb: f64,
+        tau_a: &VecN<N>,
+        tau_b: &VecN<N>,
+        mut torque_at: impl FnMut(f64) -> VecN<N>,
+    ) {
+        self.see(tau_b);
+        if self.limit.is_none() {
+            return;
+        }
+        for j in 0..N {
+            let (sa, sb) = (self.at_limit(tau_a, j), self.at_limit(tau_b, j));
+            let inside = match (sa, sb) {
+                (true, true) => tb - ta,
+                (false, false) => 0.0,
+                _ => {
+                    // Bisect for the crossing: [lo, hi] keeps the status of ta at lo and of tb at hi.
+                    let (mut lo, mut hi) = (ta, tb);
+                    for _ in 0..40 {
+                        let mid = 0.5 * (lo + hi);
+                        if self.at_limit(&torque_at(mid), j) == sa {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                        if hi - lo <= 1e-12 * (1.0 + tb.abs()) {
+                            break;
+                        }
+                    }
+                    let cross = 0.5 * (lo + hi);
+                    if sa {
+                        cross - ta
+                    } else {
+                        tb - cross
+                    }
+                }
+            };
+            self.saturated[j] += inside;
+        }
     }
 }
 
@@ -598,10 +689,17 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     check_state(0.0, &x0, L::arm, cfg.blowup_limit)?;
     let count = cfg.record_count();
     out.reset(N, count);
+    let last_tau = std::cell::Cell::new(VecN::<N>::zeros());
     let mut rhs = Rhs {
         sys,
         ws: sys.workspace(),
         held: None,
+        last_tau: &last_tau,
+    };
+    let mut torques = TorqueStats {
+        peak: VecN::<N>::zeros(),
+        saturated: VecN::<N>::zeros(),
+        limit: sys.torque_limit(),
     };
     let mut sampled_state = sys.sampled_state(&x0);
     let mut rec = Recorder {
@@ -639,7 +737,9 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         };
         rhs.held = if sampled {
             stats.control_updates += 1;
-            Some(sys.control_update(&mut rhs.ws, &mut sampled_state, k, t0, &x))
+            let u = sys.control_update(&mut rhs.ws, &mut sampled_state, k, t0, &x);
+            torques.held(&u, t1 - t0);
+            Some(u)
         } else {
             None
         };
@@ -649,9 +749,22 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         match (&mut dopri, cfg.integrator) {
             (Some(ode), _) => {
                 let limit = cfg.blowup_limit;
+                let mut step_start = (
+                    t0,
+                    held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
+                );
+                torques.see(&step_start.1);
                 x = ode.integrate(&mut rhs, t0, x, t1, |step: &DenseStep<L::X>| {
                     let t_end = step.t_end();
                     check_state(t_end, &step.eval(t_end), L::arm, limit)?;
+                    if held.is_none() {
+                        let tau_end = last_tau.get();
+                        let ws = &mut rec.ws;
+                        torques.step(step_start.0, t_end, &step_start.1, &tau_end, |t| {
+                            sys.continuous_torque(ws, t, &step.eval(t))
+                        });
+                        step_start = (t_end, tau_end);
+                    }
                     rec.record_until(t_end, false, held, |t| step.eval(t))
                 })?;
             }
@@ -667,8 +780,21 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                     let h = (stop - t) / steps as f64;
                     for i in 0..steps {
                         let ti = t + i as f64 * h;
+                        let x_prev = x;
                         x = rk4_step(&mut rhs, ti, &x, h);
                         check_state(ti + h, &x, L::arm, cfg.blowup_limit)?;
+                        if held.is_none() {
+                            // The end points of the step; crossings located on the straight line between its states.
+                            let ws = &mut rec.ws;
+                            let tau_a = sys.continuous_torque(ws, ti, &x_prev);
+                            let tau_b = sys.continuous_torque(ws, ti + h, &x);
+                            let (xa, xb) = (x_prev, x);
+                            torques.see(&tau_a);
+                            torques.step(ti, ti + h, &tau_a, &tau_b, |tm| {
+                                let w = (tm - ti) / h;
+                                sys.continuous_torque(ws, tm, &xa.scale(1.0 - w).add_scaled(w, &xb))
+                            });
+                        }
                     }
                     stats.ode.accepted += steps;
                     stats.ode.rhs_evals += 4 * steps;
@@ -696,5 +822,16 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         stats.ode = ode.stats;
     }
     stats.samples = rec.out.len();
+    if let Some(u) = held_end {
+        torques.see(&u);
+    }
+    // The recorded samples are applied torques too (the record grid's sample at t = 0 included).
+    for i in 0..rec.out.len() {
+        torques.see(&VecN::<N>::from_column_slice(rec.out.tau_at(i)));
+    }
+    rec.out.tau_peak.copy_from_slice(torques.peak.as_slice());
+    rec.out
+        .time_saturated
+        .copy_from_slice(torques.saturated.as_slice());
     Ok(stats)
 }

@@ -401,25 +401,6 @@ impl<const N: usize> Effects<N> {
         }
         Ok(())
     }
-
-    /// Seconds each joint spent at its torque limit in a recorded run (the samples with `|tau_j| >= limit_j`,
-    /// each counted for the interval to the next sample); zeros without saturation.
-    pub fn time_saturated(&self, traj: &Trajectory) -> Vec<f64> {
-        let mut out = vec![0.0; N];
-        let Some(s) = &self.saturation else {
-            return out;
-        };
-        for i in 0..traj.len().saturating_sub(1) {
-            let dt = traj.t[i + 1] - traj.t[i];
-            let tau = traj.tau_at(i);
-            for j in 0..N {
-                if tau[j].abs() >= s.torque_limit[j] * (1.0 - 1e-12) {
-                    out[j] += dt;
-                }
-            }
-        }
-        out
-    }
 }
 
 /// The integrated state with effects: link `q`, `q'`, the dirty-derivative filter `z`, motor `theta`, `theta'`.
@@ -609,6 +590,10 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
         }
     }
 
+    fn torque_limit(&self) -> Option<VecN<N>> {
+        self.fx.saturation.map(|s| s.torque_limit)
+    }
+
     #[inline]
     fn derivative(
         &self,
@@ -616,7 +601,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
         t: f64,
         x: &ExtState<N>,
         held: Option<&VecN<N>>,
-    ) -> ExtState<N> {
+    ) -> (ExtState<N>, VecN<N>) {
         let tau = match held {
             Some(u) => *u,
             None => self.continuous_torque(ws, t, x),
@@ -650,7 +635,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
                 dx.z = (y - x.z) * cutoff_rad_s;
             }
         }
-        dx
+        (dx, tau)
     }
 
     #[inline]

@@ -64,13 +64,16 @@ pub struct Metrics {
     pub max_abs_error_rad: Vec<f64>,
     /// The steady window.
     pub steady: SteadyMetrics,
-    /// `max |tau_j|` per joint over the whole run (N m).
+    /// `max |tau_j|` per joint over every torque applied in the run (N m): every held sample of sampled control,
+    /// every accepted integrator step of continuous control, and every recorded sample.
     pub max_abs_torque_nm: Vec<f64>,
     /// `V` at the last sample.
     pub final_lyapunov: f64,
     /// `|e|` at the last sample (rad).
     pub final_error_norm_rad: f64,
-    /// Seconds each joint spent at its torque limit (zeros without saturation).
+    /// Seconds each joint spent at its torque limit (zeros without saturation), over every applied torque: each
+    /// held sample counts for its hold; under continuous control the limit crossings are located on the dense
+    /// output.
     pub time_saturated_s: Vec<f64>,
 }
 
@@ -191,6 +194,17 @@ impl Metrics {
             }
         }
         let (max_norm, max_vel, max_cart) = (max_norm.sqrt(), max_vel.sqrt(), max_cart.sqrt());
+        // The engine's peaks over every applied torque (held samples, accepted steps) include the recorded ones.
+        if traj.tau_peak.len() == n {
+            for (m, p) in max_abs_torque_nm.iter_mut().zip(&traj.tau_peak) {
+                *m = m.max(*p);
+            }
+        }
+        let time_saturated_s = if traj.time_saturated.len() == n {
+            traj.time_saturated.clone()
+        } else {
+            vec![0.0; n]
+        };
         Some(Self {
             settling_time_s,
             last_crossing_s,
@@ -207,7 +221,7 @@ impl Metrics {
             max_abs_torque_nm,
             final_lyapunov: traj.lyapunov[len - 1],
             final_error_norm_rad: traj.error_norm(len - 1),
-            time_saturated_s: vec![0.0; n],
+            time_saturated_s,
         })
     }
 }

@@ -1462,9 +1462,7 @@ impl Setup {
     /// The metrics of a trajectory this setup recorded (steady window, time saturated); `None` when it is empty.
     pub fn metrics_of(&self, trajectory: &Trajectory) -> Option<Metrics> {
         let hold = crate::metrics::default_hold(self.reference_period(), self.config().t_end);
-        let mut metrics = Metrics::compute(trajectory, self.steady_fraction(), hold)?;
-        metrics.time_saturated_s = each_setup!(self, s => s.effects.time_saturated(trajectory));
-        Some(metrics)
+        Metrics::compute(trajectory, self.steady_fraction(), hold)
     }
 
     /// The period of the loop's reference, if periodic.

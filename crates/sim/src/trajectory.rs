@@ -24,6 +24,12 @@ pub struct Trajectory {
     pub tip_ref: Vec<[f64; 3]>,
     /// Lyapunov function `V` of thesis eq. 4.3.7 (with the run's `alpha`).
     pub lyapunov: Vec<f64>,
+    /// Largest `|tau_j|` per joint over every applied torque of the run, not only the recorded ones (N m): every
+    /// held sample under sampled control, every accepted integrator step under continuous control.
+    pub tau_peak: Vec<f64>,
+    /// Seconds each joint spent at its torque limit, over every applied torque (held samples times their hold;
+    /// under continuous control, the accepted steps with the limit crossings located on the dense output).
+    pub time_saturated: Vec<f64>,
 }
 
 impl Trajectory {
@@ -58,6 +64,10 @@ impl Trajectory {
         self.tip.reserve(samples);
         self.tip_ref.clear();
         self.tip_ref.reserve(samples);
+        for col in [&mut self.tau_peak, &mut self.time_saturated] {
+            col.clear();
+            col.resize(n, 0.0);
+        }
     }
 
     /// Number of samples.

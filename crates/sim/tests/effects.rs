@@ -303,3 +303,68 @@ fn effects_that_need_samples_refuse_continuous_control_by_key() {
     let unknown = toml::from_str::<EffectsSection>("[sensors]\nnoise = 1\n");
     assert!(unknown.unwrap_err().to_string().contains("noise"));
 }
+
+#[test]
+fn peaks_and_time_saturated_cover_every_held_sample_not_only_the_record_grid() {
+    // At 2 kHz with a 1 ms record grid, every other held torque is never recorded. Recording at the control period
+    // records them all: the peak and the time at the limit must be the same either way.
+    let fx = "[saturation]\ntorque_limit = [150.0, 40.0]\n";
+    let coarse = run(&with_effects(Some(2000.0), fx));
+    let mut fine_sc = with_effects(Some(2000.0), fx);
+    fine_sc.simulation.record_dt = 5e-4;
+    let fine = run(&fine_sc);
+    for j in 0..2 {
+        let recorded_fine = (0..fine.trajectory.len())
+            .map(|i| fine.trajectory.tau_at(i)[j].abs())
+            .fold(0.0, f64::max);
+        assert_eq!(
+            coarse.metrics.max_abs_torque_nm[j], recorded_fine,
+            "joint {j}"
+        );
+        assert_eq!(
+            fine.metrics.max_abs_torque_nm[j], recorded_fine,
+            "joint {j}"
+        );
+    }
+    // Held samples count for their whole hold: a multiple of 0.5 ms, equal on both grids.
+    for j in 0..2 {
+        let t = coarse.metrics.time_saturated_s[j];
+        assert_eq!(t, fine.metrics.time_saturated_s[j]);
+        let holds = t / 5e-4;
+        assert!((holds - holds.round()).abs() < 1e-6, "joint {j}: {t} s");
+    }
+    assert!(coarse.metrics.time_saturated_s[0] > 0.0);
+    // Without saturation the peak at 2 kHz still sees the unrecorded samples.
+    let free = run(&with_effects(Some(2000.0), ""));
+    let mut free_fine = with_effects(Some(2000.0), "");
+    free_fine.simulation.record_dt = 5e-4;
+    let free_fine = run(&free_fine);
+    assert_eq!(
+        free.metrics.max_abs_torque_nm,
+        free_fine.metrics.max_abs_torque_nm
+    );
+}
+
+#[test]
+fn continuous_saturation_time_is_located_between_steps_not_quantised_to_the_record_grid() {
+    // Continuous control: the time at the limit comes from the accepted steps with the crossings located on the
+    // dense output; a 10 us record grid counts it nearly exactly and must agree far below the 1 ms grid step.
+    let fx = "[saturation]\ntorque_limit = [150.0, 40.0]\n";
+    let coarse = run(&with_effects(None, fx));
+    let mut fine_sc = with_effects(None, fx);
+    fine_sc.simulation.record_dt = 1e-5;
+    let fine = run(&fine_sc);
+    for (j, limit) in [150.0, 40.0].iter().enumerate() {
+        let traj = &fine.trajectory;
+        let counted: f64 = (0..traj.len() - 1)
+            .filter(|&i| traj.tau_at(i)[j].abs() >= limit * (1.0 - 1e-12))
+            .map(|i| traj.t[i + 1] - traj.t[i])
+            .sum();
+        let t = coarse.metrics.time_saturated_s[j];
+        assert!(
+            (t - counted).abs() < 5e-5,
+            "joint {j}: {t} vs {counted} counted on 10 us"
+        );
+    }
+    assert!(coarse.metrics.time_saturated_s[0] > 0.0);
+}
