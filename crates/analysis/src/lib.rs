@@ -22,6 +22,7 @@ pub mod evidence;
 pub mod interval;
 pub mod reference_bounds;
 pub mod rigorous;
+pub mod sampled;
 pub mod scenario;
 pub mod tune;
 

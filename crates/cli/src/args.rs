@@ -358,6 +358,14 @@ pub struct CheckModelArgs {
     /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms.
     #[arg(long, default_value_t = 1000)]
     pub rigor_boxes: usize,
+    /// Analyse the loop sampled at this rate (Hz) with a zero-order hold: the orbit's Floquet multipliers, the
+    /// smallest stable rate, the frozen fast mode, the largest stable delay (docs/theory.md 14). Default: the
+    /// scenario's `simulation.control_rate_hz`; without either, no sampled-data analysis.
+    #[arg(long, value_name = "HZ")]
+    pub control_rate: Option<f64>,
+    /// Largest measurement delay (samples) tried by the sampled-data analysis.
+    #[arg(long, default_value_t = 16, value_name = "SAMPLES")]
+    pub max_delay: usize,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

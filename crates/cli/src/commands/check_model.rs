@@ -3,10 +3,11 @@
 use crate::args::CheckModelArgs;
 use crate::settings;
 use crate::table::{num, Table};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use armctl_analysis::check_model::check_model as run_checks;
 use armctl_analysis::constants::{model_constants, planar2_constants};
 use armctl_analysis::rigorous::RigorOptions;
+use armctl_analysis::sampled::{Multipliers, SampledLoop, SampledReport};
 use armctl_dynamics::Dynamics;
 use armctl_sim::scenario::Setup;
 use std::process::ExitCode;
@@ -38,9 +39,41 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
         };
     }
     let constants = constants!(Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
+    let rate = args.control_rate.or(sc.simulation.control_rate_hz);
+    if args.max_delay > armctl_sim::effects::MAX_DELAY_SAMPLES {
+        bail!(
+            "`--max-delay` must be at most {} samples, got {}",
+            armctl_sim::effects::MAX_DELAY_SAMPLES,
+            args.max_delay
+        );
+    }
+    let sampled = match rate {
+        None => None,
+        Some(hz) => {
+            macro_rules! analyse {
+                ($($v:ident),*) => {
+                    match &setup {
+                        $(Setup::$v(s) => SampledLoop {
+                            plant: &s.plant,
+                            model: s.model.as_ref().unwrap_or(&s.plant),
+                            controller: s.controller,
+                            reference: &*s.reference,
+                            x0: (s.x0.q, s.x0.v),
+                        }
+                        .analyse(hz, args.max_delay),)*
+                    }
+                };
+            }
+            Some(
+                analyse!(Planar2, Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7).with_context(
+                    || format!("`--control-rate` / `simulation.control_rate_hz` = {hz}"),
+                )?,
+            )
+        }
+    };
     let all_pass = checks.iter().all(|c| c.pass);
     if args.json {
-        let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "pass": all_pass});
+        let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "sampled": sampled, "pass": all_pass});
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!(
@@ -73,10 +106,98 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             ]);
         }
         print!("\n{}", t.render());
+        if let Some(r) = &sampled {
+            print!("\n{}", render_sampled(r));
+        }
     }
     Ok(if all_pass {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(3)
     })
+}
+
+fn multipliers_line(m: &Multipliers) -> String {
+    let list: Vec<String> = m
+        .values
+        .iter()
+        .take(4)
+        .map(|z| {
+            if z[1].abs() > 1e-12 {
+                format!("{}{:+.4}i", num(z[0]), z[1])
+            } else {
+                num(z[0])
+            }
+        })
+        .collect();
+    format!(
+        "{} Hz ({} samples/period): largest |multiplier| {} -> {} [{}]",
+        num(m.rate_hz),
+        m.samples_per_period,
+        num(m.largest),
+        if m.stable { "stable" } else { "UNSTABLE" },
+        list.join(", ")
+    )
+}
+
+/// The sampled-data section of the terminal report.
+fn render_sampled(r: &SampledReport) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "sampled-data stability at {} Hz, zero-order hold (docs/theory.md 14; computed from a linearisation, not \
+         certified)\n",
+        num(r.rate_hz)
+    ));
+    let what = match r.period_s {
+        Some(p) => format!("tracking orbit (period {} s)", num(p)),
+        None => "set-point equilibrium".to_string(),
+    };
+    s.push_str(&format!("  {what}: {}\n", multipliers_line(&r.orbit)));
+    s.push_str(&format!("    {}\n", r.orbit.note));
+    match (&r.smallest_stable, &r.fastest_unstable) {
+        (Some(st), Some(un)) => {
+            s.push_str(&format!(
+                "  smallest stable rate of the {what}: {} Hz\n    {}\n    {}\n",
+                num(st.rate_hz),
+                multipliers_line(st),
+                multipliers_line(un)
+            ));
+        }
+        (Some(st), None) => s.push_str(&format!(
+            "  stable at every rate searched down to {} Hz\n",
+            num(st.rate_hz)
+        )),
+        (None, _) => s.push_str(&format!(
+            "  not stable at any rate up to {} Hz\n",
+            num(armctl_analysis::sampled::MAX_RATE_HZ)
+        )),
+    }
+    let f = &r.frozen;
+    s.push_str(&format!(
+        "  frozen loop at the initial state: fastest continuous eigenvalue {}{:+.1}i 1/s (|lambda| = {} 1/s); at {} Hz \
+         largest |multiplier| {} -> {}; stable from {} Hz\n",
+        num(f.fastest_eigenvalue[0]),
+        f.fastest_eigenvalue[1],
+        num(f.fastest_modulus),
+        num(r.rate_hz),
+        num(f.at_rate.largest),
+        if f.at_rate.stable { "stable" } else { "UNSTABLE" },
+        f.smallest_stable_rate_hz.map_or("-".to_string(), num)
+    ));
+    match r.largest_stable_delay_samples {
+        Some(d) => s.push_str(&format!(
+            "  largest stable measurement delay: {d} samples ({} ms); multipliers by delay: {}\n",
+            num(r.largest_stable_delay_s.unwrap_or(0.0) * 1e3),
+            r.delay_multipliers
+                .iter()
+                .map(|(d, m)| format!("{d}: {}", num(*m)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
+        None => s.push_str("  no stable delay: the orbit is unstable without delay\n"),
+    }
+    for n in &r.notes {
+        s.push_str(&format!("  note: {n}\n"));
+    }
+    s
 }
