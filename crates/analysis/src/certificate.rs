@@ -1,14 +1,14 @@
-//! The certificate of shared/theory.md §6 (PD + gravity compensation tracking, Theorem 4.1 corrected), the
+//! The certificate of docs/theory.md §6 (PD + gravity compensation tracking, Theorem 4.1 corrected), the
 //! desired-gravity tracking variant (§9.3), the set-point results (§9.1, §9.2), and the tightenings of §7.1
 //! (level set), §7.2 (velocity re-bound) and §7.4 (tight `K1`).
 //!
-//! Notation as in theory.md: `x = |e|`, `y = |e'|`, knobs `(alpha, theta, mu, c)`, gains through
+//! Notation as in docs/theory.md: `x = |e|`, `y = |e'|`, knobs `(alpha, theta, mu, c)`, gains through
 //! `k_p,min/max = lambda_min/max(Kp)` and likewise for `Kd`.
 
 use crate::constants::{Label, Labeled, RobotConstants, TrajectoryConstants};
 use serde::Serialize;
 
-/// The proof parameters (theory.md §1): `alpha > 0`, `theta` in (0, 1), `mu > 0`, `c > 1/alpha`.
+/// The proof parameters (docs/theory.md §1): `alpha > 0`, `theta` in (0, 1), `mu > 0`, `c > 1/alpha`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Knobs {
     /// Lyapunov parameter.
@@ -22,7 +22,7 @@ pub struct Knobs {
 }
 
 impl Default for Knobs {
-    /// theory.md §12: `alpha = 2`, `theta = 1/2`, `mu = 1`, `c = 1`.
+    /// docs/theory.md §12: `alpha = 2`, `theta = 1/2`, `mu = 1`, `c = 1`.
     fn default() -> Self {
         Self {
             alpha: 2.0,
@@ -78,13 +78,13 @@ impl GainBounds {
 /// Which result is being certified.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Variant {
-    /// `tau = G(q) - Kp e - Kd e'` tracking (theory.md §6).
+    /// `tau = G(q) - Kp e - Kd e'` tracking (docs/theory.md §6).
     GravityTracking,
-    /// `tau = G(q_d) - Kp e - Kd e'` tracking (theory.md §9.3).
+    /// `tau = G(q_d) - Kp e - Kd e'` tracking (docs/theory.md §9.3).
     DesiredGravityTracking,
 }
 
-/// The overall verdict (theory.md §11.2).
+/// The overall verdict (docs/theory.md §11.2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Status {
     /// Conditions pass and every input is EXACT or RIGOROUS.
@@ -136,7 +136,7 @@ impl Condition {
     }
 }
 
-/// The derived constants of theory.md §4.4 (JSON `constants` adds these to the robot/trajectory ones).
+/// The derived constants of docs/theory.md §4.4 (JSON `constants` adds these to the robot/trajectory ones).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DerivedConstants {
     /// `K1` used (default `lambda_M a_d + k_C v_d^2`, or the tight one).
@@ -153,7 +153,7 @@ pub struct DerivedConstants {
     pub delta_g_bar: Option<Labeled>,
 }
 
-/// The certificate numbers (theory.md §6 step 5). Present whenever every condition holds.
+/// The certificate numbers (docs/theory.md §6 step 5). Present whenever every condition holds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Bounds {
     /// `a1` of (C1).
@@ -210,7 +210,7 @@ impl Bounds {
     }
 }
 
-/// Bounds for one initial state (theory.md §5 items 1-2, §6 step 6).
+/// Bounds for one initial state (docs/theory.md §5 items 1-2, §6 step 6).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InitialBounds {
     /// `V(t0, e0, e0')`.
@@ -243,7 +243,7 @@ impl InitialBounds {
     }
 }
 
-/// A tightened bound (theory.md §7) with its method.
+/// A tightened bound (docs/theory.md §7) with its method.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Tightening {
     /// Which tightening.
@@ -459,7 +459,7 @@ pub fn min_scale(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> O
     Some(hi)
 }
 
-/// The tracking certificate (theory.md §6 or §9.3) for gains `g` and knobs `k`.
+/// The tracking certificate (docs/theory.md §6 or §9.3) for gains `g` and knobs `k`.
 pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> Certificate {
     let d = derived(inp, g, k, variant);
     let (conds, a1, a2) = conditions(inp, g, k, &d, variant);
@@ -522,7 +522,7 @@ pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Varian
     }
 }
 
-/// The desired-gravity tracking certificate (theory.md §9.3) with `delta_g_bar = sup |G(q) - G(q_d)|`.
+/// The desired-gravity tracking certificate (docs/theory.md §9.3) with `delta_g_bar = sup |G(q) - G(q_d)|`.
 pub fn certify_desired_gravity(
     inp: &Inputs,
     g: &GainBounds,
@@ -534,7 +534,7 @@ pub fn certify_desired_gravity(
     certify_tracking(&inp, g, k, Variant::DesiredGravityTracking)
 }
 
-/// Bounds for an initial state with `V0 = V(t0, e0, e0')` (theory.md §5).
+/// Bounds for an initial state with `V0 = V(t0, e0, e0')` (docs/theory.md §5).
 pub fn initial_bounds(b: &Bounds, k: &Knobs, v0: f64) -> InitialBounds {
     let e0 = b.e_star.max((v0 / b.eta1).sqrt());
     let delta0 = b.delta_at(k.alpha, e0);
@@ -551,7 +551,7 @@ pub fn initial_bounds(b: &Bounds, k: &Knobs, v0: f64) -> InitialBounds {
     }
 }
 
-/// Level-set ultimate bound (theory.md §7.1).
+/// Level-set ultimate bound (docs/theory.md §7.1).
 ///
 /// `S = {Phi <= 0}` with `Phi = beta(x) (a1 x^2 - K1 x) + (a2 y^2 - K1y y)` (`K1y = K1 + Delta G-bar` for the
 /// desired-gravity variant) lies in `[0, x_max] x [0, y_max]`; `limsup V <= eta3 x_max^2 + eta4 y_max^2`.
@@ -564,14 +564,14 @@ pub fn level_set(b: &Bounds, d: &DerivedConstants, k: &Knobs) -> Tightening {
     let y_max = (k1y + (k1y * k1y + b.a2 * k1 * k1 / (k.alpha * b.a1)).sqrt()) / (2.0 * b.a2);
     let c_star = b.eta3 * x_max * x_max + b.eta4 * y_max * y_max;
     Tightening {
-        method: "level set of (4.3) (theory.md 7.1)".into(),
+        method: "level set of (4.3) (docs/theory.md 7.1)".into(),
         r1: Some((c_star / b.eta1).sqrt()),
         r2: Some((c_star / b.eta2).sqrt()),
         rate: None,
     }
 }
 
-/// Velocity re-bound (theory.md §7.2) from an ultimate bound `r1` on `|e|`; needs `k_d,min > K2`.
+/// Velocity re-bound (docs/theory.md §7.2) from an ultimate bound `r1` on `|e|`; needs `k_d,min > K2`.
 pub fn velocity_rebound(
     rc: &RobotConstants,
     g: &GainBounds,
@@ -580,7 +580,7 @@ pub fn velocity_rebound(
 ) -> Option<Tightening> {
     let denom = g.kd_min - d.k2.value;
     (denom > 0.0).then(|| Tightening {
-        method: format!("velocity re-bound from limsup |e| <= {r1:.4} (theory.md 7.2)"),
+        method: format!("velocity re-bound from limsup |e| <= {r1:.4} (docs/theory.md 7.2)"),
         r1: None,
         r2: Some(
             (rc.lambda_big_m.value / rc.lambda_m.value).sqrt() * (d.k1.value + g.kp_max * r1)
@@ -627,7 +627,7 @@ pub fn optimize_knobs(inp: &Inputs, g: &GainBounds, variant: Variant) -> Option<
     best
 }
 
-/// Set-point result for `pd-gravity` (Takegaki-Arimoto, theory.md §9.1): global asymptotic stability for any SPD
+/// Set-point result for `pd-gravity` (Takegaki-Arimoto, docs/theory.md §9.1): global asymptotic stability for any SPD
 /// gains (LaSalle), and exponential stability on `{|e| <= E}` at rate `1 / (2 delta(E))` for each `E` given.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SetPointResult {
@@ -645,7 +645,7 @@ pub struct SetPointResult {
     pub min_scale: Option<f64>,
 }
 
-/// Takegaki-Arimoto with the saturated V (theory.md §9.1): `a1 = k_p,min - mu k_d,max / 2`,
+/// Takegaki-Arimoto with the saturated V (docs/theory.md §9.1): `a1 = k_p,min - mu k_d,max / 2`,
 /// `a2 = k_d,min - max(lambda_M / alpha, k_C) - k_d,max / (2 mu alpha)`, `delta(E) = max(eta3 (alpha + E) / a1, eta4 / a2)`.
 pub fn takegaki_arimoto(
     rc: &RobotConstants,
@@ -692,7 +692,7 @@ pub fn takegaki_arimoto(
     }
 }
 
-/// PD with desired gravity at a set point (theory.md §9.2): unique equilibrium and global asymptotic stability
+/// PD with desired gravity at a set point (docs/theory.md §9.2): unique equilibrium and global asymptotic stability
 /// when `k_p,min > k_g`.
 pub fn desired_gravity_set_point(rc: &RobotConstants, g: &GainBounds) -> SetPointResult {
     let margin = g.kp_min - rc.k_g.value;
@@ -718,9 +718,9 @@ pub fn desired_gravity_set_point(rc: &RobotConstants, g: &GainBounds) -> SetPoin
     }
 }
 
-/// Tube localisation (theory.md §7.3): starting from the ultimate bound `e_start`, re-derive the certificate with
+/// Tube localisation (docs/theory.md §7.3): starting from the ultimate bound `e_start`, re-derive the certificate with
 /// the robot constants and `K1` of the tube `{q_d + e : |e| <= E_k}` and iterate
-/// `E_(k+1) = min(E_k, r1(E_k))` until it stops decreasing, with `r1 = E*` (theory.md's iteration) or, with
+/// `E_(k+1) = min(E_k, r1(E_k))` until it stops decreasing, with `r1 = E*` (docs/theory.md's iteration) or, with
 /// `with_level_set`, the smaller of `E*` and the level-set bound of §7.1 (also a valid ultimate bound, so every
 /// iterate stays valid).
 /// `tube_constants(E)` returns the tube's robot constants and `K1`. Returns the final tightening (with the velocity
@@ -756,7 +756,7 @@ pub fn tube_localisation(
         last = Some((
             Tightening {
                 method: format!(
-                    "tube localisation{} (theory.md 7.3): K1 = {k1:.4}, lambda_m = {:.5}, lambda_M = {:.5} ({} tube constants)",
+                    "tube localisation{} (docs/theory.md 7.3): K1 = {k1:.4}, lambda_m = {:.5}, lambda_M = {:.5} ({} tube constants)",
                     if with_level_set { " with level sets" } else { "" },
                     rc.lambda_m.value,
                     rc.lambda_big_m.value,

@@ -1,4 +1,4 @@
-//! Numerical checks of the model properties the certificate relies on (theory.md A1, A2 and §1), each with the
+//! Numerical checks of the model properties the certificate relies on (docs/theory.md A1, A2 and §1), each with the
 //! worst residual over seeded random states:
 //! * `M(q)` symmetric positive definite;
 //! * `Mdot - 2C` skew-symmetric (`Mdot` by central differences of `M` along `v`);

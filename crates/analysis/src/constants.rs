@@ -21,7 +21,7 @@ use armctl_dynamics::planar2::Planar2;
 use nalgebra::{Matrix2, Vector2};
 use serde::Serialize;
 
-/// How a constant was obtained (theory.md §6 step 1).
+/// How a constant was obtained (docs/theory.md §6 step 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 pub enum Label {
     /// The exact value.
@@ -74,7 +74,7 @@ impl Labeled {
     }
 }
 
-/// Robot constants (theory.md §1).
+/// Robot constants (docs/theory.md §1).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RobotConstants {
     /// `inf_q lambda_min(M(q))`.
@@ -171,7 +171,7 @@ pub fn planar2_constants(arm: &Planar2) -> RobotConstants {
     }
 }
 
-/// Trajectory constants (theory.md §8.4).
+/// Trajectory constants (docs/theory.md §8.4).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrajectoryConstants {
     /// `sup |q_d'|` (rad/s).
@@ -291,7 +291,7 @@ pub fn planar2_min_det_j(
         .fold(f64::INFINITY, f64::min)
 }
 
-/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (theory.md §7.4) for the 2-link arm, on a
+/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (docs/theory.md §7.4) for the 2-link arm, on a
 /// `(t, q2)` grid (`M` and `C` depend on `q2` only) with Lipschitz inflation in both variables.
 ///
 /// Returns the value; it is an ESTIMATE when the trajectory constants are.
@@ -324,7 +324,7 @@ pub fn planar2_k1_tight(
     best + l_q * hq / 2.0 + l_t * ht / 2.0
 }
 
-/// `Delta G-bar = sup_{q, t} |G(q) - G(q_d(t))|` for the 2-link arm (theory.md §9.3): for each sampled `t` the
+/// `Delta G-bar = sup_{q, t} |G(q) - G(q_d(t))|` for the 2-link arm (docs/theory.md §9.3): for each sampled `t` the
 /// sup over `q` is exact (`G` is affine in `(cos q1, cos(q1 + q2))` on a box, the norm convex: the vertices),
 /// and the sampling in `t` is inflated by `k_g v_d dt / 2` (the rate of change of `G(q_d(t))`).
 pub fn planar2_delta_g_bar(
@@ -354,7 +354,7 @@ pub fn planar2_delta_g_bar(
     )
 }
 
-/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= e_max}` of the 2-link arm (theory.md §7.3).
+/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= e_max}` of the 2-link arm (docs/theory.md §7.3).
 ///
 /// `|e| <= E` bounds `|e2| <= E`, so `q2` stays in `[min q_d2 - E, max q_d2 + E]`: `lambda_m`, `lambda_M` are
 /// exact over that interval (vertices of the `cos q2` range), `k_C` scales with the largest `|sin q2|` there, and
@@ -626,7 +626,7 @@ pub struct Sampling {
     pub seed: u64,
 }
 
-/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (theory.md §7.4) of any model, sampled: the
+/// `K1_tight = sup_{t, q} |M(q) q_d''(t) + C(q, q_d'(t)) q_d'(t)|` (docs/theory.md §7.4) of any model, sampled: the
 /// reference at `sampling.time + 1` instants of the trajectory window times `sampling.points` seeded configurations with
 /// the base joint at 0 (`M` and `C` do not depend on it). No Lipschitz inflation (that needs a bound on the
 /// derivative of `C` in `q`), so it is an ESTIMATE; returns the value and its method.
@@ -667,7 +667,7 @@ pub fn sampled_k1_tight<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     )
 }
 
-/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= E}` (theory.md §7.3) of any model, sampled: the
+/// Robot constants and `K1` over the tube `{q_d(t) + e : |e| <= E}` (docs/theory.md §7.3) of any model, sampled: the
 /// reference at `sampling.time + 1` instants times `sampling.points` seeded offsets `e` in the ball (directions uniform,
 /// radii `E u^(1/N)`, plus `e = 0`). `lambda_m`, `lambda_M` and `k_C` (the Gamma-bound per configuration) are
 /// ESTIMATEs; `k_g`, `G-bar` stay the global ones of `rc`.
@@ -728,7 +728,7 @@ pub fn sampled_tube_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 /// The smallest manipulability `w(q) = prod_k sigma_k(J_p(q))` of the tip's position Jacobian `J_p` (3 x n, world
 /// axes) over the reference on `[t0, t1]`, sampled every `dt` at least: the product of the `min(3, n)` largest
 /// singular values, which is `sqrt(det(J_p J_p^T))` for `n >= 3` (Yoshikawa's measure), `|det J|` for a square task
-/// Jacobian and, for a planar arm whose task plane holds the path, the closed form's `|det J|` (theory.md §8.4
+/// Jacobian and, for a planar arm whose task plane holds the path, the closed form's `|det J|` (docs/theory.md §8.4
 /// asks for it along a Cartesian path: it is where the inverse kinematics behind `q_d'`, `q_d''` is ill-conditioned).
 ///
 /// Returns `None` when the tip frame is unknown.

@@ -10,11 +10,11 @@ use armctl_dynamics::{Dynamics, MatN, VecN};
 use armctl_sim::Trajectory;
 use serde::Serialize;
 
-/// `V'` along the closed loop of PD + gravity compensation (theory.md (4.2)), exact for an exact model:
+/// `V'` along the closed loop of PD + gravity compensation (docs/theory.md (4.2)), exact for an exact model:
 ///
 /// `V' = -e'Kd e' - f'Kd e' - f'Kp e + (e' + f)' rho + e'M J_f e' + e'C(q, q') f`, with
 /// `rho = -M(q) q_d'' - C(q, q') q_d'`, `f = e / (alpha + |e|)`, `J_f = beta I - beta^2 e e' / |e|`.
-/// With `desired_gravity`, the term `-(e' + f)' (G(q) - G(q_d))` of theory.md §9.3 is added.
+/// With `desired_gravity`, the term `-(e' + f)' (G(q) - G(q_d))` of docs/theory.md §9.3 is added.
 #[allow(clippy::too_many_arguments)]
 pub fn lyapunov_rate<const N: usize, D: Dynamics<N>>(
     model: &D,

@@ -1,5 +1,5 @@
 //! Outward-rounded interval arithmetic and forward-mode derivatives, for rigorous bounds on model quantities over
-//! boxes of joint angles (theory.md §8.1, "RIGOROUS by interval arithmetic").
+//! boxes of joint angles (docs/theory.md §8.1, "RIGOROUS by interval arithmetic").
 //!
 //! [`Interval`] encloses every real result of an operation on its operands: each bound of a sum or product is
 //! rounded to nearest and then moved outwards by at least one ulp, which covers the half-ulp error of IEEE-754

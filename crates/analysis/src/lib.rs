@@ -2,7 +2,7 @@
 //!
 //! * [`constants`]: robot constants (`lambda_m`, `lambda_M`, `k_C`, `k_g`, `G-bar`) and trajectory constants
 //!   (`v_d`, `a_d`), each a [`constants::Labeled`] value: EXACT, RIGOROUS or ESTIMATE, with its method.
-//! * [`certificate`]: the corrected Theorem 4.1 of shared/theory.md (§4-§6), its desired-gravity variant (§9.3),
+//! * [`certificate`]: the corrected Theorem 4.1 of docs/theory.md (§4-§6), its desired-gravity variant (§9.3),
 //!   the set-point results (§9.1, §9.2), the tightenings of §7.1, §7.2 and §7.4, and the reporting rules of §11.2.
 //! * [`evidence`]: the Lyapunov function's derivative along a simulated run and the count of samples that violate
 //!   the proven inequality (4.4).

@@ -1,5 +1,5 @@
 //! RIGOROUS trajectory constants `v_d = sup |q_d'|`, `a_d = sup |q_d''|`, `j_d = sup |q_d'''|` of the closed-form
-//! references (theory.md §8.4): set points, joint sinusoids, quintic moves and the 2-link arm's analytic-IK circle.
+//! references (docs/theory.md §8.4): set points, joint sinusoids, quintic moves and the 2-link arm's analytic-IK circle.
 //!
 //! The joint velocity is written as a function of time that interval arithmetic can evaluate ([`Taylor`] series
 //! with [`Interval`] coefficients: sums, products, quotients, square roots and `sin`/`cos` only, no inverse

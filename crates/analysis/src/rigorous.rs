@@ -1,4 +1,4 @@
-//! RIGOROUS robot constants of any URDF/DH model by interval arithmetic and branch-and-bound (theory.md §8.1-8.3).
+//! RIGOROUS robot constants of any URDF/DH model by interval arithmetic and branch-and-bound (docs/theory.md §8.1-8.3).
 //!
 //! The model algorithms are written once more here, generic over the scalar ([`Num`]): the composite rigid body
 //! algorithm for `M(q)` and the gravity pass for `G(q)`. Run on [`Jet`]`<`[`Interval`]`, N>` over a box `Q` of joint

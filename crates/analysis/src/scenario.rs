@@ -21,7 +21,7 @@ use serde::Serialize;
 /// Options of `armctl certify`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CertifyOptions {
-    /// Knobs (default theory.md §12's).
+    /// Knobs (default docs/theory.md §12's).
     pub knobs: Knobs,
     /// Search the knobs on a grid for the smallest `r1*`.
     pub optimize: bool,
@@ -100,7 +100,7 @@ pub struct CertifyReport {
     pub scenario: String,
     /// Control law.
     pub controller: String,
-    /// Which result of theory.md applies.
+    /// Which result of docs/theory.md applies.
     pub result: String,
     /// The verdict.
     pub status: Status,
@@ -292,8 +292,8 @@ struct Extras<'a> {
     closed_form: bool,
 }
 
-/// Every scenario key that takes the loop outside the theorem's plant or law (A3, theory.md §13), with why; and
-/// the notes of what a result admits (viscous damping at set points, theory.md 9.1 and 9.2).
+/// Every scenario key that takes the loop outside the theorem's plant or law (A3, docs/theory.md §13), with why; and
+/// the notes of what a result admits (viscous damping at set points, docs/theory.md 9.1 and 9.2).
 fn a3_breaches<const N: usize, D: Dynamics<N>>(
     sc: &Scenario,
     s: &ArmSetup<N, D>,
@@ -471,7 +471,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     let reference = s.reference.exact();
     let set_point = reference.is_set_point();
     let arm = &s.plant;
-    // Applicability (theory.md §1 and §13). The set-point results admit viscous damping (theory.md 9.1, 9.2).
+    // Applicability (docs/theory.md §1 and §13). The set-point results admit viscous damping (docs/theory.md 9.1, 9.2).
     let revolute = arm.joint_kinds().iter().all(|k| *k == JointKind::Revolute);
     let admits_viscous = set_point
         && matches!(
@@ -579,17 +579,17 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         (ControlLaw::PdGravityTracking, false) => Some(Variant::GravityTracking),
         (ControlLaw::PdDesiredGravity, false) => Some(Variant::DesiredGravityTracking),
         (ControlLaw::PdGravityTracking | ControlLaw::PdGravity, true) => {
-            report.result = "Takegaki-Arimoto set point (theory.md 9.1)".into();
+            report.result = "Takegaki-Arimoto set point (docs/theory.md 9.1)".into();
             None
         }
         (ControlLaw::PdDesiredGravity, true) => {
-            report.result = "PD with desired gravity, set point (theory.md 9.2)".into();
+            report.result = "PD with desired gravity, set point (docs/theory.md 9.2)".into();
             None
         }
         (ControlLaw::PdGravity, false) => {
             report.result = "none".into();
             report.reasons.push(
-                "pd-gravity damps q', not e': theory.md covers it for set points only (9.1); use pd-gravity-tracking"
+                "pd-gravity damps q', not e': docs/theory.md covers it for set points only (9.1); use pd-gravity-tracking"
                     .into(),
             );
             report.applicability.clear();
@@ -598,7 +598,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         (other, _) => {
             report.result = "none".into();
             report.reasons.push(format!(
-                "theory.md does not cover `{other}`: it certifies pd-gravity-tracking and pd-desired-gravity (tracking) \
+                "docs/theory.md does not cover `{other}`: it certifies pd-gravity-tracking and pd-desired-gravity (tracking) \
                  and pd-gravity / pd-desired-gravity at set points"
             ));
             return Ok(report);
@@ -615,7 +615,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
             takegaki_arimoto(&rc, &g, &opts.knobs, &[0.1, 1.0, std::f64::consts::PI])
         };
         if !admitted.is_empty() && !sp.rates.is_empty() {
-            // The exponential estimates of the saturated V do not cover a friction term (theory.md 9.1).
+            // The exponential estimates of the saturated V do not cover a friction term (docs/theory.md 9.1).
             sp.rates.clear();
             sp.statement.push_str(
                 "; with the plant's viscous damping the LaSalle result holds (V1' <= -q'Kd q'), the exponential \
@@ -650,10 +650,10 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     };
     report.result = match variant {
         Variant::GravityTracking => {
-            "PD + gravity compensation tracking, Theorem 4.1 corrected (theory.md 6)".into()
+            "PD + gravity compensation tracking, Theorem 4.1 corrected (docs/theory.md 6)".into()
         }
         Variant::DesiredGravityTracking => {
-            "PD + desired gravity compensation tracking (theory.md 9.3)".into()
+            "PD + desired gravity compensation tracking (docs/theory.md 9.3)".into()
         }
     };
     let mut inp = Inputs {
@@ -752,7 +752,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
             let ct = certify_tracking(&tight, &g, &k, variant);
             if let Some(bt) = ct.bounds {
                 report.tightenings.push(Tightening {
-                    method: format!("tight K1 = {k1:.4}, {how} (theory.md 7.4)"),
+                    method: format!("tight K1 = {k1:.4}, {how} (docs/theory.md 7.4)"),
                     r1: Some(bt.r1),
                     r2: Some(bt.r2),
                     rate: Some(bt.rate),

@@ -1,4 +1,4 @@
-//! Gain design: uniform gain scaling against the certificate (theory.md §11.1), pole placement on the linearised
+//! Gain design: uniform gain scaling against the certificate (docs/theory.md §11.1), pole placement on the linearised
 //! model of thesis §5.4.5, and the continuous Lyapunov equation of the linear closed loop.
 //!
 //! Linearised model at `q0`: `x' = A x + B tau`, `x = (e, e')`, `A = [[0, I], [0, 0]]`, `B = [[0], [M(q0)^-1]]`.

@@ -1,4 +1,4 @@
-//! Every reference value of shared/theory.md §12 (and the tables of §9-§11 that the issue names), within the
+//! Every reference value of docs/theory.md §12 (and the tables of §9-§11 that the issue names), within the
 //! stated tolerances: 1e-4 relative for EXACT constants, 1e-3 for sampled ones and everything downstream,
 //! 1e-2 for grid-dependent tightenings.
 
@@ -103,7 +103,7 @@ fn thesis_certificate_section_10_2() {
     assert_eq!(
         cert.status,
         Status::Certified,
-        "every input is EXACT or RIGOROUS: v_d, a_d by interval branch-and-bound over time (theory.md 8.4)"
+        "every input is EXACT or RIGOROUS: v_d, a_d by interval branch-and-bound over time (docs/theory.md 8.4)"
     );
     assert!(
         !cert.vacuous,
@@ -130,7 +130,7 @@ fn thesis_certificate_section_10_2() {
     close("rate", b.rate, 0.09305, SAMPLED);
     close("r1*", b.r1, 1.54283, SAMPLED);
     close("r2*", b.r2, 288.28, SAMPLED);
-    // With a realistic velocity limit r2* is vacuous (theory.md §11.2).
+    // With a realistic velocity limit r2* is vacuous (docs/theory.md §11.2).
     let mut inp = inputs(&rc, &tc);
     inp.velocity_limit = Some(10.0);
     let cert = certify_tracking(
@@ -288,7 +288,7 @@ fn tightenings_of_section_7() {
         .unwrap();
     close("r1 with K1_tight", bt.r1, 0.761, GRID);
     close("rate with K1_tight", bt.rate, 0.119, GRID);
-    // Best knobs: never worse than theory.md's alpha = 1.19, mu = 2 (r1 = 1.438).
+    // Best knobs: never worse than docs/theory.md's alpha = 1.19, mu = 2 (r1 = 1.438).
     let best = optimize_knobs(&inp, &thesis_gains(), Variant::GravityTracking).unwrap();
     assert!(
         best.bounds.as_ref().unwrap().r1 <= 1.438 * (1.0 + SAMPLED),

@@ -19,13 +19,13 @@ pub enum Command {
     Run(RunArgs),
     /// Run several controllers on one scenario and compare them in one table and overlaid plots.
     Compare(CompareArgs),
-    /// Lyapunov certificate of the gains (shared/theory.md), with the simulation beside it on request.
+    /// Lyapunov certificate of the gains (docs/theory.md), with the simulation beside it on request.
     Certify(CertifyArgs),
     /// Check the model properties the certificate relies on (SPD inertia, skew Mdot - 2C, ...).
     CheckModel(CheckModelArgs),
     /// Gain design: certified gain scales, pole placement on the linearised model, Lyapunov equation.
     Tune(TuneArgs),
-    /// Dynamics of a URDF robot at given states, in the schema of the reference vectors (shared/reference/SCHEMA.md).
+    /// Dynamics of a URDF robot at given states, in the schema of the reference vectors (assets/reference/SCHEMA.md).
     Dynamics(DynamicsArgs),
     /// Joints, limits, masses, the tree and warnings of a URDF robot.
     Inspect(InspectArgs),

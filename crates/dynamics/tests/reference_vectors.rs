@@ -1,5 +1,5 @@
 //! URDF import, RNEA, CRBA, ABA, Cholesky forward dynamics and forward kinematics against Pinocchio 4.1's reference vectors
-//! (assets/reference, copied from shared/reference), and the URDF thesis arm against the closed form.
+//! (assets/reference: Pinocchio 4.1 reference vectors with their schema and licences), and the URDF thesis arm against the closed form.
 
 use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
 use armctl_dynamics::algorithms::coriolis::{coriolis_matrix, mass_matrix_dot};

@@ -82,7 +82,7 @@ fn every_controller_default_run_matches_the_tight_solution() {
 fn thesis_metrics_show_a_band_not_convergence() {
     let out = Scenario::thesis().build().unwrap().run().unwrap();
     let m = &out.metrics;
-    // theory.md §10.3 / §12: the periodic orbit has max |e| = 0.02164 rad, max |e'| = 0.25964 rad/s.
+    // docs/theory.md §10.3 / §12: the periodic orbit has max |e| = 0.02164 rad, max |e'| = 0.25964 rad/s.
     assert!(
         (m.steady.max_error_norm_rad - 0.02164).abs() < 2e-4,
         "{}",
@@ -99,7 +99,7 @@ fn thesis_metrics_show_a_band_not_convergence() {
     // It never gets below 0.01 rad: a band, not zero.
     assert_eq!(m.settling_time_s["0.01"], None);
     assert_eq!(m.settling_time_s["0.0001"], None);
-    // V(0) of theory.md §10.3, initial state A.
+    // V(0) of docs/theory.md §10.3, initial state A.
     assert!(
         (out.trajectory.lyapunov[0] - 541.7).abs() < 0.1,
         "{}",

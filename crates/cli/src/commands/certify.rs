@@ -1,4 +1,4 @@
-//! `armctl certify`: the corrected Lyapunov certificate of shared/theory.md, with simulation evidence beside it.
+//! `armctl certify`: the corrected Lyapunov certificate of docs/theory.md, with simulation evidence beside it.
 
 use super::run::{announce_report, open_in_browser, write_report};
 use crate::args::CertifyArgs;

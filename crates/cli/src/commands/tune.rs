@@ -124,7 +124,7 @@ fn tune_arm<const N: usize, D: Dynamics<N>>(
     let mut text = String::new();
     text.push_str(&format!("robot constants: {constants}\n"));
     text.push_str(&format!(
-        "scenario {} ({}), alpha = {}: smallest uniform scale of the gains that certifies (theory.md 11.1): {}\n",
+        "scenario {} ({}), alpha = {}: smallest uniform scale of the gains that certifies (docs/theory.md 11.1): {}\n",
         name,
         s.controller.law,
         knobs.alpha,

@@ -1,8 +1,8 @@
 //! PD with desired gravity compensation: `tau = G(q_d) - Kp e - Kd e'`.
 //!
 //! Gravity is evaluated on the reference, so it can be precomputed along the path. Not covered by Theorem 4.1:
-//! at a set point it needs `lambda_min(Kp) > k_g` (a unique equilibrium; Kelly 1997, theory.md §9.2), and in
-//! tracking the certificate of theory.md §9.3.
+//! at a set point it needs `lambda_min(Kp) > k_g` (a unique equilibrium; Kelly 1997, docs/theory.md §9.2), and in
+//! tracking the certificate of docs/theory.md §9.3.
 
 use super::{pd_feedback, Gains};
 use crate::reference::RefSample;

@@ -1,7 +1,7 @@
 //! PD with gravity compensation for regulation (Takegaki and Arimoto 1981): `tau = G(q) - Kp e - Kd q'`.
 //!
 //! Assumptions: a constant set point `q_d`; exact `G`. Then `V1 = e^T Kp e / 2 + q'^T M q' / 2` has
-//! `V1' = -q'^T Kd q'` and LaSalle gives global asymptotic stability for any SPD gains (theory.md §9.1).
+//! `V1' = -q'^T Kd q'` and LaSalle gives global asymptotic stability for any SPD gains (docs/theory.md §9.1).
 //! The damping acts on `q'`, not on `e'`: with a moving reference this law lags behind it.
 
 use super::Gains;

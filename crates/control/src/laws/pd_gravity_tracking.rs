@@ -1,6 +1,6 @@
 //! PD with gravity compensation for tracking (the thesis's Theorem 4.1): `tau = G(q) - Kp e - Kd e'`.
 //!
-//! Assumptions (theory.md §1): revolute joints, exact `G`, `q_d` of class C^2 with bounded `q_d'` and `q_d''`.
+//! Assumptions (docs/theory.md §1): revolute joints, exact `G`, `q_d` of class C^2 with bounded `q_d'` and `q_d''`.
 //! The origin `e = 0` is not an equilibrium; under the gain conditions (C0)-(C2) the error is ultimately bounded
 //! in a ball that shrinks as the gains grow (`armctl certify`).
 

@@ -25,7 +25,7 @@ pub struct RefSample<const N: usize> {
 }
 
 /// The closed form of a reference, for analyses that evaluate it in their own arithmetic (the rigorous trajectory
-/// constants of theory.md §8.4 evaluate it over intervals of time).
+/// constants of docs/theory.md §8.4 evaluate it over intervals of time).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Analytic<const N: usize> {
     /// `q_d` constant.
