@@ -8,7 +8,7 @@
 //!   the proven inequality (4.4).
 //! * [`tune`]: smallest certifying gain scale, scale for a target radius, pole placement on the linearised model,
 //!   and the continuous Lyapunov equation.
-//! * [`scenario`]: `certify` for a whole scenario (applicability, the fitting result, evidence).
+//! * [`certify`]: `certify` for a whole scenario (applicability, the fitting result, evidence).
 //! * [`check_model`]: the model properties the proof needs, checked numerically with the worst residual.
 #![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
@@ -16,6 +16,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 pub mod certificate;
+pub mod certify;
 pub mod check_model;
 pub mod constants;
 pub mod evidence;
@@ -23,7 +24,6 @@ pub mod interval;
 pub mod reference_bounds;
 pub mod rigorous;
 pub mod sampled;
-pub mod scenario;
 pub mod tune;
 
 /// Errors of the analyses.

@@ -2,9 +2,9 @@
 //! identity against the chain rule, pole placement, the Lyapunov equation and the model checks.
 
 use armctl_analysis::certificate::{Knobs, Status};
+use armctl_analysis::certify::{certify_scenario, CertifyOptions};
 use armctl_analysis::check_model::check_model;
 use armctl_analysis::evidence::lyapunov_rate;
-use armctl_analysis::scenario::{certify_scenario, CertifyOptions};
 use armctl_analysis::tune::{
     characteristic_polynomial, closed_loop_matrix, eigenvalues, lyapunov_equation, place_poles,
     requested_polynomial, PolePair,
@@ -13,7 +13,7 @@ use armctl_control::lyapunov::thesis_v;
 use armctl_control::{Gains, Reference};
 use armctl_dynamics::planar2::Planar2;
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::{GainSpec, InitialSection, Scenario};
+use armctl_scenario::{GainSpec, InitialSection, Scenario};
 use nalgebra::{DMatrix, Vector2};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
@@ -244,7 +244,7 @@ fn uncovered_controllers_and_broken_assumptions_are_not_applicable() {
 #[test]
 fn set_points_use_takegaki_arimoto() {
     let mut sc = Scenario::thesis();
-    sc.reference = armctl_sim::scenario::ReferenceSection::SetPoint { q: vec![0.5, 1.0] };
+    sc.reference = armctl_scenario::ReferenceSection::SetPoint { q: vec![0.5, 1.0] };
     sc.controller.law = armctl_control::ControlLaw::PdGravity;
     let r = certify_scenario(
         &sc,
@@ -276,7 +276,7 @@ fn rigorous_urdf_constants_bracket_the_closed_form() {
     );
     let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
     let setup = sc.build().unwrap();
-    let armctl_sim::scenario::Setup::Urdf2(s) = &setup else {
+    let armctl_scenario::Setup::Urdf2(s) = &setup else {
         panic!("planar2-urdf builds a 2-joint URDF arm");
     };
     let rigorous = model_constants(&s.plant, &RigorOptions::default());
@@ -330,7 +330,7 @@ fn seven_joint_arm_falls_back_to_labelled_estimates() {
     );
     let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
     let setup = sc.build().unwrap();
-    let armctl_sim::scenario::Setup::Urdf7(s) = &setup else {
+    let armctl_scenario::Setup::Urdf7(s) = &setup else {
         panic!("panda-circle builds a 7-joint URDF arm");
     };
     let opts = RigorOptions {
@@ -548,7 +548,7 @@ fn every_effect_outside_the_theorem_is_not_applicable_and_names_its_key() {
 fn set_point_results_admit_viscous_damping_but_not_coulomb_friction() {
     let set_point = |viscous, coulomb| {
         let mut sc = thesis_with("", None, viscous, coulomb);
-        sc.reference = armctl_sim::scenario::ReferenceSection::SetPoint { q: vec![1.0, 0.5] };
+        sc.reference = armctl_scenario::ReferenceSection::SetPoint { q: vec![1.0, 0.5] };
         sc.controller.law = armctl_control::ControlLaw::PdGravity;
         certify_scenario(&sc, &CertifyOptions::default()).unwrap()
     };

@@ -7,12 +7,12 @@
 //! must never be CONTRADICTED BY SIMULATION and no check may be violated.
 
 use armctl_analysis::certificate::{initial_bounds, Status};
+use armctl_analysis::certify::{certify_scenario, CertifyOptions};
 use armctl_analysis::evidence::{check_run, Stated, Verdict};
-use armctl_analysis::scenario::{certify_scenario, CertifyOptions};
 use armctl_control::lyapunov::thesis_v;
 use armctl_dynamics::planar2::ElbowBranch;
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::{GainSpec, InitialSection, ReferenceSection, Scenario};
+use armctl_scenario::{GainSpec, InitialSection, ReferenceSection, Scenario};
 use nalgebra::Vector2;
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
@@ -117,7 +117,7 @@ fn run_case(case: usize) -> (bool, usize) {
     let b = r.certificate.as_ref().expect("bounds of a certified case");
     let setup = sc.build().unwrap();
     let s = match &setup {
-        armctl_sim::scenario::Setup::Planar2(s) => s,
+        armctl_scenario::Setup::Planar2(s) => s,
         _ => unreachable!("a planar2 scenario"),
     };
     let reference = s.reference.exact();

@@ -1,7 +1,7 @@
 //! Sampled-data stability (docs/theory.md §14) against identities and against simulation.
 
 use armctl_analysis::sampled::SampledLoop;
-use armctl_sim::scenario::{InitialSection, ReferenceSection, Scenario, Setup};
+use armctl_scenario::{InitialSection, ReferenceSection, Scenario, Setup};
 
 /// Agreement of the orbit's multipliers (finite differences of a Runge-Kutta flow) with the exact zero-order-hold
 /// discretisation (matrix exponential) at an equilibrium.

@@ -2,7 +2,7 @@
 
 use crate::args::Overrides;
 use anyhow::{bail, Context, Result};
-use armctl_sim::scenario::{GainSpec, Scenario, BUILTIN};
+use armctl_scenario::{GainSpec, Scenario, BUILTIN};
 use std::path::Path;
 
 /// Loads the scenario named by `arg` (a file, or a built-in name; `None` = the thesis scenario).

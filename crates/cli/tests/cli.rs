@@ -159,7 +159,7 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 }
 
 fn thesis_with(replace: &str, with: &str) -> String {
-    let text = armctl_sim::scenario::THESIS_TOML;
+    let text = armctl_scenario::THESIS_TOML;
     assert!(text.contains(replace), "{replace}");
     text.replace(replace, with)
 }
@@ -290,7 +290,7 @@ fn scenario_prints_the_embedded_thesis_toml() {
     assert!(o.status.success());
     assert_eq!(
         String::from_utf8_lossy(&o.stdout),
-        armctl_sim::scenario::THESIS_TOML
+        armctl_scenario::THESIS_TOML
     );
 }
 

@@ -8,8 +8,8 @@
 
 use crate::plots::{compare_charts, run_charts, Chart, PALETTE};
 use crate::sweep_plots::{colormap, ecdf_chart, Heatmap};
+use armctl_scenario::RunInfo;
 use armctl_sim::metrics::{rank_by_steady_rms, threshold_key, Metrics, SETTLING_THRESHOLDS};
-use armctl_sim::scenario::RunInfo;
 use armctl_sim::trajectory::Trajectory;
 use serde_json::{json, Value};
 use std::fmt::Write as _;

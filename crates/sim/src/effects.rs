@@ -744,15 +744,16 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    simulate_with_effects_and(sys, fx, x0, cfg, out, None)
+    simulate_with_effects_recorded(sys, fx, x0, cfg, out, None)
 }
 
-/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed (see `closed_loop::run_loop`).
-pub(crate) fn simulate_with_effects_and<
-    const N: usize,
-    D: Dynamics<N>,
-    R: Reference<N> + ?Sized,
->(
+/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed: `tip_ref[k]` is the
+/// reference tip at record sample `k`, from an earlier run with the same reference, plant and record grid (a
+/// sweep's runs share it). With `None` it is computed, as in [`simulate_with_effects`].
+///
+/// # Errors
+/// As [`simulate_with_effects`].
+pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     sys: &ClosedLoop<'_, N, D, R>,
     fx: &Effects<N>,
     x0: ArmState<N>,

@@ -1,13 +1,12 @@
-//! armctl-sim: closed-loop simulation of a robot arm under a joint-space controller.
+//! armctl-sim: the simulation engine, closed-loop simulation of a robot arm under a joint-space controller. Scenario
+//! and sweep files, the configuration layer over it, are `armctl-scenario`.
 //!
 //! * [`ode`]: RK4 and adaptive Dormand-Prince 5(4) with dense output.
 //! * [`closed_loop`]: plant + controller + reference, continuous or sampled (zero-order hold) control,
 //!   the recorder, divergence detection.
 //! * [`trajectory`]: the recorded samples (columnar, preallocated).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
-//! * [`scenario`]: TOML scenario files (the thesis scenario is [`scenario::THESIS_TOML`]).
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
-//! * [`sweep`]: sweep files (grid and random axes over a base scenario), run ids, seeds, shards, result rows.
 #![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
@@ -17,8 +16,6 @@ pub mod closed_loop;
 pub mod effects;
 pub mod metrics;
 pub mod ode;
-pub mod scenario;
-pub mod sweep;
 pub mod trajectory;
 
 pub use closed_loop::{

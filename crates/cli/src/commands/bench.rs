@@ -51,14 +51,14 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
     let mut traj = Trajectory::default();
     // Warm-up (also sizes the trajectory buffers, so the timed runs do not allocate).
     let warm = (args.runs / 10).clamp(1, 20);
-    let mut stats = setup.simulate_into_cold(&mut traj)?;
+    let mut stats = setup.simulate_into(&mut traj)?;
     for _ in 1..warm {
-        setup.simulate_into_cold(&mut traj)?;
+        setup.simulate_into(&mut traj)?;
     }
     let mut times = Vec::with_capacity(args.runs);
     for _ in 0..args.runs {
         let start = Instant::now();
-        stats = setup.simulate_into_cold(&mut traj)?;
+        stats = setup.simulate_into(&mut traj)?;
         times.push(start.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);

@@ -9,7 +9,7 @@ use armctl_analysis::constants::{model_constants, planar2_constants};
 use armctl_analysis::rigorous::RigorOptions;
 use armctl_analysis::sampled::{Multipliers, SampledLoop, SampledReport};
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::Setup;
+use armctl_scenario::Setup;
 use std::process::ExitCode;
 
 /// `armctl check-model`.

@@ -9,9 +9,9 @@ use armctl_control::ControlLaw;
 use armctl_report::files::{write_atomic, write_json};
 use armctl_report::html::Kind;
 use armctl_report::plots::compare_figures;
+use armctl_scenario::RunInfo;
 use armctl_sim::metrics::rank_by_steady_rms;
 use armctl_sim::metrics::Metrics;
-use armctl_sim::scenario::RunInfo;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -119,11 +119,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         let planar = trajectories.iter().all(|(_, s, _)| s.planar2().is_some());
         compare_figures(&runs, &dir, planar)?;
     }
-    let views: Vec<(
-        &str,
-        &armctl_sim::scenario::Setup,
-        &armctl_sim::scenario::RunOutput,
-    )> = trajectories
+    let views: Vec<(&str, &armctl_scenario::Setup, &armctl_scenario::RunOutput)> = trajectories
         .iter()
         .map(|(n, s, o)| (n.as_str(), s, o))
         .collect();

@@ -30,7 +30,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
             BenchCommand::Sweep(a) => sweep::bench(a),
         },
         Command::Scenario { name } => {
-            let text = armctl_sim::scenario::BUILTIN
+            let text = armctl_scenario::BUILTIN
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, t)| *t)

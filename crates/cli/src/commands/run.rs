@@ -9,9 +9,9 @@ use armctl_report::html::{
     frame_indices, run_report, CertificateView, Frames, Kind, RunView, MAX_FRAMES,
 };
 use armctl_report::plots::run_figures;
+use armctl_scenario::{RunInfo, RunOutput, Setup};
 use armctl_sim::metrics::threshold_key;
 use armctl_sim::metrics::{Metrics, SETTLING_THRESHOLDS};
-use armctl_sim::scenario::{RunInfo, RunOutput, Setup};
 use armctl_sim::{SimStats, Trajectory};
 use serde::Serialize;
 use std::path::{Path, PathBuf};

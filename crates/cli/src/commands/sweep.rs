@@ -11,7 +11,8 @@ use armctl_report::sweep::{
     assemble, done_runs, each_result, is_done, journals, Duplicates, Journal,
 };
 use armctl_report::sweep_plots::{save_ecdf, save_heatmap, Heatmap};
-use armctl_sim::sweep::{value_text, RunRecord, Shard, Status, Sweep};
+use armctl_scenario::sweep::{value_text, RunRecord, Shard, Status, Sweep};
+use armctl_scenario::BuildCache;
 use armctl_sim::Trajectory;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
@@ -149,7 +150,7 @@ impl Manifest {
     /// Grid indices and sample of `id` (as [`Sweep::grid_indices`]).
     fn indices(&self, id: u64) -> (Vec<usize>, u64) {
         let sizes: Vec<usize> = self.grid.iter().map(|g| g.values.len()).collect();
-        armctl_sim::sweep::split_id(id, self.samples, &sizes)
+        armctl_scenario::sweep::split_id(id, self.samples, &sizes)
     }
 }
 
@@ -245,9 +246,9 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         scope.spawn(move || {
             pool.install(|| {
                 todo.par_iter().for_each_init(
-                    || (tx.clone(), Trajectory::default()),
-                    |(tx, traj), &id| {
-                        let rec = run_guarded(sweep, id, traj);
+                    || (tx.clone(), Trajectory::default(), BuildCache::new()),
+                    |(tx, traj, cache), &id| {
+                        let rec = run_guarded(sweep, id, traj, cache);
                         // The receiver only goes away on a write error, which ends the sweep anyway.
                         let _ = tx.send(rec.csv_line(dof, params));
                     },
@@ -376,18 +377,19 @@ fn threads_or_all(threads: Option<usize>) -> usize {
 }
 
 /// One run, with a panic turned into an error row (one bad run never stops the sweep).
-fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory) -> RunRecord {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| sweep.run(id, traj))) {
+fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory, cache: &mut BuildCache) -> RunRecord {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| sweep.run(id, traj, cache))) {
         Ok(r) => r,
         Err(payload) => {
             *traj = Trajectory::default();
+            *cache = BuildCache::new();
             let msg = payload
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown".into());
             RunRecord {
-                point: sweep.point(id).unwrap_or(armctl_sim::sweep::Point {
+                point: sweep.point(id).unwrap_or(armctl_scenario::sweep::Point {
                     id,
                     values: Vec::new(),
                     seed: 0,
@@ -816,7 +818,10 @@ fn only(
     if results.exists() {
         each_result(&results, |_, f| {
             if f[0] == id.to_string() {
-                let line: Vec<String> = f.iter().map(|s| armctl_sim::sweep::csv_field(s)).collect();
+                let line: Vec<String> = f
+                    .iter()
+                    .map(|s| armctl_scenario::sweep::csv_field(s))
+                    .collect();
                 matched = Some(line.join(",") == row);
             }
         })?;
@@ -983,10 +988,13 @@ fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
     let checksum: usize = pool.install(|| {
         (0..runs)
             .into_par_iter()
-            .map_init(Trajectory::default, |traj, k| {
-                let rec = sweep.run(k % total, traj);
-                rec.csv_line(sweep.dof, params).len()
-            })
+            .map_init(
+                || (Trajectory::default(), BuildCache::new()),
+                |(traj, cache), k| {
+                    let rec = sweep.run(k % total, traj, cache);
+                    rec.csv_line(sweep.dof, params).len()
+                },
+            )
             .sum()
     });
     std::hint::black_box(checksum);
@@ -1004,6 +1012,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
     // Phases, one thread.
     let mut ph = PhaseTimes::default();
     let mut traj = Trajectory::default();
+    let mut cache = BuildCache::new();
     let n = args.runs.min(500);
     for k in 0..n {
         let id = k % total;
@@ -1011,7 +1020,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
         let point = sweep.point(id).map_err(anyhow::Error::msg)?;
         let sc = sweep.scenario(&point)?;
         let t1 = Instant::now();
-        let setup = sc.build_reusing_references()?;
+        let setup = sc.build_with(&mut cache)?;
         let t2 = Instant::now();
         let stats = setup.simulate_into(&mut traj);
         let t3 = Instant::now();

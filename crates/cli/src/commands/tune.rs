@@ -14,7 +14,7 @@ use armctl_analysis::tune::{
     requested_polynomial, scale_for_r1, PolePair,
 };
 use armctl_dynamics::Dynamics;
-use armctl_sim::scenario::{ArmSetup, Setup};
+use armctl_scenario::{ArmSetup, Setup};
 use nalgebra::DMatrix;
 use std::process::ExitCode;
 

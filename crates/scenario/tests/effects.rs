@@ -1,6 +1,6 @@
 //! Each real-world effect, on the thesis scenario: what it changes, that it is reproducible, and its errors.
 
-use armctl_sim::scenario::{EffectsSection, RunOutput, Scenario};
+use armctl_scenario::{EffectsSection, RunOutput, Scenario};
 use armctl_sim::Trajectory;
 
 /// Agreement of two runs that must be the same computation (rad).

@@ -5,8 +5,8 @@ use armctl_control::reference::{CircleParams, PlanarCircle};
 use armctl_control::{ControlLaw, Controller, Gains, Reference};
 use armctl_dynamics::planar2::{ElbowBranch, Planar2};
 use armctl_dynamics::Dynamics;
+use armctl_scenario::Scenario;
 use armctl_sim::ode::{rk4_step, OdeSystem};
-use armctl_sim::scenario::Scenario;
 use armctl_sim::{ArmState, Trajectory};
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
@@ -80,17 +80,18 @@ fn benches(c: &mut Criterion) {
             black_box(circle.sample(black_box(t)))
         })
     });
+    // Built without a cache: every run is cold.
     let setup = Scenario::thesis().build().unwrap();
     let mut traj = Trajectory::default();
-    setup.simulate_into_cold(&mut traj).unwrap();
+    setup.simulate_into(&mut traj).unwrap();
     c.bench_function("thesis/run_5s_default", |b| {
-        b.iter(|| black_box(setup.simulate_into_cold(&mut traj).unwrap()))
+        b.iter(|| black_box(setup.simulate_into(&mut traj).unwrap()))
     });
     let mut exact = Scenario::thesis();
     exact.simulation.reference_table = false;
     let exact = exact.build().unwrap();
     c.bench_function("thesis/run_5s_exact_reference", |b| {
-        b.iter(|| black_box(exact.simulate_into_cold(&mut traj).unwrap()))
+        b.iter(|| black_box(exact.simulate_into(&mut traj).unwrap()))
     });
 }
 

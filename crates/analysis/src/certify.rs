@@ -14,7 +14,7 @@ use crate::evidence::{check_run, Evidence, Series, SetPointFunction, Stated};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::ControlLaw;
 use armctl_dynamics::{Dynamics, JointKind};
-use armctl_sim::scenario::{ArmSetup, Scenario, Setup};
+use armctl_scenario::{ArmSetup, Scenario, Setup};
 use armctl_sim::Trajectory;
 use serde::Serialize;
 
@@ -174,7 +174,7 @@ fn constants_report(
 pub fn certify_scenario(
     sc: &Scenario,
     opts: &CertifyOptions,
-) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
+) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
     let setup = sc.build()?;
     macro_rules! general {
         ($s:expr) => {{
@@ -184,8 +184,8 @@ pub fn certify_scenario(
             let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
             let cartesian = matches!(
                 sc.reference,
-                armctl_sim::scenario::ReferenceSection::Circle { .. }
-                    | armctl_sim::scenario::ReferenceSection::CartesianCircle { .. }
+                armctl_scenario::ReferenceSection::Circle { .. }
+                    | armctl_scenario::ReferenceSection::CartesianCircle { .. }
             );
             let (plant, reference) = (&s.plant, s.reference.exact());
             let (rc_tube, tc_tube, tc_k1) = (rc.clone(), tc.clone(), tc.clone());
@@ -241,7 +241,7 @@ pub fn certify_scenario(
             let rc = planar2_constants(&s.plant);
             let circle = matches!(
                 sc.reference,
-                armctl_sim::scenario::ReferenceSection::Circle { .. }
+                armctl_scenario::ReferenceSection::Circle { .. }
             );
             let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
             let (rc_k1, tc_k1) = (rc.clone(), tc.clone());
@@ -326,9 +326,9 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
         }
     }
     if let Some(se) = &fx.sensors {
-        let on = |p: &Option<armctl_sim::scenario::PerJoint>| match p {
-            Some(armctl_sim::scenario::PerJoint::All(x)) => *x != 0.0,
-            Some(armctl_sim::scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
+        let on = |p: &Option<armctl_scenario::PerJoint>| match p {
+            Some(armctl_scenario::PerJoint::All(x)) => *x != 0.0,
+            Some(armctl_scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
             None => false,
         };
         if se.counts_per_rev.is_some() {
@@ -370,9 +370,9 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
     }
     let mut viscous_note = |what: String| admitted.push(what);
     if let Some(f) = &fx.friction {
-        let nonzero = |p: &Option<armctl_sim::scenario::PerJoint>| match p {
-            Some(armctl_sim::scenario::PerJoint::All(x)) => *x != 0.0,
-            Some(armctl_sim::scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
+        let nonzero = |p: &Option<armctl_scenario::PerJoint>| match p {
+            Some(armctl_scenario::PerJoint::All(x)) => *x != 0.0,
+            Some(armctl_scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
             None => false,
         };
         if nonzero(&f.viscous) {
@@ -466,7 +466,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     tc: TrajectoryConstants,
     extras: Extras<'_>,
     opts: &CertifyOptions,
-) -> Result<CertifyReport, armctl_sim::scenario::ScenarioError> {
+) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
     let law = s.controller.law;
     let reference = s.reference.exact();
     let set_point = reference.is_set_point();
@@ -806,14 +806,14 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
 fn tight_run(
     sc: &Scenario,
     on_reference: bool,
-) -> Result<Trajectory, armctl_sim::scenario::ScenarioError> {
+) -> Result<Trajectory, armctl_scenario::ScenarioError> {
     let mut t = sc.clone();
     t.simulation.integrator = "dopri5".into();
     t.simulation.rtol = 1e-10;
     t.simulation.atol = 1e-12;
     t.simulation.reference_table = false;
     if on_reference {
-        t.initial = armctl_sim::scenario::InitialSection {
+        t.initial = armctl_scenario::InitialSection {
             q: None,
             v: None,
             on_reference: true,
@@ -834,7 +834,7 @@ fn simulate_evidence<const N: usize, D: Dynamics<N>>(
     desired_gravity: bool,
     certified: bool,
     report: &mut CertifyReport,
-) -> Result<(), armctl_sim::scenario::ScenarioError> {
+) -> Result<(), armctl_scenario::ScenarioError> {
     let mut scv = sc.clone();
     scv.simulation.lyapunov_alpha = k.alpha;
     let main = tight_run(&scv, false)?;

@@ -1,7 +1,7 @@
 //! A counting global allocator proves that a simulation run allocates nothing once its trajectory buffers are
 //! sized (the step loop, the integrator, the controller and the reference table are allocation-free).
 
-use armctl_sim::scenario::Scenario;
+use armctl_scenario::Scenario;
 use armctl_sim::Trajectory;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -40,23 +40,23 @@ fn repeated_runs_do_not_allocate() {
         let mut sc = Scenario::thesis();
         sc.simulation.integrator = integrator.into();
         sc.simulation.control_rate_hz = rate;
-        let setup = sc.build().unwrap();
-        let mut traj = Trajectory::default();
-        setup.simulate_into(&mut traj).unwrap();
-        // Warm (the reference tip path of the first run reused) and cold runs alike.
-        for cold in [false, true] {
+        // Cold runs (built without a cache) and warm ones (through a cache: the reference tip path of the first
+        // run reused) alike.
+        let mut cache = armctl_scenario::BuildCache::new();
+        for (setup, warm) in [
+            (sc.build().unwrap(), false),
+            (sc.build_with(&mut cache).unwrap(), true),
+        ] {
+            let mut traj = Trajectory::default();
+            setup.simulate_into(&mut traj).unwrap();
             let before = ALLOCATIONS.load(Ordering::SeqCst);
-            let stats = if cold {
-                setup.simulate_into_cold(&mut traj).unwrap()
-            } else {
-                setup.simulate_into(&mut traj).unwrap()
-            };
+            let stats = setup.simulate_into(&mut traj).unwrap();
             let after = ALLOCATIONS.load(Ordering::SeqCst);
             assert!(stats.ode.accepted > 1000);
             assert_eq!(
                 after - before,
                 0,
-                "{integrator} (control rate {rate:?}, cold {cold}): {} allocations in a run",
+                "{integrator} (control rate {rate:?}, warm {warm}): {} allocations in a run",
                 after - before
             );
         }

@@ -1,0 +1,379 @@
+//! The runnable scenario: [`Setup`] by robot type, each an [`ArmSetup`] with the joint count fixed at compile time,
+//! and [`Setup::visit`], the one dispatch point over them.
+
+use crate::cache::TipRefCache;
+use armctl_control::reference::Tabulated;
+use armctl_control::{ControlError, Controller, Reference};
+use armctl_dynamics::planar2::Planar2;
+use armctl_dynamics::urdf_arm::UrdfArm;
+use armctl_dynamics::{Dynamics, MatN, VecN};
+use armctl_sim::closed_loop::{
+    ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
+};
+use armctl_sim::metrics::Metrics;
+use armctl_sim::trajectory::Trajectory;
+use armctl_sim::SimError;
+use serde::Serialize;
+
+/// The reference as the loop sees it: a concrete type, so that the table's interpolation inlines into the
+/// right-hand side.
+pub enum LoopReference<const N: usize> {
+    /// Tabulated (quintic Hermite between exact nodes).
+    Table(Tabulated<N>),
+    /// Evaluated exactly at every call.
+    Exact(Box<dyn Reference<N>>),
+}
+
+impl<const N: usize> LoopReference<N> {
+    /// The exact reference behind the loop's one (a table built from solved nodes is its own best description).
+    pub fn exact(&self) -> &dyn Reference<N> {
+        match self {
+            LoopReference::Table(t) => t.inner().unwrap_or(t),
+            LoopReference::Exact(e) => e.as_ref(),
+        }
+    }
+}
+
+impl<const N: usize> Reference<N> for LoopReference<N> {
+    #[inline]
+    fn sample(&self, t: f64) -> armctl_control::RefSample<N> {
+        match self {
+            LoopReference::Table(r) => r.sample(t),
+            LoopReference::Exact(r) => r.sample(t),
+        }
+    }
+
+    fn is_set_point(&self) -> bool {
+        match self {
+            LoopReference::Table(r) => r.is_set_point(),
+            LoopReference::Exact(r) => r.is_set_point(),
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            LoopReference::Table(r) => r.describe(),
+            LoopReference::Exact(r) => r.describe(),
+        }
+    }
+
+    fn validate(&self, t0: f64, t1: f64) -> Result<(), ControlError> {
+        match self {
+            LoopReference::Table(r) => r.validate(t0, t1),
+            LoopReference::Exact(r) => r.validate(t0, t1),
+        }
+    }
+
+    fn period(&self) -> Option<f64> {
+        match self {
+            LoopReference::Table(r) => r.period(),
+            LoopReference::Exact(r) => r.period(),
+        }
+    }
+}
+
+/// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
+pub type Skeleton = (Vec<[f64; 3]>, Vec<Option<usize>>);
+
+/// What to do with a setup of any robot type and joint count: [`Setup::visit`] calls [`ArmVisitor::arm`] with the
+/// concrete [`ArmSetup`] inside. The one place that dispatches over the variants of [`Setup`].
+pub trait ArmVisitor {
+    /// What the visit returns.
+    type Output;
+    /// Visits the setup of an `N`-joint arm with model type `D`.
+    fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Self::Output;
+}
+
+/// Runs `$body` with `$s` bound to the inner `ArmSetup` of any `Setup` variant: the match behind
+/// [`Setup::visit`] and the few methods of `Setup` that need no visitor type.
+macro_rules! with_dof {
+    ($setup:expr, $s:ident => $body:expr) => {
+        match $setup {
+            Setup::Planar2($s) => $body,
+            Setup::Urdf1($s) => $body,
+            Setup::Urdf2($s) => $body,
+            Setup::Urdf3($s) => $body,
+            Setup::Urdf4($s) => $body,
+            Setup::Urdf5($s) => $body,
+            Setup::Urdf6($s) => $body,
+            Setup::Urdf7($s) => $body,
+        }
+    };
+}
+
+/// A runnable scenario, by robot type (the joint count is fixed at compile time inside).
+// Built once per run and never moved in a hot path: the size difference between variants costs nothing.
+#[allow(clippy::large_enum_variant)]
+pub enum Setup {
+    /// The closed-form planar 2-link arm.
+    Planar2(ArmSetup<2, Planar2>),
+    /// A URDF arm with 1 joint.
+    Urdf1(ArmSetup<1, UrdfArm<1>>),
+    /// A URDF arm with 2 joints.
+    Urdf2(ArmSetup<2, UrdfArm<2>>),
+    /// A URDF arm with 3 joints.
+    Urdf3(ArmSetup<3, UrdfArm<3>>),
+    /// A URDF arm with 4 joints.
+    Urdf4(ArmSetup<4, UrdfArm<4>>),
+    /// A URDF arm with 5 joints.
+    Urdf5(ArmSetup<5, UrdfArm<5>>),
+    /// A URDF arm with 6 joints.
+    Urdf6(ArmSetup<6, UrdfArm<6>>),
+    /// A URDF arm with 7 joints.
+    Urdf7(ArmSetup<7, UrdfArm<7>>),
+}
+
+/// Everything one run needs.
+pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
+    /// Scenario name.
+    pub name: String,
+    /// Scenario description.
+    pub description: String,
+    /// The exact reference's description.
+    pub reference_description: String,
+    /// The simulated arm.
+    pub plant: D,
+    /// The controller's model of the arm; `None`: the plant itself (an exact model).
+    pub model: Option<D>,
+    /// Control law and gains.
+    pub controller: Controller<N>,
+    /// The reference used in the loop (tabulated unless disabled).
+    pub reference: std::sync::Arc<LoopReference<N>>,
+    /// Initial state.
+    pub x0: ArmState<N>,
+    /// Simulation settings.
+    pub cfg: SimConfig,
+    /// Steady window fraction for the metrics.
+    pub steady_fraction: f64,
+    /// Real-world effects (none by default).
+    pub effects: armctl_sim::effects::Effects<N>,
+    /// `FK(q_d)` on the record grid, filled by the first complete run and shared by the setups built from one
+    /// cached reference (`None` without a [`crate::BuildCache`]: every run computes its own).
+    pub(crate) tip_ref: Option<std::sync::Arc<TipRefCache>>,
+}
+
+impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
+    /// Runs the simulation into `out` (its allocation is reused). A setup built through a
+    /// [`crate::BuildCache`] records `FK(q_d)` from the first complete run of its reference instead of
+    /// recomputing it; without one, every run is cold.
+    ///
+    /// # Errors
+    /// Any [`SimError`] of the engine.
+    pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        let sys = ClosedLoop {
+            plant: &self.plant,
+            model: self.model.as_ref().unwrap_or(&self.plant),
+            controller: self.controller,
+            reference: &*self.reference,
+        };
+        let key = self.cfg.record_dt.to_bits();
+        let cached = self
+            .tip_ref
+            .as_ref()
+            .and_then(|c| c.get())
+            .filter(|(k, _)| *k == key)
+            .map(|(_, v)| v.as_slice());
+        let stats = armctl_sim::effects::simulate_with_effects_recorded(
+            &sys,
+            &self.effects,
+            self.x0,
+            &self.cfg,
+            out,
+            cached,
+        )?;
+        if let Some(c) = &self.tip_ref {
+            if c.get().is_none() {
+                // The first complete run fills the cache (one allocation per reference, never per run).
+                let _ = c.set((key, out.tip_ref.clone()));
+            }
+        }
+        Ok(stats)
+    }
+}
+
+/// The result of one run, independent of the joint count.
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// The recorded samples.
+    pub trajectory: Trajectory,
+    /// Metrics of the run.
+    pub metrics: Metrics,
+    /// Solver counters.
+    pub stats: SimStats,
+    /// What was run.
+    pub info: RunInfo,
+}
+
+/// A description of a run, for reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunInfo {
+    /// Scenario name.
+    pub scenario: String,
+    /// Robot model name.
+    pub robot: String,
+    /// Reference description.
+    pub reference: String,
+    /// Control law name.
+    pub controller: String,
+    /// The law as a formula.
+    pub law: String,
+    /// `Kp`, row by row.
+    pub kp: Vec<Vec<f64>>,
+    /// `Kd`, row by row.
+    pub kd: Vec<Vec<f64>>,
+    /// Integrator and tolerances.
+    pub integrator: String,
+    /// Control timing.
+    pub control: String,
+    /// Horizon (s).
+    pub t_end: f64,
+    /// Initial `q`.
+    pub q0: Vec<f64>,
+    /// Initial `q'`.
+    pub v0: Vec<f64>,
+    /// The effects that are on, one line each (empty: an ideal loop).
+    pub effects: Vec<String>,
+}
+
+fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
+    (0..N)
+        .map(|i| (0..N).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+impl Setup {
+    /// Calls `v.arm(s)` with the concrete setup `s` inside.
+    pub fn visit<V: ArmVisitor>(&self, v: V) -> V::Output {
+        with_dof!(self, s => v.arm(s))
+    }
+
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        with_dof!(self, s => s.x0.q.len())
+    }
+
+    /// The closed-form 2-link arm, when that is the robot.
+    pub fn planar2(&self) -> Option<&Planar2> {
+        match self {
+            Setup::Planar2(s) => Some(&s.plant),
+            _ => None,
+        }
+    }
+
+    /// Simulates into `out` and returns the solver counters (the benchmark entry point: no metrics, no I/O).
+    ///
+    /// # Errors
+    /// Any [`SimError`].
+    pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
+        with_dof!(self, s => s.simulate_into(out))
+    }
+
+    /// Runs the scenario and computes its metrics.
+    ///
+    /// # Errors
+    /// Any [`SimError`].
+    pub fn run(&self) -> Result<RunOutput, SimError> {
+        let mut trajectory = Trajectory::default();
+        let stats = self.simulate_into(&mut trajectory)?;
+        let metrics = self
+            .metrics_of(&trajectory)
+            .expect("a successful run records at least one sample");
+        Ok(RunOutput {
+            trajectory,
+            metrics,
+            stats,
+            info: self.info(),
+        })
+    }
+
+    /// A stick figure of the arm at `q` (one entry per joint): points (world frame; the planar arm in the y-z
+    /// plane) and each point's parent index, for drawing. `None` when `q` has the wrong length.
+    pub fn skeleton(&self, q: &[f64]) -> Option<Skeleton> {
+        if q.len() != self.dof() {
+            return None;
+        }
+        Some(match self {
+            Setup::Planar2(s) => {
+                let tr = armctl_dynamics::planar2::Trig::new(&nalgebra::Vector2::new(q[0], q[1]));
+                let (e, t) = s.plant.forward_kinematics_from(&tr);
+                (
+                    vec![[0.0; 3], [0.0, e[0], e[1]], [0.0, t[0], t[1]]],
+                    vec![None, Some(0), Some(1)],
+                )
+            }
+            Setup::Urdf1(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf2(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf3(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf4(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf5(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf6(s) => urdf_skeleton(&s.plant, q),
+            Setup::Urdf7(s) => urdf_skeleton(&s.plant, q),
+        })
+    }
+
+    /// The metrics of a trajectory this setup recorded (steady window, time saturated); `None` when it is empty.
+    pub fn metrics_of(&self, trajectory: &Trajectory) -> Option<Metrics> {
+        let hold = armctl_sim::metrics::default_hold(self.reference_period(), self.config().t_end);
+        Metrics::compute(trajectory, self.steady_fraction(), hold)
+    }
+
+    /// The period of the loop's reference, if periodic.
+    pub fn reference_period(&self) -> Option<f64> {
+        with_dof!(self, s => armctl_control::Reference::period(&*s.reference))
+    }
+
+    /// Fraction of the horizon used for steady-state metrics.
+    pub fn steady_fraction(&self) -> f64 {
+        with_dof!(self, s => s.steady_fraction)
+    }
+
+    /// The simulation settings.
+    pub fn config(&self) -> &SimConfig {
+        with_dof!(self, s => &s.cfg)
+    }
+
+    /// A description of the run.
+    pub fn info(&self) -> RunInfo {
+        with_dof!(self, s => info_of(s))
+    }
+}
+
+fn urdf_skeleton<const N: usize>(arm: &UrdfArm<N>, q: &[f64]) -> Skeleton {
+    let mut ws = armctl_dynamics::Dynamics::workspace(arm);
+    (
+        arm.skeleton(&mut ws, &VecN::<N>::from_column_slice(q)),
+        arm.skeleton_parents(),
+    )
+}
+
+fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) -> RunInfo {
+    RunInfo {
+        scenario: s.name.clone(),
+        robot: s.plant.name().to_string(),
+        reference: s.reference_description.clone(),
+        controller: s.controller.law.name().to_string(),
+        law: s.controller.law.formula().to_string(),
+        kp: rows(&s.controller.gains.kp),
+        kd: rows(&s.controller.gains.kd),
+        integrator: match s.cfg.integrator {
+            Integrator::Dopri5 { rtol, atol, h_max } => {
+                if h_max.is_finite() {
+                    format!("dopri5 (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
+                } else {
+                    format!("dopri5 (rtol {rtol:e}, atol {atol:e})")
+                }
+            }
+            Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
+        },
+        control: match s.cfg.timing {
+            ControlTiming::Continuous => "continuous".into(),
+            ControlTiming::Sampled { period } => {
+                format!("sampled at {} Hz, zero-order hold", 1.0 / period)
+            }
+        },
+        t_end: s.cfg.t_end,
+        q0: s.x0.q.iter().copied().collect(),
+        v0: s.x0.v.iter().copied().collect(),
+        effects: s.effects.describe(s.model.is_some()),
+    }
+}

@@ -1,0 +1,153 @@
+//! Key paths into a scenario file (`section.key`, `[i]` for a list entry) and the merge of partial scenarios.
+
+/// One step of a key path.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+/// A parsed key path (`effects.sensors.q_noise_std`, `initial.q[1]`).
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct KeyPath {
+    text: String,
+    segs: Vec<Seg>,
+}
+
+/// Gain-scale keys, applied after the scenario is parsed.
+const SCALE_KEYS: [&str; 3] = ["kp_scale", "kd_scale", "gain_scale"];
+
+impl KeyPath {
+    /// Parses `a.b[2].c`.
+    ///
+    /// # Errors
+    /// A message when a segment is empty or an index is not a number.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut segs = Vec::new();
+        for part in text.split('.') {
+            let (name, mut rest) = match part.find('[') {
+                Some(i) => (&part[..i], &part[i..]),
+                None => (part, ""),
+            };
+            if name.is_empty() {
+                return Err(format!("`{text}` has an empty key segment"));
+            }
+            segs.push(Seg::Key(name.to_string()));
+            while !rest.is_empty() {
+                let close = rest
+                    .find(']')
+                    .filter(|_| rest.starts_with('['))
+                    .ok_or_else(|| format!("`{text}`: expected `[index]` after `{name}`"))?;
+                let idx: usize = rest[1..close]
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("`{text}`: `{}` is not an index", &rest[1..close]))?;
+                segs.push(Seg::Index(idx));
+                rest = &rest[close + 1..];
+            }
+        }
+        Ok(Self {
+            text: text.to_string(),
+            segs,
+        })
+    }
+
+    /// The path as written.
+    pub fn as_str(&self) -> &str {
+        &self.text
+    }
+
+    pub(crate) fn scale_key(&self) -> Option<&'static str> {
+        match self.segs.as_slice() {
+            [Seg::Key(c), Seg::Key(k)] if c == "controller" => {
+                SCALE_KEYS.iter().copied().find(|s| *s == k.as_str())
+            }
+            _ => None,
+        }
+    }
+
+    /// Sets the value at this path in `root`, creating tables and extending lists (with zeros) as needed.
+    pub(crate) fn set(&self, root: &mut toml::Table, value: toml::Value) -> Result<(), String> {
+        let (first, rest) = match self.segs.split_first() {
+            Some((Seg::Key(k), rest)) => (k, rest),
+            _ => return Err(format!("`{}` must start with a key", self.text)),
+        };
+        if rest.is_empty() {
+            root.insert(first.clone(), value);
+            return Ok(());
+        }
+        let slot = root
+            .entry(first.clone())
+            .or_insert_with(|| empty_for(&rest[0]));
+        set_in(slot, rest, value, &self.text, first)
+    }
+}
+
+fn empty_for(next: &Seg) -> toml::Value {
+    match next {
+        Seg::Key(_) => toml::Value::Table(toml::Table::new()),
+        Seg::Index(_) => toml::Value::Array(Vec::new()),
+    }
+}
+
+fn set_in(
+    slot: &mut toml::Value,
+    segs: &[Seg],
+    value: toml::Value,
+    text: &str,
+    parent: &str,
+) -> Result<(), String> {
+    let (seg, rest) = segs.split_first().expect("set_in gets a non-empty path");
+    let child: &mut toml::Value = match (seg, slot) {
+        (Seg::Key(k), toml::Value::Table(t)) => {
+            if rest.is_empty() {
+                t.insert(k.clone(), value);
+                return Ok(());
+            }
+            t.entry(k.clone()).or_insert_with(|| empty_for(&rest[0]))
+        }
+        (Seg::Index(i), toml::Value::Array(a)) => {
+            while a.len() <= *i {
+                a.push(toml::Value::Float(0.0));
+            }
+            if rest.is_empty() {
+                a[*i] = value;
+                return Ok(());
+            }
+            if !(a[*i].is_table() || a[*i].is_array()) {
+                a[*i] = empty_for(&rest[0]);
+            }
+            &mut a[*i]
+        }
+        (Seg::Key(k), other) => {
+            return Err(format!(
+                "`{text}`: `{parent}` is a {}, not a table, so it has no key `{k}`",
+                other.type_str()
+            ))
+        }
+        (Seg::Index(i), other) => {
+            return Err(format!(
+                "`{text}`: `{parent}` is a {}, not a list, so it has no entry [{i}]",
+                other.type_str()
+            ))
+        }
+    };
+    let name = match seg {
+        Seg::Key(k) => k.clone(),
+        Seg::Index(i) => format!("{parent}[{i}]"),
+    };
+    set_in(child, rest, value, text, &name)
+}
+
+/// Merges `patch` into `base`: tables merge key by key (a key may be a whole path, `"a.b[1]"`), anything else
+/// replaces.
+pub(crate) fn merge(base: &mut toml::Table, patch: &toml::Table) -> Result<(), String> {
+    for (k, v) in patch {
+        let is_path = k.contains('.') || k.contains('[');
+        match (v, base.get_mut(k)) {
+            (toml::Value::Table(p), Some(toml::Value::Table(b))) if !is_path => merge(b, p)?,
+            _ => KeyPath::parse(k)?.set(base, v.clone())?,
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,313 @@
+//! Scenario runs end to end: the default run against a tight solution, the thesis metrics and settling times,
+//! feedforward convergence, sampled control, URDF and DH arms against the closed form, and errors naming keys.
+
+use armctl_control::ControlLaw;
+use armctl_scenario::Scenario;
+use armctl_sim::Trajectory;
+
+/// Required agreement of the default run with the tight solution (rad).
+const DEFAULT_ACCURACY: f64 = 1e-6;
+
+fn max_dev(a: &Trajectory, b: &Trajectory) -> f64 {
+    assert_eq!(a.t, b.t);
+    a.q.iter()
+        .zip(&b.q)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn default_thesis_run_matches_a_tight_exact_solution_to_1e_6_rad() {
+    let sc = Scenario::thesis();
+    let default = sc.build().unwrap().run().unwrap();
+    let mut exact = sc.clone();
+    exact.simulation.reference_table = false;
+    exact.simulation.rtol = 1e-10;
+    exact.simulation.atol = 1e-12;
+    let reference = exact.build().unwrap().run().unwrap();
+    let dev = max_dev(&default.trajectory, &reference.trajectory);
+    assert!(
+        dev < DEFAULT_ACCURACY,
+        "default run deviates by {dev:e} rad"
+    );
+}
+
+#[test]
+fn every_controller_default_run_matches_the_tight_solution() {
+    for law in ControlLaw::ALL {
+        let mut sc = Scenario::thesis();
+        sc.controller.law = law;
+        let default = sc.build().unwrap().run().unwrap();
+        sc.simulation.reference_table = false;
+        sc.simulation.rtol = 1e-10;
+        sc.simulation.atol = 1e-12;
+        let reference = sc.build().unwrap().run().unwrap();
+        let dev = max_dev(&default.trajectory, &reference.trajectory);
+        assert!(dev < DEFAULT_ACCURACY, "{law}: {dev:e} rad");
+    }
+}
+
+#[test]
+fn thesis_metrics_show_a_band_not_convergence() {
+    let out = Scenario::thesis().build().unwrap().run().unwrap();
+    let m = &out.metrics;
+    // docs/theory.md §10.3 / §12: the periodic orbit has max |e| = 0.02164 rad, max |e'| = 0.25964 rad/s.
+    assert!(
+        (m.steady.max_error_norm_rad - 0.02164).abs() < 2e-4,
+        "{}",
+        m.steady.max_error_norm_rad
+    );
+    assert!(
+        (m.steady.max_velocity_error_norm_rad_s - 0.25964).abs() < 2e-3,
+        "{}",
+        m.steady.max_velocity_error_norm_rad_s
+    );
+    // The thesis reports 0.65 s for the error "tending to zero"; it is the 0.05 rad settling time.
+    let t05 = m.settling_time_s["0.05"].unwrap();
+    assert!((0.62..0.68).contains(&t05), "settling 0.05: {t05}");
+    // It never gets below 0.01 rad: a band, not zero.
+    assert_eq!(m.settling_time_s["0.01"], None);
+    assert_eq!(m.settling_time_s["0.0001"], None);
+    // V(0) of docs/theory.md §10.3, initial state A.
+    assert!(
+        (out.trajectory.lyapunov[0] - 541.7).abs() < 0.1,
+        "{}",
+        out.trajectory.lyapunov[0]
+    );
+    assert_eq!(out.trajectory.len(), 5001);
+}
+
+#[test]
+fn settling_times_do_not_move_with_the_horizon() {
+    // The band (0.02164 rad) touches 0.02 rad every half period: a last crossing just before every horizon, so
+    // 0.02 must be "never" at every horizon, while 0.05 settles once and for all at 0.648 s.
+    let mut settle_05 = Vec::new();
+    for t_end in [3.0, 5.0, 5.3, 7.25, 10.0] {
+        let mut sc = Scenario::thesis();
+        sc.simulation.t_end = t_end;
+        let m = sc.build().unwrap().run().unwrap().metrics;
+        assert_eq!(m.settling_hold_s, 0.5, "one reference period");
+        assert_eq!(m.settling_time_s["0.02"], None, "t_end {t_end}");
+        // The last crossing is within a period of the end (or the error is above 0.02 rad at the end).
+        if let Some(last) = m.last_crossing_s["0.02"] {
+            assert!(t_end - last < 0.5, "t_end {t_end}: last crossing {last}");
+        }
+        settle_05.push(m.settling_time_s["0.05"].expect("0.05 rad settles"));
+    }
+    for t in &settle_05 {
+        assert!((t - settle_05[0]).abs() < 1e-9, "{settle_05:?}");
+    }
+    assert!((0.62..0.68).contains(&settle_05[0]));
+}
+
+#[test]
+fn feedforward_controllers_converge_to_about_1e_5_rad() {
+    for law in [
+        ControlLaw::PdFeedforward,
+        ControlLaw::PdComputedFeedforward,
+        ControlLaw::ComputedTorque,
+    ] {
+        let mut sc = Scenario::thesis();
+        sc.controller.law = law;
+        let m = sc.build().unwrap().run().unwrap().metrics;
+        assert!(
+            m.steady.rms_error_norm_rad < 2e-5,
+            "{law}: {}",
+            m.steady.rms_error_norm_rad
+        );
+        assert!(
+            m.final_error_norm_rad < 1e-6,
+            "{law}: {}",
+            m.final_error_norm_rad
+        );
+        assert!(m.settling_time_s["0.0001"].is_some(), "{law}");
+    }
+}
+
+#[test]
+fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
+    let sc = Scenario::thesis();
+    let continuous = sc.build().unwrap().run().unwrap();
+    let at = |hz: f64| {
+        let mut s = sc.clone();
+        s.simulation.control_rate_hz = Some(hz);
+        s.build().unwrap().run().unwrap()
+    };
+    let (slow, fast) = (at(2_000.0), at(20_000.0));
+    assert_eq!(fast.stats.control_updates, 100_000);
+    let d_slow = max_dev(&slow.trajectory, &continuous.trajectory);
+    let d_fast = max_dev(&fast.trajectory, &continuous.trajectory);
+    // Zero-order hold is first order in the period: ten times the rate, about a tenth of the deviation.
+    assert!(
+        d_fast < d_slow / 5.0 && d_slow < 0.05,
+        "2 kHz {d_slow:e}, 20 kHz {d_fast:e}"
+    );
+    // The held torque is constant between samples: at 250 Hz, four 1 ms records share one torque.
+    let mut s250 = sc.clone();
+    s250.simulation.control_rate_hz = Some(250.0);
+    s250.controller.kp = armctl_scenario::GainSpec::Diagonal(vec![20.0, 15.0]);
+    s250.controller.kd = armctl_scenario::GainSpec::Diagonal(vec![2.0, 1.5]);
+    let held = s250.build().unwrap().run().unwrap().trajectory;
+    for i in 0..4 {
+        assert_eq!(
+            held.tau_at(i),
+            held.tau_at(0),
+            "torque changed inside a 4 ms hold"
+        );
+    }
+    assert_ne!(held.tau_at(4), held.tau_at(0));
+    // RK4 and DOPRI5 agree under sampling.
+    let mut rk = sc.clone();
+    rk.simulation.control_rate_hz = Some(2_000.0);
+    rk.simulation.integrator = "rk4".into();
+    rk.simulation.dt = 1e-4;
+    let rk = rk.build().unwrap().run().unwrap();
+    let d = max_dev(&rk.trajectory, &slow.trajectory);
+    assert!(d < 1e-6, "rk4 vs dopri5 under ZOH: {d:e}");
+}
+
+#[test]
+fn at_1_khz_the_orbit_is_stable_but_the_start_from_the_straight_arm_is_not() {
+    // `armctl check-model` computes it (docs/theory.md 14): at 1 kHz the tracking orbit's Floquet multipliers are
+    // inside the unit circle, so a run started on the reference keeps the continuous band; the start from the
+    // straight arm at rest has a fast mode |lambda| ~ 3500 1/s (Kd / M at q2 = 0) that a 1 ms hold cannot damp
+    // (it needs about |lambda| / 2 = 1.77 kHz), and its transient is thrown onto another attractor.
+    let at = |hz: f64, on_reference: bool| {
+        let mut s = Scenario::thesis();
+        s.simulation.control_rate_hz = Some(hz);
+        if on_reference {
+            s.initial = armctl_scenario::InitialSection {
+                q: None,
+                v: None,
+                on_reference: true,
+            };
+        }
+        s.build()
+            .unwrap()
+            .run()
+            .unwrap()
+            .metrics
+            .steady
+            .max_error_norm_rad
+    };
+    assert!((at(1_000.0, true) - 0.0216).abs() < 2e-3);
+    assert!(at(1_000.0, false) > 1.0);
+    assert!((at(2_000.0, false) - 0.02164).abs() < 1e-3);
+}
+
+#[test]
+fn urdf_thesis_arm_runs_exactly_like_the_closed_form() {
+    // The same joint-space scenario on the closed-form model and on the URDF model through the general engine.
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut urdf =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/planar2-urdf.toml"))).unwrap();
+    urdf.simulation.rtol = 1e-10;
+    urdf.simulation.atol = 1e-12;
+    let mut closed = urdf.clone();
+    closed.robot = armctl_scenario::RobotSection::default();
+    let a = urdf.build().unwrap().run().unwrap();
+    let b = closed.build().unwrap().run().unwrap();
+    let dev = max_dev(&a.trajectory, &b.trajectory);
+    assert!(dev < 1e-8, "URDF vs closed form: {dev:e} rad");
+    assert_eq!(a.info.robot, "planar2");
+    // And from the DH table.
+    let mut dh =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/planar2-dh.toml"))).unwrap();
+    dh.simulation.rtol = 1e-10;
+    dh.simulation.atol = 1e-12;
+    let c = dh.build().unwrap().run().unwrap();
+    let dev = max_dev(&c.trajectory, &b.trajectory);
+    assert!(dev < 1e-8, "DH vs closed form: {dev:e} rad");
+}
+
+#[test]
+fn bundled_urdf_scenarios_run() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    for (file, dof) in [
+        ("ur5-quintic", 6),
+        ("panda-sinusoid", 7),
+        ("planar2-urdf", 2),
+        ("double-pendulum-setpoint", 2),
+        ("panda-circle", 7),
+        ("planar2-urdf-circle", 2),
+        ("planar2-dh", 2),
+    ] {
+        let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
+        let setup = sc.build().unwrap();
+        assert_eq!(setup.dof(), dof, "{file}");
+        let out = setup.run().unwrap();
+        assert!(
+            out.metrics.steady.max_error_norm_rad < 0.05,
+            "{file}: {}",
+            out.metrics.steady.max_error_norm_rad
+        );
+    }
+}
+
+#[test]
+fn urdf_scenario_errors_name_the_key() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut sc =
+        Scenario::from_file(std::path::Path::new(&format!("{dir}/ur5-quintic.toml"))).unwrap();
+    sc.robot.m1 = Some(3.0);
+    assert!(sc.build().err().unwrap().to_string().contains("robot.m1"));
+    sc.robot.m1 = None;
+    sc.robot.tip = Some("nosuch".into());
+    assert!(sc
+        .build()
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("no frame `nosuch`"));
+    sc.robot.tip = None;
+    sc.robot.urdf = Some("missing.urdf".into());
+    let e = sc.build().err().unwrap().to_string();
+    assert!(
+        e.contains("robot.urdf") && e.contains("missing.urdf"),
+        "{e}"
+    );
+    sc.robot.urdf = Some("../assets/urdf/ur5.urdf".into());
+    sc.controller.kp = armctl_scenario::GainSpec::Diagonal(vec![1.0, 2.0]);
+    assert!(sc
+        .build()
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("expected 6 entries"));
+}
+
+#[test]
+fn numerical_ik_circle_on_the_urdf_arm_reproduces_the_thesis_run() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let mut ik = Scenario::from_file(std::path::Path::new(&format!(
+        "{dir}/planar2-urdf-circle.toml"
+    )))
+    .unwrap();
+    ik.simulation.rtol = 1e-10;
+    ik.simulation.atol = 1e-12;
+    let mut thesis = Scenario::thesis();
+    thesis.simulation.rtol = 1e-10;
+    thesis.simulation.atol = 1e-12;
+    let a = ik.build().unwrap().run().unwrap();
+    let b = thesis.build().unwrap().run().unwrap();
+    let dev = max_dev(&a.trajectory, &b.trajectory);
+    assert!(dev < 1e-7, "IK circle vs analytic IK: {dev:e} rad");
+    assert!((a.metrics.steady.max_error_norm_rad - 0.02164).abs() < 2e-4);
+    // An unreachable circle names the time and the target.
+    let mut far = ik.clone();
+    far.reference = armctl_scenario::ReferenceSection::CartesianCircle {
+        center: [0.4, 0.0, 0.2],
+        radius: 0.075,
+        frequency_hz: 2.0,
+        phase: 0.0,
+        axes: None,
+        frame: None,
+        node_dt: None,
+        seed: Some(vec![0.5, 1.5]),
+    };
+    let e = far.build().err().unwrap().to_string();
+    assert!(
+        e.contains("inverse kinematics fails at t = ") && e.contains("for the target ("),
+        "{e}"
+    );
+}
