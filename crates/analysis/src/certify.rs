@@ -13,8 +13,9 @@ use crate::constants::{
 use crate::evidence::{check_run, Evidence, Series, SetPointFunction, Stated};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::ControlLaw;
+use armctl_dynamics::planar2::Planar2;
 use armctl_dynamics::{Dynamics, JointKind};
-use armctl_scenario::{ArmSetup, Scenario, Setup};
+use armctl_scenario::{ArmSetup, ArmVisitor, Scenario};
 use armctl_sim::Trajectory;
 use serde::Serialize;
 
@@ -175,104 +176,99 @@ pub fn certify_scenario(
     sc: &Scenario,
     opts: &CertifyOptions,
 ) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
-    let setup = sc.build()?;
-    macro_rules! general {
-        ($s:expr) => {{
-            let s = $s;
-            let tc =
-                trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
-            let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
-            let cartesian = matches!(
-                sc.reference,
-                armctl_scenario::ReferenceSection::Circle { .. }
-                    | armctl_scenario::ReferenceSection::CartesianCircle { .. }
-            );
-            let (plant, reference) = (&s.plant, s.reference.exact());
-            let (rc_tube, tc_tube, tc_k1) = (rc.clone(), tc.clone(), tc.clone());
-            let extras = Extras {
-                delta_g_bar: None,
-                min_det_j: cartesian
-                    .then(|| {
-                        crate::constants::min_manipulability(
-                            plant,
-                            reference,
-                            0.0,
-                            s.cfg.t_end,
-                            1e-4,
-                        )
-                    })
-                    .flatten(),
-                k1_tight: Some(Box::new(move || {
-                    crate::constants::sampled_k1_tight(
-                        plant,
-                        reference,
-                        &tc_k1,
-                        crate::constants::Sampling {
-                            time: 400,
-                            points: 400,
-                            seed: 7,
-                        },
-                    )
-                })),
-                tube: Some(Box::new(move |e| {
-                    crate::constants::sampled_tube_constants(
-                        plant,
-                        reference,
-                        &rc_tube,
-                        &tc_tube,
-                        e,
-                        crate::constants::Sampling {
-                            time: 100,
-                            points: 20,
-                            seed: 11,
-                        },
-                    )
-                })),
-                rc,
-                closed_form: false,
-            };
-            certify_arm(sc, s, tc, extras, opts)
-        }};
+    sc.build()?.visit(CertifyVisit { sc, opts })
+}
+
+/// [`certify_scenario`] on the concrete setup: the closed-form arm with its EXACT constants and planar
+/// tightenings, any other arm with the interval branch-and-bound and sampled tightenings.
+struct CertifyVisit<'a> {
+    sc: &'a Scenario,
+    opts: &'a CertifyOptions,
+}
+
+impl ArmVisitor for CertifyVisit<'_> {
+    type Output = Result<CertifyReport, armctl_scenario::ScenarioError>;
+
+    fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Self::Output {
+        let (sc, opts) = (self.sc, self.opts);
+        let tc = trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
+        let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
+        let cartesian = matches!(
+            sc.reference,
+            armctl_scenario::ReferenceSection::Circle { .. }
+                | armctl_scenario::ReferenceSection::CartesianCircle { .. }
+        );
+        let (plant, reference) = (&s.plant, s.reference.exact());
+        let (rc_tube, tc_tube, tc_k1) = (rc.clone(), tc.clone(), tc.clone());
+        let extras = Extras {
+            delta_g_bar: None,
+            min_det_j: cartesian
+                .then(|| {
+                    crate::constants::min_manipulability(plant, reference, 0.0, s.cfg.t_end, 1e-4)
+                })
+                .flatten(),
+            k1_tight: Some(Box::new(move || {
+                crate::constants::sampled_k1_tight(
+                    plant,
+                    reference,
+                    &tc_k1,
+                    crate::constants::Sampling {
+                        time: 400,
+                        points: 400,
+                        seed: 7,
+                    },
+                )
+            })),
+            tube: Some(Box::new(move |e| {
+                crate::constants::sampled_tube_constants(
+                    plant,
+                    reference,
+                    &rc_tube,
+                    &tc_tube,
+                    e,
+                    crate::constants::Sampling {
+                        time: 100,
+                        points: 20,
+                        seed: 11,
+                    },
+                )
+            })),
+            rc,
+            closed_form: false,
+        };
+        certify_arm(sc, s, tc, extras, opts)
     }
-    match &setup {
-        Setup::Planar2(s) => {
-            let reference = s.reference.exact();
-            let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
-            let rc = planar2_constants(&s.plant);
-            let circle = matches!(
-                sc.reference,
-                armctl_scenario::ReferenceSection::Circle { .. }
-            );
-            let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
-            let (rc_k1, tc_k1) = (rc.clone(), tc.clone());
-            let arm = &s.plant;
-            let extras = Extras {
-                delta_g_bar: Some(planar2_delta_g_bar(arm, reference, &tc)),
-                k1_tight: Some(Box::new(move || {
-                    (
-                        planar2_k1_tight(arm, reference, &rc_k1, &tc_k1, 4000, 2000),
-                        "sup over a (t, q2) grid with Lipschitz inflation".to_string(),
-                    )
-                })),
-                min_det_j: circle
-                    .then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
-                tube: Some(Box::new(move |e| {
-                    crate::constants::planar2_tube_constants(
-                        arm, reference, &rc_tube, &tc_tube, e, 8000, 400,
-                    )
-                })),
-                rc,
-                closed_form: true,
-            };
-            certify_arm(sc, s, tc, extras, opts)
-        }
-        Setup::Urdf1(s) => general!(s),
-        Setup::Urdf2(s) => general!(s),
-        Setup::Urdf3(s) => general!(s),
-        Setup::Urdf4(s) => general!(s),
-        Setup::Urdf5(s) => general!(s),
-        Setup::Urdf6(s) => general!(s),
-        Setup::Urdf7(s) => general!(s),
+
+    fn planar2(self, s: &ArmSetup<2, Planar2>) -> Self::Output {
+        let (sc, opts) = (self.sc, self.opts);
+        let reference = s.reference.exact();
+        let tc = trajectory_constants(reference, 0.0, s.cfg.t_end, opts.trajectory_dt);
+        let rc = planar2_constants(&s.plant);
+        let circle = matches!(
+            sc.reference,
+            armctl_scenario::ReferenceSection::Circle { .. }
+        );
+        let (rc_tube, tc_tube) = (rc.clone(), tc.clone());
+        let (rc_k1, tc_k1) = (rc.clone(), tc.clone());
+        let arm = &s.plant;
+        let extras = Extras {
+            delta_g_bar: Some(planar2_delta_g_bar(arm, reference, &tc)),
+            k1_tight: Some(Box::new(move || {
+                (
+                    planar2_k1_tight(arm, reference, &rc_k1, &tc_k1, 4000, 2000),
+                    "sup over a (t, q2) grid with Lipschitz inflation".to_string(),
+                )
+            })),
+            min_det_j: circle.then(|| planar2_min_det_j(arm, reference, 0.0, s.cfg.t_end, 1e-4)),
+            tube: Some(Box::new(move |e| {
+                crate::constants::planar2_tube_constants(
+                    arm, reference, &rc_tube, &tc_tube, e, 8000, 400,
+                )
+            })),
+            rc,
+            closed_form: true,
+        };
+        certify_arm(sc, s, tc, extras, opts)
     }
 }
 
@@ -883,6 +879,7 @@ fn simulate_evidence<const N: usize, D: Dynamics<N>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use armctl_scenario::Setup;
 
     #[test]
     fn a_broken_stated_bound_turns_the_status_into_contradicted_by_simulation() {

@@ -497,13 +497,15 @@ pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 /// the estimates and the method names the rigorous bounds reached. `k_g` and `G-bar` come from a search over every
 /// joint; their bounds are valid whatever the budget, so they are RIGOROUS whenever the search runs. Each method
 /// states the boxes evaluated and the gap to the best value sampled at box centres.
-pub fn model_constants<const N: usize>(
-    arm: &armctl_dynamics::urdf_arm::UrdfArm<N>,
+pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    arm: &D,
     rigor: &crate::rigorous::RigorOptions,
 ) -> RobotConstants {
     use crate::rigorous::{gravity_bounds, inertia_bounds, Bound};
     let sampled = sampled_constants(arm, 2000, 1);
-    let model = arm.model();
+    let Some((model, _)) = arm.tree() else {
+        return sampled;
+    };
     // A RIGOROUS constant from bound `b`, its method `prefix` followed by how the search went.
     let rigorous = |b: &Bound, boxes: usize, converged: bool, what: &str, prefix: &str| {
         Labeled::new(
@@ -732,15 +734,15 @@ pub fn sampled_tube_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 /// asks for it along a Cartesian path: it is where the inverse kinematics behind `q_d'`, `q_d''` is ill-conditioned).
 ///
 /// Returns `None` when the tip frame is unknown.
-pub fn min_manipulability<const N: usize>(
-    arm: &armctl_dynamics::urdf_arm::UrdfArm<N>,
+pub fn min_manipulability<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    arm: &D,
     reference: &dyn Reference<N>,
     t0: f64,
     t1: f64,
     dt: f64,
 ) -> Option<f64> {
     use armctl_dynamics::algorithms::{jacobian::frame_jacobian, kinematics::forward_kinematics};
-    let model = arm.model();
+    let (model, tip) = arm.tree()?;
     let mut data = armctl_dynamics::model::Data::new(model);
     let count = ((t1 - t0) / dt).ceil().max(1.0) as usize;
     let rank = N.min(3);
@@ -748,7 +750,7 @@ pub fn min_manipulability<const N: usize>(
     for k in 0..=count {
         let q = reference.sample(t0 + (t1 - t0) * k as f64 / count as f64).q;
         forward_kinematics(model, &mut data, q.as_slice()).ok()?;
-        let j = frame_jacobian(model, &mut data, arm.tip()).ok()?;
+        let j = frame_jacobian(model, &mut data, tip).ok()?;
         let jp = nalgebra::DMatrix::from_row_slice(3, N, &j[..3 * N]);
         let mut sv: Vec<f64> = jp.singular_values().iter().copied().collect();
         sv.sort_by(|a, b| b.total_cmp(a));

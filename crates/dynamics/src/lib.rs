@@ -27,6 +27,9 @@ pub type VecN<const N: usize> = SVector<f64, N>;
 /// Joint-space `N x N` matrix.
 pub type MatN<const N: usize> = SMatrix<f64, N, N>;
 
+/// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
+pub type StickFigure = (Vec<[f64; 3]>, Vec<Option<usize>>);
+
 /// Errors of model construction and kinematics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -185,6 +188,19 @@ pub trait Dynamics<const N: usize>: Send + Sync {
     /// Joint friction torque `F(v)` (N), opposing the motion; zero for a frictionless model.
     fn friction(&self, v: &VecN<N>) -> VecN<N> {
         self.joint_friction().torque(v)
+    }
+
+    /// A stick figure of the arm at `q`, for drawing: points in the world frame and each point's parent index
+    /// (`None`: the base). Default: the base and the tip.
+    fn stick_figure(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> StickFigure {
+        let t = self.tip_position(ws, q);
+        (vec![[0.0; 3], [t[0], t[1], t[2]]], vec![None, Some(0)])
+    }
+
+    /// The general tree model behind this one and its tool frame, for analyses that work on the tree itself
+    /// (interval enclosures, frame Jacobians); `None` for closed-form models.
+    fn tree(&self) -> Option<(&model::Model, &str)> {
+        None
     }
 
     /// Joint names, in joint order (default `joint 1`, `joint 2`, ...).

@@ -459,6 +459,15 @@ impl Dynamics<2> for Planar2 {
         self.friction_torque(v)
     }
 
+    /// The base, the elbow and the tip in the arm's (y, z) plane (x = 0).
+    fn stick_figure(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> crate::StickFigure {
+        let (e, t) = self.forward_kinematics_from(&ws.trig(q));
+        (
+            vec![[0.0; 3], [0.0, e[0], e[1]], [0.0, t[0], t[1]]],
+            vec![None, Some(0), Some(1)],
+        )
+    }
+
     fn potential_energy(&self, ws: &mut Planar2Workspace, q: &VecN<2>) -> f64 {
         // U = g1 sin q1 + g2 sin(q1 + q2), so dU/dq = G.
         let tr = ws.trig(q);

@@ -160,6 +160,15 @@ impl<const N: usize> Dynamics<N> for UrdfArm<N> {
         self.model.joints.iter().map(|j| j.name.clone()).collect()
     }
 
+    fn tree(&self) -> Option<(&Model, &str)> {
+        Some((&self.model, &self.tip))
+    }
+
+    /// The base, every joint origin (model order) and the tip.
+    fn stick_figure(&self, ws: &mut Data, q: &VecN<N>) -> crate::StickFigure {
+        (self.skeleton(ws, q), self.skeleton_parents())
+    }
+
     fn potential_energy(&self, ws: &mut Data, q: &VecN<N>) -> f64 {
         forward_kinematics(&self.model, ws, q.as_slice()).expect(LEN);
         let mut first_moment = Vector3::zeros();

@@ -73,15 +73,19 @@ impl<const N: usize> Reference<N> for LoopReference<N> {
 }
 
 /// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
-pub type Skeleton = (Vec<[f64; 3]>, Vec<Option<usize>>);
+pub type Skeleton = armctl_dynamics::StickFigure;
 
 /// What to do with a setup of any robot type and joint count: [`Setup::visit`] calls [`ArmVisitor::arm`] with the
 /// concrete [`ArmSetup`] inside. The one place that dispatches over the variants of [`Setup`].
-pub trait ArmVisitor {
+pub trait ArmVisitor: Sized {
     /// What the visit returns.
     type Output;
     /// Visits the setup of an `N`-joint arm with model type `D`.
     fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Self::Output;
+    /// Visits the closed-form 2-link arm, for analyses with closed-form constants; by default as any arm.
+    fn planar2(self, s: &ArmSetup<2, Planar2>) -> Self::Output {
+        self.arm(s)
+    }
 }
 
 /// Runs `$body` with `$s` bound to the inner `ArmSetup` of any `Setup` variant: the match behind
@@ -244,7 +248,10 @@ fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
 impl Setup {
     /// Calls `v.arm(s)` with the concrete setup `s` inside.
     pub fn visit<V: ArmVisitor>(&self, v: V) -> V::Output {
-        with_dof!(self, s => v.arm(s))
+        match self {
+            Setup::Planar2(s) => v.planar2(s),
+            other => with_dof!(other, s => v.arm(s)),
+        }
     }
 
     /// Number of joints.
@@ -286,28 +293,14 @@ impl Setup {
         })
     }
 
-    /// A stick figure of the arm at `q` (one entry per joint): points (world frame; the planar arm in the y-z
-    /// plane) and each point's parent index, for drawing. `None` when `q` has the wrong length.
+    /// A stick figure of the arm at `q` (one entry per joint), for drawing (see
+    /// [`Dynamics::stick_figure`]); `None` when `q` has the wrong length.
     pub fn skeleton(&self, q: &[f64]) -> Option<Skeleton> {
-        if q.len() != self.dof() {
-            return None;
-        }
-        Some(match self {
-            Setup::Planar2(s) => {
-                let tr = armctl_dynamics::planar2::Trig::new(&nalgebra::Vector2::new(q[0], q[1]));
-                let (e, t) = s.plant.forward_kinematics_from(&tr);
-                (
-                    vec![[0.0; 3], [0.0, e[0], e[1]], [0.0, t[0], t[1]]],
-                    vec![None, Some(0), Some(1)],
-                )
-            }
-            Setup::Urdf1(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf2(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf3(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf4(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf5(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf6(s) => urdf_skeleton(&s.plant, q),
-            Setup::Urdf7(s) => urdf_skeleton(&s.plant, q),
+        (q.len() == self.dof()).then(|| {
+            with_dof!(self, s => {
+                let mut ws = s.plant.workspace();
+                s.plant.stick_figure(&mut ws, &VecN::from_column_slice(q))
+            })
         })
     }
 
@@ -336,14 +329,6 @@ impl Setup {
     pub fn info(&self) -> RunInfo {
         with_dof!(self, s => info_of(s))
     }
-}
-
-fn urdf_skeleton<const N: usize>(arm: &UrdfArm<N>, q: &[f64]) -> Skeleton {
-    let mut ws = armctl_dynamics::Dynamics::workspace(arm);
-    (
-        arm.skeleton(&mut ws, &VecN::<N>::from_column_slice(q)),
-        arm.skeleton_parents(),
-    )
 }
 
 fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) -> RunInfo {

@@ -8,9 +8,61 @@ use armctl_analysis::check_model::check_model as run_checks;
 use armctl_analysis::constants::{model_constants, planar2_constants};
 use armctl_analysis::rigorous::RigorOptions;
 use armctl_analysis::sampled::{Multipliers, SampledLoop, SampledReport};
+use armctl_dynamics::planar2::Planar2;
 use armctl_dynamics::Dynamics;
-use armctl_scenario::Setup;
+use armctl_scenario::{ArmSetup, ArmVisitor};
 use std::process::ExitCode;
+
+/// What `check-model` finds on one arm.
+struct Found {
+    checks: Vec<armctl_analysis::check_model::PropertyCheck>,
+    robot: String,
+    constants: armctl_analysis::constants::RobotConstants,
+    sampled: Option<Result<SampledReport, armctl_analysis::sampled::SampledError>>,
+}
+
+/// The checks, the robot constants and (for a control rate) the sampled-data analysis of the concrete setup.
+struct CheckVisit<'a> {
+    args: &'a CheckModelArgs,
+    rigor: &'a RigorOptions,
+    rate: Option<f64>,
+}
+
+impl CheckVisit<'_> {
+    fn found<const N: usize, D: Dynamics<N>>(
+        &self,
+        s: &ArmSetup<N, D>,
+        constants: armctl_analysis::constants::RobotConstants,
+    ) -> Found {
+        Found {
+            checks: run_checks(&s.plant, self.args.samples, self.args.seed),
+            robot: s.plant.name().to_string(),
+            constants,
+            sampled: self.rate.map(|hz| {
+                SampledLoop {
+                    plant: &s.plant,
+                    model: s.model.as_ref().unwrap_or(&s.plant),
+                    controller: s.controller,
+                    reference: &*s.reference,
+                    x0: (s.x0.q, s.x0.v),
+                }
+                .analyse(hz, self.args.max_delay)
+            }),
+        }
+    }
+}
+
+impl ArmVisitor for CheckVisit<'_> {
+    type Output = Found;
+
+    fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Found {
+        self.found(s, model_constants(&s.plant, self.rigor))
+    }
+
+    fn planar2(self, s: &ArmSetup<2, Planar2>) -> Found {
+        self.found(s, planar2_constants(&s.plant))
+    }
+}
 
 /// `armctl check-model`.
 pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
@@ -18,27 +70,10 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    macro_rules! checks {
-        ($($v:ident),*) => {
-            match &setup {
-                $(Setup::$v(s) => (run_checks(&s.plant, args.samples, args.seed), s.plant.name().to_string()),)*
-            }
-        };
-    }
-    let (checks, robot) = checks!(Planar2, Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
     let rigor = RigorOptions {
         max_boxes: args.rigor_boxes,
         ..RigorOptions::default()
     };
-    macro_rules! constants {
-        ($($v:ident),*) => {
-            match &setup {
-                Setup::Planar2(s) => planar2_constants(&s.plant),
-                $(Setup::$v(s) => model_constants(&s.plant, &rigor),)*
-            }
-        };
-    }
-    let constants = constants!(Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7);
     let rate = args.control_rate.or(sc.simulation.control_rate_hz);
     if args.max_delay > armctl_sim::effects::MAX_DELAY_SAMPLES {
         bail!(
@@ -47,30 +82,19 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             args.max_delay
         );
     }
-    let sampled = match rate {
-        None => None,
-        Some(hz) => {
-            macro_rules! analyse {
-                ($($v:ident),*) => {
-                    match &setup {
-                        $(Setup::$v(s) => SampledLoop {
-                            plant: &s.plant,
-                            model: s.model.as_ref().unwrap_or(&s.plant),
-                            controller: s.controller,
-                            reference: &*s.reference,
-                            x0: (s.x0.q, s.x0.v),
-                        }
-                        .analyse(hz, args.max_delay),)*
-                    }
-                };
-            }
-            Some(
-                analyse!(Planar2, Urdf1, Urdf2, Urdf3, Urdf4, Urdf5, Urdf6, Urdf7).with_context(
-                    || format!("`--control-rate` / `simulation.control_rate_hz` = {hz}"),
-                )?,
-            )
-        }
-    };
+    let found = setup.visit(CheckVisit {
+        args: &args,
+        rigor: &rigor,
+        rate,
+    });
+    let sampled =
+        match (found.sampled, rate) {
+            (Some(r), Some(hz)) => Some(r.with_context(|| {
+                format!("`--control-rate` / `simulation.control_rate_hz` = {hz}")
+            })?),
+            _ => None,
+        };
+    let (checks, robot, constants) = (found.checks, found.robot, found.constants);
     let all_pass = checks.iter().all(|c| c.pass);
     if args.json {
         let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "sampled": sampled, "pass": all_pass});

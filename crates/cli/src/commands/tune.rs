@@ -13,8 +13,9 @@ use armctl_analysis::tune::{
     characteristic_polynomial, closed_loop_matrix, eigenvalues, lyapunov_equation, place_poles,
     requested_polynomial, scale_for_r1, PolePair,
 };
+use armctl_dynamics::planar2::Planar2;
 use armctl_dynamics::Dynamics;
-use armctl_scenario::{ArmSetup, Setup};
+use armctl_scenario::{ArmSetup, ArmVisitor};
 use nalgebra::DMatrix;
 use std::process::ExitCode;
 
@@ -63,33 +64,41 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
-    macro_rules! urdf {
-        ($s:expr) => {{
-            let rc = model_constants(&$s.plant, &RigorOptions::default());
-            let how = format!(
-                "lambda_m {}, lambda_M {}, k_C {} (interval branch-and-bound where it gives a usable bound, else sampled)",
-                rc.lambda_m.label.name(),
-                rc.lambda_big_m.label.name(),
-                rc.k_c.label.name()
-            );
-            tune_arm(&sc.name, &args, $s, rc, &how)
-        }};
+    setup.visit(TuneVisit {
+        name: &sc.name,
+        args: &args,
+    })
+}
+
+/// `tune` on the concrete setup: closed-form constants for the 2-link arm, the interval branch-and-bound (else
+/// sampled) for the others.
+struct TuneVisit<'a> {
+    name: &'a str,
+    args: &'a TuneArgs,
+}
+
+impl ArmVisitor for TuneVisit<'_> {
+    type Output = Result<ExitCode>;
+
+    fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Result<ExitCode> {
+        let rc = model_constants(&s.plant, &RigorOptions::default());
+        let how = format!(
+            "lambda_m {}, lambda_M {}, k_C {} (interval branch-and-bound where it gives a usable bound, else sampled)",
+            rc.lambda_m.label.name(),
+            rc.lambda_big_m.label.name(),
+            rc.k_c.label.name()
+        );
+        tune_arm(self.name, self.args, s, rc, &how)
     }
-    match &setup {
-        Setup::Planar2(s) => tune_arm(
-            &sc.name,
-            &args,
+
+    fn planar2(self, s: &ArmSetup<2, Planar2>) -> Result<ExitCode> {
+        tune_arm(
+            self.name,
+            self.args,
             s,
             planar2_constants(&s.plant),
             "closed form",
-        ),
-        Setup::Urdf1(s) => urdf!(s),
-        Setup::Urdf2(s) => urdf!(s),
-        Setup::Urdf3(s) => urdf!(s),
-        Setup::Urdf4(s) => urdf!(s),
-        Setup::Urdf5(s) => urdf!(s),
-        Setup::Urdf6(s) => urdf!(s),
-        Setup::Urdf7(s) => urdf!(s),
+        )
     }
 }
 
