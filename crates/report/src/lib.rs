@@ -5,6 +5,7 @@
 //! * [`plots`]: PNG and SVG figures (fonts embedded, no system fonts needed).
 //! * `parquet` (feature `parquet`): a sweep's `results.csv` as a typed, compressed Parquet file.
 //! * [`sweep`]: sweep journals (crash-safe, resumable), the sorted results table, shard merging.
+//! * [`sweep_folder`]: a sweep folder's manifest, notable runs, figures and report, read back from its table.
 //! * [`sweep_plots`]: heatmaps over two grid axes and empirical CDFs of sweep metrics.
 //!
 //! This crate never prints; callers decide what to tell the user.
@@ -19,6 +20,7 @@ pub mod html;
 pub mod parquet;
 pub mod plots;
 pub mod sweep;
+pub mod sweep_folder;
 pub mod sweep_plots;
 
 use std::path::PathBuf;

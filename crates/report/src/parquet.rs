@@ -1,13 +1,14 @@
 //! A sweep's `results.csv` as `results.parquet` (feature `parquet`): one typed column per CSV column, Snappy
 //! compressed, written in row groups so memory stays bounded however many runs there are.
 //!
-//! Types: `run_id`, `seed` and `steps` are unsigned 64-bit integers (`steps` null when a run failed), `status` and
-//! `reason` strings, every other column `f64` when each of its non-empty cells is a number (`inf` included; empty
-//! cells are nulls), else a string.
+//! Types from the table's [`ColumnKind`]s: `run_id`, `seed` and `steps` are unsigned 64-bit integers (`steps` null
+//! when a run failed), `status`, `reason` and axes of strings are strings, every other column `f64` (`inf`
+//! included; empty cells are nulls).
 
 use crate::files::temp_path;
 use crate::sweep::each_result;
 use crate::ReportError;
+use armctl_scenario::sweep::{ColumnKind, SweepTable, RUN_ID};
 use arrow_array::builder::{Float64Builder, StringBuilder, UInt64Builder};
 use arrow_array::{ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Field, Schema};
@@ -26,49 +27,24 @@ enum Col {
     Str(StringBuilder),
 }
 
-/// Writes `out` (atomically) from the results table `csv`.
+/// Writes `out` (atomically) from the results table `csv` with the columns of `table`.
 ///
 /// # Errors
 /// [`ReportError`] naming the file when the table cannot be read or the Parquet file cannot be written.
-pub fn csv_to_parquet(csv: &Path, out: &Path) -> Result<(), ReportError> {
-    // Pass 1: column types.
-    let mut header: Vec<String> = Vec::new();
-    let mut numeric: Vec<bool> = Vec::new();
-    each_result(csv, |cols, f| {
-        if header.is_empty() {
-            header = cols.to_vec();
-            numeric = vec![true; cols.len()];
-        }
-        for (k, cell) in f.iter().enumerate() {
-            if !cell.is_empty() && cell.parse::<f64>().is_err() {
-                numeric[k] = false;
-            }
-        }
-    })?;
-    if header.is_empty() {
-        let text = std::fs::read_to_string(csv).map_err(|source| ReportError::Io {
-            path: csv.to_path_buf(),
-            source,
-        })?;
-        header = text
-            .lines()
-            .next()
-            .unwrap_or("")
-            .split(',')
-            .map(str::to_string)
-            .collect();
-        numeric = vec![true; header.len()];
-    }
-    let kind = |name: &str, num: bool| match name {
-        "run_id" | "seed" | "steps" => DataType::UInt64,
-        "status" | "reason" => DataType::Utf8,
-        _ if num => DataType::Float64,
-        _ => DataType::Utf8,
-    };
-    let fields: Vec<Field> = header
+pub fn csv_to_parquet(csv: &Path, table: &SweepTable, out: &Path) -> Result<(), ReportError> {
+    let fields: Vec<Field> = table
+        .names()
         .iter()
-        .zip(&numeric)
-        .map(|(h, &n)| Field::new(h, kind(h, n), !matches!(h.as_str(), "run_id" | "status")))
+        .enumerate()
+        .map(|(k, name)| {
+            let (kind, nullable) = match table.kind(k) {
+                ColumnKind::Count => (DataType::UInt64, name != RUN_ID),
+                ColumnKind::Status => (DataType::Utf8, false),
+                ColumnKind::Text => (DataType::Utf8, true),
+                ColumnKind::Number => (DataType::Float64, true),
+            };
+            Field::new(name, kind, nullable)
+        })
         .collect();
     let schema = Arc::new(Schema::new(fields));
     let fresh = || -> Vec<Col> {

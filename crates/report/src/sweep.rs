@@ -12,6 +12,7 @@
 
 use crate::files::temp_path;
 use crate::ReportError;
+use armctl_scenario::sweep::{split_csv, SweepTable, STATUS};
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -37,53 +38,6 @@ fn bad(path: &Path, message: String) -> ReportError {
         path: path.to_path_buf(),
         message,
     }
-}
-
-/// Splits one CSV line into fields (double quotes as in RFC 4180); `None` when a quote is left open.
-pub fn split_csv(line: &str) -> Option<Vec<String>> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut chars = line.chars().peekable();
-    let mut quoted = false;
-    while let Some(c) = chars.next() {
-        if quoted {
-            if c == '"' {
-                if chars.peek() == Some(&'"') {
-                    cur.push('"');
-                    chars.next();
-                } else {
-                    quoted = false;
-                }
-            } else {
-                cur.push(c);
-            }
-        } else if c == '"' {
-            quoted = true;
-        } else if c == ',' {
-            out.push(std::mem::take(&mut cur));
-        } else {
-            cur.push(c);
-        }
-    }
-    if quoted {
-        return None;
-    }
-    out.push(cur);
-    Some(out)
-}
-
-/// Field count of a CSV line, or `None` when a quote is left open.
-fn field_count(line: &str) -> Option<usize> {
-    let mut n = 1;
-    let mut quoted = false;
-    for c in line.chars() {
-        match c {
-            '"' => quoted = !quoted,
-            ',' if !quoted => n += 1,
-            _ => {}
-        }
-    }
-    (!quoted).then_some(n)
 }
 
 /// An append-only journal of finished runs.
@@ -182,16 +136,16 @@ pub fn journals(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
 }
 
 /// Reads the complete rows of one file (journal or results table), calling `row(id, line)` for each; a file whose
-/// header differs from `header` is an error, a last line without its line break (a torn write) is skipped.
+/// header differs from the table's is an error, a last line without its line break (a torn write) is skipped.
 fn each_row(
     path: &Path,
-    header: &str,
+    table: &SweepTable,
     mut row: impl FnMut(u64, &str) -> Result<(), ReportError>,
 ) -> Result<(), ReportError> {
+    let header = table.header();
     let f = File::open(path).map_err(io_err(path))?;
     let mut r = BufReader::with_capacity(1 << 16, f);
     let mut line = String::new();
-    let n_fields = header.split(',').count();
     let mut first = true;
     let mut lineno = 0usize;
     loop {
@@ -220,17 +174,12 @@ fn each_row(
         if text.is_empty() {
             continue;
         }
-        if field_count(text) != Some(n_fields) {
-            return Err(bad(
-                path,
-                format!("line {lineno} does not have the {n_fields} fields of the header"),
-            ));
-        }
-        let id: u64 = text
-            .split(',')
-            .next()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| bad(path, format!("line {lineno}: the run_id is not a number")))?;
+        let fields = table
+            .fields(text)
+            .map_err(|e| bad(path, format!("line {lineno}: {e}")))?;
+        let id: u64 = fields[0]
+            .parse()
+            .map_err(|_| bad(path, format!("line {lineno}: the run_id is not a number")))?;
         row(id, text)?;
     }
     Ok(())
@@ -240,10 +189,10 @@ fn each_row(
 ///
 /// # Errors
 /// [`ReportError`] when a journal cannot be read, belongs to another sweep, or holds an id outside the sweep.
-pub fn done_runs(dir: &Path, header: &str, total: u64) -> Result<Vec<u64>, ReportError> {
+pub fn done_runs(dir: &Path, table: &SweepTable, total: u64) -> Result<Vec<u64>, ReportError> {
     let mut bits = vec![0u64; total.div_ceil(64) as usize];
     for j in journals(dir)? {
-        each_row(&j, header, |id, _| {
+        each_row(&j, table, |id, _| {
             if id >= total {
                 return Err(bad(
                     &j,
@@ -293,7 +242,7 @@ pub struct Assembled {
 /// missing run; [`ReportError::Io`] on I/O.
 pub fn assemble(
     sources: &[PathBuf],
-    header: &str,
+    table: &SweepTable,
     total: u64,
     wanted: impl Fn(u64) -> bool,
     dups: Duplicates,
@@ -306,17 +255,19 @@ pub fn assemble(
     let result = (|| {
         let f = File::create(&tmp).map_err(io_err(&tmp))?;
         let mut w = BufWriter::with_capacity(1 << 16, f);
-        writeln!(w, "{header}").map_err(io_err(&tmp))?;
+        writeln!(w, "{}", table.header()).map_err(io_err(&tmp))?;
         let mut counts = Assembled::default();
         let mut missing: Vec<u64> = Vec::new();
         let mut missing_count = 0u64;
-        let status_col = 1;
+        let status_col = table
+            .index(STATUS)
+            .expect("every table has a status column");
         let mut start = 0u64;
         while start < total.max(1) {
             let end = (start + BUCKET).min(total);
             let mut rows: Vec<(u64, usize, String)> = Vec::new();
             for (si, src) in sources.iter().enumerate() {
-                each_row(src, header, |id, line| {
+                each_row(src, table, |id, line| {
                     if id >= total {
                         return Err(bad(
                             src,
@@ -373,7 +324,8 @@ pub fn assemble(
                     .and_then(|_| w.write_all(b"\n"))
                     .map_err(io_err(&tmp))?;
                 counts.rows += 1;
-                match line.split(',').nth(status_col) {
+                let status = split_csv(line).and_then(|f| f.get(status_col).cloned());
+                match status.as_deref() {
                     Some("ok") => counts.ok += 1,
                     Some("diverged") => counts.diverged += 1,
                     _ => counts.error += 1,
@@ -436,17 +388,4 @@ pub fn each_result(
         f(&cols, &fields);
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn csv_split_handles_quotes() {
-        let f = split_csv(r#"1,error,"bad, very ""bad""",3"#).unwrap();
-        assert_eq!(f, vec!["1", "error", r#"bad, very "bad""#, "3"]);
-        assert_eq!(field_count(r#"1,error,"a,b",3"#), Some(4));
-        assert!(split_csv(r#"1,"open"#).is_none());
-    }
 }

@@ -5,156 +5,22 @@ use crate::commands::bench::cpu_name;
 use crate::commands::run::{summary, write_outputs};
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
-use armctl_report::html::{sweep_report, SweepEcdf, SweepHeatmap, SweepRunRow, SweepView};
-use armctl_report::plots::{save_chart, Chart, TIME_CHART};
 use armctl_report::sweep::{
     assemble, done_runs, each_result, is_done, journals, Duplicates, Journal,
 };
-use armctl_report::sweep_plots::{save_ecdf, save_heatmap, Heatmap};
+use armctl_report::sweep_folder::{
+    manifest_runs, notable_runs, sweep_data, sweep_figures, write_sweep_report, Manifest, Summary,
+};
 use armctl_scenario::sweep::{value_text, RunRecord, Shard, Status, Sweep};
 use armctl_scenario::BuildCache;
 use armctl_sim::Trajectory;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// A grid axis as recorded in the manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ManifestAxis {
-    /// The scenario key.
-    pub key: String,
-    /// Its values as written in the table.
-    pub values: Vec<String>,
-}
-
-/// The worst run of a sweep.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Worst {
-    /// Its id.
-    pub run_id: u64,
-    /// The metric it is worst in.
-    pub metric: String,
-    /// The value.
-    pub value: f64,
-    /// The command that re-runs it alone.
-    pub rerun: String,
-}
-
-/// Summary counts of a finished sweep folder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Rows in results.csv.
-    pub runs: u64,
-    /// Status ok.
-    pub ok: u64,
-    /// Status diverged.
-    pub diverged: u64,
-    /// Status error.
-    pub error: u64,
-    /// Runs done by the last invocation.
-    pub runs_this_invocation: u64,
-    /// Its wall time (s).
-    pub wall_s: f64,
-    /// Its throughput (runs/s).
-    pub runs_per_s: f64,
-    /// Worker threads.
-    pub threads: usize,
-    /// The worst ok run by steady max |e|.
-    pub worst: Option<Worst>,
-    /// Ids of the first failed runs (diverged or error).
-    pub first_failed: Vec<u64>,
-}
-
-/// `sweep.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    /// Version of armctl that wrote it.
-    pub armctl: String,
-    /// Sweep name.
-    pub name: String,
-    /// Description.
-    pub description: String,
-    /// The sweep file.
-    pub sweep_file: String,
-    /// Hash of everything that determines the runs.
-    pub fingerprint: String,
-    /// Runs in the whole sweep.
-    pub total_runs: u64,
-    /// `K/N`.
-    pub shard: String,
-    /// Runs in this shard.
-    pub shard_runs: u64,
-    /// Sweep seed.
-    pub seed: u64,
-    /// Random draws per grid point.
-    pub samples: u64,
-    /// Grid axes.
-    pub grid: Vec<ManifestAxis>,
-    /// Random axis keys.
-    pub random: Vec<String>,
-    /// Columns of results.csv.
-    pub columns: Vec<String>,
-    /// `running` or `complete`.
-    pub state: String,
-    /// Shard folders this one was merged from.
-    #[serde(default)]
-    pub merged_from: Vec<String>,
-    /// Counts and the worst run (when complete).
-    pub summary: Option<Summary>,
-}
-
-impl Manifest {
-    fn of(sweep: &Sweep, file: &Path, shard: Shard) -> Self {
-        Manifest {
-            armctl: env!("CARGO_PKG_VERSION").into(),
-            name: sweep.name.clone(),
-            description: sweep.description.clone(),
-            sweep_file: file.display().to_string(),
-            fingerprint: sweep.fingerprint(),
-            total_runs: sweep.total(),
-            shard: shard.to_string(),
-            shard_runs: shard.len(sweep.total()),
-            seed: sweep.seed,
-            samples: sweep.samples,
-            grid: sweep
-                .grid
-                .iter()
-                .map(|g| ManifestAxis {
-                    key: g.key.as_str().into(),
-                    values: g.values.iter().map(value_text).collect(),
-                })
-                .collect(),
-            random: sweep.random.iter().map(|r| r.key.as_str().into()).collect(),
-            columns: sweep.columns(),
-            state: "running".into(),
-            merged_from: Vec::new(),
-            summary: None,
-        }
-    }
-
-    fn read(dir: &Path) -> Result<Option<Self>> {
-        let p = dir.join("sweep.json");
-        if !p.exists() {
-            return Ok(None);
-        }
-        let text = std::fs::read_to_string(&p)
-            .with_context(|| format!("cannot read `{}`", p.display()))?;
-        Ok(Some(serde_json::from_str(&text).with_context(|| {
-            format!("`{}` is not a sweep manifest", p.display())
-        })?))
-    }
-
-    /// Grid indices and sample of `id` (as [`Sweep::grid_indices`]).
-    fn indices(&self, id: u64) -> (Vec<usize>, u64) {
-        let sizes: Vec<usize> = self.grid.iter().map(|g| g.values.len()).collect();
-        armctl_scenario::sweep::split_id(id, self.samples, &sizes)
-    }
-}
-
-/// `armctl sweep`.
 pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     if let Some(SweepCommand::Merge(m)) = args.command {
         return merge(m);
@@ -180,8 +46,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         bail!("`--threads` must be at least 1");
     }
     let total = sweep.total();
-    let columns = sweep.columns();
-    let header = columns.join(",");
+    let table = sweep.table();
     // The folder: new, or the same sweep and shard when resuming.
     let mut manifest = Manifest::of(&sweep, &file, shard);
     let existing = journals(&dir)?;
@@ -210,7 +75,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         _ => {}
     }
     write_json(&dir.join("sweep.json"), &manifest)?;
-    let done = done_runs(&dir, &header, total)?;
+    let done = done_runs(&dir, &table, total)?;
     let todo: Vec<u64> = shard.ids(total).filter(|id| !is_done(&done, *id)).collect();
     let already = shard.len(total) - todo.len() as u64;
 
@@ -235,12 +100,16 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     let mut journal = if todo.is_empty() {
         None
     } else {
-        Some(Journal::create(&dir, shard.index, shard.count, &header)?)
+        Some(Journal::create(
+            &dir,
+            shard.index,
+            shard.count,
+            &table.header(),
+        )?)
     };
     let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
-    let params = sweep.param_names().len();
-    let dof = sweep.dof;
     let written: Result<u64> = std::thread::scope(|scope| {
+        let table = &table;
         let sweep = &sweep;
         let todo = &todo;
         scope.spawn(move || {
@@ -250,7 +119,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
                     |(tx, traj, cache), &id| {
                         let rec = run_guarded(sweep, id, traj, cache);
                         // The receiver only goes away on a write error, which ends the sweep anyway.
-                        let _ = tx.send(rec.csv_line(dof, params));
+                        let _ = tx.send(table.row(&rec));
                     },
                 );
             });
@@ -275,7 +144,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     let sources = journals(&dir)?;
     let counts = assemble(
         &sources,
-        &header,
+        &table,
         total,
         |id| shard.contains(id),
         Duplicates::IdenticalAreOne,
@@ -314,7 +183,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         files.push(p.clone());
         report = Some(p);
     }
-    files.extend(parquet(&results)?);
+    files.extend(parquet(&results, &table)?);
     if !args.quiet {
         println!(
             "sweep       {} ({} runs{}; fingerprint {})",
@@ -403,377 +272,16 @@ fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory, cache: &mut BuildC
     }
 }
 
-const WORST_METRIC: &str = "steady_max_error_norm_rad";
-
-/// The worst run and the first failed run ids as the manifest records them, from [`notable_runs`].
-fn manifest_runs(
-    worst: &[SweepRunRow],
-    failed: &[SweepRunRow],
-    rerun_base: &str,
-    dir: &Path,
-) -> (Option<Worst>, Vec<u64>) {
-    (
-        worst.first().map(|w| Worst {
-            run_id: w.id,
-            metric: WORST_METRIC.into(),
-            value: w.value.unwrap_or(f64::NAN),
-            rerun: format!("{rerun_base} --only {} --out {}", w.id, dir.display()),
-        }),
-        failed.iter().take(5).map(|r| r.id).collect(),
-    )
-}
-
-/// The runs worth a look, in one pass over `results`: the ten worst ok runs by steady max |e| (largest first, ties in
-/// id order) and the first twenty failed runs.
-fn notable_runs(m: &Manifest, results: &Path) -> Result<(Vec<SweepRunRow>, Vec<SweepRunRow>)> {
-    let params: Vec<String> = m
-        .grid
-        .iter()
-        .map(|g| g.key.clone())
-        .chain(m.random.iter().cloned())
-        .collect();
-    let row_of = |cols: &[String], f: &[String]| -> SweepRunRow {
-        let p: Vec<String> = params
-            .iter()
-            .filter_map(|k| {
-                cols.iter()
-                    .position(|c| c == k)
-                    .map(|i| format!("{k} = {}", short(&f[i])))
-            })
-            .collect();
-        SweepRunRow {
-            id: f[0].parse().unwrap_or(0),
-            status: f[1].clone(),
-            value: cols
-                .iter()
-                .position(|c| c == WORST_METRIC)
-                .and_then(|i| f[i].parse().ok()),
-            params: p.join(", "),
-            reason: f[2].clone(),
-        }
-    };
-    let (mut worst, mut failed): (Vec<SweepRunRow>, Vec<SweepRunRow>) = (Vec::new(), Vec::new());
-    let by_value = |a: &SweepRunRow, b: &SweepRunRow| {
-        b.value.unwrap_or(0.0).total_cmp(&a.value.unwrap_or(0.0))
-    };
-    each_result(results, |cols, f| {
-        let r = row_of(cols, f);
-        if f[1] != "ok" {
-            if failed.len() < 20 {
-                failed.push(r);
-            }
-        } else if r.value.is_some() {
-            worst.push(r);
-            if worst.len() > 10 {
-                worst.sort_by(by_value);
-                worst.truncate(10);
-            }
-        }
-    })?;
-    worst.sort_by(by_value);
-    Ok((worst, failed))
-}
-
-/// What the figures and the report of a sweep show, read back from its results table.
-pub struct SweepData {
-    /// Heatmaps over the first two grid axes (with the runs of each cell), with their file stems.
-    pub heatmaps: Vec<(String, SweepHeatmap)>,
-    /// Metric-against-axis charts (one grid axis), with their file stems.
-    pub lines: Vec<(String, Chart)>,
-    /// Empirical CDFs (random axes), with their file stems.
-    pub ecdfs: Vec<(String, SweepEcdf)>,
-    /// The ten worst ok runs by steady max |e|.
-    pub worst: Vec<SweepRunRow>,
-    /// The first twenty failed runs.
-    pub failed: Vec<SweepRunRow>,
-}
-
-/// Reads `results` once per figure: heatmaps over the first two grid axes (the worst value over the other axes and
-/// samples; a cell with a failed run has no colour), a metric-against-axis chart for one grid axis and empirical
-/// CDFs when there are random axes; `notable` ([`notable_runs`]) gives the worst and failed runs.
-pub fn sweep_data(
-    m: &Manifest,
-    results: &Path,
-    notable: (Vec<SweepRunRow>, Vec<SweepRunRow>),
-) -> Result<SweepData> {
-    let mut data = SweepData {
-        heatmaps: Vec::new(),
-        lines: Vec::new(),
-        ecdfs: Vec::new(),
-        worst: notable.0,
-        failed: notable.1,
-    };
-    let metrics = [
-        (WORST_METRIC, "steady max |e| (rad)", "steady_error", true),
-        (
-            "settling_s_0.05",
-            "settling time below 0.05 rad (s)",
-            "settling",
-            false,
-        ),
-    ];
-    if !m.grid.is_empty() {
-        let nx = m.grid[0].values.len();
-        let ny = m.grid.get(1).map_or(1, |g| g.values.len());
-        for (col, label, stem, log) in metrics {
-            // cell -> (worst value, any failure, seen)
-            let mut cells = vec![vec![(f64::NEG_INFINITY, false, false); ny]; nx];
-            let mut runs = vec![vec![Vec::new(); ny]; nx];
-            each_result(results, |cols, f| {
-                let id: u64 = f[0].parse().unwrap_or(0);
-                let (idx, _) = m.indices(id);
-                let (i, j) = (idx[0], idx.get(1).copied().unwrap_or(0));
-                let ids: &mut Vec<u64> = &mut runs[i][j];
-                ids.push(id);
-                let c = &mut cells[i][j];
-                c.2 = true;
-                if f[1] != "ok" {
-                    c.1 = true;
-                    return;
-                }
-                let v = cols
-                    .iter()
-                    .position(|h| h == col)
-                    .and_then(|k| f[k].parse::<f64>().ok())
-                    .unwrap_or(f64::NAN);
-                if v.is_nan() || v == f64::INFINITY {
-                    c.1 = true;
-                } else {
-                    c.0 = c.0.max(v);
-                }
-            })?;
-            let values: Vec<Vec<Option<f64>>> = cells
-                .iter()
-                .map(|col| {
-                    col.iter()
-                        .map(|&(v, failed, seen)| (seen && !failed).then_some(v))
-                        .collect()
-                })
-                .collect();
-            let over = if m.grid.len() > 2 || m.samples > 1 {
-                " (worst over the other axes and samples)"
-            } else {
-                ""
-            };
-            if m.grid.len() >= 2 {
-                let map = Heatmap {
-                    title: format!("{}: {label}{over}", m.name),
-                    x_label: m.grid[0].key.clone(),
-                    y_label: m.grid[1].key.clone(),
-                    value_label: label.into(),
-                    x_values: m.grid[0].values.iter().map(|s| short(s)).collect(),
-                    y_values: m.grid[1].values.iter().map(|s| short(s)).collect(),
-                    values,
-                    log,
-                    highlight: data.worst.first().map(|w| {
-                        let (idx, _) = m.indices(w.id);
-                        (idx[0], idx[1])
-                    }),
-                };
-                data.heatmaps
-                    .push((format!("heatmap_{stem}"), SweepHeatmap { map, runs }));
-            } else {
-                let xs: Vec<f64> = m.grid[0]
-                    .values
-                    .iter()
-                    .map(|s| s.parse().unwrap_or(f64::NAN))
-                    .collect();
-                if xs.iter().all(|x| x.is_finite()) {
-                    let ys: Vec<f64> = values.iter().map(|c| c[0].unwrap_or(f64::NAN)).collect();
-                    let mut chart =
-                        Chart::new(&format!("{}: {label}{over}", m.name), &m.grid[0].key, label)
-                            .line(label, xs, ys, 0, false);
-                    chart.log_y = log;
-                    data.lines.push((format!("{stem}_vs_axis"), chart));
-                }
-            }
-        }
-    }
-    if m.samples > 1 {
-        let mut steady = Vec::new();
-        let mut settle = Vec::new();
-        let mut never = 0usize;
-        let mut torque = Vec::new();
-        each_result(results, |cols, f| {
-            if f[1] != "ok" {
-                return;
-            }
-            let mut peak = f64::NEG_INFINITY;
-            for (k, c) in cols.iter().enumerate() {
-                let v: f64 = match f[k].parse() {
-                    Ok(v) => v,
-                    Err(_) => continue,
-                };
-                if c == WORST_METRIC {
-                    steady.push(v);
-                } else if c == "settling_s_0.05" {
-                    if v.is_finite() {
-                        settle.push(v);
-                    } else {
-                        never += 1;
-                    }
-                } else if c.starts_with("max_abs_torque_nm_") {
-                    peak = peak.max(v);
-                }
-            }
-            if peak.is_finite() {
-                torque.push(peak);
-            }
-        })?;
-        data.ecdfs.push((
-            "ecdf_steady_error".into(),
-            SweepEcdf {
-                title: format!("{}: steady max |e| over {} ok runs", m.name, steady.len()),
-                label: "steady max |e| (rad)".into(),
-                values: steady,
-                log: true,
-            },
-        ));
-        data.ecdfs.push((
-            "ecdf_settling".into(),
-            SweepEcdf {
-                title: format!(
-                    "{}: settling time below 0.05 rad ({} runs never settle)",
-                    m.name, never
-                ),
-                label: "settling time (s)".into(),
-                values: settle,
-                log: false,
-            },
-        ));
-        data.ecdfs.push((
-            "ecdf_max_torque".into(),
-            SweepEcdf {
-                title: format!("{}: peak torque, largest over the joints", m.name),
-                label: "max_j max |tau_j| (N m)".into(),
-                values: torque,
-                log: false,
-            },
-        ));
-    }
-    Ok(data)
-}
-
-/// Draws the figures of [`sweep_data`] into `dir` as PNG and SVG.
-pub fn sweep_figures(data: &SweepData, dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files = Vec::new();
-    for (stem, h) in &data.heatmaps {
-        files.extend(save_heatmap(&h.map, &dir.join(stem))?);
-    }
-    for (stem, c) in &data.lines {
-        files.extend(save_chart(c, &dir.join(stem), TIME_CHART)?);
-    }
-    for (stem, e) in &data.ecdfs {
-        files.extend(save_ecdf(
-            &e.title,
-            &e.label,
-            &e.values,
-            e.log,
-            &dir.join(stem),
-        )?);
-    }
-    Ok(files)
-}
-
-/// Writes the sweep's `report.html` into `dir`.
-pub fn write_sweep_report(
-    m: &Manifest,
-    data: &SweepData,
-    rerun_base: &str,
-    dir: &Path,
-) -> Result<PathBuf> {
-    let sm = m.summary.as_ref();
-    let mut summary = vec![
-        (
-            "sweep".to_string(),
-            format!("{} ({})", m.name, m.sweep_file),
-        ),
-        ("description".into(), m.description.clone()),
-        ("runs".into(), m.total_runs.to_string()),
-        ("fingerprint".into(), m.fingerprint.clone()),
-        ("seed".into(), m.seed.to_string()),
-    ];
-    for g in &m.grid {
-        summary.push((
-            format!("grid axis {}", g.key),
-            format!(
-                "{} values, {} to {}",
-                g.values.len(),
-                short(&g.values[0]),
-                short(&g.values[g.values.len() - 1])
-            ),
-        ));
-    }
-    if !m.random.is_empty() {
-        summary.push((
-            "random axes".into(),
-            format!(
-                "{} ({} samples per grid point)",
-                m.random.join(", "),
-                m.samples
-            ),
-        ));
-    }
-    if let Some(s) = sm {
-        summary.push((
-            "status".into(),
-            format!("{} ok, {} diverged, {} error", s.ok, s.diverged, s.error),
-        ));
-        if s.runs_this_invocation > 0 {
-            summary.push((
-                "throughput".into(),
-                format!(
-                    "{} runs in {:.2} s on {} threads ({:.0} runs/s)",
-                    s.runs_this_invocation, s.wall_s, s.threads, s.runs_per_s
-                ),
-            ));
-        }
-    }
-    if !m.merged_from.is_empty() {
-        summary.push(("merged from".into(), m.merged_from.join(", ")));
-    }
-    let view = SweepView {
-        name: m.name.clone(),
-        summary,
-        rerun_template: format!("{rerun_base} --only {{ID}} --out {}", dir.display()),
-        heatmaps: data.heatmaps.iter().map(|(_, h)| h.clone()).collect(),
-        ecdfs: data.ecdfs.iter().map(|(_, e)| e.clone()).collect(),
-        worst: data.worst.clone(),
-        failed: data.failed.clone(),
-        total: m.total_runs,
-    };
-    let path = dir.join("report.html");
-    armctl_report::files::write_atomic(&path, sweep_report(&view).as_bytes())?;
-    Ok(path)
-}
-
-/// A tick label of at most 6 significant digits.
-fn short(s: &str) -> String {
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() => {
-            let t = format!("{x:.4}");
-            let t = t.trim_end_matches('0').trim_end_matches('.').to_string();
-            if t.len() <= 8 {
-                t
-            } else {
-                format!("{x:.3e}")
-            }
-        }
-        _ => s.to_string(),
-    }
-}
-
-/// Writes `results.parquet` beside `results.csv` when built with the `parquet` feature.
 #[cfg(feature = "parquet")]
-fn parquet(results: &Path) -> Result<Vec<PathBuf>> {
+fn parquet(results: &Path, table: &armctl_scenario::sweep::SweepTable) -> Result<Vec<PathBuf>> {
     let out = results.with_extension("parquet");
-    armctl_report::parquet::csv_to_parquet(results, &out)?;
+    armctl_report::parquet::csv_to_parquet(results, table, &out)?;
     Ok(vec![out])
 }
 
 /// Without the `parquet` feature there is no Parquet output.
 #[cfg(not(feature = "parquet"))]
-fn parquet(_results: &Path) -> Result<Vec<PathBuf>> {
+fn parquet(_results: &Path, _table: &armctl_scenario::sweep::SweepTable) -> Result<Vec<PathBuf>> {
     Ok(Vec::new())
 }
 
@@ -811,8 +319,8 @@ fn only(
         reason: String::new(),
         metrics: Some(out_run.metrics.clone()),
         steps: out_run.stats.ode.accepted,
-    }
-    .csv_line(sweep.dof, sweep.param_names().len());
+    };
+    let row = sweep.table().row(&row);
     let mut matched = None;
     let results = sweep_dir.join("results.csv");
     if results.exists() {
@@ -886,11 +394,11 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
             bail!("`{}` is missing", s.display());
         }
     }
-    let header = first.columns.join(",");
+    let table = first.table()?;
     let results = args.out.join("results.csv");
     let counts = assemble(
         &sources,
-        &header,
+        &table,
         first.total_runs,
         |_| true,
         Duplicates::Error,
@@ -936,7 +444,7 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
     }
     let report = write_sweep_report(&m, &data, &rerun_base, &args.out)?;
     files.push(report.clone());
-    files.extend(parquet(&results)?);
+    files.extend(parquet(&results, &table)?);
     if !args.quiet {
         println!(
             "merged      {} shards of `{}`: all {} runs present exactly once",
@@ -983,7 +491,7 @@ struct PhaseTimes {
 
 fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
     let total = sweep.total();
-    let params = sweep.param_names().len();
+    let table = sweep.table();
     let start = Instant::now();
     let checksum: usize = pool.install(|| {
         (0..runs)
@@ -992,7 +500,7 @@ fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
                 || (Trajectory::default(), BuildCache::new()),
                 |(traj, cache), k| {
                     let rec = sweep.run(k % total, traj, cache);
-                    rec.csv_line(sweep.dof, params).len()
+                    table.row(&rec).len()
                 },
             )
             .sum()
@@ -1013,6 +521,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
     let mut ph = PhaseTimes::default();
     let mut traj = Trajectory::default();
     let mut cache = BuildCache::new();
+    let table = sweep.table();
     let n = args.runs.min(500);
     for k in 0..n {
         let id = k % total;
@@ -1032,7 +541,7 @@ pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
                 metrics: setup.metrics_of(&traj),
                 steps: stats.ode.accepted,
             };
-            std::hint::black_box(rec.csv_line(sweep.dof, sweep.param_names().len()));
+            std::hint::black_box(table.row(&rec));
         }
         let t4 = Instant::now();
         ph.scenario += (t1 - t0).as_secs_f64();

@@ -5,7 +5,7 @@ use super::plan::{
     hash3, open_unit, split_id, Distribution, GridAxis, Point, RandomAxis, Sampling, TAG_DRAW,
     TAG_LHS, TAG_SEED,
 };
-use super::table::{num_value, RunRecord, Status};
+use super::table::{num_value, RunRecord, Status, SweepTable};
 use super::{Sweep, SweepError, MAX_RUNS};
 use crate::schema::{GainSpec, Scenario, BUILTIN};
 use crate::{BuildCache, ScenarioError};
@@ -387,6 +387,24 @@ impl Sweep {
     /// merged only when their fingerprints agree.
     pub fn fingerprint(&self) -> String {
         format!("{:016x}", self.fingerprint)
+    }
+
+    /// The results table of this sweep (its columns; one row per run).
+    pub fn table(&self) -> SweepTable {
+        let params: Vec<(String, bool)> = self
+            .grid
+            .iter()
+            .map(|g| {
+                let numeric = g.values.iter().all(|v| v.is_float() || v.is_integer());
+                (g.key.as_str().to_string(), numeric)
+            })
+            .chain(
+                self.random
+                    .iter()
+                    .map(|r| (r.key.as_str().to_string(), true)),
+            )
+            .collect();
+        SweepTable::new(&params, self.dof)
     }
 
     /// The axis keys, grid axes first.

@@ -38,7 +38,10 @@ pub use keypath::KeyPath;
 pub use plan::{
     normal_quantile, split_id, Distribution, GridAxis, Point, RandomAxis, Sampling, Shard,
 };
-pub use table::{csv_field, fmt_f64, value_text, RunRecord, Status};
+pub use table::{
+    csv_field, fmt_f64, settling_column, split_csv, value_text, ColumnKind, RunRecord, Status,
+    SweepTable, ERROR_PEAK, REASON, RUN_ID, SEED, STATUS, STEADY_MAX_ERROR, STEPS, TORQUE_PEAK,
+};
 
 use std::path::PathBuf;
 
@@ -320,14 +323,14 @@ mod tests {
         let s = sweep("[[grid]]\nkey = \"simulation.t_end\"\nvalues = [0.2, -1.0]\n");
         let mut traj = Trajectory::default();
         let mut cache = BuildCache::new();
-        let cols = s.columns().len();
+        let cols = s.table().width();
         let ok = s.run(0, &mut traj, &mut cache);
         assert_eq!(ok.status, Status::Ok);
         let bad = s.run(1, &mut traj, &mut cache);
         assert_eq!(bad.status, Status::Error);
         assert!(bad.reason.contains("t_end"), "{}", bad.reason);
         for r in [ok, bad] {
-            let line = r.csv_line(s.dof, 1);
+            let line = s.table().row(&r);
             let mut quoted = false;
             let n = 1 + line
                 .chars()

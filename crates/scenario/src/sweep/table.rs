@@ -1,7 +1,8 @@
-//! The results table of a sweep: its columns and one row per run.
+//! The results table of a sweep: [`SweepTable`] owns its columns, writes one row per run and reads rows back.
+//! Journals, the assembled `results.csv`, shard merging, the manifest, the figures and the Parquet file all go
+//! through it, by column name, never by position.
 
 use super::plan::Point;
-use super::Sweep;
 use armctl_sim::metrics::{threshold_key, Metrics, SETTLING_THRESHOLDS};
 
 /// How a run ended.
@@ -80,57 +81,171 @@ pub fn csv_field(s: &str) -> String {
     }
 }
 
-impl Sweep {
-    /// The header of the results table.
-    pub fn columns(&self) -> Vec<String> {
-        let n = self.dof;
-        let mut c: Vec<String> = vec!["run_id".into(), "status".into(), "reason".into()];
-        c.extend(self.param_names());
-        c.push("seed".into());
-        for h in SETTLING_THRESHOLDS {
-            c.push(format!("settling_s_{}", threshold_key(h)));
-        }
-        let per = |c: &mut Vec<String>, name: &str| {
-            for j in 1..=n {
-                c.push(format!("{name}_{j}"));
-            }
-        };
-        per(&mut c, "max_abs_error_rad");
-        c.push("steady_rms_error_norm_rad".into());
-        c.push("steady_max_error_norm_rad".into());
-        per(&mut c, "steady_max_abs_error_rad");
-        c.push("steady_max_velocity_error_norm_rad_s".into());
-        c.push("steady_max_cartesian_error_m".into());
-        per(&mut c, "max_abs_torque_nm");
-        per(&mut c, "time_saturated_s");
-        c.push("final_lyapunov".into());
-        c.push("final_error_norm_rad".into());
-        c.push("steps".into());
-        c
-    }
+/// Name of the run id column.
+pub const RUN_ID: &str = "run_id";
+/// Name of the status column.
+pub const STATUS: &str = "status";
+/// Name of the reason column.
+pub const REASON: &str = "reason";
+/// Name of the noise seed column.
+pub const SEED: &str = "seed";
+/// Name of the accepted-steps column.
+pub const STEPS: &str = "steps";
+/// The steady max |e| column (the metric "worst run" and the heatmaps use).
+pub const STEADY_MAX_ERROR: &str = "steady_max_error_norm_rad";
+/// The per-joint peak torque columns (`max_abs_torque_nm_<j>`).
+pub const TORQUE_PEAK: &str = "max_abs_torque_nm";
+/// The per-joint peak error columns (`max_abs_error_rad_<j>`), one per joint.
+pub const ERROR_PEAK: &str = "max_abs_error_rad";
+
+/// The settling-time column of a threshold (`settling_s_0.05`).
+pub fn settling_column(threshold: f64) -> String {
+    format!("settling_s_{}", threshold_key(threshold))
 }
 
-impl RunRecord {
-    /// The row of the results table (no line break), in [`Sweep::columns`] order; metrics are empty unless ok,
-    /// a settling time that never happened is `inf`.
-    pub fn csv_line(&self, dof: usize, params: usize) -> String {
-        let mut f: Vec<String> = Vec::with_capacity(40);
-        f.push(self.point.id.to_string());
-        f.push(self.status.as_str().into());
-        f.push(csv_field(&self.reason));
-        for a in 0..params {
+/// Per-joint metric columns, in table order: `(name, value of joint j)`.
+type PerJointMetric = (&'static str, fn(&Metrics) -> &[f64]);
+
+const PER_JOINT_A: [PerJointMetric; 1] = [(ERROR_PEAK, |m| &m.max_abs_error_rad)];
+const PER_JOINT_B: [PerJointMetric; 1] =
+    [("steady_max_abs_error_rad", |m| &m.steady.max_abs_error_rad)];
+const PER_JOINT_C: [PerJointMetric; 2] = [
+    (TORQUE_PEAK, |m| &m.max_abs_torque_nm),
+    ("time_saturated_s", |m| &m.time_saturated_s),
+];
+
+/// What a column holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// A whole number (run id, seed, steps).
+    Count,
+    /// The run's status.
+    Status,
+    /// Free text (the reason; a grid axis of strings).
+    Text,
+    /// A number (`inf` for a settling time that never happened).
+    Number,
+}
+
+/// The columns of a sweep's results table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepTable {
+    names: Vec<String>,
+    kinds: Vec<ColumnKind>,
+    params: usize,
+    dof: usize,
+}
+
+impl SweepTable {
+    /// The table of a sweep with axis keys `params` (each `true` when its values are numbers) and `dof` joints:
+    /// `run_id, status, reason, <axes>, seed, settling_s_<h>..., per-joint and scalar metrics, steps`.
+    pub fn new(params: &[(String, bool)], dof: usize) -> Self {
+        let mut names: Vec<String> = vec![RUN_ID.into(), STATUS.into(), REASON.into()];
+        let mut kinds = vec![ColumnKind::Count, ColumnKind::Status, ColumnKind::Text];
+        for (p, numeric) in params {
+            names.push(p.clone());
+            kinds.push(if *numeric {
+                ColumnKind::Number
+            } else {
+                ColumnKind::Text
+            });
+        }
+        names.push(SEED.into());
+        kinds.push(ColumnKind::Count);
+        let mut num = |names: &mut Vec<String>, name: String| {
+            names.push(name);
+            kinds.push(ColumnKind::Number);
+        };
+        for h in SETTLING_THRESHOLDS {
+            num(&mut names, settling_column(h));
+        }
+        let per =
+            |names: &mut Vec<String>, num: &mut dyn FnMut(&mut Vec<String>, String), name: &str| {
+                for j in 1..=dof {
+                    num(names, format!("{name}_{j}"));
+                }
+            };
+        for (name, _) in PER_JOINT_A {
+            per(&mut names, &mut num, name);
+        }
+        num(&mut names, "steady_rms_error_norm_rad".into());
+        num(&mut names, STEADY_MAX_ERROR.into());
+        for (name, _) in PER_JOINT_B {
+            per(&mut names, &mut num, name);
+        }
+        num(&mut names, "steady_max_velocity_error_norm_rad_s".into());
+        num(&mut names, "steady_max_cartesian_error_m".into());
+        for (name, _) in PER_JOINT_C {
+            per(&mut names, &mut num, name);
+        }
+        num(&mut names, "final_lyapunov".into());
+        num(&mut names, "final_error_norm_rad".into());
+        names.push(STEPS.into());
+        kinds.push(ColumnKind::Count);
+        Self {
+            names,
+            kinds,
+            params: params.len(),
+            dof,
+        }
+    }
+
+    /// The column names, in order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The header line.
+    pub fn header(&self) -> String {
+        self.names.join(",")
+    }
+
+    /// The number of columns.
+    pub fn width(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Position of the column `name`.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// What column `k` holds.
+    pub fn kind(&self, k: usize) -> ColumnKind {
+        self.kinds[k]
+    }
+
+    /// The joint count the table was made for.
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// Positions of the axis columns.
+    pub fn param_columns(&self) -> std::ops::Range<usize> {
+        3..3 + self.params
+    }
+
+    /// The row of `rec` (no line break), in column order; metrics are empty unless ok, a settling time that
+    /// never happened is `inf`.
+    pub fn row(&self, rec: &RunRecord) -> String {
+        let dof = self.dof;
+        let mut f: Vec<String> = Vec::with_capacity(self.width());
+        f.push(rec.point.id.to_string());
+        f.push(rec.status.as_str().into());
+        f.push(csv_field(&rec.reason));
+        for a in 0..self.params {
             f.push(
-                self.point
+                rec.point
                     .values
                     .get(a)
                     .map(|v| csv_field(&value_text(v)))
                     .unwrap_or_default(),
             );
         }
-        f.push(self.point.seed.to_string());
-        let metric_cols = SETTLING_THRESHOLDS.len() + 4 * dof + 7;
-        match &self.metrics {
-            None => f.extend(std::iter::repeat_n(String::new(), metric_cols)),
+        f.push(rec.point.seed.to_string());
+        let metric_cols = self.width() - f.len() - 1;
+        match &rec.metrics {
+            None => f.extend(std::iter::repeat_n(String::new(), metric_cols + 1)),
             Some(m) => {
                 for h in SETTLING_THRESHOLDS {
                     f.push(match m.settling_time_s.get(&threshold_key(h)) {
@@ -143,19 +258,111 @@ impl RunRecord {
                         f.push(v.get(j).map(|x| fmt_f64(*x)).unwrap_or_default());
                     }
                 };
-                per(&mut f, &m.max_abs_error_rad);
+                for (_, get) in PER_JOINT_A {
+                    per(&mut f, get(m));
+                }
                 f.push(fmt_f64(m.steady.rms_error_norm_rad));
                 f.push(fmt_f64(m.steady.max_error_norm_rad));
-                per(&mut f, &m.steady.max_abs_error_rad);
+                for (_, get) in PER_JOINT_B {
+                    per(&mut f, get(m));
+                }
                 f.push(fmt_f64(m.steady.max_velocity_error_norm_rad_s));
                 f.push(fmt_f64(m.steady.max_cartesian_error_m));
-                per(&mut f, &m.max_abs_torque_nm);
-                per(&mut f, &m.time_saturated_s);
+                for (_, get) in PER_JOINT_C {
+                    per(&mut f, get(m));
+                }
                 f.push(fmt_f64(m.final_lyapunov));
                 f.push(fmt_f64(m.final_error_norm_rad));
-                f.push(self.steps.to_string());
+                f.push(rec.steps.to_string());
             }
         }
+        debug_assert_eq!(f.len(), self.width());
         f.join(",")
+    }
+
+    /// The fields of one row (`line` without its line break).
+    ///
+    /// # Errors
+    /// A message when a quote is left open or the row does not have one field per column.
+    pub fn fields(&self, line: &str) -> Result<Vec<String>, String> {
+        let f = split_csv(line).ok_or_else(|| "a quoted field is not closed".to_string())?;
+        if f.len() != self.width() {
+            return Err(format!(
+                "{} fields instead of the {} columns of the table",
+                f.len(),
+                self.width()
+            ));
+        }
+        Ok(f)
+    }
+}
+
+/// Splits one CSV line into fields (double quotes as in RFC 4180); `None` when a quote is left open.
+pub fn split_csv(line: &str) -> Option<Vec<String>> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut chars = line.chars().peekable();
+    let mut quoted = false;
+    while let Some(c) = chars.next() {
+        if quoted {
+            if c == '"' {
+                if chars.peek() == Some(&'"') {
+                    cur.push('"');
+                    chars.next();
+                } else {
+                    quoted = false;
+                }
+            } else {
+                cur.push(c);
+            }
+        } else if c == '"' {
+            quoted = true;
+        } else if c == ',' {
+            out.push(std::mem::take(&mut cur));
+        } else {
+            cur.push(c);
+        }
+    }
+    if quoted {
+        return None;
+    }
+    out.push(cur);
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_split_handles_quotes() {
+        let f = split_csv(r#"1,error,"bad, very ""bad""",3"#).unwrap();
+        assert_eq!(f, vec!["1", "error", r#"bad, very "bad""#, "3"]);
+        assert!(split_csv(r#"1,"open"#).is_none());
+    }
+
+    #[test]
+    fn the_table_names_every_column_once_with_its_kind() {
+        let t = SweepTable::new(
+            &[
+                ("controller.type".into(), false),
+                ("initial.q[0]".into(), true),
+            ],
+            2,
+        );
+        let mut names = t.names().to_vec();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), t.width(), "no column twice");
+        assert_eq!(
+            t.kind(t.index("controller.type").unwrap()),
+            ColumnKind::Text
+        );
+        assert_eq!(t.kind(t.index("initial.q[0]").unwrap()), ColumnKind::Number);
+        assert_eq!(t.kind(t.index(STEPS).unwrap()), ColumnKind::Count);
+        assert_eq!(t.param_columns(), 3..5);
+        assert!(
+            t.index("max_abs_torque_nm_2").is_some() && t.index("max_abs_torque_nm_3").is_none()
+        );
     }
 }
