@@ -38,6 +38,7 @@ produce() {
     "$bin" certify "$s" --json --no-figures --out "$out/certify-$n" > "$out/certify-$n.json"
   done
   "$bin" certify --simulate --json --no-figures --out "$out/certify-sim" > "$out/certify-sim.json"
+  rm -f "$out/certify-sim/report.html"
   "$bin" compare -q --no-figures --out "$out/compare"
   find "$out/compare" -name report.html -delete
   "$bin" check-model --json > "$out/check-model-thesis.json"

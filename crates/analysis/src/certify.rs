@@ -14,7 +14,7 @@ use crate::evidence::{check_run, Evidence, Series, SetPointFunction, Stated};
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::ControlLaw;
 use armctl_dynamics::planar2::Planar2;
-use armctl_dynamics::{Dynamics, JointKind};
+use armctl_dynamics::{Dynamics, JointType};
 use armctl_scenario::{ArmSetup, ArmVisitor, Scenario};
 use armctl_sim::Trajectory;
 use serde::Serialize;
@@ -468,7 +468,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     let set_point = reference.is_set_point();
     let arm = &s.plant;
     // Applicability (docs/theory.md §1 and §13). The set-point results admit viscous damping (docs/theory.md 9.1, 9.2).
-    let revolute = arm.joint_kinds().iter().all(|k| *k == JointKind::Revolute);
+    let revolute = arm.joint_kinds().iter().all(|k| *k == JointType::Revolute);
     let admits_viscous = set_point
         && matches!(
             law,

@@ -581,12 +581,7 @@ pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 
 /// Five significant digits, for method strings.
 fn fmt_sig(x: f64) -> String {
-    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) {
-        format!("{x:.4e}")
-    } else {
-        let digits = (4 - x.abs().max(1e-300).log10().floor() as i32).clamp(0, 8) as usize;
-        format!("{x:.digits$}")
-    }
+    armctl_sim::format::sig(x, 5)
 }
 
 /// The Gamma-bound `sqrt(sum_k |Gamma_k(q)|_2^2)` on `k_C` at one configuration, `(Gamma_k)_ij = c_ijk`.

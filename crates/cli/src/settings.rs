@@ -1,28 +1,12 @@
 //! Resolves a scenario argument and the command-line overrides into a [`Scenario`], in one place.
 
 use crate::args::Overrides;
-use anyhow::{bail, Context, Result};
-use armctl_scenario::{GainSpec, Scenario, BUILTIN};
-use std::path::Path;
+use anyhow::{Context, Result};
+use armctl_scenario::{GainSpec, Scenario};
 
 /// Loads the scenario named by `arg` (a file, or a built-in name; `None` = the thesis scenario).
 pub fn load(arg: Option<&str>) -> Result<Scenario> {
-    let arg = arg.unwrap_or("thesis");
-    let path = Path::new(arg);
-    if path.exists() {
-        return Ok(Scenario::from_file(path)?);
-    }
-    if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == arg) {
-        return Ok(Scenario::from_toml(
-            text,
-            &format!("built-in scenario `{name}`"),
-        )?);
-    }
-    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-    bail!(
-        "no scenario file `{arg}`, and no built-in scenario of that name (built-in: {})",
-        names.join(", ")
-    )
+    Ok(Scenario::load(arg.unwrap_or("thesis"))?)
 }
 
 fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {

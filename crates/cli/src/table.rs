@@ -62,14 +62,7 @@ impl Table {
 
 /// A number in engineering-friendly form: 4 significant digits, scientific when very small or large.
 pub fn num(x: f64) -> String {
-    if x == 0.0 {
-        "0".into()
-    } else if !(1e-3..1e5).contains(&x.abs()) {
-        format!("{x:.3e}")
-    } else {
-        let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
-        format!("{x:.digits$}")
-    }
+    armctl_sim::format::sig(x, 4)
 }
 
 /// An optional time, `never` when absent.

@@ -24,10 +24,10 @@ pub use reference::{RefSample, Reference};
 #[non_exhaustive]
 pub enum ControlError {
     /// A gain matrix is not symmetric positive definite.
-    #[error("`{key}` must be symmetric positive definite: {reason}")]
+    #[error("`{name}` must be symmetric positive definite: {reason}")]
     Gain {
-        /// The scenario key of the gain (`controller.kp`, `controller.kd`).
-        key: String,
+        /// Which gain: `Kp` or `Kd`.
+        name: String,
         /// What is wrong with it.
         reason: String,
     },
@@ -66,10 +66,10 @@ pub enum ControlError {
         reason: String,
     },
     /// A reference parameter is invalid.
-    #[error("invalid reference parameter `{key}`: {reason}")]
+    #[error("invalid reference parameter `{name}`: {reason}")]
     Parameter {
-        /// The scenario key.
-        key: String,
+        /// The parameter's name in the constructor that rejects it (`radius`, `duration`, `max_spacing`, ...).
+        name: String,
         /// Why it is rejected.
         reason: String,
     },

@@ -72,15 +72,12 @@ fn law_names_round_trip_and_unknown_names_list_the_choices() {
 }
 
 #[test]
-fn non_positive_or_asymmetric_gains_are_rejected_by_key() {
+fn non_positive_or_asymmetric_gains_are_rejected_by_name() {
     let err = Gains::diagonal(&Vector2::new(800.0, 0.0), &Vector2::new(140.0, 120.0)).unwrap_err();
     let msg = err.to_string();
-    assert!(
-        msg.contains("controller.kp") && msg.contains("joint 2"),
-        "{msg}"
-    );
+    assert!(msg.contains("`Kp`") && msg.contains("joint 2"), "{msg}");
     let err = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(-1.0, 120.0)).unwrap_err();
-    assert!(err.to_string().contains("controller.kd"), "{err}");
+    assert!(err.to_string().contains("`Kd`"), "{err}");
     let asym = nalgebra::Matrix2::new(800.0, 10.0, 0.0, 600.0);
     let err = Gains::new(asym, asym.transpose() + asym).unwrap_err();
     assert!(err.to_string().contains("not symmetric"), "{err}");

@@ -90,14 +90,7 @@ pub enum DynamicsError {
     },
 }
 
-/// Kind of a joint, as needed by analyses that only hold for some joint types.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum JointKind {
-    /// Rotation about an axis (revolute or continuous).
-    Revolute,
-    /// Translation along an axis.
-    Prismatic,
-}
+pub use model::JointType;
 
 /// The model's own joint friction, per joint: `F_j(v) = viscous_j v_j + coulomb_j sgn_eps(v_j)` (see
 /// [`viscous_coulomb`]). From the 2-link arm's `viscous`, `coulomb` and `coulomb_smoothing`, or URDF
@@ -170,7 +163,7 @@ pub trait Dynamics<const N: usize>: Send + Sync {
     fn name(&self) -> &str;
 
     /// Joint kinds, in joint order.
-    fn joint_kinds(&self) -> [JointKind; N];
+    fn joint_kinds(&self) -> [JointType; N];
 
     /// Joint-space inertia `M(q)` (N x N, symmetric positive definite).
     fn mass_matrix(&self, ws: &mut Self::Workspace, q: &VecN<N>) -> MatN<N>;

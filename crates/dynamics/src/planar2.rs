@@ -11,7 +11,7 @@
 //!
 //! This is both the fast path for the thesis scenario and the test oracle for the general engine.
 
-use crate::{Dynamics, DynamicsError, JointKind, MatN, VecN};
+use crate::{Dynamics, DynamicsError, JointType, MatN, VecN};
 use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -427,8 +427,8 @@ impl Dynamics<2> for Planar2 {
         "planar2"
     }
 
-    fn joint_kinds(&self) -> [JointKind; 2] {
-        [JointKind::Revolute; 2]
+    fn joint_kinds(&self) -> [JointType; 2] {
+        [JointType::Revolute; 2]
     }
 
     #[inline]

@@ -10,7 +10,7 @@ use crate::algorithms::crba::crba;
 use crate::algorithms::kinematics::{forward_kinematics, frame_pose};
 use crate::algorithms::rnea::{gravity, nonlinear_effects};
 use crate::model::{Data, JointType, Model};
-use crate::{Dynamics, DynamicsError, JointKind, MatN, VecN};
+use crate::{Dynamics, DynamicsError, MatN, VecN};
 use nalgebra::Vector3;
 
 /// A general arm with `N` joints.
@@ -115,11 +115,8 @@ impl<const N: usize> Dynamics<N> for UrdfArm<N> {
         &self.model.name
     }
 
-    fn joint_kinds(&self) -> [JointKind; N] {
-        std::array::from_fn(|i| match self.model.joints[i].kind {
-            JointType::Revolute => JointKind::Revolute,
-            JointType::Prismatic => JointKind::Prismatic,
-        })
+    fn joint_kinds(&self) -> [JointType; N] {
+        std::array::from_fn(|i| self.model.joints[i].kind)
     }
 
     fn mass_matrix(&self, ws: &mut Data, q: &VecN<N>) -> MatN<N> {

@@ -106,19 +106,7 @@ fn hex(c: usize) -> String {
 }
 
 fn fmt_num(v: f64) -> String {
-    if !v.is_finite() {
-        return format!("{v}");
-    }
-    if v == 0.0 {
-        return "0".into();
-    }
-    let a = v.abs();
-    if !(1e-3..1e5).contains(&a) {
-        format!("{v:.3e}")
-    } else {
-        let s = format!("{v:.4}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    }
+    armctl_sim::format::sig_trimmed(v, 4)
 }
 
 /// "Nice" tick values covering `[lo, hi]`.

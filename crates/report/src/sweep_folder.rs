@@ -579,18 +579,10 @@ pub fn write_sweep_report(
     Ok(path)
 }
 
-/// A tick label of at most 6 significant digits.
+/// A tick label: 4 significant digits.
 fn short(s: &str) -> String {
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() => {
-            let t = format!("{x:.4}");
-            let t = t.trim_end_matches('0').trim_end_matches('.').to_string();
-            if t.len() <= 8 {
-                t
-            } else {
-                format!("{x:.3e}")
-            }
-        }
+        Ok(x) if x.is_finite() => armctl_sim::format::sig_trimmed(x, 4),
         _ => s.to_string(),
     }
 }

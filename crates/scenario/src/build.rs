@@ -512,12 +512,22 @@ impl Scenario {
             let start = exact.sample(0.0);
             let description = exact.describe();
             let reference = if self.simulation.reference_table && !exact.is_set_point() {
-                LoopReference::Table(Tabulated::new(
-                    exact,
-                    0.0,
-                    cfg.t_end,
-                    self.simulation.reference_table_dt,
-                )?)
+                LoopReference::Table(
+                    Tabulated::new(exact, 0.0, cfg.t_end, self.simulation.reference_table_dt)
+                        .map_err(|e| match e {
+                            armctl_control::ControlError::Parameter { name, reason }
+                                if name == "max_spacing" =>
+                            {
+                                invalid("simulation.reference_table_dt", reason)
+                            }
+                            armctl_control::ControlError::Parameter { name, reason }
+                                if name == "t1" =>
+                            {
+                                invalid("simulation.t_end", reason)
+                            }
+                            other => other.into(),
+                        })?,
+                )
             } else {
                 LoopReference::Exact(exact)
             };

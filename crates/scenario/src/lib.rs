@@ -52,12 +52,35 @@ pub enum ScenarioError {
     /// The robot model is invalid.
     #[error("robot: {0}")]
     Robot(#[from] DynamicsError),
-    /// The controller or reference is invalid.
+    /// The controller or reference is invalid (parameter errors become [`ScenarioError::Invalid`] with their
+    /// scenario key).
     #[error(transparent)]
-    Control(#[from] ControlError),
+    Control(ControlError),
     /// A simulation setting is invalid.
     #[error(transparent)]
     Sim(#[from] SimError),
+}
+
+impl From<ControlError> for ScenarioError {
+    /// Names the scenario key of a rejected parameter: a gain's `controller.kp` / `controller.kd`, a reference
+    /// parameter's `reference.<name>` (the reference table's spacing and horizon are mapped where the table is
+    /// built).
+    fn from(e: ControlError) -> Self {
+        match e {
+            ControlError::Gain { name, reason } => invalid(
+                &format!("controller.{}", name.to_lowercase()),
+                format!("must be symmetric positive definite: {reason}"),
+            ),
+            ControlError::Parameter { name, reason } if name == "parameters" => {
+                invalid("reference", reason)
+            }
+            ControlError::Parameter { name, reason } if name == "model" => invalid("robot", reason),
+            ControlError::Parameter { name, reason } => {
+                invalid(&format!("reference.{name}"), reason)
+            }
+            other => ScenarioError::Control(other),
+        }
+    }
 }
 
 pub(crate) fn invalid(key: &str, reason: impl Into<String>) -> ScenarioError {

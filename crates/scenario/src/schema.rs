@@ -206,6 +206,19 @@ impl<'de> Deserialize<'de> for GainSpec {
     }
 }
 
+impl GainSpec {
+    /// Multiplies every entry by `s` (a uniform gain scale: sweeps' `controller.kp_scale`, `certify --scale`).
+    pub fn scale(&mut self, s: f64) {
+        if s == 1.0 {
+            return;
+        }
+        match self {
+            GainSpec::Diagonal(v) => v.iter_mut().for_each(|x| *x *= s),
+            GainSpec::Full(rows) => rows.iter_mut().flatten().for_each(|x| *x *= s),
+        }
+    }
+}
+
 /// `[controller]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -471,22 +484,68 @@ impl Scenario {
     }
 
     /// The scenario named `arg`: a file when one exists at that path (relative paths inside it resolve against
-    /// its folder), else a built-in scenario of that name (`thesis`).
+    /// its folder), else a built-in scenario of that name (`thesis`); see [`locate`].
     ///
     /// # Errors
     /// [`ScenarioError::Parse`] naming the file, or listing the built-in names when neither exists.
     pub fn load(arg: &str) -> Result<Self, ScenarioError> {
-        let path = Path::new(arg);
-        if path.exists() {
-            return Self::from_file(path);
-        }
-        if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == arg) {
-            return Self::from_toml(text, &format!("built-in scenario `{name}`"));
-        }
-        let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-        Err(ScenarioError::Parse(format!(
-            "no scenario file `{arg}`, and no built-in scenario of that name (built-in: {})",
-            names.join(", ")
-        )))
+        let src = locate(arg, None)?;
+        let mut sc = Self::from_toml(&src.text, &src.label)?;
+        sc.base_dir = src.dir;
+        Ok(sc)
     }
+}
+
+/// A scenario's text and where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    /// The TOML text.
+    pub text: String,
+    /// The folder relative paths inside it resolve against (`None` for a built-in scenario).
+    pub dir: Option<PathBuf>,
+    /// How errors name it (the file's path, or "built-in scenario `thesis`").
+    pub label: String,
+}
+
+/// The built-in scenario called `name`, if any.
+pub fn builtin(name: &str) -> Option<&'static str> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// Finds the scenario `name`: the file `dir/name` (or `name` itself without `dir`) when it exists, else the
+/// built-in scenario of that name. The one lookup every command and sweep file uses.
+///
+/// # Errors
+/// [`ScenarioError::Parse`] when the file cannot be read, or when there is neither a file nor a built-in scenario
+/// of that name (the message lists the built-in ones and says that paths are relative to `dir`).
+pub fn locate(name: &str, dir: Option<&Path>) -> Result<Source, ScenarioError> {
+    let candidate = dir.map_or_else(|| PathBuf::from(name), |d| d.join(name));
+    if candidate.exists() {
+        let text = std::fs::read_to_string(&candidate).map_err(|e| {
+            ScenarioError::Parse(format!("cannot read `{}`: {e}", candidate.display()))
+        })?;
+        return Ok(Source {
+            text,
+            dir: candidate.parent().map(Path::to_path_buf),
+            label: candidate.display().to_string(),
+        });
+    }
+    if let Some(text) = builtin(name) {
+        return Ok(Source {
+            text: text.to_string(),
+            dir: None,
+            label: format!("built-in scenario `{name}`"),
+        });
+    }
+    let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+    Err(ScenarioError::Parse(format!(
+        "no scenario file `{}`{}, and no built-in scenario `{name}` (built-in: {})",
+        candidate.display(),
+        if dir.is_some() {
+            " (paths are relative to the folder of the file that names them)"
+        } else {
+            ""
+        },
+        names.join(", ")
+    )))
 }

@@ -11,17 +11,9 @@ use armctl_analysis::evidence::Verdict;
 use armctl_report::files::write_json;
 use armctl_report::html::{CertificateView, Kind};
 use armctl_report::plots::{save_chart, Chart, TIME_CHART};
-use armctl_scenario::GainSpec;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-fn scale_gain(g: &mut GainSpec, s: f64) {
-    match g {
-        GainSpec::Diagonal(d) => d.iter_mut().for_each(|x| *x *= s),
-        GainSpec::Full(rows) => rows.iter_mut().flatten().for_each(|x| *x *= s),
-    }
-}
 
 /// The terminal report.
 pub fn render(r: &CertifyReport) -> String {
@@ -334,8 +326,8 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         if !(s > 0.0 && s.is_finite()) {
             bail!("`--scale` must be positive, got {s}");
         }
-        scale_gain(&mut sc.controller.kp, s);
-        scale_gain(&mut sc.controller.kd, s);
+        sc.controller.kp.scale(s);
+        sc.controller.kd.scale(s);
     }
     let d = Knobs::default();
     let knobs = Knobs {

@@ -30,13 +30,13 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
             BenchCommand::Sweep(a) => sweep::bench(a),
         },
         Command::Scenario { name } => {
-            let text = armctl_scenario::BUILTIN
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(_, t)| *t)
-                .ok_or_else(|| {
-                    anyhow::anyhow!("no built-in scenario `{name}` (built-in: thesis)")
-                })?;
+            let text = armctl_scenario::schema::builtin(&name).ok_or_else(|| {
+                let names: Vec<&str> = armctl_scenario::BUILTIN.iter().map(|(n, _)| *n).collect();
+                anyhow::anyhow!(
+                    "no built-in scenario `{name}` (built-in: {})",
+                    names.join(", ")
+                )
+            })?;
             print!("{text}");
             Ok(ExitCode::SUCCESS)
         }

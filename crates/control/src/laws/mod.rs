@@ -30,11 +30,11 @@ impl<const N: usize> Gains<N> {
     /// Validates and stores the gains.
     ///
     /// # Errors
-    /// [`ControlError::Gain`] naming `controller.kp` or `controller.kd` when a matrix is not finite, not symmetric
+    /// [`ControlError::Gain`] naming `Kp` or `Kd` when a matrix is not finite, not symmetric
     /// or not positive definite.
     pub fn new(kp: MatN<N>, kd: MatN<N>) -> Result<Self, ControlError> {
-        check_spd("controller.kp", &kp)?;
-        check_spd("controller.kd", &kd)?;
+        check_spd("Kp", &kp)?;
+        check_spd("Kd", &kd)?;
         Ok(Self { kp, kd })
     }
 
@@ -55,9 +55,9 @@ impl<const N: usize> Gains<N> {
     }
 }
 
-fn check_spd<const N: usize>(key: &str, m: &MatN<N>) -> Result<(), ControlError> {
+fn check_spd<const N: usize>(name: &str, m: &MatN<N>) -> Result<(), ControlError> {
     let err = |reason: String| ControlError::Gain {
-        key: key.to_string(),
+        name: name.to_string(),
         reason,
     };
     if m.iter().any(|x| !x.is_finite()) {

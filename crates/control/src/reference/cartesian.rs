@@ -38,7 +38,7 @@ impl CircleSpec {
         let w_perp = w - u * (u.dot(&w) / (un * un));
         if !(un > 1e-12 && w_perp.norm() > 1e-9 * w.norm().max(1e-300)) {
             return Err(ControlError::Parameter {
-                key: "reference.axes".into(),
+                name: "axes".into(),
                 reason: "the two axes must be non-zero and not parallel".into(),
             });
         }
@@ -79,13 +79,13 @@ pub fn circle_ik_table<const N: usize>(
 ) -> Result<Tabulated<N>, ControlError> {
     if !(spec.radius > 0.0 && spec.radius.is_finite()) {
         return Err(ControlError::Parameter {
-            key: "reference.radius".into(),
+            name: "radius".into(),
             reason: format!("must be positive, got {}", spec.radius),
         });
     }
     if model.nv() != N {
         return Err(ControlError::Parameter {
-            key: "robot".into(),
+            name: "model".into(),
             reason: format!("the model has {} joints, expected {N}", model.nv()),
         });
     }

@@ -59,20 +59,20 @@ impl PlanarCircle {
             && params.phase.is_finite();
         if !finite {
             return Err(ControlError::Parameter {
-                key: "reference".into(),
+                name: "parameters".into(),
                 reason: "center, radius, frequency_hz and phase must be finite".into(),
             });
         }
         if params.radius <= 0.0 {
             return Err(ControlError::Parameter {
-                key: "reference.radius".into(),
+                name: "radius".into(),
                 reason: format!("must be positive, got {}", params.radius),
             });
         }
         let d = Vector2::from(params.center).norm();
         if (d - params.radius).abs() <= 1e-12 * params.radius {
             return Err(ControlError::Parameter {
-                key: "reference.center".into(),
+                name: "center".into(),
                 reason: "the circle passes through the shoulder joint (a singular point)".into(),
             });
         }

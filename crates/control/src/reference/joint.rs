@@ -59,21 +59,21 @@ impl<const N: usize> JointSinusoid<N> {
         phase: VecN<N>,
     ) -> Result<Self, ControlError> {
         for (key, v) in [
-            ("reference.offset", &offset),
-            ("reference.amplitude", &amplitude),
-            ("reference.frequency_hz", &frequency_hz),
-            ("reference.phase", &phase),
+            ("offset", &offset),
+            ("amplitude", &amplitude),
+            ("frequency_hz", &frequency_hz),
+            ("phase", &phase),
         ] {
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(ControlError::Parameter {
-                    key: key.into(),
+                    name: key.into(),
                     reason: "entries must be finite".into(),
                 });
             }
         }
         if frequency_hz.iter().any(|&f| f < 0.0) {
             return Err(ControlError::Parameter {
-                key: "reference.frequency_hz".into(),
+                name: "frequency_hz".into(),
                 reason: "frequencies must be non-negative".into(),
             });
         }
@@ -165,13 +165,13 @@ impl<const N: usize> Quintic<N> {
     ) -> Result<Self, ControlError> {
         if !(duration > 0.0 && duration.is_finite()) {
             return Err(ControlError::Parameter {
-                key: "reference.duration".into(),
+                name: "duration".into(),
                 reason: format!("must be positive and finite, got {duration}"),
             });
         }
         if !t_start.is_finite() || start.iter().chain(goal.iter()).any(|x| !x.is_finite()) {
             return Err(ControlError::Parameter {
-                key: "reference".into(),
+                name: "parameters".into(),
                 reason: "start, goal and t_start must be finite".into(),
             });
         }

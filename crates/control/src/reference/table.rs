@@ -57,13 +57,13 @@ impl<const N: usize> Tabulated<N> {
     ) -> Result<Self, ControlError> {
         if !(max_spacing > 0.0 && max_spacing.is_finite()) {
             return Err(ControlError::Parameter {
-                key: "simulation.reference_table_dt".into(),
+                name: "max_spacing".into(),
                 reason: format!("must be positive, got {max_spacing}"),
             });
         }
         if !(t1 > t0) {
             return Err(ControlError::Parameter {
-                key: "simulation.t_end".into(),
+                name: "t1".into(),
                 reason: "the tabulated interval is empty".into(),
             });
         }
@@ -100,7 +100,7 @@ impl<const N: usize> Tabulated<N> {
     ) -> Result<Self, ControlError> {
         if nodes.len() < 2 || !(h > 0.0) {
             return Err(ControlError::Parameter {
-                key: "reference".into(),
+                name: "parameters".into(),
                 reason: "a table needs two nodes or more and a positive spacing".into(),
             });
         }

@@ -7,12 +7,12 @@ use super::plan::{
 };
 use super::table::{num_value, RunRecord, Status, SweepTable};
 use super::{Sweep, SweepError, MAX_RUNS};
-use crate::schema::{GainSpec, Scenario, BUILTIN};
+use crate::schema::Scenario;
 use crate::{BuildCache, ScenarioError};
 use armctl_sim::trajectory::Trajectory;
 use armctl_sim::SimError;
 use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -94,35 +94,9 @@ impl Sweep {
             reason,
         };
         // The base scenario.
-        let candidate = dir
-            .map(|d| d.join(&file.scenario))
-            .unwrap_or_else(|| PathBuf::from(&file.scenario));
-        let (base_text, base_dir, base_source) = if candidate.exists() {
-            let t = std::fs::read_to_string(&candidate).map_err(|e| {
-                bad(
-                    "scenario".into(),
-                    format!("cannot read `{}`: {e}", candidate.display()),
-                )
-            })?;
-            (
-                t,
-                candidate.parent().map(Path::to_path_buf),
-                candidate.display().to_string(),
-            )
-        } else if let Some((name, t)) = BUILTIN.iter().find(|(n, _)| *n == file.scenario) {
-            (t.to_string(), None, format!("built-in scenario `{name}`"))
-        } else {
-            let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-            return Err(bad(
-                "scenario".into(),
-                format!(
-                    "no file `{}` and no built-in scenario `{}` (built-in: {})",
-                    candidate.display(),
-                    file.scenario,
-                    names.join(", ")
-                ),
-            ));
-        };
+        let src = crate::schema::locate(&file.scenario, dir)
+            .map_err(|e| bad("scenario".into(), e.to_string()))?;
+        let (base_text, base_dir, base_source) = (src.text, src.dir, src.label);
         let mut base: toml::Table = toml::from_str(&base_text)
             .map_err(|e| SweepError::Parse(format!("{base_source}: {e}")))?;
         merge(&mut base, &file.set).map_err(|e| bad("set".into(), e))?;
@@ -526,8 +500,8 @@ impl Sweep {
                     })
                 })?;
         sc.base_dir = self.base_dir.clone();
-        scale_gain(&mut sc.controller.kp, scales[0]);
-        scale_gain(&mut sc.controller.kd, scales[1]);
+        sc.controller.kp.scale(scales[0]);
+        sc.controller.kd.scale(scales[1]);
         Ok(sc)
     }
 
@@ -580,15 +554,5 @@ impl Sweep {
             Err(e @ SimError::Diverged { .. }) => fail(point, Status::Diverged, e.to_string()),
             Err(e) => fail(point, Status::Error, e.to_string()),
         }
-    }
-}
-
-fn scale_gain(g: &mut GainSpec, s: f64) {
-    if s == 1.0 {
-        return;
-    }
-    match g {
-        GainSpec::Diagonal(v) => v.iter_mut().for_each(|x| *x *= s),
-        GainSpec::Full(rows) => rows.iter_mut().flatten().for_each(|x| *x *= s),
     }
 }

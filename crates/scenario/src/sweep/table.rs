@@ -59,17 +59,7 @@ pub fn value_text(v: &toml::Value) -> String {
 
 /// Shortest round-trip text of `x` (`inf`, `-inf`, `nan` for the special values).
 pub fn fmt_f64(x: f64) -> String {
-    if x.is_nan() {
-        "nan".into()
-    } else if x.is_infinite() {
-        if x > 0.0 {
-            "inf".into()
-        } else {
-            "-inf".into()
-        }
-    } else {
-        format!("{x}")
-    }
+    armctl_sim::format::round_trip(x)
 }
 
 /// Quotes a CSV field when it holds a comma, a quote or a line break.
