@@ -150,12 +150,10 @@ pub struct Overrides {
     pub exact_reference: bool,
 }
 
-/// `armctl run`.
-#[derive(Debug, Args)]
-pub struct RunArgs {
-    /// Scenario file (TOML) or built-in name; default: the thesis scenario.
-    pub scenario: Option<String>,
-    /// Output folder (default: out/<scenario name>/).
+/// The output flags every command that writes a folder takes.
+#[derive(Debug, Clone, Args)]
+pub struct OutputArgs {
+    /// Output folder (each command names its default).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Open report.html in the browser when there is one (its path is printed either way).
@@ -164,9 +162,19 @@ pub struct RunArgs {
     /// Do not draw figures.
     #[arg(long)]
     pub no_figures: bool,
-    /// Print only errors.
+    /// Print only errors (and no progress bar).
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `armctl run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML) or built-in name; default: the thesis scenario.
+    pub scenario: Option<String>,
+    /// Output folder and what to write (default folder: out/<scenario name>/).
+    #[command(flatten)]
+    pub output: OutputArgs,
     /// Print metrics.json to stdout instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -183,18 +191,9 @@ pub struct CompareArgs {
     /// Controllers to compare, comma-separated (default: all seven).
     #[arg(long)]
     pub controllers: Option<String>,
-    /// Output folder (default: out/<scenario name>/compare/).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Open report.html in the browser when there is one (its path is printed either way).
-    #[arg(long)]
-    pub open: bool,
-    /// Do not draw figures.
-    #[arg(long)]
-    pub no_figures: bool,
-    /// Print only errors.
-    #[arg(long, short)]
-    pub quiet: bool,
+    /// Output folder and what to write (default folder: out/<scenario name>/compare/).
+    #[command(flatten)]
+    pub output: OutputArgs,
     /// Scenario overrides (applied to every controller).
     #[command(flatten)]
     pub overrides: Overrides,
@@ -210,10 +209,10 @@ pub struct SweepArgs {
     /// The sweep file (TOML; see scenarios/sweeps/).
     #[arg(required = true)]
     pub file: Option<PathBuf>,
-    /// Output folder (default: out/sweeps/<sweep name>/); `--only ID` writes into its `run-<ID>/` and compares the
-    /// run with the folder's results.csv.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
+    /// Output folder and what to write (default folder: out/sweeps/<sweep name>/; `--only ID` writes into its
+    /// `run-<ID>/` and compares the run with the folder's results.csv).
+    #[command(flatten)]
+    pub output: OutputArgs,
     /// Continue an interrupted sweep in --out: runs already in its journals are skipped.
     #[arg(long)]
     pub resume: bool,
@@ -226,15 +225,6 @@ pub struct SweepArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Open report.html in the browser when there is one (its path is printed either way).
-    #[arg(long)]
-    pub open: bool,
-    /// Do not draw figures.
-    #[arg(long)]
-    pub no_figures: bool,
-    /// Print only errors (and no progress bar).
-    #[arg(long, short)]
-    pub quiet: bool,
 }
 
 /// `armctl sweep` subcommands.
@@ -330,15 +320,9 @@ pub struct CertifyArgs {
     /// Print certificate.json to stdout instead of the report.
     #[arg(long)]
     pub json: bool,
-    /// Output folder (default: out/<scenario name>/certify/).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Open report.html in the browser when there is one (its path is printed either way).
-    #[arg(long)]
-    pub open: bool,
-    /// Do not draw figures.
-    #[arg(long)]
-    pub no_figures: bool,
+    /// Output folder and what to write (default folder: out/<scenario name>/certify/).
+    #[command(flatten)]
+    pub output: OutputArgs,
     /// Scenario overrides.
     #[command(flatten)]
     pub overrides: Overrides,

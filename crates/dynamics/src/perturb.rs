@@ -136,6 +136,7 @@ pub fn perturb_model(model: &Model, p: &Perturbation, tip: &str) -> Result<Model
             }
         }
     }
+    out.refresh();
     Ok(out)
 }
 

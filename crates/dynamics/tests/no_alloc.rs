@@ -8,31 +8,9 @@ use armctl_dynamics::algorithms::kinematics::forward_kinematics;
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::{urdf, Data};
 use nalgebra::Vector3;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: armctl_testkit::CountingAllocator = armctl_testkit::CountingAllocator;
 
 #[test]
 fn algorithms_do_not_allocate_after_data_new() {
@@ -48,7 +26,7 @@ fn algorithms_do_not_allocate_after_data_new() {
     let mut data = Data::new(&model);
     let q = [0.1, -0.4, 0.3, -2.0, 0.2, 1.5, 0.7];
     let v = [0.5, -0.2, 0.1, 0.3, -0.4, 0.2, 0.1];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = armctl_testkit::allocations();
     for _ in 0..10 {
         rnea(&model, &mut data, &q, &v, &v).unwrap();
         gravity(&model, &mut data, &q).unwrap();
@@ -61,6 +39,6 @@ fn algorithms_do_not_allocate_after_data_new() {
         forward_kinematics(&model, &mut data, &q).unwrap();
         frame_jacobian(&model, &mut data, "panda_hand_tcp").unwrap();
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = armctl_testkit::allocations();
     assert_eq!(after - before, 0, "{} allocations", after - before);
 }

@@ -3,31 +3,9 @@
 
 use armctl_scenario::Scenario;
 use armctl_sim::Trajectory;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: armctl_testkit::CountingAllocator = armctl_testkit::CountingAllocator;
 
 #[test]
 fn repeated_runs_do_not_allocate() {
@@ -49,9 +27,9 @@ fn repeated_runs_do_not_allocate() {
         ] {
             let mut traj = Trajectory::default();
             setup.simulate_into(&mut traj).unwrap();
-            let before = ALLOCATIONS.load(Ordering::SeqCst);
+            let before = armctl_testkit::allocations();
             let stats = setup.simulate_into(&mut traj).unwrap();
-            let after = ALLOCATIONS.load(Ordering::SeqCst);
+            let after = armctl_testkit::allocations();
             assert!(stats.ode.accepted > 1000);
             assert_eq!(
                 after - before,

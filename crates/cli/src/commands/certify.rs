@@ -1,6 +1,6 @@
 //! `armctl certify`: the corrected Lyapunov certificate of docs/theory.md, with simulation evidence beside it.
 
-use super::run::{announce_report, open_in_browser, write_report};
+use super::output::{announce_report, open_in_browser, write_report};
 use crate::args::CertifyArgs;
 use crate::settings;
 use crate::table::{num, Table};
@@ -318,7 +318,7 @@ fn figures(r: &CertifyReport, dir: &Path) -> Result<()> {
 
 /// `armctl certify`.
 pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
-    if args.open && !args.simulate {
+    if args.output.open && !args.simulate {
         bail!("`--open` needs `--simulate`: the certificate's report.html shows the run beside it");
     }
     let mut sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
@@ -357,11 +357,12 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     };
     let report = certify_scenario(&sc, &opts).with_context(|| format!("scenario `{}`", sc.name))?;
     let dir = args
+        .output
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name).join("certify"));
     write_json(&dir.join("certificate.json"), &report)?;
-    if !args.no_figures {
+    if !args.output.no_figures {
         figures(&report, &dir)?;
     }
     // With --simulate, the report shows the run beside the certificate.
@@ -440,14 +441,18 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         print!("{}", render(&report));
         println!(
             "\nwrote certificate.json{} to {}/",
-            if args.no_figures { "" } else { " and figures" },
+            if args.output.no_figures {
+                ""
+            } else {
+                " and figures"
+            },
             dir.display()
         );
         if let Some(p) = &html {
-            announce_report(p, args.open);
+            announce_report(p, args.output.open);
         }
     }
-    if args.json && args.open {
+    if args.json && args.output.open {
         if let Some(p) = &html {
             open_in_browser(p);
         }

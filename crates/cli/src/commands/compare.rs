@@ -1,6 +1,6 @@
 //! `armctl compare`: several controllers on one scenario, one table, overlaid plots.
 
-use super::run::{announce_report, open_in_browser, write_outputs, write_report, SolverInfo};
+use super::output::{announce_report, open_in_browser, write_outputs, write_report, SolverInfo};
 use crate::args::CompareArgs;
 use crate::settings;
 use crate::table::{num, opt_time, Table};
@@ -41,6 +41,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             .collect::<Result<_>>()?,
     };
     let dir = args
+        .output
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&base.name).join("compare"));
@@ -111,7 +112,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
     }
     write_atomic(&dir.join("compare.csv"), csv.as_bytes())?;
     write_json(&dir.join("compare.json"), &entries)?;
-    if !args.no_figures {
+    if !args.output.no_figures {
         let runs: Vec<(String, &armctl_sim::Trajectory)> = trajectories
             .iter()
             .map(|(n, _, o)| (n.clone(), &o.trajectory))
@@ -124,7 +125,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         .map(|(n, s, o)| (n.as_str(), s, o))
         .collect();
     let report = write_report(Kind::Compare, &views, None, &dir)?;
-    if !args.quiet {
+    if !args.output.quiet {
         println!(
             "scenario {}: {} controllers, ranked by steady rms |e|\n",
             base.name,
@@ -135,8 +136,8 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             "\nwrote compare.csv, compare.json, report.html, figures and one folder per controller to {}/",
             dir.display()
         );
-        announce_report(&report, args.open);
-    } else if args.open {
+        announce_report(&report, args.output.open);
+    } else if args.output.open {
         open_in_browser(&report);
     }
     Ok(ExitCode::SUCCESS)

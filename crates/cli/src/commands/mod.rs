@@ -1,10 +1,11 @@
-//! One file per subcommand.
+//! One file per subcommand, and `output` for what the commands that write a run folder share.
 
 mod bench;
 mod certify;
 mod check_model;
 mod compare;
 mod dynamics;
+mod output;
 mod run;
 mod sweep;
 mod tune;

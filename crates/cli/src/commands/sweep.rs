@@ -2,7 +2,8 @@
 
 use crate::args::{BenchSweepArgs, SweepArgs, SweepCommand, SweepMergeArgs};
 use crate::commands::bench::cpu_name;
-use crate::commands::run::{summary, write_outputs};
+use crate::commands::output::write_outputs;
+use crate::commands::run::summary;
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
 use armctl_report::sweep::{
@@ -35,6 +36,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         None => Shard::ALL,
     };
     let dir = args
+        .output
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join("sweeps").join(&sweep.name));
@@ -79,7 +81,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     let todo: Vec<u64> = shard.ids(total).filter(|id| !is_done(&done, *id)).collect();
     let already = shard.len(total) - todo.len() as u64;
 
-    let bar = if args.quiet {
+    let bar = if args.output.quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr())
@@ -176,7 +178,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     let mut report = None;
     if shard == Shard::ALL {
         let data = sweep_data(&manifest, &results, (worst_rows, failed_rows))?;
-        if !args.no_figures {
+        if !args.output.no_figures {
             files.extend(sweep_figures(&data, &dir)?);
         }
         let p = write_sweep_report(&manifest, &data, &rerun_base, &dir)?;
@@ -184,7 +186,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         report = Some(p);
     }
     files.extend(parquet(&results, &table)?);
-    if !args.quiet {
+    if !args.output.quiet {
         println!(
             "sweep       {} ({} runs{}; fingerprint {})",
             sweep.name,
@@ -228,10 +230,10 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         }
         println!("wrote {} files to {}/", files.len(), dir.display());
         if let Some(p) = &report {
-            crate::commands::run::announce_report(p, args.open);
+            crate::commands::output::announce_report(p, args.output.open);
         }
-    } else if let (true, Some(p)) = (args.open, &report) {
-        crate::commands::run::open_in_browser(p);
+    } else if let (true, Some(p)) = (args.output.open, &report) {
+        crate::commands::output::open_in_browser(p);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -311,7 +313,7 @@ fn only(
         .with_context(|| format!("run {id} of `{}` failed", file.display()))?;
     let wall = start.elapsed().as_secs_f64();
     let dir = sweep_dir.join(format!("run-{id}"));
-    let files = write_outputs(&setup, &out_run, wall, &dir, !args.no_figures)?;
+    let files = write_outputs(&setup, &out_run, wall, &dir, !args.output.no_figures)?;
     // The row this run has in the results table, to compare with the sweep's.
     let row = RunRecord {
         point: point.clone(),
@@ -334,7 +336,7 @@ fn only(
             }
         })?;
     }
-    if !args.quiet {
+    if !args.output.quiet {
         println!("run {id} of sweep `{}`", sweep.name);
         for (k, v) in sweep.param_names().iter().zip(&point.values) {
             println!("  {k} = {}", value_text(v));

@@ -11,7 +11,7 @@
 //! costs about half the multiplications of full 3 x 3 products; for such joints `F_i` is a column of `Ic_i` and
 //! `S_p . F_c` one coordinate. The column forces are stored by component in `data.scratch` (six rows of nv), so
 //! that moving a subtree's columns is one straight-line loop over contiguous memory.
-//! Reads `Model` and the structural fields of `Data` (`structure`, `subtree_end`, `chain`);
+//! Reads `Model` and its [`Topology`](crate::model::Topology) (`structure`, `subtree_end`, `chain`);
 //! writes `data.composite`, `data.scratch` (the column forces) and `data.mass`
 //! (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
@@ -53,21 +53,21 @@ fn column_force(kind: MotionKind, axis: &Vector3<f64>, ic: &Inertia) -> [f64; 6]
 pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64], DynamicsError> {
     let n = model.nv();
     check_len("q", q.len(), n)?;
-    if !data.chain {
+    if !model.topology().chain {
         data.mass.fill(0.0);
     }
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
     for i in (0..n).rev() {
         // A leaf (its subtree is itself) has its own inertia as composite; any other body's composite was started
         // by its last child, the one reached first.
-        let end = data.subtree_end[i];
+        let end = model.topology().subtree_end[i];
         let ic = if end == i + 1 {
             model.inertias[i]
         } else {
             data.composite[i]
         };
         let j = &model.joints[i];
-        let st = data.structure[i];
+        let st = model.topology().structure[i];
         let f = column_force(st.motion, &j.axis, &ic);
         for (r, fr) in f.iter().enumerate() {
             cols[r * n + i] = *fr;
@@ -90,7 +90,7 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
                     &mut c5[i..end],
                 ]);
             }
-            let (jp, sp) = (&model.joints[p], data.structure[p].motion);
+            let (jp, sp) = (&model.joints[p], model.topology().structure[p].motion);
             for c in i..end {
                 let m = project(sp, &jp.axis, |r| cols[r * n + c]);
                 mass[p * n + c] = m;
@@ -98,7 +98,7 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
             }
             let moved = x.inertia_to_parent(&ic);
             // The last child's subtree ends where its parent's does.
-            let base = if end == data.subtree_end[p] {
+            let base = if end == model.topology().subtree_end[p] {
                 &model.inertias[p]
             } else {
                 &data.composite[p]

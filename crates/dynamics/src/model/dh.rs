@@ -146,13 +146,7 @@ pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, Dynam
             reason: "the table has no [[link]]".into(),
         });
     }
-    let mut model = Model {
-        name: table.name.clone(),
-        joints: Vec::new(),
-        inertias: Vec::new(),
-        frames: Vec::new(),
-        gravity,
-    };
+    let mut model = Model::empty(table.name.clone(), gravity);
     // Fixed part carried from the previous link (standard convention).
     let mut carry = Transform::identity();
     for (i, l) in table.link.iter().enumerate() {
@@ -254,5 +248,6 @@ pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, Dynam
         name: "tool".into(),
         ..last
     });
+    model.refresh();
     Ok(model)
 }

@@ -76,9 +76,66 @@ pub struct Model {
     pub frames: Vec<Frame>,
     /// Gravity in the world (base) frame (m/s^2).
     pub gravity: Vector3<f64>,
+    /// Structural facts derived from `joints` (see [`Topology`]); kept current by [`Model::refresh`].
+    topology: Topology,
+}
+
+/// Structural facts of a model's joints, derived once from them and read by the algorithms.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Topology {
+    /// One past the last body of each body's subtree (depth-first numbering makes subtrees contiguous).
+    pub subtree_end: Vec<usize>,
+    /// Structure of each joint's transform (axis along a coordinate direction, kind of origin rotation), found by
+    /// [`factored::classify`] and used by CRBA.
+    pub structure: Vec<factored::JointStructure>,
+    /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
+    pub chain: bool,
+}
+
+impl Topology {
+    fn of(joints: &[Joint]) -> Self {
+        let n = joints.len();
+        let mut subtree_end: Vec<usize> = (1..=n).collect();
+        for i in (0..n).rev() {
+            if let Some(p) = joints[i].parent {
+                subtree_end[p] = subtree_end[p].max(subtree_end[i]);
+            }
+        }
+        Self {
+            subtree_end,
+            structure: joints.iter().map(factored::classify).collect(),
+            chain: joints
+                .iter()
+                .enumerate()
+                .all(|(i, j)| j.parent == i.checked_sub(1)),
+        }
+    }
 }
 
 impl Model {
+    /// A model with no body yet (the importers add joints, inertias and frames, then [`Model::refresh`]).
+    pub(crate) fn empty(name: String, gravity: Vector3<f64>) -> Self {
+        Self {
+            name,
+            joints: Vec::new(),
+            inertias: Vec::new(),
+            frames: Vec::new(),
+            gravity,
+            topology: Topology::default(),
+        }
+    }
+
+    /// Recomputes the [`Topology`] from `joints`: call it after editing the joints (their parents, axes or origin
+    /// rotations).
+    pub fn refresh(&mut self) {
+        self.topology = Topology::of(&self.joints);
+    }
+
+    /// The structural facts of the joints.
+    pub fn topology(&self) -> &Topology {
+        &self.topology
+    }
+
     /// Number of degrees of freedom.
     pub fn nv(&self) -> usize {
         self.joints.len()
@@ -147,18 +204,8 @@ pub struct Data {
     pub jacobian: Vec<f64>,
     /// Scratch space (6 nv) for algorithms that need temporary joint-space vectors.
     pub scratch: Vec<f64>,
-    /// One past the last body of each body's subtree (depth-first numbering makes subtrees contiguous); structural,
-    /// set by `Data::new`.
-    pub subtree_end: Vec<usize>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
-    /// Structure of each joint's transform (axis along a coordinate direction, kind of origin rotation), found by
-    /// [`factored::classify`] in `Data::new` and used by CRBA. Like `subtree_end` it belongs to the model the
-    /// workspace was made for: a `Data` serves that model and copies of it that keep the joints' axes and origin
-    /// rotations (such as [`crate::perturb`]'s).
-    pub structure: Vec<factored::JointStructure>,
-    /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
-    pub chain: bool,
 }
 
 impl Data {
@@ -181,24 +228,9 @@ impl Data {
             mass_dot: vec![0.0; n * n],
             jacobian: vec![0.0; 6 * n],
             scratch: vec![0.0; 6 * n],
-            subtree_end: {
-                let mut end: Vec<usize> = (1..=n).collect();
-                for i in (0..n).rev() {
-                    if let Some(p) = model.joints[i].parent {
-                        end[p] = end[p].max(end[i]);
-                    }
-                }
-                end
-            },
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
-            structure: model.joints.iter().map(factored::classify).collect(),
-            chain: model
-                .joints
-                .iter()
-                .enumerate()
-                .all(|(i, j)| j.parent == i.checked_sub(1)),
         }
     }
 }

@@ -251,13 +251,10 @@ pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> 
         [] => return Err(err("no root link: the joints form a loop")),
         many => return Err(err(format!("several root links: {}", many.join(", ")))),
     };
-    let mut model = Model {
-        name: robot.attribute("name").unwrap_or("robot").to_string(),
-        joints: Vec::new(),
-        inertias: Vec::new(),
-        frames: Vec::new(),
+    let mut model = Model::empty(
+        robot.attribute("name").unwrap_or("robot").to_string(),
         gravity,
-    };
+    );
     let mut walker = Walker {
         links: &links,
         index: &index,
@@ -282,6 +279,7 @@ pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> 
             model.joints[b].name
         )));
     }
+    model.refresh();
     Ok(model)
 }
 
