@@ -464,74 +464,9 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     opts: &CertifyOptions,
 ) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
     let law = s.controller.law;
-    let reference = s.reference.exact();
-    let set_point = reference.is_set_point();
-    let arm = &s.plant;
-    // Applicability (docs/theory.md §1 and §13). The set-point results admit viscous damping (docs/theory.md 9.1, 9.2).
-    let revolute = arm.joint_kinds().iter().all(|k| *k == JointType::Revolute);
-    let admits_viscous = set_point
-        && matches!(
-            law,
-            ControlLaw::PdGravity | ControlLaw::PdGravityTracking | ControlLaw::PdDesiredGravity
-        );
-    let (breaches, admitted) = a3_breaches(sc, s, admits_viscous);
-    let mut applicability = vec![
-        Assumption {
-            name: "A1".into(),
-            requirement: "revolute joints only".into(),
-            holds: revolute,
-            detail: format!("{}: {N} joints", arm.name()),
-        },
-        Assumption {
-            name: "A2".into(),
-            requirement: "C from Christoffel symbols (Mdot = C + C^T, C(q,x)y = C(q,y)x)".into(),
-            holds: true,
-            detail: if extras.closed_form {
-                "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into()
-            } else {
-                "Christoffel C by the world-frame composite-inertia pass; checked by `armctl check-model`".into()
-            },
-        },
-        Assumption {
-            name: "A3".into(),
-            requirement: "the theorem's plant and law: exact G cancelled, no friction (set points: viscous damping \
-                          only), no saturation, exact measurements, continuous control, rigid joints"
-                .into(),
-            holds: breaches.is_empty(),
-            detail: if breaches.is_empty() {
-                let mut d = "exact model, continuous control, ideal actuators and sensors".to_string();
-                for a in &admitted {
-                    d.push_str("; ");
-                    d.push_str(a);
-                }
-                d
-            } else {
-                breaches
-                    .iter()
-                    .map(|(key, why)| format!("`{key}`: {why}"))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            },
-        },
-    ];
-    applicability.push(Assumption {
-        name: "A4".into(),
-        requirement: "q_d of class C^2 with finite v_d, a_d (no singularity crossed)".into(),
-        holds: tc.v_d.value.is_finite() && tc.a_d.value.is_finite(),
-        detail: format!(
-            "v_d = {:.6}, a_d = {:.6} on [{}, {}] s",
-            tc.v_d.value, tc.a_d.value, tc.window[0], tc.window[1]
-        ),
-    });
-    applicability.push(Assumption {
-        name: "A5".into(),
-        requirement: "Kp, Kd symmetric positive definite; e the unwrapped difference q - q_d"
-            .into(),
-        holds: true,
-        detail: "gains validated when the scenario was built; armctl never wraps e".into(),
-    });
+    let set_point = s.reference.exact().is_set_point();
+    let app = applicability(sc, s, &tc, extras.closed_form);
     let g = GainBounds::from_gains(&s.controller.gains);
-    let rc = extras.rc.clone();
     let mut report = CertifyReport {
         scenario: sc.name.clone(),
         controller: law.name().into(),
@@ -540,8 +475,8 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         vacuous: false,
         vacuous_reasons: Vec::new(),
         statements: Vec::new(),
-        reasons: Vec::new(),
-        applicability: applicability.clone(),
+        reasons: app.reasons(),
+        applicability: app.assumptions.clone(),
         knobs: opts.knobs,
         gains: Some(g),
         constants: None,
@@ -556,21 +491,6 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         full: None,
         series: None,
     };
-    for a in applicability.iter().filter(|a| !a.holds) {
-        if a.name == "A3" {
-            // One reason per key, so that each names what breaks the theorem.
-            for (key, why) in &breaches {
-                report
-                    .reasons
-                    .push(format!("A3 fails: `{key}` {why} (docs/theory.md 13)"));
-            }
-        } else {
-            report.reasons.push(format!(
-                "{} fails: {} ({})",
-                a.name, a.requirement, a.detail
-            ));
-        }
-    }
     let variant = match (law, set_point) {
         (ControlLaw::PdGravityTracking, false) => Some(Variant::GravityTracking),
         (ControlLaw::PdDesiredGravity, false) => Some(Variant::DesiredGravityTracking),
@@ -603,47 +523,192 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     if !report.reasons.is_empty() {
         return Ok(report);
     }
-    let Some(variant) = variant else {
-        // Set-point results.
-        let mut sp = if law == ControlLaw::PdDesiredGravity {
-            desired_gravity_set_point(&rc, &g)
-        } else {
-            takegaki_arimoto(&rc, &g, &opts.knobs, &[0.1, 1.0, std::f64::consts::PI])
-        };
-        if !admitted.is_empty() && !sp.rates.is_empty() {
-            // The exponential estimates of the saturated V do not cover a friction term (docs/theory.md 9.1).
-            sp.rates.clear();
-            sp.statement.push_str(
-                "; with the plant's viscous damping the LaSalle result holds (V1' <= -q'Kd q'), the exponential \
-                 estimates are not claimed",
-            );
+    match variant {
+        None => certify_set_point(
+            sc,
+            s,
+            &extras.rc,
+            &g,
+            !app.admitted.is_empty(),
+            opts,
+            report,
+        ),
+        Some(v) => certify_tracking_variant(sc, s, &tc, &extras, &g, v, opts, report),
+    }
+}
+
+/// The assumptions A1-A5 of a scenario, with the keys that break A3 and what the results admit.
+struct Applicability {
+    assumptions: Vec<Assumption>,
+    breaches: Vec<(String, String)>,
+    admitted: Vec<String>,
+}
+
+impl Applicability {
+    /// One reason per failed assumption, and per key for A3, so that each names what breaks the theorem.
+    fn reasons(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for a in self.assumptions.iter().filter(|a| !a.holds) {
+            if a.name == "A3" {
+                for (key, why) in &self.breaches {
+                    out.push(format!("A3 fails: `{key}` {why} (docs/theory.md 13)"));
+                }
+            } else {
+                out.push(format!(
+                    "{} fails: {} ({})",
+                    a.name, a.requirement, a.detail
+                ));
+            }
         }
-        report.status = sp.status;
-        report.statements.push(sp.statement.clone());
-        report.conditions = sp.conditions.clone();
-        report.min_scale = sp.min_scale;
-        for c in sp.conditions.iter().filter(|c| !c.holds()) {
-            report.reasons.push(format!(
-                "{} fails: {} (margin {:.6})",
-                c.name, c.requirement, c.margin
-            ));
+        out
+    }
+}
+
+/// A1-A5 (docs/theory.md §1 and §13); the set-point results admit viscous damping (docs/theory.md 9.1, 9.2).
+fn applicability<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    tc: &TrajectoryConstants,
+    closed_form: bool,
+) -> Applicability {
+    let law = s.controller.law;
+    let arm = &s.plant;
+    let revolute = arm.joint_kinds().iter().all(|k| *k == JointType::Revolute);
+    let admits_viscous = s.reference.exact().is_set_point()
+        && matches!(
+            law,
+            ControlLaw::PdGravity | ControlLaw::PdGravityTracking | ControlLaw::PdDesiredGravity
+        );
+    let (breaches, admitted) = a3_breaches(sc, s, admits_viscous);
+    let a3_detail = if breaches.is_empty() {
+        let mut d = "exact model, continuous control, ideal actuators and sensors".to_string();
+        for a in &admitted {
+            d.push_str("; ");
+            d.push_str(a);
         }
-        if opts.simulate {
-            let stated = Stated {
-                set_point_rates: &sp.rates,
-                set_point: Some(if law == ControlLaw::PdDesiredGravity {
-                    SetPointFunction::DesiredGravity
-                } else {
-                    SetPointFunction::TakegakiArimoto
-                }),
-                ..Stated::default()
-            };
-            let certified = matches!(sp.status, Status::Certified | Status::CertifiedNumerical);
-            simulate_evidence(sc, s, &opts.knobs, &stated, false, certified, &mut report)?;
-        }
-        report.set_point = Some(sp);
-        return Ok(report);
+        d
+    } else {
+        breaches
+            .iter()
+            .map(|(key, why)| format!("`{key}`: {why}"))
+            .collect::<Vec<_>>()
+            .join("; ")
     };
+    let assumptions = vec![
+        Assumption {
+            name: "A1".into(),
+            requirement: "revolute joints only".into(),
+            holds: revolute,
+            detail: format!("{}: {N} joints", arm.name()),
+        },
+        Assumption {
+            name: "A2".into(),
+            requirement: "C from Christoffel symbols (Mdot = C + C^T, C(q,x)y = C(q,y)x)".into(),
+            holds: true,
+            detail: if closed_form {
+                "closed-form Christoffel C of the 2-link arm; checked by `armctl check-model`".into()
+            } else {
+                "Christoffel C by the world-frame composite-inertia pass; checked by `armctl check-model`".into()
+            },
+        },
+        Assumption {
+            name: "A3".into(),
+            requirement: "the theorem's plant and law: exact G cancelled, no friction (set points: viscous damping \
+                          only), no saturation, exact measurements, continuous control, rigid joints"
+                .into(),
+            holds: breaches.is_empty(),
+            detail: a3_detail,
+        },
+        Assumption {
+            name: "A4".into(),
+            requirement: "q_d of class C^2 with finite v_d, a_d (no singularity crossed)".into(),
+            holds: tc.v_d.value.is_finite() && tc.a_d.value.is_finite(),
+            detail: format!(
+                "v_d = {:.6}, a_d = {:.6} on [{}, {}] s",
+                tc.v_d.value, tc.a_d.value, tc.window[0], tc.window[1]
+            ),
+        },
+        Assumption {
+            name: "A5".into(),
+            requirement: "Kp, Kd symmetric positive definite; e the unwrapped difference q - q_d"
+                .into(),
+            holds: true,
+            detail: "gains validated when the scenario was built; armctl never wraps e".into(),
+        },
+    ];
+    Applicability {
+        assumptions,
+        breaches,
+        admitted,
+    }
+}
+
+/// The set-point results (docs/theory.md 9.1, 9.2); `viscous`: the plant has admitted viscous damping, so only the
+/// LaSalle result is claimed.
+fn certify_set_point<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    rc: &RobotConstants,
+    g: &GainBounds,
+    viscous: bool,
+    opts: &CertifyOptions,
+    mut report: CertifyReport,
+) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
+    let desired = s.controller.law == ControlLaw::PdDesiredGravity;
+    let mut sp = if desired {
+        desired_gravity_set_point(rc, g)
+    } else {
+        takegaki_arimoto(rc, g, &opts.knobs, &[0.1, 1.0, std::f64::consts::PI])
+    };
+    if viscous && !sp.rates.is_empty() {
+        // The exponential estimates of the saturated V do not cover a friction term (docs/theory.md 9.1).
+        sp.rates.clear();
+        sp.statement.push_str(
+            "; with the plant's viscous damping the LaSalle result holds (V1' <= -q'Kd q'), the exponential \
+             estimates are not claimed",
+        );
+    }
+    report.status = sp.status;
+    report.statements.push(sp.statement.clone());
+    report.conditions = sp.conditions.clone();
+    report.min_scale = sp.min_scale;
+    for c in sp.conditions.iter().filter(|c| !c.holds()) {
+        report.reasons.push(format!(
+            "{} fails: {} (margin {:.6})",
+            c.name, c.requirement, c.margin
+        ));
+    }
+    if opts.simulate {
+        let stated = Stated {
+            set_point_rates: &sp.rates,
+            set_point: Some(if desired {
+                SetPointFunction::DesiredGravity
+            } else {
+                SetPointFunction::TakegakiArimoto
+            }),
+            ..Stated::default()
+        };
+        let certified = matches!(sp.status, Status::Certified | Status::CertifiedNumerical);
+        simulate_evidence(sc, s, &opts.knobs, &stated, false, certified, &mut report)?;
+    }
+    report.set_point = Some(sp);
+    Ok(report)
+}
+
+/// The tracking certificate of `variant` (docs/theory.md 6, 9.3): conditions, bounds, the statements for the
+/// scenario's initial state, the tightenings of §7, and the simulation checks when asked.
+#[allow(clippy::too_many_arguments)]
+fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    tc: &TrajectoryConstants,
+    extras: &Extras<'_>,
+    g: &GainBounds,
+    variant: Variant,
+    opts: &CertifyOptions,
+    mut report: CertifyReport,
+) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
+    let rc = &extras.rc;
     report.result = match variant {
         Variant::GravityTracking => {
             "PD + gravity compensation tracking, Theorem 4.1 corrected (docs/theory.md 6)".into()
@@ -653,8 +718,8 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         }
     };
     let mut inp = Inputs {
-        robot: &rc,
-        trajectory: &tc,
+        robot: rc,
+        trajectory: tc,
         k1_override: None,
         velocity_limit: opts.velocity_limit,
         error_range: std::f64::consts::PI,
@@ -664,12 +729,12 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         inp.delta_g_bar = extras.delta_g_bar.clone();
     }
     let cert = if opts.optimize {
-        optimize_knobs(&inp, &g, variant)
-            .unwrap_or_else(|| certify_tracking(&inp, &g, &opts.knobs, variant))
+        optimize_knobs(&inp, g, variant)
+            .unwrap_or_else(|| certify_tracking(&inp, g, &opts.knobs, variant))
     } else if let Some(dg) = inp.delta_g_bar.clone() {
-        certify_desired_gravity(&inp, &g, &opts.knobs, dg)
+        certify_desired_gravity(&inp, g, &opts.knobs, dg)
     } else {
-        certify_tracking(&inp, &g, &opts.knobs, variant)
+        certify_tracking(&inp, g, &opts.knobs, variant)
     };
     let k = cert.knobs;
     report.knobs = k;
@@ -678,7 +743,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
     report.vacuous_reasons = cert.vacuous_reasons.clone();
     report.conditions = cert.conditions.clone();
     report.min_scale = cert.min_scale;
-    report.constants = Some(constants_report(&rc, &tc, &cert));
+    report.constants = Some(constants_report(rc, tc, &cert));
     report.certificate = cert.bounds.clone();
     for c in cert.conditions.iter().filter(|c| !c.holds()) {
         report.reasons.push(format!(
@@ -706,97 +771,122 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
             estimates.join(", ")
         ));
     }
-    if let Some(b) = &cert.bounds {
-        let x0 = s.x0;
-        let r0 = reference.sample(0.0);
-        let mut ws = arm.workspace();
-        let v0 = thesis_v(
-            &s.controller.gains.kp,
-            &arm.mass_matrix(&mut ws, &x0.q),
-            &(x0.q - r0.q),
-            &(x0.v - r0.v),
-            k.alpha,
-        );
-        let ib = initial_bounds(b, &k, v0);
-        report.statements = vec![
-            format!("ultimate bound: limsup |e| <= r1* = {:.6} rad, limsup |e'| <= r2* = {:.6} rad/s", b.r1, b.r2),
-            format!(
-                "exponential convergence to it at rate >= {:.6} 1/s for initial states with V0 <= eta1 E*^2 = {:.6}; \
-                 from this scenario's initial state (V0 = {:.6}) at rate >= {:.6} 1/s",
-                b.rate,
-                b.eta1 * b.e_star * b.e_star,
-                ib.v0,
-                ib.rate0
-            ),
-            format!("transient bound: |e(t)| <= E0 = {:.6} rad for all t >= 0", ib.e0),
-        ];
-        let ls = level_set(b, &cert.derived, &k);
-        let r1_best = b.r1.min(ls.r1.unwrap_or(f64::INFINITY));
-        report.tightenings.push(ls);
-        if let Some(vr) = velocity_rebound(&rc, &g, &cert.derived, r1_best) {
-            report.tightenings.push(vr);
-        }
-        if let (Variant::GravityTracking, Some(k1_tight)) = (variant, &extras.k1_tight) {
-            let (k1, how) = k1_tight();
-            let mut tight = inp.clone();
-            let closed = extras.closed_form;
-            tight.k1_override = Some(if closed {
-                Labeled::derived(k1, &[&tc.v_d, &tc.a_d], how.clone())
-            } else {
-                Labeled::new(k1, Label::Estimate, how.clone())
-            });
-            let ct = certify_tracking(&tight, &g, &k, variant);
-            if let Some(bt) = ct.bounds {
-                report.tightenings.push(Tightening {
-                    method: format!("tight K1 = {k1:.4}, {how} (docs/theory.md 7.4)"),
-                    r1: Some(bt.r1),
-                    r2: Some(bt.r2),
-                    rate: Some(bt.rate),
-                });
+    let dg = variant == Variant::DesiredGravityTracking;
+    match &cert.bounds {
+        Some(b) => {
+            let ib = initial_state_bounds(s, b, &k);
+            report.statements = statements(b, &ib);
+            report.tightenings = tightenings(&inp, extras, g, &cert, variant);
+            report.initial = Some(ib.clone());
+            if opts.simulate {
+                let tightenings = report.tightenings.clone();
+                let stated = Stated {
+                    bounds: Some(b),
+                    initial: Some(&ib),
+                    tightenings: &tightenings,
+                    ..Stated::default()
+                };
+                let certified =
+                    matches!(cert.status, Status::Certified | Status::CertifiedNumerical);
+                simulate_evidence(sc, s, &k, &stated, dg, certified, &mut report)?;
             }
         }
-        if let (Variant::GravityTracking, Some(tube)) = (variant, &extras.tube) {
-            for with_ls in [false, true] {
-                if let Some((t, _, _)) =
-                    crate::certificate::tube_localisation(&inp, &g, &k, r1_best, with_ls, tube)
-                {
-                    report.tightenings.push(t);
-                }
-            }
+        None if opts.simulate => {
+            simulate_evidence(sc, s, &k, &Stated::default(), dg, false, &mut report)?;
         }
-        report.initial = Some(ib.clone());
-        if opts.simulate {
-            let (b, tightenings) = (b.clone(), report.tightenings.clone());
-            let stated = Stated {
-                bounds: Some(&b),
-                initial: Some(&ib),
-                tightenings: &tightenings,
-                ..Stated::default()
-            };
-            let certified = matches!(cert.status, Status::Certified | Status::CertifiedNumerical);
-            simulate_evidence(
-                sc,
-                s,
-                &k,
-                &stated,
-                variant == Variant::DesiredGravityTracking,
-                certified,
-                &mut report,
-            )?;
-        }
-    } else if opts.simulate {
-        simulate_evidence(
-            sc,
-            s,
-            &k,
-            &Stated::default(),
-            variant == Variant::DesiredGravityTracking,
-            false,
-            &mut report,
-        )?;
+        None => {}
     }
     report.full = Some(cert);
     Ok(report)
+}
+
+/// The bounds of the scenario's initial state (its `V0` exactly).
+fn initial_state_bounds<const N: usize, D: Dynamics<N>>(
+    s: &ArmSetup<N, D>,
+    b: &crate::certificate::Bounds,
+    k: &Knobs,
+) -> InitialBounds {
+    let (x0, r0) = (s.x0, s.reference.exact().sample(0.0));
+    let mut ws = s.plant.workspace();
+    let v0 = thesis_v(
+        &s.controller.gains.kp,
+        &s.plant.mass_matrix(&mut ws, &x0.q),
+        &(x0.q - r0.q),
+        &(x0.v - r0.v),
+        k.alpha,
+    );
+    initial_bounds(b, k, v0)
+}
+
+/// What is certified, in words (docs/theory.md 11.2).
+fn statements(b: &crate::certificate::Bounds, ib: &InitialBounds) -> Vec<String> {
+    vec![
+        format!(
+            "ultimate bound: limsup |e| <= r1* = {:.6} rad, limsup |e'| <= r2* = {:.6} rad/s",
+            b.r1, b.r2
+        ),
+        format!(
+            "exponential convergence to it at rate >= {:.6} 1/s for initial states with V0 <= eta1 E*^2 = {:.6}; \
+             from this scenario's initial state (V0 = {:.6}) at rate >= {:.6} 1/s",
+            b.rate,
+            b.eta1 * b.e_star * b.e_star,
+            ib.v0,
+            ib.rate0
+        ),
+        format!("transient bound: |e(t)| <= E0 = {:.6} rad for all t >= 0", ib.e0),
+    ]
+}
+
+/// The tightenings of docs/theory.md §7: level set, velocity re-bound, tight `K1` and tube localisation (the last
+/// two for the gravity-tracking variant).
+fn tightenings(
+    inp: &Inputs,
+    extras: &Extras<'_>,
+    g: &GainBounds,
+    cert: &Certificate,
+    variant: Variant,
+) -> Vec<Tightening> {
+    let Some(b) = &cert.bounds else {
+        return Vec::new();
+    };
+    let (k, tc) = (cert.knobs, inp.trajectory);
+    let mut out = Vec::new();
+    let ls = level_set(b, &cert.derived, &k);
+    let r1_best = b.r1.min(ls.r1.unwrap_or(f64::INFINITY));
+    out.push(ls);
+    if let Some(vr) = velocity_rebound(&extras.rc, g, &cert.derived, r1_best) {
+        out.push(vr);
+    }
+    if variant != Variant::GravityTracking {
+        return out;
+    }
+    if let Some(k1_tight) = &extras.k1_tight {
+        let (k1, how) = k1_tight();
+        let mut tight = inp.clone();
+        tight.k1_override = Some(if extras.closed_form {
+            Labeled::derived(k1, &[&tc.v_d, &tc.a_d], how.clone())
+        } else {
+            Labeled::new(k1, Label::Estimate, how.clone())
+        });
+        if let Some(bt) = certify_tracking(&tight, g, &k, variant).bounds {
+            out.push(Tightening {
+                method: format!("tight K1 = {k1:.4}, {how} (docs/theory.md 7.4)"),
+                r1: Some(bt.r1),
+                r2: Some(bt.r2),
+                rate: Some(bt.rate),
+            });
+        }
+    }
+    if let Some(tube) = &extras.tube {
+        for with_ls in [false, true] {
+            if let Some((t, _, _)) =
+                crate::certificate::tube_localisation(inp, g, &k, r1_best, with_ls, tube)
+            {
+                out.push(t);
+            }
+        }
+    }
+    out
 }
 
 fn tight_run(

@@ -43,6 +43,16 @@ pub fn render(r: &CertifyReport) -> String {
     for reason in r.reasons.iter().chain(&r.vacuous_reasons) {
         let _ = writeln!(s, "  - {reason}");
     }
+    render_inputs(r, &mut s);
+    render_certificate(r, &mut s);
+    if let Some(ev) = &r.simulation {
+        render_simulation(r, ev, &mut s);
+    }
+    s
+}
+
+/// The assumptions and the labelled constants.
+fn render_inputs(r: &CertifyReport, s: &mut String) {
     if !r.applicability.is_empty() {
         let mut t = Table::new(&["assumption", "holds", "detail"]);
         for a in &r.applicability {
@@ -84,6 +94,10 @@ pub fn render(r: &CertifyReport) -> String {
         }
         let _ = write!(s, "\n{}", t.render());
     }
+}
+
+/// The conditions, the certificate numbers, the initial state, what is certified and the tightenings.
+fn render_certificate(r: &CertifyReport, s: &mut String) {
     if !r.conditions.is_empty() {
         let mut t = Table::new(&["condition", "margin", "holds"]);
         for c in &r.conditions {
@@ -170,90 +184,91 @@ pub fn render(r: &CertifyReport) -> String {
             num(d)
         );
     }
-    if let Some(ev) = &r.simulation {
-        let _ = writeln!(
-            s,
-            "\nsimulation (not a proof), tight Dormand-Prince, {} samples:",
-            ev.samples
-        );
-        let _ = writeln!(
-            s,
-            "  band over [{}, {}] s: max |e| = {} rad, max |e'| = {} rad/s",
-            num(ev.window_s[0]),
-            num(ev.window_s[1]),
-            num(ev.band_e),
-            num(ev.band_de)
-        );
-        match ev.observed_rate {
-            Some(rate) => {
-                let _ = writeln!(s, "  observed rate {} 1/s ({})", num(rate), ev.rate_method);
-            }
-            None => {
-                let _ = writeln!(s, "  observed rate: not measurable ({})", ev.rate_method);
-            }
+}
+
+/// The simulation beside the certificate: bands, rates and every stated bound's check.
+fn render_simulation(r: &CertifyReport, ev: &armctl_analysis::evidence::Evidence, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "\nsimulation (not a proof), tight Dormand-Prince, {} samples:",
+        ev.samples
+    );
+    let _ = writeln!(
+        s,
+        "  band over [{}, {}] s: max |e| = {} rad, max |e'| = {} rad/s",
+        num(ev.window_s[0]),
+        num(ev.window_s[1]),
+        num(ev.band_e),
+        num(ev.band_de)
+    );
+    match ev.observed_rate {
+        Some(rate) => {
+            let _ = writeln!(s, "  observed rate {} 1/s ({})", num(rate), ev.rate_method);
         }
-        let _ = writeln!(
-            s,
-            "  V over the band: [{}, {}]; V' over the band: [{}, {}]",
-            num(ev.v_steady[0]),
-            num(ev.v_steady[1]),
-            num(ev.vdot_steady[0]),
-            num(ev.vdot_steady[1])
-        );
-        if r.certificate.is_some() {
-            let _ = writeln!(
-                s,
-                "  samples violating (4.4): {} (min slack {}); |e| > E0: {}; above the |e| envelope: {}; above the |e'| \
-                 envelope: {}; V outside its quadratic bounds: {}",
-                ev.violations_4_4,
-                num(ev.min_slack_4_4),
-                ev.violations_transient,
-                ev.violations_envelope_e,
-                ev.violations_envelope_de,
-                ev.violations_sandwich
-            );
-            let o = |x: Option<f64>| x.map_or("-".to_string(), num);
-            let _ = writeln!(
-                s,
-                "  certificate / simulation: r1*/band = {}, r2*/band = {}, observed rate / certified rate = {}",
-                o(ev.ratios[0]),
-                o(ev.ratios[1]),
-                o(ev.ratios[2])
-            );
-        }
-        if !ev.checks.is_empty() {
-            let mut t = Table::new(&[
-                "stated bound",
-                "run",
-                "bound",
-                "simulated",
-                "margin",
-                "at t (s)",
-                "verdict",
-            ]);
-            for c in &ev.checks {
-                t.row(vec![
-                    c.bound.clone(),
-                    c.run.clone(),
-                    num(c.stated),
-                    num(c.simulated),
-                    num(c.margin),
-                    c.t.map_or("-".to_string(), num),
-                    match c.verdict {
-                        Verdict::Holds => "holds".into(),
-                        Verdict::Violated => "VIOLATED".into(),
-                        Verdict::NotConverged => "not converged".into(),
-                    },
-                ]);
-            }
-            let _ = write!(
-                s,
-                "\nevery stated bound against the simulation (docs/theory.md 15):\n{}",
-                t.render()
-            );
+        None => {
+            let _ = writeln!(s, "  observed rate: not measurable ({})", ev.rate_method);
         }
     }
-    s
+    let _ = writeln!(
+        s,
+        "  V over the band: [{}, {}]; V' over the band: [{}, {}]",
+        num(ev.v_steady[0]),
+        num(ev.v_steady[1]),
+        num(ev.vdot_steady[0]),
+        num(ev.vdot_steady[1])
+    );
+    if r.certificate.is_some() {
+        let _ = writeln!(
+            s,
+            "  samples violating (4.4): {} (min slack {}); |e| > E0: {}; above the |e| envelope: {}; above the |e'| \
+             envelope: {}; V outside its quadratic bounds: {}",
+            ev.violations_4_4,
+            num(ev.min_slack_4_4),
+            ev.violations_transient,
+            ev.violations_envelope_e,
+            ev.violations_envelope_de,
+            ev.violations_sandwich
+        );
+        let o = |x: Option<f64>| x.map_or("-".to_string(), num);
+        let _ = writeln!(
+            s,
+            "  certificate / simulation: r1*/band = {}, r2*/band = {}, observed rate / certified rate = {}",
+            o(ev.ratios[0]),
+            o(ev.ratios[1]),
+            o(ev.ratios[2])
+        );
+    }
+    if !ev.checks.is_empty() {
+        let mut t = Table::new(&[
+            "stated bound",
+            "run",
+            "bound",
+            "simulated",
+            "margin",
+            "at t (s)",
+            "verdict",
+        ]);
+        for c in &ev.checks {
+            t.row(vec![
+                c.bound.clone(),
+                c.run.clone(),
+                num(c.stated),
+                num(c.simulated),
+                num(c.margin),
+                c.t.map_or("-".to_string(), num),
+                match c.verdict {
+                    Verdict::Holds => "holds".into(),
+                    Verdict::Violated => "VIOLATED".into(),
+                    Verdict::NotConverged => "not converged".into(),
+                },
+            ]);
+        }
+        let _ = write!(
+            s,
+            "\nevery stated bound against the simulation (docs/theory.md 15):\n{}",
+            t.render()
+        );
+    }
 }
 
 fn figures(r: &CertifyReport, dir: &Path) -> Result<()> {
