@@ -148,6 +148,10 @@ pub struct Overrides {
     /// Evaluate the reference exactly at every integrator stage instead of the (interpolated) table.
     #[arg(long)]
     pub exact_reference: bool,
+    /// Multiply every budget (recorded samples, steps, control updates, table and IK nodes) by F, for runs that
+    /// are meant to be that large.
+    #[arg(long, value_name = "F")]
+    pub budget_scale: Option<f64>,
 }
 
 /// The output flags every command that writes a folder takes.

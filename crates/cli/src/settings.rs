@@ -1,7 +1,7 @@
 //! Resolves a scenario argument and the command-line overrides into a [`Scenario`], in one place.
 
 use crate::args::Overrides;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use armctl_scenario::{GainSpec, Scenario};
 
 /// Loads the scenario named by `arg` (a file, or a built-in name; `None` = the thesis scenario).
@@ -48,6 +48,7 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
         record_dt,
         control_rate,
         exact_reference,
+        budget_scale,
     } = o;
     if let Some(c) = controller {
         sc.controller.law = c
@@ -93,6 +94,22 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
     if *exact_reference {
         s.reference_table = false;
     }
+    if let Some(x) = budget_scale {
+        s.budget_scale = *x;
+    }
+    // A flag for the other integrator would do nothing: refuse it.
+    match s.integrator.as_str() {
+        "dopri5" if dt.is_some() => bail!(
+            "`--dt` sets the step of `--integrator rk4`; this run uses dopri5 (adaptive: set --rtol/--atol, or pass \
+             --integrator rk4)"
+        ),
+        "rk4" if rtol.is_some() || atol.is_some() => bail!(
+            "`--{}` sets the tolerance of `--integrator dopri5`; this run uses rk4 (fixed step: set --dt, or pass \
+             --integrator dopri5)",
+            if rtol.is_some() { "rtol" } else { "atol" }
+        ),
+        _ => {}
+    }
     Ok(())
 }
 
@@ -101,4 +118,30 @@ pub fn resolve(arg: Option<&str>, o: &Overrides) -> Result<Scenario> {
     let mut sc = load(arg)?;
     apply(&mut sc, o)?;
     Ok(sc)
+}
+
+/// Refuses the overrides named in `flags` (without their `--`) when they are set, saying `why` they do nothing for
+/// this command.
+pub fn refuse(o: &Overrides, flags: &[&str], why: &str) -> Result<()> {
+    let set = |flag: &str| match flag {
+        "controller" => o.controller.is_some(),
+        "kp" => o.kp.is_some(),
+        "kd" => o.kd.is_some(),
+        "q0" => o.q0.is_some(),
+        "v0" => o.v0.is_some(),
+        "t-end" => o.t_end.is_some(),
+        "integrator" => o.integrator.is_some(),
+        "rtol" => o.rtol.is_some(),
+        "atol" => o.atol.is_some(),
+        "dt" => o.dt.is_some(),
+        "record-dt" => o.record_dt.is_some(),
+        "control-rate" => o.control_rate.is_some(),
+        "exact-reference" => o.exact_reference,
+        "budget-scale" => o.budget_scale.is_some(),
+        other => unreachable!("no override `--{other}`"),
+    };
+    if let Some(flag) = flags.iter().find(|f| set(f)) {
+        bail!("`--{flag}` does nothing here: {why}");
+    }
+    Ok(())
 }

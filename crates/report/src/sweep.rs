@@ -174,9 +174,15 @@ fn each_row(
         if text.is_empty() {
             continue;
         }
-        let fields = table
-            .fields(text)
-            .map_err(|e| bad(path, format!("line {lineno}: {e}")))?;
+        let fields = table.fields(text).map_err(|e| {
+            bad(
+                path,
+                format!(
+                    "line {lineno}: {e}; remove that line (the run is then missing) and run the sweep again with \
+                     --resume, which runs it anew"
+                ),
+            )
+        })?;
         let id: u64 = fields[0]
             .parse()
             .map_err(|_| bad(path, format!("line {lineno}: the run_id is not a number")))?;

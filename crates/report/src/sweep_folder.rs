@@ -173,7 +173,7 @@ impl Manifest {
             .iter()
             .filter(|c| c.starts_with(&prefix))
             .count();
-        let table = SweepTable::new(&params, dof);
+        let table = SweepTable::new(&params, dof, &self.fingerprint);
         if table.names() != self.columns.as_slice() {
             return Err(ReportError::Inconsistent {
                 path: PathBuf::from(MANIFEST),

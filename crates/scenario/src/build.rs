@@ -1,6 +1,7 @@
 //! Building a runnable [`Setup`] from a [`Scenario`]: every key validated (lengths against the joint count, SPD
 //! gains, physical parameters, reachability of the reference over the horizon), every error naming its key.
 
+use crate::budget::{self, Budget};
 use crate::cache::{BuildCache, ReferenceBundle, ReferenceKey};
 use crate::schema::{GainSpec, PerJoint, ReferenceSection, Scenario};
 use crate::setup::{ArmSetup, LoopReference, Setup};
@@ -38,6 +39,7 @@ impl Scenario {
     }
 
     fn build_in(&self, cache: Option<&mut BuildCache>) -> Result<Setup, ScenarioError> {
+        self.check_reference_budget()?;
         let default = match (&self.robot.urdf, &self.robot.dh) {
             (Some(_), _) => "urdf",
             (None, Some(_)) => "dh",
@@ -372,7 +374,86 @@ impl Scenario {
             lyapunov_alpha: s.lyapunov_alpha,
         };
         cfg.validate()?;
+        // Sizes the settings make, each against its budget before anything is allocated.
+        let b = self.budget()?;
+        b.check(
+            "simulation.record_dt",
+            "recorded samples",
+            s.t_end / s.record_dt,
+            budget::SAMPLES,
+        )?;
+        if let Integrator::Rk4 { dt } = integrator {
+            b.check("simulation.dt", "RK4 steps", s.t_end / dt, budget::STEPS)?;
+        }
+        if let Some(hz) = s.control_rate_hz {
+            b.check(
+                "simulation.control_rate_hz",
+                "control updates",
+                s.t_end * hz,
+                budget::CONTROL_UPDATES,
+            )?;
+        }
+        if s.reference_table {
+            b.check(
+                "simulation.reference_table_dt",
+                "reference table nodes",
+                s.t_end / s.reference_table_dt,
+                budget::TABLE_NODES,
+            )?;
+        }
         Ok(cfg)
+    }
+
+    /// The reference's sizes against the budget: a circle's turns over the horizon, a Cartesian path's IK nodes.
+    fn check_reference_budget(&self) -> Result<(), ScenarioError> {
+        let b = self.budget()?;
+        let t_end = self.simulation.t_end;
+        if !(t_end > 0.0 && t_end.is_finite()) {
+            // `simulation.t_end` itself is reported by the simulation settings' check.
+            return Ok(());
+        }
+        match &self.reference {
+            ReferenceSection::Circle { frequency_hz, .. } => b.check(
+                "reference.frequency_hz",
+                "turns over the horizon",
+                frequency_hz.abs() * t_end,
+                budget::TURNS,
+            ),
+            ReferenceSection::CartesianCircle {
+                frequency_hz,
+                node_dt,
+                ..
+            } => {
+                b.check(
+                    "reference.frequency_hz",
+                    "turns over the horizon",
+                    frequency_hz.abs() * t_end,
+                    budget::TURNS,
+                )?;
+                let dt = node_dt.unwrap_or(1e-3);
+                if !(dt > 0.0 && dt.is_finite()) {
+                    return Err(invalid(
+                        "reference.node_dt",
+                        format!("must be positive, got {dt}"),
+                    ));
+                }
+                b.check(
+                    "reference.node_dt",
+                    "inverse-kinematics nodes",
+                    t_end / dt,
+                    budget::IK_NODES,
+                )
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The budget of this scenario (`simulation.budget_scale`).
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] for a scale that is not positive and finite.
+    pub fn budget(&self) -> Result<Budget, ScenarioError> {
+        Budget::new(self.simulation.budget_scale)
     }
 
     fn effects<const N: usize>(

@@ -3,6 +3,7 @@
 //! * [`schema`]: scenario files (TOML) as plain data: robot, reference, controller and gains, initial state,
 //!   integrator and horizon, effects. Every table rejects unknown keys. [`Scenario::load`] finds a file or a
 //!   built-in scenario by name.
+//! * [`budget`]: the stated limits on every size a scenario derives from its values.
 //! * [`build`]: [`Scenario::build`] validates every key (lengths against the joint count, SPD gains, physical
 //!   parameters, reachability of the reference over the horizon) and returns a runnable [`Setup`]; every error
 //!   names its key. [`Scenario::build_with`] shares the loop reference of earlier builds through a [`BuildCache`].
@@ -16,6 +17,7 @@
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+pub mod budget;
 pub mod build;
 pub mod cache;
 pub mod schema;

@@ -435,6 +435,8 @@ pub struct SimulationSection {
     pub lyapunov_alpha: f64,
     /// Divergence threshold on |q|, |q'|.
     pub blowup_limit: f64,
+    /// Multiplies every budget of `crate::budget` (recorded samples, steps, control updates, table and IK nodes).
+    pub budget_scale: f64,
 }
 
 impl Default for SimulationSection {
@@ -453,6 +455,7 @@ impl Default for SimulationSection {
             steady_fraction: DEFAULT_STEADY_FRACTION,
             lyapunov_alpha: armctl_control::lyapunov::DEFAULT_ALPHA,
             blowup_limit: 1e6,
+            budget_scale: 1.0,
         }
     }
 }

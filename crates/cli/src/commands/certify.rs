@@ -336,6 +336,18 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     if args.output.open && !args.simulate {
         bail!("`--open` needs `--simulate`: the certificate's report.html shows the run beside it");
     }
+    settings::refuse(
+        &args.overrides,
+        &["integrator", "rtol", "atol", "dt", "exact-reference"],
+        "certify's simulation always uses Dormand-Prince at rtol 1e-10 on the exact reference",
+    )?;
+    if !args.simulate {
+        settings::refuse(
+            &args.overrides,
+            &["record-dt"],
+            "it sets the samples of the simulation, which needs --simulate",
+        )?;
+    }
     let mut sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
     if let Some(s) = args.scale {
         if !(s > 0.0 && s.is_finite()) {

@@ -4,7 +4,7 @@ use super::output::{announce_report, open_in_browser, write_outputs, write_repor
 use crate::args::CompareArgs;
 use crate::settings;
 use crate::table::{num, opt_time, Table};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use armctl_control::ControlLaw;
 use armctl_report::files::{write_atomic, write_json};
 use armctl_report::html::Kind;
@@ -28,6 +28,9 @@ struct Entry {
 
 /// `armctl compare`.
 pub fn compare(args: CompareArgs) -> Result<ExitCode> {
+    if args.overrides.controller.is_some() {
+        bail!("`--controller` does not apply to compare, which runs every law of `--controllers` (default: all seven)");
+    }
     let base = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
     let laws: Vec<ControlLaw> = match &args.controllers {
         None => ControlLaw::ALL.to_vec(),
@@ -40,6 +43,11 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             })
             .collect::<Result<_>>()?,
     };
+    for (i, law) in laws.iter().enumerate() {
+        if laws[..i].contains(law) {
+            bail!("`--controllers`: `{law}` is listed twice; each law is one run and one folder");
+        }
+    }
     let dir = args
         .output
         .out

@@ -60,6 +60,18 @@ fn matrix_text(m: &DMatrix<f64>) -> String {
 
 /// `armctl tune`.
 pub fn tune(args: TuneArgs) -> Result<ExitCode> {
+    settings::refuse(
+        &args.overrides,
+        &[
+            "integrator",
+            "rtol",
+            "atol",
+            "dt",
+            "record-dt",
+            "exact-reference",
+        ],
+        "tune computes gains and certificates without simulating",
+    )?;
     let sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
     let setup = sc
         .build()

@@ -92,7 +92,17 @@ pub fn circle_ik_table<const N: usize>(
     let (u, w) = spec.frame()?;
     let opts = IkOptions::default();
     let mut data = Data::new(model);
-    let intervals = (t_end / dt).ceil().max(1.0) as usize;
+    let intervals = (t_end / dt).ceil().max(1.0);
+    if !(intervals <= super::table::MAX_NODES as f64) {
+        return Err(ControlError::Parameter {
+            name: "node_dt".into(),
+            reason: format!(
+                "{intervals:.3e} inverse-kinematics nodes over {t_end} s; at most {}",
+                super::table::MAX_NODES
+            ),
+        });
+    }
+    let intervals = intervals as usize;
     let h = t_end / intervals as f64;
     let mut q: Vec<f64> = seed.iter().copied().collect();
     let mut nodes = Vec::with_capacity(intervals + 1);

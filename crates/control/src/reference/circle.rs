@@ -15,6 +15,9 @@ use nalgebra::Vector2;
 use serde::Deserialize;
 use std::f64::consts::{FRAC_PI_2, TAU};
 
+/// The most extreme-distance candidates [`PlanarCircle`]'s check visits (two per turn).
+const MAX_CANDIDATES: f64 = 1e8;
+
 /// Smallest `|sin q2|` (that is `|det J| / (l1 l2)`) accepted along a Cartesian path.
 pub const DEFAULT_MIN_SIN_Q2: f64 = 1e-3;
 
@@ -77,6 +80,13 @@ impl PlanarCircle {
             });
         }
         let c = Vector2::from(params.center);
+        // A phase of many turns adds nothing but rounding (and stalls the phase's growth in time): keep it as the
+        // angle it stands for, in (-pi, pi].
+        let mut params = params;
+        if params.phase.abs() > TAU {
+            let (s, c) = params.phase.sin_cos();
+            params.phase = s.atan2(c);
+        }
         Ok(Self {
             arm,
             base_inside: d < params.radius,
@@ -244,9 +254,24 @@ impl Reference<2> for PlanarCircle {
         if w != 0.0 {
             let (pa, pb) = (self.phase_at(t0), self.phase_at(t1));
             let (lo, hi) = (pa.min(pb), pa.max(pb));
-            let mut k = ((lo - phi_c) / std::f64::consts::PI).ceil();
-            while phi_c + k * std::f64::consts::PI <= hi {
-                let phi = phi_c + k * std::f64::consts::PI;
+            // The candidates phi_c + k pi in [lo, hi]: a whole number of them, counted once (at most
+            // MAX_CANDIDATES, two per turn), so the loop ends whatever the values.
+            let pi = std::f64::consts::PI;
+            let k0 = ((lo - phi_c) / pi).ceil();
+            let k1 = ((hi - phi_c) / pi).floor();
+            if !(k0.is_finite() && k1.is_finite()) || k1 - k0 > MAX_CANDIDATES {
+                return Err(ControlError::Parameter {
+                    name: "frequency_hz".into(),
+                    reason: format!(
+                        "{:.3e} turns over [{t0}, {t1}] s are more than this check covers ({})",
+                        (hi - lo) / TAU,
+                        MAX_CANDIDATES / 2.0
+                    ),
+                });
+            }
+            let mut k = k0;
+            while k <= k1 {
+                let phi = phi_c + k * pi;
                 let t = (phi - self.params.phase) / w;
                 if !ok(&self.cartesian(t).0) {
                     bad_times.push(t);
@@ -257,12 +282,14 @@ impl Reference<2> for PlanarCircle {
         let Some(&first_candidate) = bad_times.iter().min_by(|a, b| a.total_cmp(b)) else {
             return Ok(());
         };
-        // Locate the first bad sample (4000 a turn), falling back on the exact candidate.
-        let turns = (self.params.frequency_hz.abs() * (t1 - t0)).max(1.0);
-        let count = (4000.0 * turns).ceil() as usize;
+        // Locate the first bad sample before the candidate (4000 a turn, at most a million), falling back on the
+        // exact candidate.
+        let span = (first_candidate - t0).max(0.0);
+        let turns = (self.params.frequency_hz.abs() * span).max(1.0);
+        let count = (4000.0 * turns).min(1e6).ceil() as usize;
         let t_bad = (0..=count)
-            .map(|k| t0 + (t1 - t0) * k as f64 / count as f64)
-            .find(|&t| t <= first_candidate && !ok(&self.cartesian(t).0))
+            .map(|k| t0 + span * k as f64 / count as f64)
+            .find(|&t| !ok(&self.cartesian(t).0))
             .unwrap_or(first_candidate);
         let (p, _, _) = self.cartesian(t_bad);
         let q = self

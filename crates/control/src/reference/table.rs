@@ -42,6 +42,9 @@ fn fast_floor(x: f64) -> f64 {
     }
 }
 
+/// The most nodes a table holds (a guard of the library; scenarios have their own, smaller budget).
+pub const MAX_NODES: usize = 100_000_000;
+
 impl<const N: usize> Tabulated<N> {
     /// Tabulates `inner` on `[t0, t1]` with a node spacing of at most `max_spacing`; a periodic reference is
     /// tabulated over one period starting at `t0` and holds for all times after `t0`.
@@ -70,7 +73,16 @@ impl<const N: usize> Tabulated<N> {
         inner.validate(t0, t1)?;
         let period = inner.period().filter(|&p| p < t1 - t0);
         let span = period.unwrap_or(t1 - t0);
-        let intervals = (span / max_spacing).ceil().max(1.0) as usize;
+        let intervals = (span / max_spacing).ceil().max(1.0);
+        if intervals > MAX_NODES as f64 {
+            return Err(ControlError::Parameter {
+                name: "max_spacing".into(),
+                reason: format!(
+                    "{intervals:.3e} nodes over {span} s; a table holds at most {MAX_NODES}"
+                ),
+            });
+        }
+        let intervals = intervals as usize;
         let h = span / intervals as f64;
         let nodes: Vec<RefSample<N>> = (0..=intervals)
             .map(|k| inner.sample(t0 + k as f64 * h))

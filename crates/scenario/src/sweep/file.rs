@@ -93,161 +93,44 @@ impl Sweep {
             key,
             reason,
         };
-        // The base scenario.
+        // The base scenario, with `[set]` merged in.
         let src = crate::schema::locate(&file.scenario, dir)
             .map_err(|e| bad("scenario".into(), e.to_string()))?;
-        let (base_text, base_dir, base_source) = (src.text, src.dir, src.label);
-        let mut base: toml::Table = toml::from_str(&base_text)
-            .map_err(|e| SweepError::Parse(format!("{base_source}: {e}")))?;
+        let mut base: toml::Table = toml::from_str(&src.text)
+            .map_err(|e| SweepError::Parse(format!("{}: {e}", src.label)))?;
         merge(&mut base, &file.set).map_err(|e| bad("set".into(), e))?;
-
-        // Axes.
-        let mut grid = Vec::new();
-        for (i, g) in file.grid.iter().enumerate() {
-            let key = KeyPath::parse(&g.key).map_err(|e| bad(format!("grid[{i}].key"), e))?;
-            let given = [g.values.is_some(), g.linear.is_some(), g.log.is_some()];
-            if given.iter().filter(|x| **x).count() != 1 {
-                return Err(bad(
-                    format!("grid[{i}] (`{}`)", g.key),
-                    "give exactly one of `values`, `linear` or `log`".into(),
-                ));
-            }
-            let values = if let Some(v) = &g.values {
-                if v.is_empty() {
-                    return Err(bad(format!("grid[{i}].values"), "the list is empty".into()));
-                }
-                v.clone()
-            } else {
-                let (r, log, name) = match (&g.linear, &g.log) {
-                    (Some(r), _) => (r, false, "linear"),
-                    (None, Some(r)) => (r, true, "log"),
-                    _ => unreachable!("checked above"),
-                };
-                if r.count == 0 {
-                    return Err(bad(
-                        format!("grid[{i}].{name}.count"),
-                        "must be at least 1 (the range is empty)".into(),
-                    ));
-                }
-                if !r.from.is_finite() || !r.to.is_finite() {
-                    return Err(bad(
-                        format!("grid[{i}].{name}"),
-                        "`from` and `to` must be finite numbers".into(),
-                    ));
-                }
-                if r.count > 1 && r.from == r.to {
-                    return Err(bad(
-                        format!("grid[{i}].{name}"),
-                        format!("`from` = `to` = {}: the range is empty", r.from),
-                    ));
-                }
-                if log && !(r.from > 0.0 && r.to > 0.0) {
-                    return Err(bad(
-                        format!("grid[{i}].log"),
-                        "log spacing needs `from` > 0 and `to` > 0".into(),
-                    ));
-                }
-                (0..r.count)
-                    .map(|k| {
-                        let s = if r.count == 1 {
-                            0.0
-                        } else {
-                            k as f64 / (r.count - 1) as f64
-                        };
-                        let x = if log {
-                            (r.from.ln() + s * (r.to.ln() - r.from.ln())).exp()
-                        } else {
-                            r.from + s * (r.to - r.from)
-                        };
-                        // The end points exactly as written.
-                        let x = if k == 0 {
-                            r.from
-                        } else if k + 1 == r.count {
-                            r.to
-                        } else {
-                            x
-                        };
-                        num_value(x)
-                    })
-                    .collect()
-            };
-            grid.push(GridAxis { key, values });
-        }
-        let mut random = Vec::new();
-        for (i, r) in file.random.iter().enumerate() {
-            let key = KeyPath::parse(&r.key).map_err(|e| bad(format!("random[{i}].key"), e))?;
-            let given = [r.uniform, r.normal, r.log_uniform];
-            if given.iter().filter(|x| x.is_some()).count() != 1 {
-                return Err(bad(
-                    format!("random[{i}] (`{}`)", r.key),
-                    "give exactly one of `uniform`, `normal` or `log-uniform`".into(),
-                ));
-            }
-            let dist = if let Some([lo, hi]) = r.uniform {
-                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(bad(
-                        format!("random[{i}].uniform"),
-                        format!("[{lo}, {hi}] is an empty range (need lo < hi)"),
-                    ));
-                }
-                Distribution::Uniform { lo, hi }
-            } else if let Some([mean, std]) = r.normal {
-                if !(mean.is_finite() && std.is_finite() && std > 0.0) {
-                    return Err(bad(
-                        format!("random[{i}].normal"),
-                        format!("[{mean}, {std}]: need a finite mean and std > 0"),
-                    ));
-                }
-                Distribution::Normal { mean, std }
-            } else {
-                let [lo, hi] = r.log_uniform.expect("checked above");
-                if !(lo > 0.0 && hi.is_finite() && lo < hi) {
-                    return Err(bad(
-                        format!("random[{i}].log-uniform"),
-                        format!("[{lo}, {hi}]: need 0 < lo < hi"),
-                    ));
-                }
-                Distribution::LogUniform { lo, hi }
-            };
-            random.push(RandomAxis { key, dist });
-        }
-        // No key twice.
-        let mut keys: Vec<&str> = grid
+        let grid = file
+            .grid
             .iter()
-            .map(|g| g.key.as_str())
-            .chain(random.iter().map(|r| r.key.as_str()))
+            .enumerate()
+            .map(|(i, g)| grid_axis(i, g).map_err(|(k, r)| bad(k, r)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let random = file
+            .random
+            .iter()
+            .enumerate()
+            .map(|(i, r)| random_axis(i, r).map_err(|(k, r)| bad(k, r)))
+            .collect::<Result<Vec<_>, _>>()?;
+        // No two axes may set the same value: equal keys, or one inside the other.
+        let keys: Vec<&KeyPath> = grid
+            .iter()
+            .map(|g| &g.key)
+            .chain(random.iter().map(|r| &r.key))
             .collect();
-        keys.sort_unstable();
-        if let Some(w) = keys.windows(2).find(|w| w[0] == w[1]) {
-            return Err(bad(w[0].to_string(), "appears on two axes".into()));
+        for (i, a) in keys.iter().enumerate() {
+            if let Some(b) = keys[i + 1..].iter().find(|b| a.overlaps(b)) {
+                return Err(bad(
+                    b.as_str().to_string(),
+                    format!(
+                        "overlaps the axis `{}`: both would set the same value, and the table would show values \
+                         that never ran",
+                        a.as_str()
+                    ),
+                ));
+            }
         }
-        let samples = match (file.samples, random.is_empty()) {
-            (Some(0), _) => return Err(bad("samples".into(), "must be at least 1".into())),
-            (Some(s), false) => s,
-            (None, false) => {
-                return Err(bad(
-                    "samples".into(),
-                    "random axes need `samples` (draws per grid point)".into(),
-                ))
-            }
-            (Some(_), true) => {
-                return Err(bad(
-                    "samples".into(),
-                    "`samples` needs at least one [[random]] axis".into(),
-                ))
-            }
-            (None, true) => 1,
-        };
-        let sampling = match file.sampling.as_deref() {
-            None | Some("random") => Sampling::Random,
-            Some("latin-hypercube") | Some("lhs") => Sampling::LatinHypercube,
-            Some(other) => {
-                return Err(bad(
-                    "sampling".into(),
-                    format!("`{other}` is not `random` or `latin-hypercube`"),
-                ))
-            }
-        };
+        let (samples, sampling) =
+            sample_plan(&file, !random.is_empty()).map_err(|(k, r)| bad(k, r))?;
         let mut total: u64 = samples;
         for g in &grid {
             total = total
@@ -255,33 +138,14 @@ impl Sweep {
                 .filter(|t| *t <= MAX_RUNS)
                 .ok_or_else(|| bad("grid".into(), format!("more than {MAX_RUNS} runs in all")))?;
         }
-        if total > MAX_RUNS {
-            return Err(bad("samples".into(), format!("more than {MAX_RUNS} runs")));
-        }
-        if sampling == Sampling::LatinHypercube && samples > u64::from(u32::MAX) {
-            return Err(bad(
-                "samples".into(),
-                "a Latin hypercube holds at most 2^32 - 1 samples".into(),
-            ));
-        }
         let lhs = if sampling == Sampling::LatinHypercube {
-            (0..random.len())
-                .map(|a| {
-                    // Fisher-Yates with a seeded stream.
-                    let mut p: Vec<u32> = (0..samples as u32).collect();
-                    for i in (1..p.len()).rev() {
-                        let r = hash3(file.seed ^ TAG_LHS, a as u64, i as u64);
-                        let j = (r % (i as u64 + 1)) as usize;
-                        p.swap(i, j);
-                    }
-                    p
-                })
-                .collect()
+            latin_hypercube(file.seed, random.len(), samples)
         } else {
             Vec::new()
         };
+        let files = read_files(&base, src.dir.as_deref(), &grid).map_err(|(k, r)| bad(k, r))?;
         let fp_text = format!(
-            "{}\n{}\n{:?}\n{:?}\n{}\n{:?}\n{:?}",
+            "{}\n{}\n{:?}\n{:?}\n{}\n{:?}\n{:?}{}",
             toml::to_string(&base).unwrap_or_default(),
             file.seed,
             grid.iter()
@@ -293,9 +157,10 @@ impl Sweep {
                 .collect::<Vec<_>>(),
             samples,
             sampling,
-            file.name
+            file.name,
+            files
         );
-        let seed_is_an_axis = keys.contains(&"effects.seed");
+        let seed_is_an_axis = keys.iter().any(|k| k.as_str() == "effects.seed");
         let mut sweep = Sweep {
             name: file
                 .name
@@ -310,41 +175,47 @@ impl Sweep {
             random,
             dof: 0,
             base,
-            base_dir,
+            base_dir: src.dir,
             lhs,
             fingerprint: crate::fnv1a(fp_text.as_bytes()),
             seed_is_an_axis,
         };
-        // Validate: the base alone, then each axis at its first value, must build.
-        let scenario = sweep
+        sweep.dof = sweep.validate().map_err(|(k, r)| bad(k, r))?;
+        Ok(sweep)
+    }
+
+    /// Builds the base alone, then each axis at its first value; returns the joint count every run must keep.
+    fn validate(&self) -> Result<usize, (String, String)> {
+        let scenario = self
             .scenario_with(&[])
-            .map_err(|e| bad("scenario".into(), e.to_string()))?;
-        let setup = scenario.build().map_err(|e| {
-            bad(
-                "scenario".into(),
-                format!("the base scenario is invalid: {e}"),
-            )
-        })?;
-        sweep.dof = setup.dof();
-        let first = sweep.point(0).expect("id 0 exists");
-        for (a, name) in sweep.param_names().iter().enumerate() {
-            let one = [(sweep.axis_key(a).clone(), first.values[a].clone())];
-            let sc = sweep
+            .map_err(|e| ("scenario".to_string(), e.to_string()))?;
+        let dof = scenario
+            .build()
+            .map_err(|e| {
+                (
+                    "scenario".to_string(),
+                    format!("the base scenario is invalid: {e}"),
+                )
+            })?
+            .dof();
+        let first = self.point(0).map_err(|e| ("scenario".to_string(), e))?;
+        for (a, name) in self.param_names().iter().enumerate() {
+            let one = [(self.axis_key(a).clone(), first.values[a].clone())];
+            let sc = self
                 .scenario_with(&one)
-                .map_err(|e| bad(name.clone(), e.to_string()))?;
-            let s = sc.build().map_err(|e| bad(name.clone(), e.to_string()))?;
-            if s.dof() != sweep.dof {
-                return Err(bad(
+                .map_err(|e| (name.clone(), e.to_string()))?;
+            let s = sc.build().map_err(|e| (name.clone(), e.to_string()))?;
+            if s.dof() != dof {
+                return Err((
                     name.clone(),
                     format!(
-                        "changes the joint count from {} to {}; every run of a sweep must keep it",
-                        sweep.dof,
+                        "changes the joint count from {dof} to {}; every run of a sweep must keep it",
                         s.dof()
                     ),
                 ));
             }
         }
-        Ok(sweep)
+        Ok(dof)
     }
 
     /// Number of runs.
@@ -378,7 +249,7 @@ impl Sweep {
                     .map(|r| (r.key.as_str().to_string(), true)),
             )
             .collect();
-        SweepTable::new(&params, self.dof)
+        SweepTable::new(&params, self.dof, &self.fingerprint())
     }
 
     /// The axis keys, grid axes first.
@@ -555,4 +426,229 @@ impl Sweep {
             Err(e) => fail(point, Status::Error, e.to_string()),
         }
     }
+}
+
+/// The largest number of values a `linear` or `log` grid axis may hold.
+pub const MAX_AXIS_VALUES: usize = 1_000_000;
+
+/// The largest number of samples of a Latin hypercube (its strata are kept in memory, 4 bytes each per axis).
+pub const MAX_LHS_SAMPLES: u64 = 10_000_000;
+
+/// One `[[grid]]` axis; errors as `(key, reason)`.
+fn grid_axis(i: usize, g: &GridFile) -> Result<GridAxis, (String, String)> {
+    let key = KeyPath::parse(&g.key).map_err(|e| (format!("grid[{i}].key"), e))?;
+    let given = [g.values.is_some(), g.linear.is_some(), g.log.is_some()];
+    if given.iter().filter(|x| **x).count() != 1 {
+        return Err((
+            format!("grid[{i}] (`{}`)", g.key),
+            "give exactly one of `values`, `linear` or `log`".into(),
+        ));
+    }
+    if let Some(v) = &g.values {
+        if v.is_empty() {
+            return Err((format!("grid[{i}].values"), "the list is empty".into()));
+        }
+        return Ok(GridAxis {
+            key,
+            values: v.clone(),
+        });
+    }
+    let (r, log, name) = match (&g.linear, &g.log) {
+        (Some(r), _) => (r, false, "linear"),
+        (None, Some(r)) => (r, true, "log"),
+        _ => unreachable!("exactly one is given"),
+    };
+    if r.count == 0 {
+        return Err((
+            format!("grid[{i}].{name}.count"),
+            "must be at least 1 (the range is empty)".into(),
+        ));
+    }
+    if r.count > MAX_AXIS_VALUES {
+        return Err((
+            format!("grid[{i}].{name}.count"),
+            format!(
+                "{} values; an axis holds at most {MAX_AXIS_VALUES}",
+                r.count
+            ),
+        ));
+    }
+    if !r.from.is_finite() || !r.to.is_finite() {
+        return Err((
+            format!("grid[{i}].{name}"),
+            "`from` and `to` must be finite numbers".into(),
+        ));
+    }
+    if r.count > 1 && r.from == r.to {
+        return Err((
+            format!("grid[{i}].{name}"),
+            format!("`from` = `to` = {}: the range is empty", r.from),
+        ));
+    }
+    if log && !(r.from > 0.0 && r.to > 0.0) {
+        return Err((
+            format!("grid[{i}].log"),
+            "log spacing needs `from` > 0 and `to` > 0".into(),
+        ));
+    }
+    let values = (0..r.count)
+        .map(|k| {
+            let s = if r.count == 1 {
+                0.0
+            } else {
+                k as f64 / (r.count - 1) as f64
+            };
+            let x = if log {
+                (r.from.ln() + s * (r.to.ln() - r.from.ln())).exp()
+            } else {
+                r.from + s * (r.to - r.from)
+            };
+            // The end points exactly as written.
+            let x = if k == 0 {
+                r.from
+            } else if k + 1 == r.count {
+                r.to
+            } else {
+                x
+            };
+            num_value(x)
+        })
+        .collect();
+    Ok(GridAxis { key, values })
+}
+
+/// One `[[random]]` axis; errors as `(key, reason)`.
+fn random_axis(i: usize, r: &RandomFile) -> Result<RandomAxis, (String, String)> {
+    let key = KeyPath::parse(&r.key).map_err(|e| (format!("random[{i}].key"), e))?;
+    let given = [r.uniform, r.normal, r.log_uniform];
+    if given.iter().filter(|x| x.is_some()).count() != 1 {
+        return Err((
+            format!("random[{i}] (`{}`)", r.key),
+            "give exactly one of `uniform`, `normal` or `log-uniform`".into(),
+        ));
+    }
+    let dist = if let Some([lo, hi]) = r.uniform {
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err((
+                format!("random[{i}].uniform"),
+                format!("[{lo}, {hi}] is an empty range (need lo < hi)"),
+            ));
+        }
+        Distribution::Uniform { lo, hi }
+    } else if let Some([mean, std]) = r.normal {
+        if !(mean.is_finite() && std.is_finite() && std > 0.0) {
+            return Err((
+                format!("random[{i}].normal"),
+                format!("[{mean}, {std}]: need a finite mean and std > 0"),
+            ));
+        }
+        Distribution::Normal { mean, std }
+    } else {
+        let [lo, hi] = r.log_uniform.expect("exactly one is given");
+        if !(lo > 0.0 && hi.is_finite() && lo < hi) {
+            return Err((
+                format!("random[{i}].log-uniform"),
+                format!("[{lo}, {hi}]: need 0 < lo < hi"),
+            ));
+        }
+        Distribution::LogUniform { lo, hi }
+    };
+    Ok(RandomAxis { key, dist })
+}
+
+/// `samples` and `sampling` of the file; errors as `(key, reason)`.
+fn sample_plan(file: &SweepFile, has_random: bool) -> Result<(u64, Sampling), (String, String)> {
+    let samples = match (file.samples, has_random) {
+        (Some(0), _) => return Err(("samples".into(), "must be at least 1".into())),
+        (Some(s), true) if s > MAX_RUNS => {
+            return Err(("samples".into(), format!("more than {MAX_RUNS} runs")))
+        }
+        (Some(s), true) => s,
+        (None, true) => {
+            return Err((
+                "samples".into(),
+                "random axes need `samples` (draws per grid point)".into(),
+            ))
+        }
+        (Some(_), false) => {
+            return Err((
+                "samples".into(),
+                "`samples` needs at least one [[random]] axis".into(),
+            ))
+        }
+        (None, false) => 1,
+    };
+    let sampling = match file.sampling.as_deref() {
+        None | Some("random") => Sampling::Random,
+        Some("latin-hypercube") | Some("lhs") => Sampling::LatinHypercube,
+        Some(other) => {
+            return Err((
+                "sampling".into(),
+                format!("`{other}` is not `random` or `latin-hypercube`"),
+            ))
+        }
+    };
+    if sampling == Sampling::LatinHypercube && samples > MAX_LHS_SAMPLES {
+        return Err((
+            "samples".into(),
+            format!("a Latin hypercube holds at most {MAX_LHS_SAMPLES} samples (its strata are kept in memory)"),
+        ));
+    }
+    Ok((samples, sampling))
+}
+
+/// A seeded permutation of the `samples` strata per random axis (Fisher-Yates).
+fn latin_hypercube(seed: u64, axes: usize, samples: u64) -> Vec<Vec<u32>> {
+    (0..axes)
+        .map(|a| {
+            let mut p: Vec<u32> = (0..samples as u32).collect();
+            for i in (1..p.len()).rev() {
+                let r = hash3(seed ^ TAG_LHS, a as u64, i as u64);
+                let j = (r % (i as u64 + 1)) as usize;
+                p.swap(i, j);
+            }
+            p
+        })
+        .collect()
+}
+
+/// The contents of every file the runs read (the base scenario's robot file, and each robot file a grid axis
+/// names), as `path = FNV-1a` lines for the fingerprint: editing a URDF changes the sweep.
+fn read_files(
+    base: &toml::Table,
+    dir: Option<&Path>,
+    grid: &[GridAxis],
+) -> Result<String, (String, String)> {
+    let mut names: Vec<(String, String)> = Vec::new();
+    let robot = base.get("robot").and_then(|r| r.as_table());
+    for key in ["urdf", "dh"] {
+        if let Some(f) = robot.and_then(|r| r.get(key)).and_then(|v| v.as_str()) {
+            names.push((format!("robot.{key}"), f.to_string()));
+        }
+    }
+    for g in grid {
+        if matches!(g.key.as_str(), "robot.urdf" | "robot.dh") {
+            for v in &g.values {
+                if let Some(f) = v.as_str() {
+                    names.push((g.key.as_str().to_string(), f.to_string()));
+                }
+            }
+        }
+    }
+    let mut out = String::new();
+    for (key, f) in names {
+        let path = match dir {
+            Some(d) if Path::new(&f).is_relative() => d.join(&f),
+            _ => std::path::PathBuf::from(&f),
+        };
+        // A file that cannot be read is the build's error to report (naming the key); it adds nothing here.
+        if let Ok(bytes) = std::fs::read(&path) {
+            out.push_str(&format!(
+                "\n{key} {} {:016x}",
+                path.display(),
+                crate::fnv1a(&bytes)
+            ));
+        }
+    }
+    Ok(out)
 }

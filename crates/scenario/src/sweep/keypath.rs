@@ -14,20 +14,24 @@ pub struct KeyPath {
     segs: Vec<Seg>,
 }
 
+/// The largest list index a key path may name (`initial.q[4096]`): setting an entry extends the list up to it.
+pub const MAX_INDEX: usize = 4096;
+
 /// Gain-scale keys, applied after the scenario is parsed.
 const SCALE_KEYS: [&str; 3] = ["kp_scale", "kd_scale", "gain_scale"];
 
 impl KeyPath {
-    /// Parses `a.b[2].c`.
+    /// Parses `a.b[2].c` (spaces around names and indices are ignored; [`KeyPath::as_str`] gives the canonical
+    /// form `a.b[2].c`).
     ///
     /// # Errors
-    /// A message when a segment is empty or an index is not a number.
+    /// A message when a segment is empty, an index is not a number or exceeds [`MAX_INDEX`].
     pub fn parse(text: &str) -> Result<Self, String> {
         let mut segs = Vec::new();
         for part in text.split('.') {
             let (name, mut rest) = match part.find('[') {
-                Some(i) => (&part[..i], &part[i..]),
-                None => (part, ""),
+                Some(i) => (part[..i].trim(), part[i..].trim()),
+                None => (part.trim(), ""),
             };
             if name.is_empty() {
                 return Err(format!("`{text}` has an empty key segment"));
@@ -42,19 +46,43 @@ impl KeyPath {
                     .trim()
                     .parse()
                     .map_err(|_| format!("`{text}`: `{}` is not an index", &rest[1..close]))?;
+                if idx > MAX_INDEX {
+                    return Err(format!(
+                        "`{text}`: index {idx} is beyond the largest list entry a key may name ({MAX_INDEX})"
+                    ));
+                }
                 segs.push(Seg::Index(idx));
-                rest = &rest[close + 1..];
+                rest = rest[close + 1..].trim_start();
+            }
+        }
+        let mut canonical = String::new();
+        for seg in &segs {
+            match seg {
+                Seg::Key(k) => {
+                    if !canonical.is_empty() {
+                        canonical.push('.');
+                    }
+                    canonical.push_str(k);
+                }
+                Seg::Index(i) => canonical.push_str(&format!("[{i}]")),
             }
         }
         Ok(Self {
-            text: text.to_string(),
+            text: canonical,
             segs,
         })
     }
 
-    /// The path as written.
+    /// The canonical path (`initial.q[0]`, whatever spacing it was written with).
     pub fn as_str(&self) -> &str {
         &self.text
+    }
+
+    /// Whether setting one of the two paths changes what the other names: equal paths, or one inside the other
+    /// (`initial.q` and `initial.q[0]`).
+    pub fn overlaps(&self, other: &KeyPath) -> bool {
+        let n = self.segs.len().min(other.segs.len());
+        self.segs[..n] == other.segs[..n]
     }
 
     pub(crate) fn scale_key(&self) -> Option<&'static str> {

@@ -39,8 +39,9 @@ pub use plan::{
     normal_quantile, split_id, Distribution, GridAxis, Point, RandomAxis, Sampling, Shard,
 };
 pub use table::{
-    csv_field, fmt_f64, settling_column, split_csv, value_text, ColumnKind, RunRecord, Status,
-    SweepTable, ERROR_PEAK, REASON, RUN_ID, SEED, STATUS, STEADY_MAX_ERROR, STEPS, TORQUE_PEAK,
+    csv_field, escape, fmt_f64, settling_column, split_csv, unescape, value_text, ColumnKind,
+    RunRecord, Status, SweepTable, CHECK, ERROR_PEAK, REASON, RUN_ID, SEED, STATUS,
+    STEADY_MAX_ERROR, STEPS, TORQUE_PEAK,
 };
 
 use std::path::PathBuf;
@@ -269,7 +270,22 @@ mod tests {
         let e = err("[[random]]\nkey = \"initial.q[0]\"\nuniform = [0.0, 1.0]\n");
         assert!(e.contains("samples"), "{e}");
         let e = err("[[grid]]\nkey = \"initial.q[0]\"\nvalues = [0.0]\n[[grid]]\nkey = \"initial.q[0]\"\nvalues = [1.0]\n");
-        assert!(e.contains("two axes"), "{e}");
+        assert!(e.contains("overlaps the axis `initial.q[0]`"), "{e}");
+        // The same key written with other spacing, and a key inside another, are the same value.
+        let e = err("[[grid]]\nkey = \"initial.q[0]\"\nvalues = [0.0]\n[[grid]]\nkey = \"initial.q[ 0 ]\"\nvalues = [1.0]\n");
+        assert!(e.contains("overlaps the axis `initial.q[0]`"), "{e}");
+        let e = err("[[grid]]\nkey = \"initial.q[0]\"\nvalues = [0.0]\n[[grid]]\nkey = \"initial.q\"\nvalues = [[1.0, 2.0]]\n");
+        assert!(
+            e.contains("`initial.q`") && e.contains("`initial.q[0]`"),
+            "{e}"
+        );
+        // Indices and counts are bounded before anything is allocated.
+        let e = err("[[grid]]\nkey = \"initial.q[100000000]\"\nvalues = [0.0]\n");
+        assert!(e.contains("index 100000000"), "{e}");
+        let e = err("[[grid]]\nkey = \"controller.kp_scale\"\nlinear = { from = 1.0, to = 2.0, count = 10000000000 }\n");
+        assert!(e.contains("grid[0].linear.count"), "{e}");
+        let e = err("samples = 4000000000\nsampling = \"latin-hypercube\"\n[[random]]\nkey = \"initial.q[0]\"\nuniform = [0.0, 1.0]\n");
+        assert!(e.contains("Latin hypercube"), "{e}");
         let e = err("[[grid]]\nkey = \"initial.q[2]\"\nvalues = [0.0]\n");
         assert!(e.contains("initial.q[2]"), "{e}");
         let e = err("[[grid]]\nkey = \"controller.kp_scale\"\nvalues = [\"x\"]\n");

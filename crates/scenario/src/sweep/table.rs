@@ -81,6 +81,8 @@ pub const REASON: &str = "reason";
 pub const SEED: &str = "seed";
 /// Name of the accepted-steps column.
 pub const STEPS: &str = "steps";
+/// Name of the per-row checksum column (the last one).
+pub const CHECK: &str = "check";
 /// The steady max |e| column (the metric "worst run" and the heatmaps use).
 pub const STEADY_MAX_ERROR: &str = "steady_max_error_norm_rad";
 /// The per-joint peak torque columns (`max_abs_torque_nm_<j>`).
@@ -124,12 +126,15 @@ pub struct SweepTable {
     kinds: Vec<ColumnKind>,
     params: usize,
     dof: usize,
+    fingerprint: String,
 }
 
 impl SweepTable {
-    /// The table of a sweep with axis keys `params` (each `true` when its values are numbers) and `dof` joints:
-    /// `run_id, status, reason, <axes>, seed, settling_s_<h>..., per-joint and scalar metrics, steps`.
-    pub fn new(params: &[(String, bool)], dof: usize) -> Self {
+    /// The table of a sweep with axis keys `params` (each `true` when its values are numbers), `dof` joints and
+    /// the sweep's `fingerprint`: `run_id, status, reason, <axes>, seed, settling_s_<h>..., per-joint and scalar
+    /// metrics, steps, check`. `check` is a checksum of the row and the fingerprint: a row that was edited,
+    /// forged or copied from another sweep does not verify.
+    pub fn new(params: &[(String, bool)], dof: usize, fingerprint: &str) -> Self {
         let mut names: Vec<String> = vec![RUN_ID.into(), STATUS.into(), REASON.into()];
         let mut kinds = vec![ColumnKind::Count, ColumnKind::Status, ColumnKind::Text];
         for (p, numeric) in params {
@@ -172,12 +177,31 @@ impl SweepTable {
         num(&mut names, "final_error_norm_rad".into());
         names.push(STEPS.into());
         kinds.push(ColumnKind::Count);
+        names.push(CHECK.into());
+        kinds.push(ColumnKind::Text);
         Self {
             names,
             kinds,
             params: params.len(),
             dof,
+            fingerprint: fingerprint.to_string(),
         }
+    }
+
+    /// The checksum of a row's content (every field but `check`, as written): FNV-1a over the sweep's
+    /// fingerprint and the text, 16 hex digits.
+    fn checksum(&self, content: &str) -> String {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in self
+            .fingerprint
+            .bytes()
+            .chain([b'\n'])
+            .chain(content.bytes())
+        {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        format!("{h:016x}")
     }
 
     /// The column names, in order.
@@ -222,20 +246,21 @@ impl SweepTable {
         let mut f: Vec<String> = Vec::with_capacity(self.width());
         f.push(rec.point.id.to_string());
         f.push(rec.status.as_str().into());
-        f.push(csv_field(&rec.reason));
+        f.push(csv_field(&escape(&rec.reason)));
         for a in 0..self.params {
             f.push(
                 rec.point
                     .values
                     .get(a)
-                    .map(|v| csv_field(&value_text(v)))
+                    .map(|v| csv_field(&escape(&value_text(v))))
                     .unwrap_or_default(),
             );
         }
         f.push(rec.point.seed.to_string());
+        // Metrics and steps: all but the checksum.
         let metric_cols = self.width() - f.len() - 1;
         match &rec.metrics {
-            None => f.extend(std::iter::repeat_n(String::new(), metric_cols + 1)),
+            None => f.extend(std::iter::repeat_n(String::new(), metric_cols)),
             Some(m) => {
                 for h in SETTLING_THRESHOLDS {
                     f.push(match m.settling_time_s.get(&threshold_key(h)) {
@@ -266,14 +291,17 @@ impl SweepTable {
                 f.push(rec.steps.to_string());
             }
         }
-        debug_assert_eq!(f.len(), self.width());
-        f.join(",")
+        let content = f.join(",");
+        let check = self.checksum(&content);
+        debug_assert_eq!(f.len() + 1, self.width());
+        format!("{content},{check}")
     }
 
-    /// The fields of one row (`line` without its line break).
+    /// The fields of one row (`line` without its line break), its checksum verified.
     ///
     /// # Errors
-    /// A message when a quote is left open or the row does not have one field per column.
+    /// A message when a quote is left open, the row does not have one field per column, or its checksum does not
+    /// match its content and this sweep (the row was edited, corrupted, or written by another sweep).
     pub fn fields(&self, line: &str) -> Result<Vec<String>, String> {
         let f = split_csv(line).ok_or_else(|| "a quoted field is not closed".to_string())?;
         if f.len() != self.width() {
@@ -283,8 +311,57 @@ impl SweepTable {
                 self.width()
             ));
         }
+        let cut = line.rfind(',').expect("a row has several fields");
+        let want = self.checksum(&line[..cut]);
+        if f[f.len() - 1] != want {
+            return Err(format!(
+                "its checksum `{}` does not match its content (expected `{want}`): the row was edited, \
+                 corrupted or copied from another sweep",
+                f[f.len() - 1]
+            ));
+        }
         Ok(f)
     }
+}
+
+/// A text value as the table stores it: backslashes, line feeds and carriage returns escaped (`\\`, `\n`, `\r`),
+/// so that every row is one line; [`unescape`] gives the value back.
+pub fn escape(s: &str) -> String {
+    if !s.contains(['\\', '\n', '\r']) {
+        return s.to_string();
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// The value of an [`escape`]d text field.
+pub fn unescape(s: &str) -> String {
+    if !s.contains('\\') {
+        return s.to_string();
+    }
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars();
+    while let Some(c) = chars.next() {
+        if c != '\\' {
+            out.push(c);
+            continue;
+        }
+        match chars.next() {
+            Some('n') => out.push('\n'),
+            Some('r') => out.push('\r'),
+            Some(other) => out.push(other),
+            None => out.push('\\'),
+        }
+    }
+    out
 }
 
 /// Splits one CSV line into fields (double quotes as in RFC 4180); `None` when a quote is left open.
@@ -339,6 +416,7 @@ mod tests {
                 ("initial.q[0]".into(), true),
             ],
             2,
+            "fp",
         );
         let mut names = t.names().to_vec();
         names.sort();
@@ -354,5 +432,32 @@ mod tests {
         assert!(
             t.index("max_abs_torque_nm_2").is_some() && t.index("max_abs_torque_nm_3").is_none()
         );
+    }
+
+    #[test]
+    fn any_string_round_trips_through_one_row_and_rows_verify() {
+        let t = SweepTable::new(&[("controller.type".into(), false)], 2, "fingerprint-a");
+        let text = "pd, \"odd\"\nsecond line\r\\end";
+        let rec = RunRecord {
+            point: Point {
+                id: 7,
+                values: vec![toml::Value::String(text.into())],
+                seed: 3,
+            },
+            status: Status::Error,
+            reason: "why\nnot".into(),
+            metrics: None,
+            steps: 0,
+        };
+        let row = t.row(&rec);
+        assert!(!row.contains('\n') && !row.contains('\r'), "{row}");
+        let f = t.fields(&row).unwrap();
+        assert_eq!(unescape(&f[t.index("controller.type").unwrap()]), text);
+        assert_eq!(unescape(&f[t.index(REASON).unwrap()]), "why\nnot");
+        // A flipped digit, an edited value, or the same row under another sweep's fingerprint do not verify.
+        let flipped = row.replacen("7,", "8,", 1);
+        assert!(t.fields(&flipped).unwrap_err().contains("checksum"));
+        let other = SweepTable::new(&[("controller.type".into(), false)], 2, "fingerprint-b");
+        assert!(other.fields(&row).unwrap_err().contains("checksum"));
     }
 }
