@@ -164,7 +164,11 @@ fn circle_through_a_singularity_is_an_error() {
         matches!(err, ControlError::Singular { t, .. } if (t - 0.25).abs() < 0.01),
         "{err:?}"
     );
-    assert!(err.to_string().contains("singularity at t = 0.25"), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("singularity at t = 0.2") && msg.contains("|sin q2|"),
+        "{msg}"
+    );
 }
 
 #[test]
