@@ -186,10 +186,16 @@ struct Ws<T> {
     comp: Vec<In<T>>,
     up: Vec<V3<T>>,
     out: Vec<T>,
+    /// Body positions expanded from the coordinates (mimic joints).
+    qb: Vec<T>,
+    /// Projection scratch (mimic joints).
+    red: Vec<T>,
 }
 
 impl<T: Num> Ws<T> {
-    fn new(n: usize) -> Self {
+    /// A workspace for `model` (sized by its bodies).
+    fn new(model: &Model) -> Self {
+        let n = model.nbodies();
         let z = T::cst(0.0);
         let zv = [z; 3];
         Ws {
@@ -210,12 +216,61 @@ impl<T: Num> Ws<T> {
             ],
             up: vec![zv; n],
             out: vec![z; n * n],
+            qb: vec![z; n],
+            red: vec![z; n * n],
         }
     }
 
-    /// `M(q)` into `out` (row-major n x n), as `armctl_dynamics::algorithms::crba`.
+    /// Body positions `q_b = multiplier q[index] + offset` from the coordinates (a model with mimic joints).
+    fn expand(&mut self, model: &Model, q: &[T]) {
+        for (o, c) in self.qb.iter_mut().zip(&model.topology().coordinates) {
+            *o = q[c.index].scale(c.multiplier) + T::cst(c.offset);
+        }
+    }
+
+    /// `M(q)` of the coordinates into `out[..nv * nv]` (row-major nv x nv): the bodies' `M_b` at the expanded
+    /// positions projected as `G^T M_b G` when the model has mimic joints.
     fn crba(&mut self, model: &Model, q: &[T]) {
-        let n = model.nv();
+        if !model.has_mimic() {
+            return self.crba_bodies(model, q);
+        }
+        self.expand(model, q);
+        let qb = std::mem::take(&mut self.qb);
+        self.crba_bodies(model, &qb);
+        self.qb = qb;
+        let (nb, nv) = (model.nbodies(), model.nv());
+        let c = &model.topology().coordinates;
+        self.red.iter_mut().for_each(|x| *x = T::cst(0.0));
+        for r in 0..nb {
+            for s in 0..nb {
+                let e = c[r].index * nv + c[s].index;
+                self.red[e] =
+                    self.red[e] + self.out[r * nb + s].scale(c[r].multiplier * c[s].multiplier);
+            }
+        }
+        self.out[..nv * nv].copy_from_slice(&self.red[..nv * nv]);
+    }
+
+    /// `G(q)` of the coordinates into `out[..nv]` (`G^T G_b` with mimic joints).
+    fn gravity(&mut self, model: &Model, q: &[T]) {
+        if !model.has_mimic() {
+            return self.gravity_bodies(model, q);
+        }
+        self.expand(model, q);
+        let qb = std::mem::take(&mut self.qb);
+        self.gravity_bodies(model, &qb);
+        self.qb = qb;
+        let nv = model.nv();
+        self.red[..nv].iter_mut().for_each(|x| *x = T::cst(0.0));
+        for (b, c) in model.topology().coordinates.iter().enumerate() {
+            self.red[c.index] = self.red[c.index] + self.out[b].scale(c.multiplier);
+        }
+        self.out[..nv].copy_from_slice(&self.red[..nv]);
+    }
+
+    /// `M_b(q_b)` of the bodies into `out` (row-major nbodies x nbodies), as `armctl_dynamics::algorithms::crba`.
+    fn crba_bodies(&mut self, model: &Model, q: &[T]) {
+        let n = model.nbodies();
         for (i, j) in model.joints.iter().enumerate() {
             self.xf[i] = joint_xf(j, q[i]);
             self.comp[i] = In::of(&model.inertias[i]);
@@ -248,9 +303,9 @@ impl<T: Num> Ws<T> {
         }
     }
 
-    /// `G(q)` into `out[..n]`, as `armctl_dynamics::algorithms::rnea::gravity`.
-    fn gravity(&mut self, model: &Model, q: &[T]) {
-        let n = model.nv();
+    /// `G_b(q_b)` of the bodies into `out[..nbodies]`, as `armctl_dynamics::algorithms::rnea::gravity`.
+    fn gravity_bodies(&mut self, model: &Model, q: &[T]) {
+        let n = model.nbodies();
         for (i, j) in model.joints.iter().enumerate() {
             let x = joint_xf(j, q[i]);
             let up = match j.parent {
@@ -491,16 +546,21 @@ pub fn inertia_bounds<const N: usize>(
     let n = N;
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
+    // A coordinate that moves only bodies attached to the base does not change M: fixed at 0.
+    let mut moves_inner = vec![false; n];
+    for (j, c) in model.joints.iter().zip(&model.topology().coordinates) {
+        moves_inner[c.index] |= j.parent.is_some();
+    }
     let mut dims = 0;
-    for (i, j) in model.joints.iter().enumerate() {
-        if j.parent.is_some() {
+    for (i, j) in model.coordinate_joints().enumerate() {
+        if moves_inner[i] {
             (lo[i], hi[i]) = range(j)?;
             dims += 1;
         }
     }
-    let mut jet_ws = Ws::<Jet<Interval, N>>::new(n);
-    let mut iv_ws = Ws::<Interval>::new(n);
-    let mut pt_ws = Ws::<Jet<f64, N>>::new(n);
+    let mut jet_ws = Ws::<Jet<Interval, N>>::new(model);
+    let mut iv_ws = Ws::<Interval>::new(model);
+    let mut pt_ws = Ws::<Jet<f64, N>>::new(model);
     let mut menc = vec![Interval::point(0.0); n * n];
     let mut dm = vec![Interval::point(0.0); n * n * n];
     let mut dm_pt = vec![0.0; n * n * n];
@@ -589,12 +649,12 @@ pub fn gravity_bounds<const N: usize>(
     let n = N;
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
-    for (i, j) in model.joints.iter().enumerate() {
+    for (i, j) in model.coordinate_joints().enumerate() {
         (lo[i], hi[i]) = range(j)?;
     }
-    let mut jet_ws = Ws::<Jet<Interval, N>>::new(n);
-    let mut iv_ws = Ws::<Interval>::new(n);
-    let mut pt_ws = Ws::<Jet<f64, N>>::new(n);
+    let mut jet_ws = Ws::<Jet<Interval, N>>::new(model);
+    let mut iv_ws = Ws::<Interval>::new(model);
+    let mut pt_ws = Ws::<Jet<f64, N>>::new(model);
     let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
         let bx = BoxVars::<N>::new(lo, hi);
         jet_ws.gravity(model, &bx.jets);
@@ -795,7 +855,7 @@ mod tests {
             let m = model(name);
             let n = m.nv();
             let mut d = Data::new(&m);
-            let mut ws = Ws::<f64>::new(n);
+            let mut ws = Ws::<f64>::new(&m);
             let q: Vec<f64> = (0..n).map(|i| 0.7 * i as f64 - 1.3).collect();
             ws.crba(&m, &q);
             let want = crba(&m, &mut d, &q).unwrap();
@@ -818,7 +878,7 @@ mod tests {
         const FD_SLACK: f64 = 1e-5;
         let m = model("ur5");
         let mut d = Data::new(&m);
-        let mut ws = Ws::<Jet<Interval, N>>::new(N);
+        let mut ws = Ws::<Jet<Interval, N>>::new(&m);
         let mut rng = armctl_dynamics::sampling::SplitMix64::new(5);
         for _ in 0..30 {
             let lo: Vec<f64> = (0..N).map(|_| rng.symmetric(3.0)).collect();

@@ -59,17 +59,34 @@ pub enum BenchCommand {
     Sweep(BenchSweepArgs),
 }
 
-/// `armctl dynamics`.
-#[derive(Debug, Args)]
-pub struct DynamicsArgs {
+/// How a URDF file is read (shared by `dynamics`, `inspect` and `bench dynamics`).
+#[derive(Debug, Clone, Args)]
+pub struct UrdfArgs {
     /// The robot.
     #[arg(long)]
     pub urdf: PathBuf,
-    /// Frame (link) for `ee_pos`, `ee_rot`, `J_ee`; default the states file's `ee_frame`, else the last link.
+    /// Mimic joints: `coupled` (they follow their joint and have no coordinate; default) or `independent` (ordinary
+    /// joints, as Pinocchio's default model).
+    #[arg(long, default_value = "coupled")]
+    pub mimic: String,
+    /// Refuse physically inconsistent link inertias instead of warning about them.
+    #[arg(long)]
+    pub strict_inertia: bool,
+}
+
+/// `armctl dynamics`.
+#[derive(Debug, Args)]
+pub struct DynamicsArgs {
+    /// The robot and how to read it.
+    #[command(flatten)]
+    pub robot: UrdfArgs,
+    /// Frame (link) for `ee_pos`, `ee_rot`, `J_ee`; default the states file's `ee_frame`, else the default tip (the
+    /// last link of the deepest chain of moving joints, as `armctl inspect` shows).
     #[arg(long)]
     pub tip: Option<String>,
-    /// States: a JSON file with `samples` (each with `q` and optionally `v`, `a`, `tau`); the reference vector files
-    /// are valid inputs.
+    /// States: a JSON file with `samples` (each with `q` and optionally `v`, `a`, `tau`) and optionally `joints`
+    /// (names, or objects with `name`: the order of the vectors, mapped to the robot's joints by name); the
+    /// reference vector files are valid inputs.
     #[arg(long)]
     pub states: PathBuf,
     /// Gravity `gx,gy,gz` when the states file has no `gravity` key; default 0,0,-9.81.
@@ -83,17 +100,20 @@ pub struct DynamicsArgs {
 /// `armctl inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// The robot.
+    /// The robot and how to read it.
+    #[command(flatten)]
+    pub robot: UrdfArgs,
+    /// Print one JSON object (joint order, tip, mimic joints, warnings) instead of tables.
     #[arg(long)]
-    pub urdf: PathBuf,
+    pub json: bool,
 }
 
 /// `armctl bench dynamics`.
 #[derive(Debug, Args)]
 pub struct BenchDynamicsArgs {
-    /// The robot.
-    #[arg(long)]
-    pub urdf: PathBuf,
+    /// The robot and how to read it.
+    #[command(flatten)]
+    pub robot: UrdfArgs,
     /// Random states per batch.
     #[arg(long, default_value_t = 1000)]
     pub states: usize,
@@ -152,6 +172,12 @@ pub struct Overrides {
     /// are meant to be that large.
     #[arg(long, value_name = "F")]
     pub budget_scale: Option<f64>,
+    /// URDF mimic joints: `coupled` (default) or `independent` (`robot.mimic`).
+    #[arg(long)]
+    pub mimic: Option<String>,
+    /// Refuse inconsistent URDF inertias instead of warning (`robot.strict_inertia = true`).
+    #[arg(long)]
+    pub strict_inertia: bool,
 }
 
 /// The output flags every command that writes a folder takes.

@@ -49,7 +49,15 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
         control_rate,
         exact_reference,
         budget_scale,
+        mimic,
+        strict_inertia,
     } = o;
+    if let Some(m) = mimic {
+        sc.robot.mimic = Some(m.clone());
+    }
+    if *strict_inertia {
+        sc.robot.strict_inertia = Some(true);
+    }
     if let Some(c) = controller {
         sc.controller.law = c
             .parse()

@@ -545,7 +545,111 @@ fn dynamics_reproduces_the_reference_vectors_key_by_key() {
         &dir,
     );
     assert!(
-        !o.status.success() && stderr(&o).contains("the robot has 6 joints"),
+        !o.status.success()
+            && stderr(&o).contains("is not a moving joint of the robot")
+            && stderr(&o).contains("the robot's order: [shoulder_pan_joint"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// A states file in another joint order is read by name: its vectors and every output come in the file's order.
+#[test]
+fn dynamics_maps_the_states_file_joints_by_name() {
+    let dir = temp_dir("dynamics-order");
+    let states = assets("reference/ur5.json");
+    let reference: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&states).unwrap()).unwrap();
+    let perm = [3usize, 0, 5, 1, 4, 2];
+    let joints: Vec<serde_json::Value> = perm
+        .iter()
+        .map(|&i| reference["joints"][i].clone())
+        .collect();
+    let samples: Vec<serde_json::Value> = reference["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .take(5)
+        .map(|s| {
+            let mut o = serde_json::Map::new();
+            for key in ["q", "v", "a", "tau"] {
+                o.insert(
+                    key.into(),
+                    serde_json::json!(perm.iter().map(|&i| s[key][i].clone()).collect::<Vec<_>>()),
+                );
+            }
+            serde_json::Value::Object(o)
+        })
+        .collect();
+    let doc = serde_json::json!({"gravity": reference["gravity"], "ee_frame": reference["ee_frame"], "joints": joints, "samples": samples});
+    std::fs::write(dir.join("s.json"), doc.to_string()).unwrap();
+    let urdf = assets("urdf/ur5.urdf");
+    let o = armctl(
+        &[
+            "dynamics", "--urdf", &urdf, "--states", "s.json", "--out", "d.json",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ours: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("d.json")).unwrap()).unwrap();
+    for (k, (a, b)) in ours["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(reference["samples"].as_array().unwrap())
+        .enumerate()
+    {
+        for (i, &pi) in perm.iter().enumerate() {
+            let near = |x: &serde_json::Value, y: &serde_json::Value| {
+                (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-9
+            };
+            assert!(near(&a["G"][i], &b["G"][pi]), "sample {k} G[{i}]");
+            assert!(near(&a["aba"][i], &b["aba"][pi]), "sample {k} aba[{i}]");
+            for (j, &pj) in perm.iter().enumerate() {
+                assert!(
+                    near(&a["M"][i][j], &b["M"][pi][pj]),
+                    "sample {k} M[{i}][{j}]"
+                );
+            }
+            for r in 0..6 {
+                assert!(
+                    near(&a["J_ee"][r][i], &b["J_ee"][r][pi]),
+                    "sample {k} J[{r}][{i}]"
+                );
+            }
+        }
+        assert_eq!(
+            ours["joints"][0]["name"],
+            reference["joints"][perm[0]]["name"]
+        );
+    }
+    // A missing joint is an error listing both orders.
+    let mut short = doc.clone();
+    short["joints"].as_array_mut().unwrap().pop();
+    std::fs::write(dir.join("short.json"), short.to_string()).unwrap();
+    let o = armctl(
+        &["dynamics", "--urdf", &urdf, "--states", "short.json"],
+        &dir,
+    );
+    let e = stderr(&o);
+    assert!(
+        !o.status.success()
+            && e.contains("does not name the robot's joint")
+            && e.contains("the states file's order: [")
+            && e.contains("the robot's order: ["),
+        "{e}"
+    );
+    // An unknown sample key is an error naming it.
+    let mut extra = doc.clone();
+    extra["samples"][0]["qq"] = serde_json::json!([0.0]);
+    std::fs::write(dir.join("extra.json"), extra.to_string()).unwrap();
+    let o = armctl(
+        &["dynamics", "--urdf", &urdf, "--states", "extra.json"],
+        &dir,
+    );
+    assert!(
+        !o.status.success() && stderr(&o).contains("unknown key `qq`"),
         "{}",
         stderr(&o)
     );

@@ -99,7 +99,7 @@ fn scaled_mass(p: &Perturbation, i: usize, m: f64) -> Result<f64, DynamicsError>
 /// [`DynamicsError::InvalidParameter`] for a non-finite value or a mass that would become non-positive,
 /// [`DynamicsError::UnknownFrame`] for an unknown tip when there is a payload.
 pub fn perturb_model(model: &Model, p: &Perturbation, tip: &str) -> Result<Model, DynamicsError> {
-    let n = model.nv();
+    let n = model.nbodies();
     p.check(n)?;
     let mut out = model.clone();
     for i in 0..n {

@@ -19,16 +19,20 @@ pub struct UrdfArm<const N: usize> {
     model: Model,
     tip: String,
     coulomb_smoothing: f64,
+    /// `(coordinate, multiplier, damping, friction)` of every body with friction.
+    friction_terms: Vec<(usize, f64, f64, f64)>,
 }
 
 const LEN: &str = "lengths are fixed by N, checked at construction";
 
 impl<const N: usize> UrdfArm<N> {
-    /// Wraps `model`; `tip` names the tool frame (default: the last frame of the last body).
+    /// Wraps `model`; `tip` names the tool frame (default: [`Model::default_tip`], the last frame on the deepest
+    /// body).
     ///
     /// # Errors
-    /// [`DynamicsError::Dimension`] when the model does not have `N` joints; [`DynamicsError::UnknownFrame`] for an
-    /// unknown tip.
+    /// [`DynamicsError::Dimension`] when the model does not have `N` independent coordinates;
+    /// [`DynamicsError::UnknownFrame`] for an unknown tip; [`DynamicsError::Urdf`] naming the joint when a
+    /// coordinate moves no mass or inertia (M singular: the arm cannot be simulated).
     pub fn new(
         model: Model,
         tip: Option<&str>,
@@ -41,26 +45,37 @@ impl<const N: usize> UrdfArm<N> {
                 got: model.nv(),
             });
         }
+        if let Some(&k) = model.massless_coordinates().first() {
+            let name = model
+                .coordinate_joints()
+                .nth(k)
+                .map_or("", |j| j.name.as_str());
+            return Err(DynamicsError::Urdf {
+                reason: format!(
+                    "joint `{name}` moves no mass or inertia (every link below it is massless): M(q) is singular, \
+                     so the robot cannot be simulated; give its links mass or make the joint fixed"
+                ),
+            });
+        }
         let tip = match tip {
             Some(t) => {
                 model.frame_or_err(t)?;
                 t.to_string()
             }
-            None => {
-                let last = Some(N - 1);
-                model
-                    .frames
-                    .iter()
-                    .rev()
-                    .find(|f| f.body == last)
-                    .map(|f| f.name.clone())
-                    .unwrap_or_default()
-            }
+            None => model.default_tip().unwrap_or_default().to_string(),
         };
+        let friction_terms = model
+            .joints
+            .iter()
+            .zip(&model.topology().coordinates)
+            .filter(|(j, _)| j.damping != 0.0 || j.friction != 0.0)
+            .map(|(j, c)| (c.index, c.multiplier, j.damping, j.friction))
+            .collect();
         Ok(Self {
             model,
             tip,
             coulomb_smoothing,
+            friction_terms,
         })
     }
 
@@ -81,8 +96,8 @@ impl<const N: usize> UrdfArm<N> {
         p
     }
 
-    /// World positions of the base, of every joint origin (in model order) and of the tip at `q`: a stick figure
-    /// of the arm, `N + 2` points.
+    /// World positions of the base, of every joint origin (in model order, mimic joints included) and of the tip at
+    /// `q`: a stick figure of the arm, `nbodies + 2` points.
     pub fn skeleton(&self, ws: &mut Data, q: &VecN<N>) -> Vec<[f64; 3]> {
         forward_kinematics(&self.model, ws, q.as_slice()).expect(LEN);
         let mut pts = vec![[0.0; 3]];
@@ -116,7 +131,8 @@ impl<const N: usize> Dynamics<N> for UrdfArm<N> {
     }
 
     fn joint_kinds(&self) -> [JointType; N] {
-        std::array::from_fn(|i| self.model.joints[i].kind)
+        let b = &self.model.topology().free_bodies;
+        std::array::from_fn(|i| self.model.joints[b[i]].kind)
     }
 
     fn mass_matrix(&self, ws: &mut Data, q: &VecN<N>) -> MatN<N> {
@@ -137,24 +153,35 @@ impl<const N: usize> Dynamics<N> for UrdfArm<N> {
         )
     }
 
+    /// Per coordinate: viscous `sum_b multiplier_b^2 damping_b`, Coulomb `sum_b |multiplier_b| friction_b` over its
+    /// bodies (exact for one body per coordinate, and for Coulomb friction with `sign`).
     fn joint_friction(&self) -> crate::JointFriction<N> {
+        let (mut viscous, mut coulomb) = (VecN::<N>::zeros(), VecN::<N>::zeros());
+        for &(k, m, d, f) in &self.friction_terms {
+            viscous[k] += m * m * d;
+            coulomb[k] += m.abs() * f;
+        }
         crate::JointFriction {
-            viscous: VecN::from_fn(|i, _| self.model.joints[i].damping),
-            coulomb: VecN::from_fn(|i, _| self.model.joints[i].friction),
+            viscous,
+            coulomb,
             smoothing: self.coulomb_smoothing,
         }
     }
 
     #[inline]
     fn friction(&self, v: &VecN<N>) -> VecN<N> {
-        VecN::<N>::from_fn(|i, _| {
-            let j = &self.model.joints[i];
-            crate::viscous_coulomb(j.damping, j.friction, self.coulomb_smoothing, v[i])
-        })
+        let mut out = VecN::<N>::zeros();
+        for &(k, m, d, f) in &self.friction_terms {
+            out[k] += m * crate::viscous_coulomb(d, f, self.coulomb_smoothing, m * v[k]);
+        }
+        out
     }
 
     fn joint_names(&self) -> Vec<String> {
-        self.model.joints.iter().map(|j| j.name.clone()).collect()
+        self.model
+            .coordinate_joints()
+            .map(|j| j.name.clone())
+            .collect()
     }
 
     fn tree(&self) -> Option<(&Model, &str)> {

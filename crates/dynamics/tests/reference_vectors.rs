@@ -213,7 +213,7 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
     let cases = [
         ("<robot name='x'><link name='a'/>", "malformed XML"),
         ("<sdf/>", "not a URDF"),
-        ("<robot name='x'><link name='a'/><link name='b'/></robot>", "several root links"),
+        ("<robot name='x'><link name='a'/><link name='b'/></robot>", "2 root links"),
         (
             "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='screw'><parent link='a'/><child link='b'/></joint></robot>",
             "unknown joint type `screw`",
@@ -221,10 +221,6 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
         (
             "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
             "not supported",
-        ),
-        (
-            "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
-            "moves no mass",
         ),
         (
             "<robot name='x'><link name='a'/><link name='b'><inertial><mass value='-1'/></inertial></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
@@ -238,17 +234,52 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
     };
     let not_psd = body("ixx='1' iyy='1' izz='1' ixy='2' ixz='0' iyz='0'");
     let triangle = body("ixx='1' iyy='1' izz='3' ixy='0' ixz='0' iyz='0'");
-    let cases: Vec<(&str, &str)> = cases
-        .iter()
-        .copied()
-        .chain([
-            (not_psd.as_str(), "not positive semi-definite"),
-            (triangle.as_str(), "triangle inequality"),
-        ])
-        .collect();
     for (text, needle) in cases {
         let e = urdf::parse(text, Vector3::zeros()).unwrap_err().to_string();
         assert!(e.contains(needle), "`{needle}` not in `{e}`");
+    }
+    // A joint that moves no mass: loaded with a warning (inverse dynamics is defined), ABA and simulation refused.
+    let massless = "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>";
+    let m = urdf::parse(massless, Vector3::zeros()).unwrap();
+    assert_eq!(m.massless_coordinates(), vec![0]);
+    assert!(
+        m.warnings.len() == 1 && m.warnings[0].contains("joint `j` moves no mass"),
+        "{:?}",
+        m.warnings
+    );
+    let mut d = armctl_dynamics::model::Data::new(&m);
+    let e = armctl_dynamics::algorithms::aba::aba(&m, &mut d, &[0.0], &[0.0], &[1.0])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("joint `j`") && e.contains("singular"), "{e}");
+    let e = armctl_dynamics::urdf_arm::UrdfArm::<1>::new(m, None, 0.0)
+        .expect_err("a massless joint cannot be simulated")
+        .to_string();
+    assert!(e.contains("joint `j` moves no mass"), "{e}");
+    // Inconsistent inertias: a warning naming the link by default, an error with strict checking.
+    let strict = urdf::UrdfOptions {
+        strict_inertia: true,
+        ..Default::default()
+    };
+    for (text, needle) in [
+        (not_psd.as_str(), "not positive semi-definite"),
+        (triangle.as_str(), "triangle inequality"),
+    ] {
+        let m = urdf::parse(text, Vector3::zeros()).unwrap();
+        assert!(
+            m.warnings.len() == 1
+                && m.warnings[0].contains(needle)
+                && m.warnings[0].contains("link `b`"),
+            "{:?}",
+            m.warnings
+        );
+        let e = urdf::parse_with(text, Vector3::zeros(), &strict)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(needle) && e.contains("strict"),
+            "`{needle}` not in `{e}`"
+        );
     }
     let text = std::fs::read_to_string(assets("urdf/ur5.urdf")).unwrap();
     let model = urdf::parse(&text, Vector3::zeros()).unwrap();

@@ -51,6 +51,8 @@ impl Scenario {
                     ("robot.urdf", self.robot.urdf.is_some()),
                     ("robot.dh", self.robot.dh.is_some()),
                     ("robot.tip", self.robot.tip.is_some()),
+                    ("robot.mimic", self.robot.mimic.is_some()),
+                    ("robot.strict_inertia", self.robot.strict_inertia.is_some()),
                     ("robot.gravity", self.robot.gravity.is_some()),
                 ] {
                     if set {
@@ -110,9 +112,23 @@ impl Scenario {
         let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
         let g = nalgebra::Vector3::new(g[0], g[1], g[2]);
         let model = if key == "robot.dh" {
+            for (k, set) in [
+                ("robot.mimic", r.mimic.is_some()),
+                ("robot.strict_inertia", r.strict_inertia.is_some()),
+            ] {
+                if set {
+                    return Err(invalid(k, "only for URDF robots (a DH table has no mimic joints or inertia tensors to check)"));
+                }
+            }
             armctl_dynamics::model::dh::parse(&text, g)
         } else {
-            urdf::parse(&text, g)
+            let mimic = urdf::MimicMode::parse(r.mimic.as_deref().unwrap_or("coupled"))
+                .map_err(|e| invalid("robot.mimic", e.to_string()))?;
+            let opts = urdf::UrdfOptions {
+                strict_inertia: r.strict_inertia.unwrap_or(false),
+                mimic,
+            };
+            urdf::parse_with(&text, g, &opts)
         }
         .map_err(|e| invalid(key, format!("`{}`: {e}", path.display())))?;
         let smoothing = r.coulomb_smoothing.unwrap_or(0.0);
@@ -134,7 +150,7 @@ impl Scenario {
                     None => None,
                 };
                 let efforts: Vec<Option<f64>> =
-                    arm.model().joints.iter().map(|j| j.effort).collect();
+                    arm.model().coordinate_joints().map(|j| j.effort).collect();
                 let fx = self.effects::<$n>(&efforts)?;
                 Ok(Setup::$variant(self.finish(
                     arm,

@@ -59,8 +59,14 @@ pub struct RobotSection {
     pub urdf: Option<String>,
     /// A DH table (TOML, see `armctl_dynamics::model::dh`; relative to the scenario file); selects the general engine.
     pub dh: Option<String>,
-    /// Tool frame (URDF link name) for the tip columns; default the last link of the chain.
+    /// Tool frame (URDF link name) for the tip columns; default the last link of the deepest chain of moving
+    /// joints (`armctl inspect` names it).
     pub tip: Option<String>,
+    /// URDF `<mimic>` joints: `"coupled"` (the default: they follow their joint and have no coordinate) or
+    /// `"independent"` (ordinary joints).
+    pub mimic: Option<String>,
+    /// Refuse physically inconsistent link inertias in the URDF instead of warning about them (default false).
+    pub strict_inertia: Option<bool>,
     /// Gravity vector for URDF robots (m/s^2); default (0, 0, -9.81).
     pub gravity: Option<[f64; 3]>,
     /// Link 1 length (m).

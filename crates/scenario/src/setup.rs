@@ -246,6 +246,21 @@ fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
 }
 
 impl Setup {
+    /// The import warnings of the robot file (inconsistent inertias, mimic tags on fixed joints, ...); empty for
+    /// the closed-form arm.
+    pub fn model_warnings(&self) -> &[String] {
+        match self {
+            Setup::Planar2(_) => &[],
+            Setup::Urdf1(s) => &s.plant.model().warnings,
+            Setup::Urdf2(s) => &s.plant.model().warnings,
+            Setup::Urdf3(s) => &s.plant.model().warnings,
+            Setup::Urdf4(s) => &s.plant.model().warnings,
+            Setup::Urdf5(s) => &s.plant.model().warnings,
+            Setup::Urdf6(s) => &s.plant.model().warnings,
+            Setup::Urdf7(s) => &s.plant.model().warnings,
+        }
+    }
+
     /// Calls `v.arm(s)` with the concrete setup `s` inside.
     pub fn visit<V: ArmVisitor>(&self, v: V) -> V::Output {
         match self {

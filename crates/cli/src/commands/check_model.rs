@@ -70,6 +70,7 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    super::output::warn_model(&setup, false);
     let rigor = RigorOptions {
         max_boxes: args.rigor_boxes,
         ..RigorOptions::default()

@@ -61,6 +61,9 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         let setup = sc
             .build()
             .with_context(|| format!("scenario `{}` with `{law}` is invalid", sc.name))?;
+        if Some(law) == laws.first() {
+            super::output::warn_model(&setup, args.output.quiet);
+        }
         let start = Instant::now();
         let out = setup
             .run()

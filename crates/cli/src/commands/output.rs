@@ -178,3 +178,13 @@ pub fn announce_report(path: &Path, open: bool) {
         }
     }
 }
+
+/// Prints the robot file's import warnings to stderr (once per command), unless `quiet`.
+pub(crate) fn warn_model(setup: &armctl_scenario::Setup, quiet: bool) {
+    if quiet {
+        return;
+    }
+    for w in setup.model_warnings() {
+        eprintln!("warning: robot file: {w}");
+    }
+}

@@ -89,6 +89,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    super::output::warn_model(&setup, args.output.quiet);
     let start = Instant::now();
     let out = setup
         .run()

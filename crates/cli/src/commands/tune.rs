@@ -76,6 +76,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     let setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    super::output::warn_model(&setup, false);
     setup.visit(TuneVisit {
         name: &sc.name,
         args: &args,

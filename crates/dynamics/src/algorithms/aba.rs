@@ -32,9 +32,13 @@ fn six(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector6<f64> {
 }
 
 /// Forward dynamics by the articulated-body algorithm; the result (nv) is `data.tau`'s storage reused as output.
+/// A model with mimic joints (a closed kinematic coupling that the recursion does not handle) is solved by
+/// [`forward_dynamics_cholesky`] on `G^T M G` instead, the result then in `data.mimic.tau`.
 ///
 /// # Errors
-/// [`DynamicsError::Dimension`] when a vector has the wrong length.
+/// [`DynamicsError::Dimension`] when a vector has the wrong length; [`DynamicsError::InvalidParameter`] naming the
+/// joint when an articulated inertia along a joint axis is not positive (M singular); with mimic joints, as
+/// [`forward_dynamics_cholesky`].
 pub fn aba<'d>(
     model: &Model,
     data: &'d mut Data,
@@ -46,6 +50,9 @@ pub fn aba<'d>(
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
     check_len("tau", tau.len(), n)?;
+    if model.has_mimic() {
+        return forward_dynamics_cholesky(model, data, q, v, tau);
+    }
     for i in 0..n {
         let j = &model.joints[i];
         let x = parent_from_body(j, q[i]);
@@ -77,6 +84,13 @@ pub fn aba<'d>(
         let s = six(&sw, &sv);
         let u = data.articulated[i] * s;
         let d = s.dot(&u);
+        if !(d > 0.0) {
+            return Err(DynamicsError::InvalidParameter {
+                name: format!("articulated inertia of joint `{}`", j.name),
+                value: d,
+                reason: "is not positive: the joint moves no mass or inertia, M(q) is singular and forward dynamics is undefined".into(),
+            });
+        }
         let ui = tau[i] - s.dot(&data.bias[i]);
         data.u[i] = (u, d, ui);
         if let Some(p) = j.parent {
@@ -112,7 +126,8 @@ pub fn aba<'d>(
 }
 
 /// Forward dynamics by Cholesky: `M(q)` from CRBA, `nle` from RNEA, then `M a = tau - nle` solved in place in
-/// `data.mass` (overwritten by its factor). The result is `data.tau`.
+/// `data.mass` (overwritten by its factor). The result is `data.tau`; for a model with mimic joints, the reduced
+/// `G^T M G` and `G^T nle` are factored and solved in `data.mimic.mat` and `data.mimic.tau`.
 ///
 /// # Errors
 /// [`DynamicsError::Dimension`] for wrong lengths; [`DynamicsError::InvalidParameter`] if `M(q)` is not positive
@@ -127,12 +142,32 @@ pub fn forward_dynamics_cholesky<'d>(
     let n = model.nv();
     check_len("tau", tau.len(), n)?;
     nonlinear_effects(model, data, q, v)?;
+    let rhs = if model.has_mimic() {
+        &mut data.mimic.tau
+    } else {
+        &mut data.tau
+    };
     for k in 0..n {
-        data.tau[k] = tau[k] - data.tau[k];
+        rhs[k] = tau[k] - rhs[k];
     }
-    // crba writes composite, scratch and mass only; tau (the right-hand side) survives.
+    // crba writes composite, scratch and mass (and with mimic joints mimic.q and mimic.mat) only; the right-hand
+    // side survives.
     crba(model, data, q)?;
-    let m = &mut data.mass;
+    let (m, b) = if model.has_mimic() {
+        (&mut data.mimic.mat, &mut data.mimic.tau)
+    } else {
+        (&mut data.mass, &mut data.tau)
+    };
+    cholesky_solve(&mut m[..n * n], &mut b[..n], n)?;
+    Ok(b)
+}
+
+/// Solves `M x = b` for a symmetric positive definite row-major `m` (n x n, overwritten by its lower Cholesky
+/// factor) and `b` (n, overwritten by `x`).
+///
+/// # Errors
+/// [`DynamicsError::InvalidParameter`] when a pivot is not positive (or NaN).
+fn cholesky_solve(m: &mut [f64], b: &mut [f64], n: usize) -> Result<(), DynamicsError> {
     for c in 0..n {
         let mut d = m[c * n + c];
         for k in 0..c {
@@ -155,7 +190,6 @@ pub fn forward_dynamics_cholesky<'d>(
             m[r * n + c] = s / d;
         }
     }
-    let b = &mut data.tau;
     for r in 0..n {
         let mut s = b[r];
         for k in 0..r {
@@ -170,5 +204,5 @@ pub fn forward_dynamics_cholesky<'d>(
         }
         b[r] = s / m[r * n + r];
     }
-    Ok(&data.tau)
+    Ok(())
 }

@@ -18,7 +18,8 @@ use super::world::{pair, world_velocities};
 use crate::model::{Data, Model};
 use crate::DynamicsError;
 
-/// `C(q, v)` (nv x nv, row-major) into `data.coriolis`.
+/// `C(q, v)` (nv x nv, row-major) into `data.coriolis`; for a model with mimic joints, `G^T C_b(G q + o, G v) G`
+/// into `data.mimic.mat` (the mimic map is constant, so this is the Christoffel-consistent `C` of `G^T M_b G`).
 ///
 /// # Errors
 /// [`DynamicsError::Dimension`] when a vector has the wrong length.
@@ -31,6 +32,22 @@ pub fn coriolis_matrix<'d>(
     let n = model.nv();
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
+    if !model.has_mimic() {
+        coriolis_bodies(model, data, q, v);
+        return Ok(&data.coriolis);
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    model.expand_rates(v, &mut w.v);
+    coriolis_bodies(model, data, &w.q, &w.v);
+    model.project_matrix(&data.coriolis, &mut w.mat);
+    data.mimic = w;
+    Ok(&data.mimic.mat)
+}
+
+/// The Coriolis matrix of the bodies (`q`, `v`: nbodies, unchecked) into `data.coriolis`.
+fn coriolis_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64]) {
+    let n = model.nbodies();
     world_velocities(model, data, q, v);
     data.coriolis.fill(0.0);
     for i in (0..n).rev() {
@@ -60,10 +77,10 @@ pub fn coriolis_matrix<'d>(
             data.force[p].1 += fc.1;
         }
     }
-    Ok(&data.coriolis)
 }
 
-/// `Mdot(q, v) = C(q, v) + C(q, v)^T` (nv x nv, row-major) into `data.mass_dot` (and `C` into `data.coriolis`).
+/// `Mdot(q, v) = C(q, v) + C(q, v)^T` (nv x nv, row-major) into `data.mass_dot` (and `C` into `data.coriolis`);
+/// for a model with mimic joints, `G^T Mdot_b G` into `data.mimic.mat`.
 ///
 /// # Errors
 /// As [`coriolis_matrix`].
@@ -73,12 +90,31 @@ pub fn mass_matrix_dot<'d>(
     q: &[f64],
     v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    coriolis_matrix(model, data, q, v)?;
     let n = model.nv();
-    for r in 0..n {
-        for c in 0..n {
-            data.mass_dot[r * n + c] = data.coriolis[r * n + c] + data.coriolis[c * n + r];
+    check_len("q", q.len(), n)?;
+    check_len("v", v.len(), n)?;
+    let mut w = std::mem::take(&mut data.mimic);
+    let (q, v) = if model.has_mimic() {
+        model.expand_positions(q, &mut w.q);
+        model.expand_rates(v, &mut w.v);
+        (&w.q[..], &w.v[..])
+    } else {
+        (q, v)
+    };
+    coriolis_bodies(model, data, q, v);
+    let nb = model.nbodies();
+    for r in 0..nb {
+        for c in 0..nb {
+            data.mass_dot[r * nb + c] = data.coriolis[r * nb + c] + data.coriolis[c * nb + r];
         }
     }
-    Ok(&data.mass_dot)
+    if model.has_mimic() {
+        model.project_matrix(&data.mass_dot, &mut w.mat);
+    }
+    data.mimic = w;
+    Ok(if model.has_mimic() {
+        &data.mimic.mat
+    } else {
+        &data.mass_dot
+    })
 }

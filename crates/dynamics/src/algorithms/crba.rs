@@ -46,13 +46,28 @@ fn column_force(kind: MotionKind, axis: &Vector3<f64>, ic: &Inertia) -> [f64; 6]
     [n.x, n.y, n.z, f.x, f.y, f.z]
 }
 
-/// `M(q)` (nv x nv, row-major) into `data.mass`.
+/// `M(q)` (nv x nv, row-major) into `data.mass`; for a model with mimic joints, `G^T M_b(G q + o) G` into
+/// `data.mimic.mat` (`data.mass` then holds the bodies' `M_b`).
 ///
 /// # Errors
 /// [`DynamicsError::Dimension`] when `q` has the wrong length.
 pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
-    check_len("q", q.len(), n)?;
+    check_len("q", q.len(), model.nv())?;
+    if !model.has_mimic() {
+        crba_bodies(model, data, q);
+        return Ok(&data.mass);
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    crba_bodies(model, data, &w.q);
+    model.project_matrix(&data.mass, &mut w.mat);
+    data.mimic = w;
+    Ok(&data.mimic.mat)
+}
+
+/// CRBA on the bodies (`q`: nbodies, unchecked) into `data.mass` (nbodies x nbodies).
+fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
+    let n = model.nbodies();
     if !model.topology().chain {
         data.mass.fill(0.0);
     }
@@ -106,7 +121,6 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
             data.composite[p] = base.add(&moved);
         }
     }
-    Ok(&data.mass)
 }
 
 /// `S^T F` for a joint of motion `kind` about `axis`, with `F` given by component (`0..3` moment, `3..6` force).

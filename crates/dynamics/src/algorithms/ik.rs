@@ -75,7 +75,6 @@ pub fn solve_position(
     q: &mut [f64],
     opts: &IkOptions,
 ) -> Result<Result<(), IkFailure>, DynamicsError> {
-    let n = model.nv();
     model.frame_or_err(frame)?;
     let mut residual = f64::INFINITY;
     for _ in 0..opts.max_iterations {
@@ -92,9 +91,9 @@ pub fn solve_position(
             return Ok(Err(IkFailure::Singular(0.0)));
         };
         let dq = j.transpose() * y;
-        for k in 0..n {
+        for (k, joint) in model.coordinate_joints().enumerate() {
             q[k] += dq[k];
-            if let Some((lo, hi)) = model.joints[k].limits {
+            if let Some((lo, hi)) = joint.limits {
                 q[k] = q[k].clamp(lo, hi);
             }
         }

@@ -9,7 +9,8 @@
 use crate::model::{Data, JointType, Model};
 use crate::DynamicsError;
 
-/// The Jacobian of the frame `name` into `data.jacobian`.
+/// The Jacobian of the frame `name` into `data.jacobian` (6 x nv); for a model with mimic joints, `J_b G` (the
+/// bodies' Jacobian times the mimic map) into `data.mimic.jacobian`.
 ///
 /// # Errors
 /// [`DynamicsError::UnknownFrame`] when there is no such frame.
@@ -18,11 +19,21 @@ pub fn frame_jacobian<'d>(
     data: &'d mut Data,
     name: &str,
 ) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
     let frame = model.frame_or_err(name)?;
+    jacobian_bodies(model, data, frame);
+    if !model.has_mimic() {
+        return Ok(&data.jacobian);
+    }
+    model.project_columns(&data.jacobian, 6, &mut data.mimic.jacobian);
+    Ok(&data.mimic.jacobian)
+}
+
+/// The bodies' Jacobian (6 x nbodies) of `frame` into `data.jacobian`.
+fn jacobian_bodies(model: &Model, data: &mut Data, frame: &crate::model::Frame) {
+    let n = model.nbodies();
     data.jacobian.fill(0.0);
     let Some(body) = frame.body else {
-        return Ok(&data.jacobian);
+        return;
     };
     let p = data.world_from_body[body].then(&frame.offset).pos;
     let mut k = Some(body);
@@ -40,5 +51,4 @@ pub fn frame_jacobian<'d>(
         }
         k = j.parent;
     }
-    Ok(&data.jacobian)
 }

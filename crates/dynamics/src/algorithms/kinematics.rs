@@ -11,8 +11,23 @@ use crate::DynamicsError;
 ///
 /// # Errors
 /// [`DynamicsError::Dimension`] when `q` has the wrong length.
+///
+/// A model with mimic joints places each body at `q_b = G q + o`.
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(), DynamicsError> {
     check_len("q", q.len(), model.nv())?;
+    if !model.has_mimic() {
+        kinematics_bodies(model, data, q);
+        return Ok(());
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    kinematics_bodies(model, data, &w.q);
+    data.mimic = w;
+    Ok(())
+}
+
+/// Forward kinematics of the bodies (`q`: nbodies, unchecked).
+fn kinematics_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     for (i, j) in model.joints.iter().enumerate() {
         let x = parent_from_body(j, q[i]);
         data.parent_from_body[i] = x;
@@ -21,7 +36,6 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
             None => x,
         };
     }
-    Ok(())
 }
 
 /// World pose of the frame `name` after [`forward_kinematics`]; `None` when there is no such frame.
@@ -56,8 +70,16 @@ pub fn frame_classical_acceleration(
     check_len("a", a.len(), n)?;
     let frame = model.frame_or_err(name)?;
     forward_kinematics(model, data, q)?;
+    let mut work = std::mem::take(&mut data.mimic);
+    let (v, a) = if model.has_mimic() {
+        model.expand_rates(v, &mut work.v);
+        model.expand_rates(a, &mut work.a);
+        (&work.v[..], &work.a[..])
+    } else {
+        (v, a)
+    };
     let zero = nalgebra::Vector3::zeros();
-    for i in 0..n {
+    for i in 0..model.nbodies() {
         let j = &model.joints[i];
         let x = data.parent_from_body[i];
         let (pv, pa) = match j.parent {
@@ -75,6 +97,7 @@ pub fn frame_classical_acceleration(
             av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw),
         );
     }
+    data.mimic = work;
     let Some(b) = frame.body else {
         return Ok(zero);
     };

@@ -10,7 +10,8 @@ use crate::model::{motion_subspace, parent_from_body, project, Data, Model};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
-/// `tau = M(q) a + C(q, v) v + G(q)` for `q`, `v`, `a` (nv each); the result is `data.tau`.
+/// `tau = M(q) a + C(q, v) v + G(q)` for `q`, `v`, `a` (nv each); the result is `data.tau` (or, for a model with
+/// mimic joints, `G^T tau_b` of the bodies' torques at `q_b = G q + o`, `G v`, `G a`, in `data.mimic.tau`).
 ///
 /// # Errors
 /// [`DynamicsError::Dimension`] when a vector has the wrong length.
@@ -25,6 +26,23 @@ pub fn rnea<'d>(
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
     check_len("a", a.len(), n)?;
+    if !model.has_mimic() {
+        rnea_bodies(model, data, q, v, a);
+        return Ok(&data.tau);
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    model.expand_rates(v, &mut w.v);
+    model.expand_rates(a, &mut w.a);
+    rnea_bodies(model, data, &w.q, &w.v, &w.a);
+    model.project_forces(&data.tau, &mut w.tau);
+    data.mimic = w;
+    Ok(&data.mimic.tau)
+}
+
+/// RNEA on the bodies (`q`, `v`, `a`: nbodies each, unchecked) into `data.tau`.
+pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], a: &[f64]) {
+    let n = model.nbodies();
     let base_acc = (Vector3::zeros(), -model.gravity);
     for i in 0..n {
         let j = &model.joints[i];
@@ -60,7 +78,6 @@ pub fn rnea<'d>(
             data.force[p].1 += pf;
         }
     }
-    Ok(&data.tau)
 }
 
 /// Generalized gravity `G(q) = rnea(q, 0, 0)` into `data.tau`, by a pass that carries only what gravity needs.
@@ -71,6 +88,8 @@ pub fn rnea<'d>(
 /// pass `m_i, H_i` (`H_p += R_i H_i + p_i m_i`) and `G_i = S_i^T (H_i x gamma_i, m_i gamma_i)`.
 /// Writes `data.parent_from_body`, `data.acc` (`gamma_i` as the linear part) and `data.composite` (`m_i`, `H_i`).
 ///
+/// For a model with mimic joints, the result is `G^T G_b(G q + o)` in `data.mimic.tau`.
+///
 /// # Errors
 /// [`DynamicsError::Dimension`] when `q` has the wrong length.
 pub fn gravity<'d>(
@@ -78,8 +97,22 @@ pub fn gravity<'d>(
     data: &'d mut Data,
     q: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
-    let n = model.nv();
-    check_len("q", q.len(), n)?;
+    check_len("q", q.len(), model.nv())?;
+    if !model.has_mimic() {
+        gravity_bodies(model, data, q);
+        return Ok(&data.tau);
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    gravity_bodies(model, data, &w.q);
+    model.project_forces(&data.tau, &mut w.tau);
+    data.mimic = w;
+    Ok(&data.mimic.tau)
+}
+
+/// The gravity pass on the bodies (`q`: nbodies, unchecked) into `data.tau`.
+fn gravity_bodies(model: &Model, data: &mut Data, q: &[f64]) {
+    let n = model.nbodies();
     for i in 0..n {
         let j = &model.joints[i];
         let x = parent_from_body(j, q[i]);
@@ -103,11 +136,11 @@ pub fn gravity<'d>(
             data.composite[p].h += x.rot * h + x.pos * m;
         }
     }
-    Ok(&data.tau)
 }
 
-/// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau`, with the zero acceleration taken from
-/// `data.scratch` (moved out for the call and put back, so nothing allocates whatever nv is).
+/// Nonlinear effects `C(q, v) v + G(q) = rnea(q, v, 0)` into `data.tau` (mimic joints: `data.mimic.tau`), with the
+/// zero acceleration taken from `data.scratch` (moved out for the call and put back, so nothing allocates whatever
+/// nv is).
 ///
 /// # Errors
 /// As [`rnea`].
@@ -118,11 +151,17 @@ pub fn nonlinear_effects<'d>(
     v: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
     let n = model.nv();
+    check_len("q", q.len(), n)?;
+    check_len("v", v.len(), n)?;
     let mut scratch = std::mem::take(&mut data.scratch);
     let zeros = &mut scratch[..n];
     zeros.fill(0.0);
     let result = rnea(model, data, q, v, zeros).map(|_| ());
     data.scratch = scratch;
     result?;
-    Ok(&data.tau)
+    Ok(if model.has_mimic() {
+        &data.mimic.tau
+    } else {
+        &data.tau
+    })
 }

@@ -231,12 +231,14 @@ pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, Dynam
             velocity: l.velocity,
             damping: l.damping,
             friction: l.friction,
+            mimic: None,
         });
         model.inertias.push(inertia_in_link.to_parent(&link_offset));
         model.frames.push(Frame {
             name: format!("link{}", i + 1),
             body: Some(i),
             offset: link_offset,
+            fixed_depth: 0,
         });
         carry = match table.convention {
             Convention::Standard => link_offset,
@@ -246,6 +248,7 @@ pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, Dynam
     let last = model.frames.last().cloned().expect("at least one link");
     model.frames.push(Frame {
         name: "tool".into(),
+        fixed_depth: 1,
         ..last
     });
     model.refresh();

@@ -382,6 +382,7 @@ mod tests {
             velocity: None,
             damping: 0.0,
             friction: 0.0,
+            mimic: None,
         }
     }
 

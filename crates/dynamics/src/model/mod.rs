@@ -50,6 +50,33 @@ pub struct Joint {
     pub damping: f64,
     /// URDF `<dynamics friction>` (Coulomb friction).
     pub friction: f64,
+    /// URDF `<mimic>`: this joint follows another, `q = multiplier q_source + offset`, and has no coordinate of its
+    /// own (`None` for an independent joint, and for every joint of a model imported with mimic joints treated as
+    /// independent).
+    pub mimic: Option<Mimic>,
+}
+
+/// A mimic coupling `q = multiplier q_source + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mimic {
+    /// Index (in [`Model::joints`]) of the joint followed.
+    pub source: usize,
+    /// `multiplier`.
+    pub multiplier: f64,
+    /// `offset` (rad or m).
+    pub offset: f64,
+}
+
+/// Where a body's joint position comes from: `q_body = multiplier q[coordinate] + offset` (an independent joint:
+/// multiplier 1, offset 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coordinate {
+    /// Index into the model's coordinates (`0 .. nv`).
+    pub index: usize,
+    /// Factor on the coordinate.
+    pub multiplier: f64,
+    /// Offset added.
+    pub offset: f64,
 }
 
 /// A named frame attached to a body (every URDF link is one).
@@ -61,6 +88,8 @@ pub struct Frame {
     pub body: Option<usize>,
     /// Pose of the frame in the body frame.
     pub offset: Transform,
+    /// Number of fixed joints between the body's own link and this frame (0 for the body's link).
+    pub fixed_depth: usize,
 }
 
 /// An immutable multibody model.
@@ -76,6 +105,9 @@ pub struct Model {
     pub frames: Vec<Frame>,
     /// Gravity in the world (base) frame (m/s^2).
     pub gravity: Vector3<f64>,
+    /// What the importer accepted but found questionable (physically inconsistent inertias, ignored `<mimic>` tags),
+    /// one sentence each naming the link or joint; empty for a clean file.
+    pub warnings: Vec<String>,
     /// Structural facts derived from `joints` (see [`Topology`]); kept current by [`Model::refresh`].
     topology: Topology,
 }
@@ -90,6 +122,10 @@ pub struct Topology {
     pub structure: Vec<factored::JointStructure>,
     /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
     pub chain: bool,
+    /// Each body's coordinate (mimic chains resolved to the independent joint at their end).
+    pub coordinates: Vec<Coordinate>,
+    /// The body of each independent coordinate (`nv` entries, in coordinate order).
+    pub free_bodies: Vec<usize>,
 }
 
 impl Topology {
@@ -101,6 +137,37 @@ impl Topology {
                 subtree_end[p] = subtree_end[p].max(subtree_end[i]);
             }
         }
+        // Independent joints get the coordinates 0, 1, ... in body order; a mimic joint resolves through its
+        // source (chains and all) to one of them. Importers refuse cycles of mimic joints.
+        let mut free_bodies = Vec::new();
+        let mut index_of = vec![usize::MAX; n];
+        for (b, j) in joints.iter().enumerate() {
+            if j.mimic.is_none() {
+                index_of[b] = free_bodies.len();
+                free_bodies.push(b);
+            }
+        }
+        let coordinates = (0..n)
+            .map(|b| {
+                let (mut body, mut mult, mut off) = (b, 1.0, 0.0);
+                for _ in 0..=n {
+                    match joints[body].mimic {
+                        None => break,
+                        Some(m) => {
+                            // q_body = m q_source + o, composed with the outer map: mult (m q + o) + off.
+                            off += mult * m.offset;
+                            mult *= m.multiplier;
+                            body = m.source;
+                        }
+                    }
+                }
+                Coordinate {
+                    index: index_of[body].min(free_bodies.len().saturating_sub(1)),
+                    multiplier: mult,
+                    offset: off,
+                }
+            })
+            .collect();
         Self {
             subtree_end,
             structure: joints.iter().map(factored::classify).collect(),
@@ -108,6 +175,8 @@ impl Topology {
                 .iter()
                 .enumerate()
                 .all(|(i, j)| j.parent == i.checked_sub(1)),
+            coordinates,
+            free_bodies,
         }
     }
 }
@@ -121,6 +190,7 @@ impl Model {
             inertias: Vec::new(),
             frames: Vec::new(),
             gravity,
+            warnings: Vec::new(),
             topology: Topology::default(),
         }
     }
@@ -136,9 +206,108 @@ impl Model {
         &self.topology
     }
 
-    /// Number of degrees of freedom.
+    /// Number of degrees of freedom: the independent joints (mimic joints follow others and add none).
     pub fn nv(&self) -> usize {
+        self.topology.free_bodies.len()
+    }
+
+    /// Number of moving bodies (one per moving joint, mimic joints included).
+    pub fn nbodies(&self) -> usize {
         self.joints.len()
+    }
+
+    /// Whether some joint mimics another (the algorithms then work on the bodies and project onto the `nv`
+    /// independent coordinates).
+    pub fn has_mimic(&self) -> bool {
+        self.nv() != self.nbodies()
+    }
+
+    /// The independent joints, in coordinate order (one per entry of `q`).
+    pub fn coordinate_joints(&self) -> impl Iterator<Item = &Joint> {
+        self.topology.free_bodies.iter().map(|&b| &self.joints[b])
+    }
+
+    /// Body positions from coordinates: `q_body = multiplier q[index] + offset` (`q`: nv, `out`: nbodies).
+    pub fn expand_positions(&self, q: &[f64], out: &mut [f64]) {
+        for (o, c) in out.iter_mut().zip(&self.topology.coordinates) {
+            *o = c.multiplier * q[c.index] + c.offset;
+        }
+    }
+
+    /// Body rates from coordinate rates (velocities or accelerations): `v_body = multiplier v[index]`.
+    pub fn expand_rates(&self, v: &[f64], out: &mut [f64]) {
+        for (o, c) in out.iter_mut().zip(&self.topology.coordinates) {
+            *o = c.multiplier * v[c.index];
+        }
+    }
+
+    /// Generalized forces on the coordinates from forces on the bodies: `tau[k] = sum_b multiplier_b tau_b` over
+    /// the bodies of coordinate `k` (`G^T tau` with the mimic map `G`).
+    pub fn project_forces(&self, tau: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for (t, c) in tau.iter().zip(&self.topology.coordinates) {
+            out[c.index] += c.multiplier * t;
+        }
+    }
+
+    /// `G^T A G` of a row-major body matrix `a` (nbodies x nbodies) into `out` (nv x nv).
+    pub fn project_matrix(&self, a: &[f64], out: &mut [f64]) {
+        let (nb, nv) = (self.nbodies(), self.nv());
+        out[..nv * nv].fill(0.0);
+        let c = &self.topology.coordinates;
+        for r in 0..nb {
+            for s in 0..nb {
+                out[c[r].index * nv + c[s].index] +=
+                    c[r].multiplier * c[s].multiplier * a[r * nb + s];
+            }
+        }
+    }
+
+    /// `J G` of a row-major `rows x nbodies` matrix into `out` (`rows x nv`).
+    pub fn project_columns(&self, a: &[f64], rows: usize, out: &mut [f64]) {
+        let (nb, nv) = (self.nbodies(), self.nv());
+        out[..rows * nv].fill(0.0);
+        for (b, c) in self.topology.coordinates.iter().enumerate() {
+            for r in 0..rows {
+                out[r * nv + c.index] += c.multiplier * a[r * nb + b];
+            }
+        }
+    }
+
+    /// The coordinates (indices into `q`) whose bodies, with everything below them, carry no mass and no inertia:
+    /// each makes `M(q)` singular for every `q` (a zero row and column), so forward dynamics is undefined.
+    pub fn massless_coordinates(&self) -> Vec<usize> {
+        let n = self.nbodies();
+        let mut carried: Vec<f64> = self.inertias.iter().map(|i| i.m + i.i.trace()).collect();
+        for b in (0..n).rev() {
+            if let Some(p) = self.joints[b].parent {
+                carried[p] += carried[b];
+            }
+        }
+        let mut moves = vec![false; self.nv()];
+        for (b, c) in self.topology.coordinates.iter().enumerate() {
+            if carried[b] > 0.0 && c.multiplier != 0.0 {
+                moves[c.index] = true;
+            }
+        }
+        (0..self.nv()).filter(|&k| !moves[k]).collect()
+    }
+
+    /// The default tool frame: the last frame on the deepest body (the most moving joints between it and the base;
+    /// the last such body in joint order on a tie), and among that body's frames the one reached through the most
+    /// fixed joints (the last on a tie): `tool0` on a UR arm, a hand on a humanoid's arm. `None` without bodies.
+    pub fn default_tip(&self) -> Option<&str> {
+        let mut depth = vec![0usize; self.nbodies()];
+        for (i, j) in self.joints.iter().enumerate() {
+            depth[i] = j.parent.map_or(1, |p| depth[p] + 1);
+        }
+        let body = (0..self.nbodies()).rev().max_by_key(|&b| (depth[b], b))?;
+        self.frames
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.body == Some(body))
+            .max_by_key(|(k, f)| (f.fixed_depth, *k))
+            .map(|(_, f)| f.name.as_str())
     }
 
     /// The frame called `name`.
@@ -182,7 +351,7 @@ pub struct Data {
     pub acc: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Spatial force on each body in its frame (RNEA).
     pub force: Vec<(Vector3<f64>, Vector3<f64>)>,
-    /// Joint torques (nv), written by RNEA.
+    /// Joint torques, one per body (= nv without mimic joints), written by RNEA.
     pub tau: Vec<f64>,
     /// Composite inertias (CRBA: body frames; Coriolis matrix: world frame; gravity: mass and first moment only).
     pub composite: Vec<Inertia>,
@@ -190,29 +359,64 @@ pub struct Data {
     pub composite_rate: Vec<Inertia>,
     /// Joint motion subspaces `S_i` in world coordinates (Coriolis matrix).
     pub subspace: Vec<(Vector3<f64>, Vector3<f64>)>,
-    /// Joint-space inertia, row-major nv x nv (CRBA; its Cholesky factor after `forward_dynamics_cholesky`).
+    /// Joint-space inertia of the bodies, row-major nbodies x nbodies (CRBA; its Cholesky factor after
+    /// `forward_dynamics_cholesky`).
     pub mass: Vec<f64>,
     /// Articulated inertias (ABA).
     pub articulated: Vec<nalgebra::Matrix6<f64>>,
     /// Articulated bias forces (ABA).
     pub bias: Vec<nalgebra::Vector6<f64>>,
-    /// Coriolis matrix, row-major nv x nv (`coriolis_matrix`).
+    /// Coriolis matrix of the bodies, row-major nbodies x nbodies (`coriolis_matrix`).
     pub coriolis: Vec<f64>,
-    /// `dM/dt`, row-major nv x nv (`mass_matrix_dot`).
+    /// `dM/dt` of the bodies, row-major nbodies x nbodies (`mass_matrix_dot`).
     pub mass_dot: Vec<f64>,
-    /// Frame Jacobian, row-major 6 x nv (`frame_jacobian`).
+    /// Frame Jacobian over the bodies, row-major 6 x nbodies (`frame_jacobian`).
     pub jacobian: Vec<f64>,
-    /// Scratch space (6 nv) for algorithms that need temporary joint-space vectors.
+    /// Scratch space (6 nbodies) for algorithms that need temporary joint-space vectors.
     pub scratch: Vec<f64>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
+    /// Coordinate-space buffers of a model with mimic joints (empty otherwise).
+    pub mimic: MimicWork,
+}
+
+/// Buffers for a model with mimic joints: the algorithms run on the bodies (every array of [`Data`] above holds
+/// `nbodies` entries, `data.mass` is `nbodies x nbodies`) and the public functions expand their arguments here and
+/// project their results here. All empty for a model without mimic joints.
+#[derive(Debug, Clone, Default)]
+pub struct MimicWork {
+    /// Body positions `q_b = G q + o` (nbodies).
+    pub q: Vec<f64>,
+    /// Body velocities `G v` (nbodies).
+    pub v: Vec<f64>,
+    /// Body accelerations or torques (nbodies).
+    pub a: Vec<f64>,
+    /// Coordinate-space vector result (nv): `G^T tau_b`, or the forward-dynamics acceleration.
+    pub tau: Vec<f64>,
+    /// Coordinate-space matrix result (nv x nv, row-major): `G^T A G`, or the Cholesky factor of `G^T M G`.
+    pub mat: Vec<f64>,
+    /// Coordinate-space Jacobian (6 x nv, row-major): `J G`.
+    pub jacobian: Vec<f64>,
 }
 
 impl Data {
     /// A workspace sized for `model`.
     pub fn new(model: &Model) -> Self {
-        let n = model.nv();
+        let n = model.nbodies();
         let zero = (Vector3::zeros(), Vector3::zeros());
+        let mimic = if model.has_mimic() {
+            let nv = model.nv();
+            MimicWork {
+                q: vec![0.0; n],
+                v: vec![0.0; n],
+                a: vec![0.0; n],
+                tau: vec![0.0; nv],
+                mat: vec![0.0; nv * nv],
+                jacobian: vec![0.0; 6 * nv],
+            }
+        } else {
+            MimicWork::default()
+        };
         Self {
             parent_from_body: vec![Transform::identity(); n],
             world_from_body: vec![Transform::identity(); n],
@@ -231,6 +435,7 @@ impl Data {
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
+            mimic,
         }
     }
 }
