@@ -276,6 +276,20 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
         .get("samples")
         .and_then(Value::as_array)
         .with_context(|| format!("`{}` has no `samples` list", args.states.display()))?;
+    // A coordinate that moves no mass makes M singular: forward dynamics is undefined, `aba` is left out.
+    let singular: Vec<String> = model
+        .massless_coordinates()
+        .iter()
+        .filter_map(|&k| model.coordinate_joints().nth(k).map(|j| j.name.clone()))
+        .collect();
+    if !singular.is_empty() {
+        eprintln!(
+            "note: `aba` is left out: M(q) is singular (joint{} {} move{} no mass or inertia)",
+            if singular.len() > 1 { "s" } else { "" },
+            singular.iter().map(|j| format!("`{j}`")).collect::<Vec<_>>().join(", "),
+            if singular.len() > 1 { "" } else { "s" }
+        );
+    }
     let mut data = Data::new(&model);
     let mut out_samples = Vec::with_capacity(samples.len());
     for (k, s) in samples.iter().enumerate() {
@@ -318,8 +332,11 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
             }
             if let Some(tau) = &tau {
                 put("tau", tau, vec_in(tau, &perm))?;
-                let x = aba(&model, &mut data, &q, v, tau)?;
-                put("aba", x, vec_in(x, &perm))?;
+                if singular.is_empty() {
+                    let x = aba(&model, &mut data, &q, v, tau)
+                        .with_context(|| format!("sample {k}: `aba`"))?;
+                    put("aba", x, vec_in(x, &perm))?;
+                }
             }
         }
         forward_kinematics(&model, &mut data, &q)?;
@@ -355,6 +372,7 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
         "nv": n,
         "mimic_mode": args.robot.mimic,
         "mimic_joints": mimic_joints,
+        "massless_joints": singular,
         "joints": joints_json(&model, &perm),
         "ee_frame": tip,
         "samples": out_samples,
