@@ -331,6 +331,10 @@ def main():
         f"--mimic independent and {arm_loads['coupled']} coupled; every key compared on {args.samples} seeded states "
         f"per file and mode, tolerance {args.tol:g}"
     )
+    compared = [r for r in rows if r["loaded"] == "yes" and r["worst"] < float("inf") and r["key"] != "-"]
+    if compared:
+        top = max(compared, key=lambda r: r["worst"])
+        print(f"worst relative error over all files and keys: {top['worst']:.1e} ({top['file']}, {top['mode']}, {top['key']})")
     if failures:
         print(f"\n{len(failures)} failures:")
         for f in failures:

@@ -599,7 +599,21 @@ fn applicability<const N: usize, D: Dynamics<N>>(
             name: "A1".into(),
             requirement: "revolute joints only".into(),
             holds: revolute,
-            detail: format!("{}: {N} joints", arm.name()),
+            detail: {
+                let names = arm.joint_names();
+                let other: Vec<String> = arm
+                    .joint_kinds()
+                    .iter()
+                    .zip(&names)
+                    .filter(|(k, _)| **k != JointType::Revolute)
+                    .map(|(_, n)| format!("`{n}`"))
+                    .collect();
+                if other.is_empty() {
+                    format!("{}: {N} revolute joints", arm.name())
+                } else {
+                    format!("{}: {N} joints, prismatic: {}", arm.name(), other.join(", "))
+                }
+            },
         },
         Assumption {
             name: "A2".into(),

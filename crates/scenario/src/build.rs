@@ -173,8 +173,15 @@ impl Scenario {
             n => Err(invalid(
                 key,
                 format!(
-                    "`{}` has {n} moving joints; armctl runs arms with 1 to 7 for now",
-                    path.display()
+                    "`{}` has {n} independent joints{}; simulation, control, certify and sweeps run arms with 1 to \
+                     7 (a dynamic-size path is not built yet); `armctl dynamics`, `inspect` and `bench dynamics` \
+                     take any number",
+                    path.display(),
+                    if model.has_mimic() {
+                        format!(" ({} moving, mimic joints coupled)", model.nbodies())
+                    } else {
+                        String::new()
+                    }
                 ),
             )),
         }

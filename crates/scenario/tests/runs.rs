@@ -231,6 +231,7 @@ fn bundled_urdf_scenarios_run() {
         ("panda-circle", 7),
         ("planar2-urdf-circle", 2),
         ("planar2-dh", 2),
+        ("ur5-gripper-mimic", 7),
     ] {
         let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
         let setup = sc.build().unwrap();
@@ -242,6 +243,29 @@ fn bundled_urdf_scenarios_run() {
             out.metrics.steady.max_error_norm_rad
         );
     }
+}
+
+/// The gripper's mimic finger: coupled, the arm has 7 coordinates and its fingers stay symmetric; independent, it
+/// has 8 and the build says what runs instead.
+#[test]
+fn mimic_gripper_is_one_coordinate_and_independent_mode_is_refused_with_the_reason() {
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{dir}/ur5-gripper-mimic.toml");
+    let mut sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    assert_eq!(sc.build().unwrap().dof(), 7);
+    sc.robot.mimic = Some("independent".into());
+    let e = sc
+        .build()
+        .err()
+        .expect("8 joints do not simulate yet")
+        .to_string();
+    assert!(
+        e.contains("8 independent joints") && e.contains("armctl dynamics"),
+        "{e}"
+    );
+    sc.robot.mimic = Some("sideways".into());
+    let e = sc.build().err().expect("unknown mode").to_string();
+    assert!(e.contains("robot.mimic") && e.contains("coupled"), "{e}");
 }
 
 #[test]

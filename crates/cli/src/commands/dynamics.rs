@@ -286,7 +286,11 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
         eprintln!(
             "note: `aba` is left out: M(q) is singular (joint{} {} move{} no mass or inertia)",
             if singular.len() > 1 { "s" } else { "" },
-            singular.iter().map(|j| format!("`{j}`")).collect::<Vec<_>>().join(", "),
+            singular
+                .iter()
+                .map(|j| format!("`{j}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
             if singular.len() > 1 { "" } else { "s" }
         );
     }

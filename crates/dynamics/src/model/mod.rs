@@ -2,8 +2,10 @@
 //! preallocated [`Data`] workspace, in the style of Pinocchio.
 //!
 //! Body `i` is the link moved by joint `i`; fixed joints are merged into their moving parent (inertias combined
-//! exactly). Joints are numbered depth-first over the tree, children in the order the file lists them, so that
-//! `parents[i] < i`.
+//! exactly). Joints are numbered depth-first over the tree, the children of a link in the order of their joint
+//! names (urdfdom's and so Pinocchio's order), so that `parents[i] < i`. A mimic joint (`q_m = multiplier q_s +
+//! offset`) is a body without a coordinate: `nbodies()` counts bodies, `nv()` independent coordinates, and the
+//! algorithms run on the bodies and project through the mimic map when there is one.
 //!
 //! Algorithms: forward kinematics, RNEA, CRBA, ABA, Cholesky forward dynamics, the Christoffel Coriolis matrix,
 //! `Mdot` and frame Jacobians (`crate::algorithms`).

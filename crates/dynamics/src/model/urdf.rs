@@ -14,7 +14,8 @@
 //! joint whose parent and child are one link, a link with two parents, several roots, links the tree from the root
 //! does not reach, non-finite numbers, a zero axis on a moving joint, `lower > upper`, negative effort, velocity,
 //! damping or friction, negative mass, a mimic joint that follows an unknown or fixed joint or a cycle of mimic
-//! joints, and a moving joint whose subtree has neither mass nor inertia (the inertia matrix would be singular).
+//! joints. A coordinate that moves neither mass nor inertia (M singular) is loaded with a warning: inverse
+//! dynamics is defined, ABA and simulation refuse it.
 //! Physically inconsistent inertias (not positive semi-definite, or principal moments breaking the triangle
 //! inequality, both with tolerances relative to the tensor's size) are accepted with a warning in
 //! [`Model::warnings`], or refused with [`UrdfOptions::strict_inertia`].
