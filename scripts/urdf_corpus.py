@@ -22,7 +22,7 @@ omits `aba` there and says so). Every other key: max |x - x_ref| / max(1, max |x
 Prints one table (file, nv, loaded?, worst key and relative error, warnings) and exits 1 on any disagreement above
 --tol or on any file Pinocchio loads that armctl refuses.
 
-    python3 scripts/urdf_corpus.py [--armctl target/release/armctl] [--samples 8] [--tol 1e-9] [--keep DIR]
+    python3 scripts/urdf_corpus.py [--armctl target/release/armctl] [--samples 8] [--tol 1e-9] [--keep DIR] [FILE...]
 """
 
 import argparse
@@ -257,17 +257,20 @@ def main():
     ap.add_argument("--armctl", default="target/release/armctl")
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--tol", type=float, default=1e-9)
+    ap.add_argument("extra", nargs="*", help="more URDF files to check the same way (e.g. assets/urdf/*.urdf)")
     ap.add_argument("--keep", help="folder for the last states and outputs (default: a temporary folder)")
     args = ap.parse_args()
     root = robots_dir()
     files = sorted(glob.glob(os.path.join(root, "**", "*.urdf"), recursive=True))
+    n_corpus = len(files)
+    files += [os.path.abspath(f) for f in args.extra]
     work = args.keep or tempfile.mkdtemp(prefix="armctl-corpus-")
     os.makedirs(work, exist_ok=True)
     rows, failures = [], []
     pin_loads = {"independent": 0, "coupled": 0}
     arm_loads = {"independent": 0, "coupled": 0}
     for seed, path in enumerate(files):
-        rel = os.path.relpath(path, root)
+        rel = os.path.relpath(path, root) if path.startswith(root) else os.path.relpath(path)
         tags = mimic_tags(path)
         try:
             full = pin.buildModelFromUrdf(path)
@@ -326,7 +329,7 @@ def main():
         print(f"{r['file']:{w}}  {r['mode']:11}  {str(r['nv']):>3}  {r['loaded']:6}  {r['key']:24}  {err:>10}  "
               f"{r['warnings']:4}  {r['note']}")
     print(
-        f"\n{len(files)} URDF files; Pinocchio {pin.__version__} loads {pin_loads['independent']} "
+        f"\n{n_corpus} URDF files of example-robot-data + {len(files) - n_corpus} more; Pinocchio {pin.__version__} loads {pin_loads['independent']} "
         f"(mimic=True or no mimic joint: {pin_loads['coupled']}); armctl loads {arm_loads['independent']} with "
         f"--mimic independent and {arm_loads['coupled']} coupled; every key compared on {args.samples} seeded states "
         f"per file and mode, tolerance {args.tol:g}"

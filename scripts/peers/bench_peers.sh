@@ -35,7 +35,7 @@ fi
 # The machine may be shared, so the engines take turns: three rounds of (Pinocchio, then criterion's armctl and
 # dynibo groups), and the table takes each entry's fastest median over the rounds, the same rule for all three.
 pinocchio() {
-    for spec in "planar2 tip" "ur5 tool0" "panda panda_hand_tcp"; do
+    for spec in "planar2 tip" "ur5 tool0" "panda panda_hand_tcp" "dual_panda right_panda_hand_tcp"; do
         set -- $spec
         "$bin" "$1" "$root/assets/urdf/$1.urdf" "$2"
     done

@@ -11,7 +11,7 @@ import platform
 import sys
 
 ALGORITHMS = ["rnea", "crba", "aba", "gravity", "nle", "coriolis", "jacobian"]
-ROBOTS = ["planar2", "ur5", "panda"]
+ROBOTS = ["planar2", "ur5", "panda", "dual_panda"]
 
 
 def cpu_name():

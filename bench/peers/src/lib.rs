@@ -7,10 +7,11 @@ use armctl_dynamics::model::{urdf, Model};
 use nalgebra::Vector3;
 
 /// The robots of the comparison (files `assets/urdf/NAME.urdf`) and the frame their Jacobian benchmark uses.
-pub const ROBOTS: [(&str, &str); 3] = [
+pub const ROBOTS: [(&str, &str); 4] = [
     ("planar2", "tip"),
     ("ur5", "tool0"),
     ("panda", "panda_hand_tcp"),
+    ("dual_panda", "right_panda_hand_tcp"),
 ];
 
 /// Number of states each benchmark cycles through.

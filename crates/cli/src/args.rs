@@ -300,9 +300,9 @@ pub struct BenchSimArgs {
 /// `armctl bench sweep`.
 #[derive(Debug, Args)]
 pub struct BenchSweepArgs {
-    /// The sweep file.
-    #[arg(default_value = "scenarios/sweeps/thesis-gains.toml")]
-    pub file: PathBuf,
+    /// The sweep file (default: the built-in `thesis-initial-states` sweep, the README's headline benchmark: the
+    /// thesis scenario from 1000 random initial states).
+    pub file: Option<PathBuf>,
     /// Runs per measurement (run ids taken in order, wrapping around).
     #[arg(long, default_value_t = 2000)]
     pub runs: u64,

@@ -731,3 +731,67 @@ fn run_takes_urdf_scenarios() {
     assert_eq!(c["constants"]["v_d"]["label"], "ESTIMATE");
     assert_eq!(c["simulation"]["violations_4_4"], 0);
 }
+
+/// A run that does not track, or whose torques pass the robot's effort limits, says so (stderr and
+/// `metrics.json`'s `health`); the thesis run says nothing.
+#[test]
+fn run_health_warnings() {
+    let dir = temp_dir("health");
+    let health = |args: &[&str]| -> (Vec<String>, String) {
+        let mut all = vec!["run", "--no-figures", "--out", "h"];
+        all.extend_from_slice(args);
+        let o = armctl(&all, &dir);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("h/metrics.json")).unwrap())
+                .unwrap();
+        let h = m["health"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap().to_string())
+            .collect();
+        (h, stderr(&o))
+    };
+    let (h, _) = health(&[]);
+    assert!(h.is_empty(), "{h:?}");
+    let (h, e) = health(&["--control-rate", "1000"]);
+    assert!(
+        h.len() == 1
+            && h[0].contains("does not track")
+            && h[0].contains("check-model --control-rate 1000"),
+        "{h:?}"
+    );
+    assert!(e.contains("warning: the arm does not track"), "{e}");
+    let scenario = format!(
+        "{}/../../scenarios/planar2-urdf.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let (h, _) = health(&[&scenario]);
+    assert!(
+        h.iter().any(|w| w.contains("exceeds its effort limit 100")),
+        "{h:?}"
+    );
+}
+
+/// A copied scenario whose robot path is relative says where the path was resolved from; `bench sweep` runs from
+/// any folder (its default sweep is built in).
+#[test]
+fn relative_robot_paths_are_explained_and_bench_sweep_runs_anywhere() {
+    let dir = temp_dir("relative");
+    let text = std::fs::read_to_string(format!(
+        "{}/../../scenarios/ur5-quintic.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    std::fs::write(dir.join("copied.toml"), text).unwrap();
+    let o = armctl(&["run", "copied.toml", "--no-figures"], &dir);
+    let e = stderr(&o);
+    assert!(
+        !o.status.success() && e.contains("resolved against the scenario file's folder"),
+        "{e}"
+    );
+    let o = armctl(&["bench", "sweep", "--runs", "4", "--json"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("thesis-initial-states"));
+}

@@ -31,7 +31,7 @@ fn states(n: usize) -> Vec<[Vec<f64>; 3]> {
 }
 
 fn benches(c: &mut Criterion) {
-    let robots: Vec<(&str, Model)> = ["planar2", "ur5", "panda"]
+    let robots: Vec<(&str, Model)> = ["planar2", "ur5", "panda", "dual_panda"]
         .iter()
         .map(|r| (*r, robot(r)))
         .collect();

@@ -107,8 +107,20 @@ impl Scenario {
             Some(dir) if Path::new(file).is_relative() => dir.join(file),
             _ => PathBuf::from(file),
         };
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| invalid(key, format!("cannot read `{}`: {e}", path.display())))?;
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            let hint = match &self.base_dir {
+                Some(dir) if Path::new(file).is_relative() => format!(
+                    " (a relative `{key}` is resolved against the scenario file's folder `{}`; copy the robot \
+                     file along or give an absolute path)",
+                    dir.display()
+                ),
+                None if Path::new(file).is_relative() => {
+                    " (a relative path is resolved against the current folder here)".to_string()
+                }
+                _ => String::new(),
+            };
+            invalid(key, format!("cannot read `{}`: {e}{hint}", path.display()))
+        })?;
         let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
         let g = nalgebra::Vector3::new(g[0], g[1], g[2]);
         let model = if key == "robot.dh" {

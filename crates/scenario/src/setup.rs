@@ -246,6 +246,45 @@ fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
 }
 
 impl Setup {
+    /// The effort limit of each joint from the robot file (`<limit effort>`; `None` where absent, and for the
+    /// closed-form arm), and whether the run models torque saturation.
+    pub fn effort_limits(&self) -> (Vec<Option<f64>>, bool) {
+        fn of<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+            s: &ArmSetup<N, D>,
+            limits: Vec<Option<f64>>,
+        ) -> (Vec<Option<f64>>, bool) {
+            (limits, s.effects.saturation.is_some())
+        }
+        fn urdf<const N: usize>(s: &ArmSetup<N, UrdfArm<N>>) -> (Vec<Option<f64>>, bool) {
+            of(
+                s,
+                s.plant
+                    .model()
+                    .coordinate_joints()
+                    .map(|j| j.effort)
+                    .collect(),
+            )
+        }
+        match self {
+            Setup::Planar2(s) => of(s, vec![None; 2]),
+            Setup::Urdf1(s) => urdf(s),
+            Setup::Urdf2(s) => urdf(s),
+            Setup::Urdf3(s) => urdf(s),
+            Setup::Urdf4(s) => urdf(s),
+            Setup::Urdf5(s) => urdf(s),
+            Setup::Urdf6(s) => urdf(s),
+            Setup::Urdf7(s) => urdf(s),
+        }
+    }
+
+    /// The control rate (Hz) of sampled control; `None` for continuous control.
+    pub fn control_rate_hz(&self) -> Option<f64> {
+        with_dof!(self, s => match s.cfg.timing {
+            armctl_sim::closed_loop::ControlTiming::Sampled { period } => Some(1.0 / period),
+            _ => None,
+        })
+    }
+
     /// The import warnings of the robot file (inconsistent inertias, mimic tags on fixed joints, ...); empty for
     /// the closed-form arm.
     pub fn model_warnings(&self) -> &[String] {

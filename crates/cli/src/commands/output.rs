@@ -54,6 +54,69 @@ pub struct MetricsFile<'a> {
     pub run: &'a RunInfo,
     /// Solver counters.
     pub solver: SolverInfo,
+    /// What looks wrong with the run (see [`run_health`]); empty when nothing does.
+    pub health: Vec<String>,
+}
+
+/// A steady error above this is not tracking (rad, max over joints).
+pub const NOT_TRACKING_RAD: f64 = 0.5;
+/// The steady error counts as grown when it exceeds the initial one by this factor...
+pub const GROWTH_FACTOR: f64 = 2.0;
+/// ... and is above this (rad), so that converged runs with tiny errors are never flagged.
+pub const GROWTH_FLOOR_RAD: f64 = 0.05;
+
+/// What looks wrong with a finished run, one sentence each: the arm does not track (steady error above
+/// [`NOT_TRACKING_RAD`]), the error grew (steady above [`GROWTH_FACTOR`] x the initial error and above
+/// [`GROWTH_FLOOR_RAD`]), or a joint's peak torque exceeds its `<limit effort>` while saturation is not modelled.
+pub fn run_health(setup: &Setup, out: &RunOutput) -> Vec<String> {
+    let m = &out.metrics;
+    let mut notes = Vec::new();
+    let steady = m
+        .steady
+        .max_abs_error_rad
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
+    let initial = if !out.trajectory.is_empty() {
+        out.trajectory.max_abs_error(0)
+    } else {
+        0.0
+    };
+    let rate_hint = setup.control_rate_hz().map_or(String::new(), |r| {
+        format!(
+            "; for sampled control, `armctl check-model --control-rate {}` computes the stable rates",
+            crate::table::num(r)
+        )
+    });
+    if steady >= NOT_TRACKING_RAD {
+        notes.push(format!(
+            "the arm does not track the reference: the steady error reaches {} rad (max over joints, window [{}, {}] s){rate_hint}",
+            crate::table::num(steady),
+            crate::table::num(m.steady.window_s[0]),
+            crate::table::num(m.steady.window_s[1]),
+        ));
+    } else if steady > GROWTH_FACTOR * initial && steady > GROWTH_FLOOR_RAD {
+        notes.push(format!(
+            "the error grew: {} rad in the steady window against {} rad at the start{rate_hint}",
+            crate::table::num(steady),
+            crate::table::num(initial)
+        ));
+    }
+    let (limits, saturated) = setup.effort_limits();
+    if !saturated {
+        for (j, (peak, limit)) in m.max_abs_torque_nm.iter().zip(&limits).enumerate() {
+            if let Some(l) = limit.filter(|l| *l > 0.0 && peak > l) {
+                notes.push(format!(
+                    "joint {}'s peak torque {} exceeds its effort limit {} (the robot file's <limit effort>); \
+                     [effects] saturation models the limit",
+                    j + 1,
+                    crate::table::num(*peak),
+                    crate::table::num(l)
+                ));
+            }
+        }
+    }
+    notes
 }
 
 /// Writes the files of one run into `dir`; returns the paths.
@@ -81,6 +144,7 @@ pub fn write_outputs(
             metrics: &out.metrics,
             run: &out.info,
             solver: SolverInfo::new(&out.stats, wall),
+            health: run_health(setup, out),
         },
     )?;
     files.push(metrics_path);

@@ -103,6 +103,11 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     let mut files = write_outputs(&setup, &out, wall, &dir, !args.output.no_figures)?;
     let report = write_report(Kind::Run, &[("run", &setup, &out)], None, &dir)?;
     files.push(report.clone());
+    if !args.output.quiet {
+        for w in super::output::run_health(&setup, &out) {
+            eprintln!("warning: {w}");
+        }
+    }
     if args.json {
         let text = std::fs::read_to_string(dir.join("metrics.json"))?;
         print!("{text}");

@@ -511,12 +511,24 @@ fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
     runs as f64 / start.elapsed().as_secs_f64()
 }
 
+/// The default sweep of `armctl bench sweep`, embedded so that the command runs from any folder.
+const BUILTIN_BENCH_SWEEP: &str =
+    include_str!("../../../../scenarios/sweeps/thesis-initial-states.toml");
+
 /// `armctl bench sweep`: runs per second of a sweep (no files), on one thread and on all, and the time per phase.
 pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {
     if args.runs == 0 {
         bail!("`--runs` must be at least 1");
     }
-    let sweep = Sweep::from_file(&args.file)?;
+    let sweep = match &args.file {
+        Some(f) => Sweep::from_file(f)?,
+        None => Sweep::from_toml(
+            &BUILTIN_BENCH_SWEEP.replace("scenario = \"../thesis.toml\"", "scenario = \"thesis\""),
+            "built-in sweep thesis-initial-states",
+            None,
+            "thesis-initial-states",
+        )?,
+    };
     let threads = threads_or_all(args.threads);
     let total = sweep.total();
     // Phases, one thread.
