@@ -16,6 +16,13 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so a closed pipe (`armctl dynamics ... | head -1`) would make the next print panic
+    // (exit 101). Restore the default action: the process ends quietly, as Unix tools do.
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid disposition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = args::Cli::parse();
     match commands::dispatch(cli) {
         Ok(code) => code,

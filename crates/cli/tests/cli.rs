@@ -795,3 +795,156 @@ fn relative_robot_paths_are_explained_and_bench_sweep_runs_anywhere() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("thesis-initial-states"));
 }
+
+/// Output folders are locked while a command writes there, a symbolic link is never followed as an output folder,
+/// and names used as folder names cannot leave `out/`.
+#[test]
+fn output_folders_are_locked_and_names_stay_inside_out() {
+    let dir = temp_dir("lock");
+    std::fs::create_dir_all(dir.join("busy")).unwrap();
+    let held = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(dir.join("busy/.armctl.lock"))
+        .unwrap();
+    held.try_lock().unwrap();
+    let o = armctl(&["run", "--no-figures", "-q", "--out", "busy"], &dir);
+    assert!(
+        !o.status.success() && stderr(&o).contains("in use by another armctl"),
+        "{}",
+        stderr(&o)
+    );
+    drop(held);
+    let o = armctl(&["run", "--no-figures", "-q", "--out", "busy"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(dir.join("busy"), dir.join("link")).unwrap();
+        let o = armctl(&["run", "--no-figures", "-q", "--out", "link"], &dir);
+        assert!(
+            !o.status.success() && stderr(&o).contains("symbolic link"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    let thesis = armctl(&["scenario"], &dir);
+    let text = String::from_utf8_lossy(&thesis.stdout)
+        .replace("name = \"thesis\"", "name = \"../../escaped\"");
+    std::fs::write(dir.join("evil.toml"), text).unwrap();
+    let o = armctl(&["run", "evil.toml", "--no-figures", "-q"], &dir);
+    assert!(
+        !o.status.success() && stderr(&o).contains("`name`") && stderr(&o).contains("folder name"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!dir.join("../escaped").exists() && !dir.join("out/../../escaped").exists());
+}
+
+/// A closed pipe ends the command quietly (no panic, no exit code 101).
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_is_not_a_panic() {
+    use std::process::{Command, Stdio};
+    let dir = temp_dir("pipe");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_armctl"))
+        .args([
+            "dynamics",
+            "--urdf",
+            &assets("urdf/ur5.urdf"),
+            "--states",
+            &assets("reference/ur5.json"),
+        ])
+        .current_dir(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() != Some(101) && !err.contains("panicked"),
+        "{:?} {err}",
+        out.status
+    );
+}
+
+/// Inputs that once hung or aborted the process end quickly, with an error naming what is wrong or a bounded run:
+/// never an abort, a panic or a hang (each case is killed after a deadline and that is a failure).
+#[test]
+fn inputs_that_hung_or_aborted_end_with_a_clear_error() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    const DEADLINE: Duration = Duration::from_secs(60);
+    let dir = temp_dir("hangs");
+    let thesis = String::from_utf8_lossy(&armctl(&["scenario"], &dir).stdout).into_owned();
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "phase",
+            thesis.replace("phase = 0.0", "phase = 1e17"),
+            vec![],
+        ),
+        (
+            "frequency",
+            thesis.replace("frequency_hz = 2.0", "frequency_hz = 1e300"),
+            vec![],
+        ),
+        (
+            "control rate",
+            thesis.clone(),
+            vec!["--control-rate", "1e12"],
+        ),
+        (
+            "table spacing",
+            thesis.replace("[simulation]", "[simulation]\nreference_table_dt = 1e-12"),
+            vec![],
+        ),
+        (
+            "rk4 step",
+            thesis.clone(),
+            vec!["--integrator", "rk4", "--dt", "5e-9"],
+        ),
+    ];
+    for (what, text, extra) in cases {
+        let file = dir.join(format!("{}.toml", what.replace(' ', "-")));
+        std::fs::write(&file, text).unwrap();
+        let mut args = vec![
+            "run",
+            file.to_str().unwrap(),
+            "--no-figures",
+            "-q",
+            "--out",
+            "o",
+        ];
+        args.extend(extra);
+        let start = Instant::now();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_armctl"))
+            .args(&args)
+            .current_dir(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            if start.elapsed() > DEADLINE {
+                let _ = child.kill();
+                panic!("{what}: still running after {DEADLINE:?}");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(
+            status.code() == Some(0) || (status.code() == Some(1) && err.contains("error:")),
+            "{what}: {status:?} {err}"
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("memory allocation"),
+            "{what}: {err}"
+        );
+    }
+}

@@ -472,7 +472,10 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError::Parse`] with the key, line and column of the first problem.
     pub fn from_toml(text: &str, source: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| ScenarioError::Parse(format!("{source}: {e}")))
+        let sc: Self =
+            toml::from_str(text).map_err(|e| ScenarioError::Parse(format!("{source}: {e}")))?;
+        check_name(&sc.name).map_err(|e| ScenarioError::Parse(format!("{source}: `name`: {e}")))?;
+        Ok(sc)
     }
 
     /// Reads and parses a scenario file; relative paths inside it resolve against its folder.
@@ -503,6 +506,32 @@ impl Scenario {
         sc.base_dir = src.dir;
         Ok(sc)
     }
+}
+
+/// Longest scenario or sweep name (it becomes a folder name).
+pub const MAX_NAME_LEN: usize = 100;
+
+/// Checks a scenario or sweep name, which becomes the default output folder `out/<name>/`: 1 to
+/// [`MAX_NAME_LEN`] characters from `A-Z a-z 0-9 _ - . +`, not starting with `.`, so that it can never leave `out/`
+/// (no `/`, `\`, `..`, absolute paths, drive letters or control characters).
+///
+/// # Errors
+/// The reason, quoting the name.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '+');
+    if name.is_empty() || name.len() > MAX_NAME_LEN {
+        return Err(format!(
+            "`{}` must have 1 to {MAX_NAME_LEN} characters",
+            name.escape_debug()
+        ));
+    }
+    if name.starts_with('.') || !name.chars().all(ok_char) {
+        return Err(format!(
+            "`{}` is used as a folder name: use letters, digits, `_`, `-`, `.` and `+` only, not starting with `.`",
+            name.escape_debug()
+        ));
+    }
+    Ok(())
 }
 
 /// A scenario's text and where it came from.

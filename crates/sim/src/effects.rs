@@ -698,7 +698,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
                 _ => y,
             };
             let g_now = self.base.model.gravity(self.base.model_ws(ws), &at);
-            if k % div == 0 {
+            if k.is_multiple_of(div) {
                 st.g_held = g_now;
             }
             tau += st.g_held - g_now;

@@ -388,6 +388,7 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name).join("certify"));
+    let _lock = super::output::lock_folder(&dir)?;
     write_json(&dir.join("certificate.json"), &report)?;
     if !args.output.no_figures {
         figures(&report, &dir)?;

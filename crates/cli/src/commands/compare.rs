@@ -53,6 +53,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&base.name).join("compare"));
+    let _lock = super::output::lock_folder(&dir)?;
     let mut entries = Vec::new();
     let mut trajectories = Vec::new();
     for law in &laws {

@@ -1,7 +1,7 @@
 //! What every command that writes a run folder shares: `metrics.json`, the trajectory and figures of a run,
 //! `report.html`, and telling the user where it is (or opening it).
 
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use armctl_report::files::{trajectory_csv, write_atomic, write_json, TipColumns};
 use armctl_report::html::{
     frame_indices, run_report, CertificateView, Frames, Kind, RunView, MAX_FRAMES,
@@ -250,5 +250,55 @@ pub(crate) fn warn_model(setup: &armctl_scenario::Setup, quiet: bool) {
     }
     for w in setup.model_warnings() {
         eprintln!("warning: robot file: {w}");
+    }
+}
+
+/// Name of the advisory lock file each command holds in its output folder while it writes there.
+pub(crate) const LOCK_FILE: &str = ".armctl.lock";
+
+/// An output folder locked for one command; the lock is released when this is dropped (or the process ends, also
+/// by `kill -9`: the operating system drops advisory locks with the process).
+#[derive(Debug)]
+pub(crate) struct FolderLock {
+    _file: std::fs::File,
+}
+
+/// Creates `dir` if needed and takes its advisory lock, so that two armctl commands never write into one folder at
+/// once (two sweeps, a sweep and its concurrent `--resume`, a run and a merge). Refuses a `dir` that is a symbolic
+/// link, whose writes would land outside the folder the user named.
+///
+/// # Errors
+/// When `dir` is a symbolic link, cannot be created, or another armctl holds its lock.
+pub(crate) fn lock_folder(dir: &Path) -> Result<FolderLock> {
+    if std::fs::symlink_metadata(dir).is_ok_and(|m| m.file_type().is_symlink()) {
+        bail!(
+            "`{}` is a symbolic link: armctl writes only into real folders (give the link's target as --out)",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    let path = dir.join(LOCK_FILE);
+    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+        bail!(
+            "`{}` is a symbolic link: refusing to follow it",
+            path.display()
+        );
+    }
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("cannot open the lock `{}`", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(FolderLock { _file: file }),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "`{}` is in use by another armctl command (it holds `{LOCK_FILE}` there); wait for it to finish or \
+             choose another --out",
+            dir.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(anyhow::Error::new(e).context(format!("cannot lock `{}`", path.display())))
+        }
     }
 }

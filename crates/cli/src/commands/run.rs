@@ -100,6 +100,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
+    let _lock = super::output::lock_folder(&dir)?;
     let mut files = write_outputs(&setup, &out, wall, &dir, !args.output.no_figures)?;
     let report = write_report(Kind::Run, &[("run", &setup, &out)], None, &dir)?;
     files.push(report.clone());

@@ -40,6 +40,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join("sweeps").join(&sweep.name));
+    let _lock = super::output::lock_folder(&dir)?;
     if let Some(id) = args.only {
         return only(&sweep, &file, id, &dir, &args);
     }
@@ -397,6 +398,22 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
         }
     }
     let table = first.table()?;
+    let _lock = super::output::lock_folder(&args.out)?;
+    // Never replace what this merge did not write: an existing sweep folder of another sweep, or any results.csv
+    // that no sweep.json vouches for.
+    match Manifest::read(&args.out)? {
+        Some(m) if m.fingerprint != first.fingerprint => bail!(
+            "`{}` holds another sweep (`{}`, fingerprint {}); choose another --out",
+            args.out.display(),
+            m.name,
+            m.fingerprint
+        ),
+        None if args.out.join("results.csv").exists() => bail!(
+            "`{}` holds a results.csv that no sweep.json describes; armctl does not overwrite it (choose another --out)",
+            args.out.display()
+        ),
+        _ => {}
+    }
     let results = args.out.join("results.csv");
     let counts = assemble(
         &sources,

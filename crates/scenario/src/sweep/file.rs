@@ -161,11 +161,28 @@ impl Sweep {
             files
         );
         let seed_is_an_axis = keys.iter().any(|k| k.as_str() == "effects.seed");
+        // A name from the file's stem is made safe; a name the file gives must already be.
+        let name = file.name.clone().unwrap_or_else(|| {
+            let safe: String = default_name
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '+') {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
+                .take(crate::schema::MAX_NAME_LEN)
+                .collect();
+            if safe.is_empty() {
+                "sweep".into()
+            } else {
+                safe
+            }
+        });
+        crate::schema::check_name(&name).map_err(|e| bad("name".into(), e))?;
         let mut sweep = Sweep {
-            name: file
-                .name
-                .clone()
-                .unwrap_or_else(|| default_name.to_string()),
+            name,
             description: file.description.clone(),
             source: source.to_string(),
             seed: file.seed,
