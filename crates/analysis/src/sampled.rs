@@ -356,7 +356,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let evaluate = |ws: &mut Ws<D::Workspace>,
                         xs: &[DVector<f64>],
                         jac: bool|
-         -> Option<(Lin, Vec<DVector<f64>>, f64)> {
+         -> Option<(Lin, Vec<DVector<f64>>, f64, f64)> {
             let mut lin = Vec::with_capacity(if jac { m } else { 0 });
             let mut rs = Vec::with_capacity(m);
             for k in 0..m {
@@ -368,7 +368,8 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 lin.extend(j);
             }
             let worst = rs.iter().map(|r| r.amax()).fold(0.0, f64::max);
-            Some((lin, rs, worst))
+            let merit = rs.iter().map(|r| r.norm_squared()).sum::<f64>();
+            Some((lin, rs, worst, merit))
         };
         let scale = 1.0 + xs.iter().map(|x| x.amax()).fold(0.0, f64::max);
         // First the sampled loop itself, started on the continuous orbit: when it settles (the state repeats after
@@ -380,7 +381,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             }
             None => false,
         };
-        let Some((mut lin, mut rs, mut residual)) = evaluate(&mut ws, &xs, true) else {
+        let Some((mut lin, mut rs, mut residual, mut merit)) = evaluate(&mut ws, &xs, true) else {
             return failed(
                 "the sample map leaves the state space near the continuous orbit".into(),
             );
@@ -401,8 +402,10 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                     .zip(&steps)
                     .map(|(xk, dk)| xk + dk * lambda)
                     .collect();
-                if let Some((_, _, r)) = evaluate(&mut ws, &trial, false) {
-                    if r < residual {
+                // Accept on the sum of squared residuals (the merit function Newton's direction decreases),
+                // not on the largest one, which can rise on a step that brings the orbit closer.
+                if let Some((_, _, _, f)) = evaluate(&mut ws, &trial, false) {
+                    if f < merit {
                         xs = trial;
                         accepted = true;
                         break;
@@ -414,7 +417,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 break;
             }
             match evaluate(&mut ws, &xs, true) {
-                Some((l, r, w)) => (lin, rs, residual) = (l, r, w),
+                Some((l, r, w, f)) => (lin, rs, residual, merit) = (l, r, w, f),
                 None => break,
             }
         }

@@ -102,7 +102,7 @@ pub fn csv_to_parquet(csv: &Path, table: &SweepTable, out: &Path) -> Result<(), 
                 }
             }
             rows += 1;
-            if rows % BATCH == 0 {
+            if rows.is_multiple_of(BATCH) {
                 if let Err(e) = flush(&mut cols, &mut writer) {
                     failure = Some(e);
                 }
@@ -111,7 +111,7 @@ pub fn csv_to_parquet(csv: &Path, table: &SweepTable, out: &Path) -> Result<(), 
         if let Some(e) = failure {
             return Err(pq(e));
         }
-        if rows % BATCH != 0 || rows == 0 {
+        if !rows.is_multiple_of(BATCH) || rows == 0 {
             flush(&mut cols, &mut writer).map_err(pq)?;
         }
         writer.close().map_err(|e| pq(e.to_string()))?;

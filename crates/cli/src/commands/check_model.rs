@@ -155,6 +155,13 @@ fn multipliers_line(m: &Multipliers) -> String {
             }
         })
         .collect();
+    if m.values.is_empty() && !m.stable {
+        return format!(
+            "{} Hz ({} samples/period): no sampled orbit found -> UNKNOWN (counted as not stable)",
+            num(m.rate_hz),
+            m.samples_per_period
+        );
+    }
     format!(
         "{} Hz ({} samples/period): largest |multiplier| {} -> {} [{}]",
         num(m.rate_hz),
@@ -181,8 +188,14 @@ fn render_sampled(r: &SampledReport) -> String {
     s.push_str(&format!("    {}\n", r.orbit.note));
     match (&r.smallest_stable, &r.fastest_unstable) {
         (Some(st), Some(un)) => {
+            let label = if un.values.is_empty() {
+                "smallest rate with a stable orbit found (just below it no sampled orbit was found, so the \
+                 smallest stable rate may be lower)"
+            } else {
+                "smallest stable rate"
+            };
             s.push_str(&format!(
-                "  smallest stable rate of the {what}: {} Hz\n    {}\n    {}\n",
+                "  {label} of the {what}: {} Hz\n    {}\n    {}\n",
                 num(st.rate_hz),
                 multipliers_line(st),
                 multipliers_line(un)
