@@ -6,8 +6,7 @@
 use armctl_dynamics::algorithms::aba::aba;
 use armctl_dynamics::algorithms::coriolis::coriolis_matrix;
 use armctl_dynamics::algorithms::crba::crba;
-use armctl_dynamics::algorithms::jacobian::frame_jacobian;
-use armctl_dynamics::algorithms::kinematics::forward_kinematics;
+use armctl_dynamics::algorithms::jacobian::frame_jacobian_at;
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::Data;
 use armctl_peer_bench::{model, states, urdf_path, ROBOTS, STATES};
@@ -101,10 +100,7 @@ fn benches(c: &mut Criterion) {
             .unwrap()[0]);
         group!(
             "jacobian",
-            |s| {
-                forward_kinematics(&m, &mut d, &s[0]).unwrap();
-                frame_jacobian(&m, &mut d, tip).unwrap()[0]
-            },
+            |s| frame_jacobian_at(&m, &mut d, &s[0], tip).unwrap()[0],
             |s: &[Vec<f64>; 3]| {
                 r.jacobian(&s[0], link, &mut jac).unwrap();
                 jac[0]

@@ -4,8 +4,7 @@
 use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
 use armctl_dynamics::algorithms::coriolis::coriolis_matrix;
 use armctl_dynamics::algorithms::crba::crba;
-use armctl_dynamics::algorithms::jacobian::frame_jacobian;
-use armctl_dynamics::algorithms::kinematics::forward_kinematics;
+use armctl_dynamics::algorithms::jacobian::frame_jacobian_at;
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::{urdf, Data, Model};
 use armctl_dynamics::planar2::Planar2;
@@ -75,8 +74,7 @@ fn benches(c: &mut Criterion) {
     )
     .unwrap()[0]);
     group!("jacobian", |m, d, s, tip| {
-        forward_kinematics(m, &mut d, &s[0]).unwrap();
-        frame_jacobian(m, &mut d, &tip).unwrap()[0]
+        frame_jacobian_at(m, &mut d, &s[0], &tip).unwrap()[0]
     });
     // The closed form, with a new q at every call (so that its trigonometry cache never hits).
     let arm = Planar2::thesis();

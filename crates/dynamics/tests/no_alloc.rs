@@ -3,7 +3,7 @@
 use armctl_dynamics::algorithms::aba::{aba, forward_dynamics_cholesky};
 use armctl_dynamics::algorithms::coriolis::{coriolis_matrix, mass_matrix_dot};
 use armctl_dynamics::algorithms::crba::crba;
-use armctl_dynamics::algorithms::jacobian::frame_jacobian;
+use armctl_dynamics::algorithms::jacobian::{frame_jacobian, frame_jacobian_at};
 use armctl_dynamics::algorithms::kinematics::forward_kinematics;
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::{urdf, Data};
@@ -38,6 +38,7 @@ fn algorithms_do_not_allocate_after_data_new() {
         mass_matrix_dot(&model, &mut data, &q, &v).unwrap();
         forward_kinematics(&model, &mut data, &q).unwrap();
         frame_jacobian(&model, &mut data, "panda_hand_tcp").unwrap();
+        frame_jacobian_at(&model, &mut data, &q, "panda_hand_tcp").unwrap();
     }
     let after = armctl_testkit::allocations();
     assert_eq!(after - before, 0, "{} allocations", after - before);

@@ -4,7 +4,7 @@
 use armctl_dynamics::algorithms::aba::aba;
 use armctl_dynamics::algorithms::coriolis::{coriolis_matrix, mass_matrix_dot};
 use armctl_dynamics::algorithms::crba::crba;
-use armctl_dynamics::algorithms::jacobian::frame_jacobian;
+use armctl_dynamics::algorithms::jacobian::{frame_jacobian, frame_jacobian_at};
 use armctl_dynamics::algorithms::kinematics::forward_kinematics;
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::urdf::{self, MimicMode, UrdfOptions};
@@ -409,4 +409,29 @@ fn refusals_name_what_is_wrong() {
     ))
     .replace("<link name='b'/>", &link("b", 1.0, 0.01));
     assert_eq!(load(&text, MimicMode::Independent).nv(), 1);
+}
+
+/// The one-call Jacobian (forward kinematics of the frame's support only) equals full forward kinematics followed
+/// by the Jacobian, for every frame of a branching tree, with mimic joints coupled and independent.
+#[test]
+fn support_only_jacobian_equals_the_full_one_on_every_frame() {
+    let mut rng = SplitMix64::new(3);
+    for mode in [MimicMode::Coupled, MimicMode::Independent] {
+        let m = load(&gripper_arm(-1.5, 0.02), mode);
+        let (mut full, mut support) = (Data::new(&m), Data::new(&m));
+        for _ in 0..5 {
+            let q = draw(&mut rng, m.nv(), 1.5);
+            forward_kinematics(&m, &mut full, &q).unwrap();
+            for f in &m.frames {
+                let want = frame_jacobian(&m, &mut full, &f.name).unwrap().to_vec();
+                // A stale workspace from another frame must not leak into the result.
+                let got = frame_jacobian_at(&m, &mut support, &q, &f.name).unwrap();
+                assert_eq!(got, &want[..], "{} {:?}", f.name, mode);
+            }
+        }
+        let e = frame_jacobian_at(&m, &mut support, &[0.0], "tool")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("q"), "{e}");
+    }
 }

@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use armctl_dynamics::algorithms::aba::aba;
 use armctl_dynamics::algorithms::coriolis::{coriolis_matrix, mass_matrix_dot};
 use armctl_dynamics::algorithms::crba::crba;
-use armctl_dynamics::algorithms::jacobian::frame_jacobian;
+use armctl_dynamics::algorithms::jacobian::{frame_jacobian, frame_jacobian_at};
 use armctl_dynamics::algorithms::kinematics::{forward_kinematics, frame_pose};
 use armctl_dynamics::algorithms::rnea::{gravity, nonlinear_effects, rnea};
 use armctl_dynamics::model::urdf::{self, MimicMode, UrdfOptions};
@@ -606,8 +606,7 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
         (
             "jacobian",
             Box::new(|d: &mut Data, s: &[Vec<f64>; 4]| {
-                forward_kinematics(&model, d, &s[0])?;
-                frame_jacobian(&model, d, &tip).map(first)
+                frame_jacobian_at(&model, d, &s[0], &tip).map(first)
             }),
         ),
     ];

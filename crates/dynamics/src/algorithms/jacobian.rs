@@ -3,10 +3,12 @@
 //!
 //! For an ancestor joint `i` of the frame's body with world axis `a` and origin `p_i`: revolute columns are
 //! `(a x (p - p_i), a)`, prismatic columns `(a, 0)`; other columns are zero.
-//! Reads `Model` and `data.world_from_body` (call [`super::kinematics::forward_kinematics`] first); writes
+//! [`frame_jacobian`] reads `Model` and `data.world_from_body` (call [`super::kinematics::forward_kinematics`]
+//! first); [`frame_jacobian_at`] takes `q` and computes the poses of the frame's support itself. Both write
 //! `data.jacobian` (row-major 6 x nv).
 
-use crate::model::{Data, JointType, Model};
+use super::check_len;
+use crate::model::{parent_from_body, Data, JointType, Model};
 use crate::DynamicsError;
 
 /// The Jacobian of the frame `name` into `data.jacobian` (6 x nv); for a model with mimic joints, `J_b G` (the
@@ -26,6 +28,56 @@ pub fn frame_jacobian<'d>(
     }
     model.project_columns(&data.jacobian, 6, &mut data.mimic.jacobian);
     Ok(&data.mimic.jacobian)
+}
+
+/// The Jacobian of the frame `name` at `q` (nv) in one call: forward kinematics of the frame's support only (the
+/// bodies between it and the base, as Pinocchio's `computeFrameJacobian` does), then [`frame_jacobian`]. Afterwards
+/// `data.world_from_body` and `data.parent_from_body` hold `q`'s poses for the support bodies only.
+///
+/// # Errors
+/// [`DynamicsError::Dimension`] for a `q` of the wrong length; [`DynamicsError::UnknownFrame`] for an unknown frame.
+pub fn frame_jacobian_at<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &[f64],
+    name: &str,
+) -> Result<&'d [f64], DynamicsError> {
+    check_len("q", q.len(), model.nv())?;
+    let frame = model.frame_or_err(name)?;
+    if let Some(body) = frame.body {
+        if model.has_mimic() {
+            let mut w = std::mem::take(&mut data.mimic);
+            model.expand_positions(q, &mut w.q);
+            support_kinematics(model, data, &w.q, body);
+            data.mimic = w;
+        } else {
+            support_kinematics(model, data, q, body);
+        }
+    }
+    jacobian_bodies(model, data, frame);
+    if !model.has_mimic() {
+        return Ok(&data.jacobian);
+    }
+    model.project_columns(&data.jacobian, 6, &mut data.mimic.jacobian);
+    Ok(&data.mimic.jacobian)
+}
+
+/// Poses of the ancestors of `body` (itself included) at body positions `q`: body `i` is an ancestor exactly when
+/// `i <= body < subtree_end[i]` (bodies are numbered depth-first, parents first).
+fn support_kinematics(model: &Model, data: &mut Data, q: &[f64], body: usize) {
+    let end = &model.topology().subtree_end;
+    for i in 0..=body {
+        if body >= end[i] {
+            continue;
+        }
+        let j = &model.joints[i];
+        let x = parent_from_body(j, q[i]);
+        data.parent_from_body[i] = x;
+        data.world_from_body[i] = match j.parent {
+            Some(p) => data.world_from_body[p].then(&x),
+            None => x,
+        };
+    }
 }
 
 /// The bodies' Jacobian (6 x nbodies) of `frame` into `data.jacobian`.
