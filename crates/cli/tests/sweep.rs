@@ -39,6 +39,16 @@ fn thesis_gains_sweep_writes_one_row_per_run_a_heatmap_and_rows_that_match_run()
     assert!(o.status.success(), "{}", text(&o));
     let out = text(&o);
     assert!(out.contains("100 ok") && out.contains("worst run"), "{out}");
+    // sweep.json (state `complete`) is the last file written: every other file of the folder is older.
+    let modified = |p: &str| std::fs::metadata(dir.join(p)).unwrap().modified().unwrap();
+    let manifest = modified("g/sweep.json");
+    for entry in std::fs::read_dir(dir.join("g")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_file() && !path.ends_with(".armctl.lock") {
+            let m = std::fs::metadata(&path).unwrap().modified().unwrap();
+            assert!(m <= manifest, "{} is newer than sweep.json", path.display());
+        }
+    }
     let csv = read(&dir.join("g/results.csv"));
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

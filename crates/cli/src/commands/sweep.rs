@@ -174,8 +174,6 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         worst: worst.clone(),
         first_failed: first_failed.clone(),
     });
-    write_json(&dir.join("sweep.json"), &manifest)?;
-    files.push(dir.join("sweep.json"));
     let mut report = None;
     if shard == Shard::ALL {
         let data = sweep_data(&manifest, &results, (worst_rows, failed_rows))?;
@@ -187,6 +185,10 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         report = Some(p);
     }
     files.extend(parquet(&results, &table)?);
+    // Last: `sweep.json` says `complete` only once every other file of the folder is written, so a folder whose
+    // manifest says complete is complete (a crash before this leaves it `running`, and `--resume` finishes it).
+    write_json(&dir.join("sweep.json"), &manifest)?;
+    files.push(dir.join("sweep.json"));
     if !args.output.quiet {
         println!(
             "sweep       {} ({} runs{}; fingerprint {})",
@@ -455,8 +457,7 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
         worst: worst.clone(),
         first_failed,
     });
-    write_json(&args.out.join("sweep.json"), &m)?;
-    let mut files = vec![results.clone(), args.out.join("sweep.json")];
+    let mut files = vec![results.clone()];
     let data = sweep_data(&m, &results, (worst_rows, failed_rows))?;
     if !args.no_figures {
         files.extend(sweep_figures(&data, &args.out)?);
@@ -464,6 +465,9 @@ fn merge(args: SweepMergeArgs) -> Result<ExitCode> {
     let report = write_sweep_report(&m, &data, &rerun_base, &args.out)?;
     files.push(report.clone());
     files.extend(parquet(&results, &table)?);
+    // Last, as for a sweep: a merged folder whose manifest says complete has every file.
+    write_json(&args.out.join("sweep.json"), &m)?;
+    files.push(args.out.join("sweep.json"));
     if !args.quiet {
         println!(
             "merged      {} shards of `{}`: all {} runs present exactly once",
