@@ -249,32 +249,13 @@ impl Setup {
     /// The effort limit of each joint from the robot file (`<limit effort>`; `None` where absent, and for the
     /// closed-form arm), and whether the run models torque saturation.
     pub fn effort_limits(&self) -> (Vec<Option<f64>>, bool) {
-        fn of<const N: usize, D: armctl_dynamics::Dynamics<N>>(
-            s: &ArmSetup<N, D>,
-            limits: Vec<Option<f64>>,
-        ) -> (Vec<Option<f64>>, bool) {
+        with_dof!(self, s => {
+            let limits = match s.plant.tree() {
+                Some((m, _)) => m.coordinate_joints().map(|j| j.effort).collect(),
+                None => vec![None; s.x0.q.len()],
+            };
             (limits, s.effects.saturation.is_some())
-        }
-        fn urdf<const N: usize>(s: &ArmSetup<N, UrdfArm<N>>) -> (Vec<Option<f64>>, bool) {
-            of(
-                s,
-                s.plant
-                    .model()
-                    .coordinate_joints()
-                    .map(|j| j.effort)
-                    .collect(),
-            )
-        }
-        match self {
-            Setup::Planar2(s) => of(s, vec![None; 2]),
-            Setup::Urdf1(s) => urdf(s),
-            Setup::Urdf2(s) => urdf(s),
-            Setup::Urdf3(s) => urdf(s),
-            Setup::Urdf4(s) => urdf(s),
-            Setup::Urdf5(s) => urdf(s),
-            Setup::Urdf6(s) => urdf(s),
-            Setup::Urdf7(s) => urdf(s),
-        }
+        })
     }
 
     /// The control rate (Hz) of sampled control; `None` for continuous control.
@@ -288,16 +269,7 @@ impl Setup {
     /// The import warnings of the robot file (inconsistent inertias, mimic tags on fixed joints, ...); empty for
     /// the closed-form arm.
     pub fn model_warnings(&self) -> &[String] {
-        match self {
-            Setup::Planar2(_) => &[],
-            Setup::Urdf1(s) => &s.plant.model().warnings,
-            Setup::Urdf2(s) => &s.plant.model().warnings,
-            Setup::Urdf3(s) => &s.plant.model().warnings,
-            Setup::Urdf4(s) => &s.plant.model().warnings,
-            Setup::Urdf5(s) => &s.plant.model().warnings,
-            Setup::Urdf6(s) => &s.plant.model().warnings,
-            Setup::Urdf7(s) => &s.plant.model().warnings,
-        }
+        with_dof!(self, s => s.plant.tree().map_or(&[][..], |(m, _)| &m.warnings))
     }
 
     /// Calls `v.arm(s)` with the concrete setup `s` inside.

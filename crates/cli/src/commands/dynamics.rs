@@ -207,7 +207,7 @@ fn finite(values: &[f64], key: &str, k: usize) -> Result<()> {
 
 /// The joints of the model as JSON, in the order `order` of coordinates, with the mimic joints that follow each.
 fn joints_json(model: &Model, order: &[usize]) -> Vec<Value> {
-    let free: Vec<usize> = model.topology().free_bodies.clone();
+    let free = &model.topology().free_bodies;
     order
         .iter()
         .enumerate()
