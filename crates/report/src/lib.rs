@@ -3,6 +3,7 @@
 //! * [`files`]: atomic writes (temporary file in the same folder, then rename), `trajectory.csv`, `metrics.json`.
 //! * [`html`]: the self-contained HTML report (inline SVG figures with hover read-outs, the arm animated).
 //! * [`plots`]: PNG and SVG figures (fonts embedded, no system fonts needed).
+//! * [`run_folder`]: a run's folder (trajectory, metrics with run health, figures, report) and folder locks.
 //! * `parquet` (feature `parquet`): a sweep's `results.csv` as a typed, compressed Parquet file.
 //! * [`sweep`]: sweep journals (crash-safe, resumable), the sorted results table, shard merging.
 //! * [`sweep_folder`]: a sweep folder's manifest, notable runs, figures and report, read back from its table.
@@ -19,6 +20,7 @@ pub mod html;
 #[cfg(feature = "parquet")]
 pub mod parquet;
 pub mod plots;
+pub mod run_folder;
 pub mod sweep;
 pub mod sweep_folder;
 pub mod sweep_plots;
@@ -51,6 +53,14 @@ pub enum ReportError {
         /// The file.
         path: PathBuf,
         /// What is wrong.
+        message: String,
+    },
+    /// The output folder cannot be used (a symbolic link, or locked by another armctl command).
+    #[error("`{}` {message}", path.display())]
+    Refused {
+        /// The folder or file.
+        path: PathBuf,
+        /// Why.
         message: String,
     },
     /// Data that would be written is not finite.

@@ -348,48 +348,8 @@ impl Sweep {
     }
 
     fn scenario_with(&self, pairs: &[(KeyPath, toml::Value)]) -> Result<Scenario, ScenarioError> {
-        let mut table = self.base.clone();
-        let mut scales = [1.0f64; 2];
-        for (key, value) in pairs {
-            if let Some(s) = key.scale_key() {
-                let x = value
-                    .as_float()
-                    .or_else(|| value.as_integer().map(|i| i as f64))
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| ScenarioError::Invalid {
-                        key: key.as_str().to_string(),
-                        reason: format!("`{value}` is not a finite number"),
-                    })?;
-                match s {
-                    "kp_scale" => scales[0] *= x,
-                    "kd_scale" => scales[1] *= x,
-                    _ => {
-                        scales[0] *= x;
-                        scales[1] *= x;
-                    }
-                }
-                continue;
-            }
-            key.set(&mut table, value.clone())
-                .map_err(|reason| ScenarioError::Invalid {
-                    key: key.as_str().to_string(),
-                    reason,
-                })?;
-        }
-        let mut sc: Scenario =
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    let keys: Vec<&str> = pairs.iter().map(|(k, _)| k.as_str()).collect();
-                    ScenarioError::Parse(if keys.is_empty() {
-                        format!("{}: {}", self.source, e.message())
-                    } else {
-                        format!("with {}: {}", keys.join(", "), e.message())
-                    })
-                })?;
+        let mut sc = super::keypath::edit(&self.base, pairs, &self.source)?;
         sc.base_dir = self.base_dir.clone();
-        sc.controller.kp.scale(scales[0]);
-        sc.controller.kd.scale(scales[1]);
         Ok(sc)
     }
 

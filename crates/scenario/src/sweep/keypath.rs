@@ -179,3 +179,61 @@ pub(crate) fn merge(base: &mut toml::Table, patch: &toml::Table) -> Result<(), S
     }
     Ok(())
 }
+
+/// The scenario of the TOML table `base` with each `(key path, value)` of `pairs` set in turn: a path creates the
+/// tables and list entries it names; the gain-scale keys `controller.kp_scale`, `kd_scale` and `gain_scale` multiply
+/// the parsed gains instead. `source` names `base` in errors. The result's `base_dir` is unset.
+///
+/// # Errors
+/// [`ScenarioError::Invalid`] naming the key path whose value cannot be set; [`ScenarioError::Parse`] naming the
+/// edited keys when the edited table is not a valid scenario.
+pub fn edit(
+    base: &toml::Table,
+    pairs: &[(KeyPath, toml::Value)],
+    source: &str,
+) -> Result<crate::Scenario, crate::ScenarioError> {
+    use crate::{Scenario, ScenarioError};
+    let mut table = base.clone();
+    let mut scales = [1.0f64; 2];
+    for (key, value) in pairs {
+        if let Some(s) = key.scale_key() {
+            let x = value
+                .as_float()
+                .or_else(|| value.as_integer().map(|i| i as f64))
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| ScenarioError::Invalid {
+                    key: key.as_str().to_string(),
+                    reason: format!("`{value}` is not a finite number"),
+                })?;
+            match s {
+                "kp_scale" => scales[0] *= x,
+                "kd_scale" => scales[1] *= x,
+                _ => {
+                    scales[0] *= x;
+                    scales[1] *= x;
+                }
+            }
+            continue;
+        }
+        key.set(&mut table, value.clone())
+            .map_err(|reason| ScenarioError::Invalid {
+                key: key.as_str().to_string(),
+                reason,
+            })?;
+    }
+    let mut sc: Scenario = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| {
+            let keys: Vec<&str> = pairs.iter().map(|(k, _)| k.as_str()).collect();
+            ScenarioError::Parse(if keys.is_empty() {
+                format!("{source}: {}", e.message())
+            } else {
+                format!("with {}: {}", keys.join(", "), e.message())
+            })
+        })?;
+    crate::schema::check_name(&sc.name)
+        .map_err(|e| ScenarioError::Parse(format!("{source}: `name`: {e}")))?;
+    sc.controller.kp.scale(scales[0]);
+    sc.controller.kd.scale(scales[1]);
+    Ok(sc)
+}

@@ -34,7 +34,7 @@ mod keypath;
 mod plan;
 mod table;
 
-pub use keypath::KeyPath;
+pub use keypath::{edit, KeyPath};
 pub use plan::{
     normal_quantile, split_id, Distribution, GridAxis, Point, RandomAxis, Sampling, Shard,
 };

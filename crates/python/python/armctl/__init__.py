@@ -1,0 +1,51 @@
+"""armctl from Python: robot-arm dynamics, PD-plus-gravity control and Lyapunov certificates.
+
+The numbers come from the same Rust code as the ``armctl`` command line (nothing is computed twice or
+differently):
+
+* :class:`Model` - a robot (``Model.from_urdf``, ``Model.from_dh``, ``Model.planar2``) and its algorithms on numpy
+  arrays (``rnea``, ``crba``, ``aba``, ``gravity``, ``nle``, ``coriolis``, ``mass_dot``, ``jacobian``, ``fk``,
+  ``ik``); pass ``(N, nv)`` arrays for a batch computed on every core with the GIL released.
+* :class:`Scenario` - a scenario file, dict or the built-in thesis scenario; ``with_`` edits it, ``run`` simulates
+  it into a :class:`Run` (numpy columns, ``metrics``, ``write`` for the command line's files and report).
+* :func:`certify` - the corrected Lyapunov certificate, the dict ``armctl certify --json`` prints.
+* :mod:`armctl.errors` - the exceptions, each also a ``ValueError``/``RuntimeError``/``OSError`` as fits.
+"""
+
+from . import errors
+from ._armctl import Model, Run, Scenario, __version__, certify
+from .errors import (
+    ArmctlError,
+    CertifyError,
+    DhError,
+    DivergedError,
+    IkError,
+    InternalError,
+    ModelError,
+    OutputError,
+    ScenarioError,
+    ShapeError,
+    UnreachableError,
+    UrdfError,
+)
+
+__all__ = [
+    "Model",
+    "Scenario",
+    "Run",
+    "certify",
+    "errors",
+    "ArmctlError",
+    "CertifyError",
+    "DhError",
+    "DivergedError",
+    "IkError",
+    "InternalError",
+    "ModelError",
+    "OutputError",
+    "ScenarioError",
+    "ShapeError",
+    "UnreachableError",
+    "UrdfError",
+    "__version__",
+]

@@ -1,0 +1,271 @@
+//! A run folder: `trajectory.csv`, `metrics.json` (with the run's health), figures and `report.html`, and the
+//! advisory lock every writer of an output folder holds. The CLI (`armctl run`, `compare`, `certify`, `sweep`) and
+//! the Python package write folders through these functions, so both write the same files.
+
+use crate::files::{trajectory_csv, write_atomic, write_json, TipColumns};
+use crate::html::{frame_indices, run_report, CertificateView, Frames, Kind, RunView, MAX_FRAMES};
+use crate::plots::run_figures;
+use crate::ReportError;
+use armctl_scenario::{RunInfo, RunOutput, Setup};
+use armctl_sim::metrics::Metrics;
+use armctl_sim::{SimStats, Trajectory};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Solver counters as written to `metrics.json`.
+#[derive(Debug, Serialize)]
+pub struct SolverInfo {
+    /// Accepted integrator steps.
+    pub steps: usize,
+    /// Rejected steps.
+    pub rejected_steps: usize,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: usize,
+    /// Recorded samples.
+    pub samples: usize,
+    /// Control updates (sampled control).
+    pub control_updates: usize,
+    /// Wall time of the simulation alone (s).
+    pub wall_time_s: f64,
+}
+
+impl SolverInfo {
+    /// From the run's counters and its measured time.
+    pub fn new(s: &SimStats, wall: f64) -> Self {
+        Self {
+            steps: s.ode.accepted,
+            rejected_steps: s.ode.rejected,
+            rhs_evals: s.ode.rhs_evals,
+            samples: s.samples,
+            control_updates: s.control_updates,
+            wall_time_s: wall,
+        }
+    }
+}
+
+/// The content of `metrics.json`.
+#[derive(Debug, Serialize)]
+pub struct MetricsFile<'a> {
+    /// The metrics (top-level keys).
+    #[serde(flatten)]
+    pub metrics: &'a Metrics,
+    /// What was run.
+    pub run: &'a RunInfo,
+    /// Solver counters.
+    pub solver: SolverInfo,
+    /// What looks wrong with the run (see [`run_health`]); empty when nothing does.
+    pub health: Vec<String>,
+}
+
+/// A steady error above this is not tracking (rad, max over joints).
+pub const NOT_TRACKING_RAD: f64 = 0.5;
+/// The steady error counts as grown when it exceeds the initial one by this factor...
+pub const GROWTH_FACTOR: f64 = 2.0;
+/// ... and is above this (rad), so that converged runs with tiny errors are never flagged.
+pub const GROWTH_FLOOR_RAD: f64 = 0.05;
+
+/// What looks wrong with a finished run, one sentence each: the arm does not track (steady error above
+/// [`NOT_TRACKING_RAD`]), the error grew (steady above [`GROWTH_FACTOR`] x the initial error and above
+/// [`GROWTH_FLOOR_RAD`]), or a joint's peak torque exceeds its `<limit effort>` while saturation is not modelled.
+pub fn run_health(setup: &Setup, out: &RunOutput) -> Vec<String> {
+    let m = &out.metrics;
+    let mut notes = Vec::new();
+    let steady = m
+        .steady
+        .max_abs_error_rad
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
+    let initial = if !out.trajectory.is_empty() {
+        out.trajectory.max_abs_error(0)
+    } else {
+        0.0
+    };
+    let rate_hint = setup.control_rate_hz().map_or(String::new(), |r| {
+        format!(
+            "; for sampled control, `armctl check-model --control-rate {}` computes the stable rates",
+            num(r)
+        )
+    });
+    if steady >= NOT_TRACKING_RAD {
+        notes.push(format!(
+            "the arm does not track the reference: the steady error reaches {} rad (max over joints, window [{}, {}] s){rate_hint}",
+            num(steady),
+            num(m.steady.window_s[0]),
+            num(m.steady.window_s[1]),
+        ));
+    } else if steady > GROWTH_FACTOR * initial && steady > GROWTH_FLOOR_RAD {
+        notes.push(format!(
+            "the error grew: {} rad in the steady window against {} rad at the start{rate_hint}",
+            num(steady),
+            num(initial)
+        ));
+    }
+    let (limits, saturated) = setup.effort_limits();
+    if !saturated {
+        for (j, (peak, limit)) in m.max_abs_torque_nm.iter().zip(&limits).enumerate() {
+            if let Some(l) = limit.filter(|l| *l > 0.0 && peak > l) {
+                notes.push(format!(
+                    "joint {}'s peak torque {} exceeds its effort limit {} (the robot file's <limit effort>); \
+                     [effects] saturation models the limit",
+                    j + 1,
+                    num(*peak),
+                    num(l)
+                ));
+            }
+        }
+    }
+    notes
+}
+
+/// Writes the files of one run into `dir`; returns the paths.
+pub fn write_outputs(
+    setup: &Setup,
+    out: &RunOutput,
+    wall: f64,
+    dir: &Path,
+    figures: bool,
+) -> Result<Vec<PathBuf>, ReportError> {
+    let tip = if setup.planar2().is_some() {
+        TipColumns::PlanarYz
+    } else {
+        TipColumns::Spatial
+    };
+    let mut files = Vec::new();
+    let csv_path = dir.join("trajectory.csv");
+    let csv = trajectory_csv(&out.trajectory, tip, &csv_path)?;
+    write_atomic(&csv_path, csv.as_bytes())?;
+    files.push(csv_path);
+    let metrics_path = dir.join("metrics.json");
+    write_json(
+        &metrics_path,
+        &MetricsFile {
+            metrics: &out.metrics,
+            run: &out.info,
+            solver: SolverInfo::new(&out.stats, wall),
+            health: run_health(setup, out),
+        },
+    )?;
+    files.push(metrics_path);
+    if figures {
+        files.extend(run_figures(
+            &out.trajectory,
+            dir,
+            tip == TipColumns::PlanarYz,
+        )?);
+    }
+    Ok(files)
+}
+
+/// The animation frames of a run: at most [`MAX_FRAMES`] evenly spaced samples, the arm's stick figure at each.
+pub fn frames_of(setup: &Setup, traj: &Trajectory) -> Frames {
+    let idx = frame_indices(traj.len(), MAX_FRAMES);
+    let mut f = Frames::default();
+    for &i in &idx {
+        if let Some((pts, parents)) = setup.skeleton(traj.q_at(i)) {
+            f.t.push(traj.t[i]);
+            f.points.push(pts);
+            f.parents = parents;
+        }
+    }
+    f
+}
+
+/// The `report.html` of `runs` (each a label, its setup and its output) with an optional certificate beside them.
+pub fn report_html(
+    kind: Kind,
+    runs: &[(&str, &Setup, &RunOutput)],
+    cert: Option<&CertificateView>,
+) -> String {
+    let frames: Vec<Frames> = runs
+        .iter()
+        .map(|(_, setup, out)| frames_of(setup, &out.trajectory))
+        .collect();
+    let views: Vec<RunView> = runs
+        .iter()
+        .zip(&frames)
+        .map(|((label, _, out), f)| RunView {
+            label,
+            trajectory: &out.trajectory,
+            metrics: &out.metrics,
+            info: &out.info,
+            frames: f,
+        })
+        .collect();
+    let planar = runs.iter().all(|(_, s, _)| s.planar2().is_some());
+    run_report(kind, &views, planar, cert)
+}
+
+/// Writes [`report_html`] (atomically) into `dir` as `report.html` and returns its path.
+pub fn write_report(
+    kind: Kind,
+    runs: &[(&str, &Setup, &RunOutput)],
+    cert: Option<&CertificateView>,
+    dir: &Path,
+) -> Result<PathBuf, ReportError> {
+    let path = dir.join("report.html");
+    write_atomic(&path, report_html(kind, runs, cert).as_bytes())?;
+    Ok(path)
+}
+
+fn num(x: f64) -> String {
+    armctl_sim::format::sig(x, 4)
+}
+
+/// Name of the advisory lock file each command holds in its output folder while it writes there.
+pub const LOCK_FILE: &str = ".armctl.lock";
+
+/// An output folder locked for one command; the lock is released when this is dropped (or the process ends, also
+/// by `kill -9`: the operating system drops advisory locks with the process).
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+/// Creates `dir` if needed and takes its advisory lock, so that two armctl commands never write into one folder at
+/// once (two sweeps, a sweep and its concurrent `--resume`, a run and a merge). Refuses a `dir` that is a symbolic
+/// link, whose writes would land outside the folder the user named.
+///
+/// # Errors
+/// When `dir` is a symbolic link, cannot be created, or another armctl holds its lock.
+pub fn lock_folder(dir: &Path) -> Result<FolderLock, ReportError> {
+    let symlink =
+        |path: &Path| std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
+    if symlink(dir) {
+        return Err(ReportError::Refused {
+            path: dir.to_path_buf(),
+            message: "is a symbolic link: armctl writes only into real folders (give the link's target as the output \
+                      folder)"
+                .into(),
+        });
+    }
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ReportError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let path = dir.join(LOCK_FILE);
+    if symlink(&path) {
+        return Err(ReportError::Refused {
+            path,
+            message: "is a symbolic link: refusing to follow it".into(),
+        });
+    }
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(io(&path))?;
+    match file.try_lock() {
+        Ok(()) => Ok(FolderLock { _file: file }),
+        Err(std::fs::TryLockError::WouldBlock) => Err(ReportError::Refused {
+            path: dir.to_path_buf(),
+            message: format!(
+                "is in use by another armctl command (it holds `{LOCK_FILE}` there); wait for it to finish or \
+                 choose another output folder"
+            ),
+        }),
+        Err(std::fs::TryLockError::Error(e)) => Err(io(&path)(e)),
+    }
+}
