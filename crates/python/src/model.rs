@@ -294,6 +294,51 @@ impl PyModel {
         })
     }
 
+    /// The fast path of one state given as contiguous float64 numpy arrays of length nv: no copies of the inputs,
+    /// the result written straight into a new array. `None` for anything else (lists, other dtypes, batches,
+    /// strided views, wrong lengths), which the general path of [`PyModel::call`] handles and checks.
+    fn single(
+        &mut self,
+        py: Python<'_>,
+        algo: Algo,
+        xs: &[&Bound<'_, PyAny>],
+    ) -> PyResult<Option<Py<PyAny>>> {
+        let n = self.kind.nv();
+        let mut slices: [&[f64]; 3] = [&[]; 3];
+        for (k, x) in xs.iter().enumerate() {
+            let Ok(arr) = x.cast::<PyArray1<f64>>() else {
+                return Ok(None);
+            };
+            if !arr.is_contiguous() || arr.len() != n {
+                return Ok(None);
+            }
+            // SAFETY: the GIL is held for the whole call and nothing here runs Python code, so no one can resize
+            // or write the array while this slice is alive.
+            let s = unsafe { arr.as_slice() }.map_err(|e| errors::shape(py, e.to_string()))?;
+            if s.iter().any(|x| !x.is_finite()) {
+                return Ok(None);
+            }
+            slices[k] = s;
+        }
+        if matches!(algo, Algo::Jacobian | Algo::Fk) {
+            return Ok(None);
+        }
+        let shape = algo.out_shape(n);
+        let out = match shape.as_slice() {
+            [k] => unsafe { PyArray1::<f64>::new(py, *k, false) }.into_any(),
+            [r, c] => unsafe { numpy::PyArray2::<f64>::new(py, [*r, *c], false) }.into_any(),
+            _ => return Ok(None),
+        };
+        let arr = out
+            .cast::<numpy::PyArrayDyn<f64>>()
+            .expect("a float64 array");
+        // SAFETY: the array was just created here, is contiguous and no one else holds it.
+        let o = unsafe { arr.as_slice_mut() }.expect("a new array is contiguous");
+        eval(&self.kind, &mut self.ws, algo, "", &slices[..xs.len()], o)
+            .map_err(|e| errors::err(py, "ModelError", e.to_string()))?;
+        Ok(Some(out.unbind()))
+    }
+
     fn call(
         &mut self,
         py: Python<'_>,
@@ -301,6 +346,9 @@ impl PyModel {
         frame: Option<&str>,
         xs: &[&Bound<'_, PyAny>],
     ) -> PyResult<Py<PyAny>> {
+        if let Some(r) = self.single(py, algo, xs)? {
+            return Ok(r);
+        }
         let frame = frame.unwrap_or(&self.tip).to_string();
         let n = self.kind.nv();
         let names = algo.inputs();

@@ -5,7 +5,7 @@ use crate::errors;
 use crate::model::{from_setup, PyModel};
 use armctl_analysis::certificate::Knobs;
 use armctl_analysis::certify::{certify_scenario, CertifyOptions};
-use armctl_report::files::{trajectory_csv, TipColumns};
+use armctl_report::files::{trajectory_csv, trajectory_header, TipColumns};
 use armctl_report::html::Kind;
 use armctl_report::run_folder::{
     lock_folder, run_health, write_outputs, write_report, MetricsFile, SolverInfo,
@@ -232,7 +232,10 @@ impl PyScenario {
 
     /// The scenario as a dict of its tables (every default filled in), the inverse of `from_dict`.
     fn to_dict(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        to_python(py, &self.sc)
+        // Through TOML, which leaves unset optional keys out (JSON would write them as null).
+        let table = toml::Value::try_from(&self.sc)
+            .map_err(|e| errors::err(py, "InternalError", e.to_string()))?;
+        to_python(py, &table)
     }
 
     /// The scenario as TOML text (every default filled in); `armctl run` accepts it as a file.
@@ -505,6 +508,18 @@ impl PyRun {
         self.cols(py, &self.out.trajectory.v)
     }
 
+    /// Joint velocities `q'` `(N, nv)` under `trajectory.csv`'s name (`dq`); the same as `v`.
+    #[getter]
+    fn dq<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.cols(py, &self.out.trajectory.v)
+    }
+
+    /// Desired velocities `q_d'` `(N, nv)` under `trajectory.csv`'s name (`dqd`); the same as `vd`.
+    #[getter]
+    fn dqd<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.cols(py, &self.out.trajectory.v_ref)
+    }
+
     /// Desired velocities `q_d'` `(N, nv)`.
     #[getter]
     fn vd<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -578,7 +593,9 @@ impl PyRun {
         .map_err(|e| errors::err(py, "OutputError", e.to_string()))
     }
 
-    /// The samples as a pandas DataFrame with the columns of `trajectory.csv` (needs pandas).
+    /// The samples as a pandas DataFrame with the columns (names and order) of `trajectory.csv`: `t`, `q1..`,
+    /// `qd1..`, `dq1..`, `dqd1..`, `e1..`, `de1..`, `tau1..`, the tip and its reference (`y, z, yd, zd` for the
+    /// planar arm, else `x, y, z, xd, yd, zd`), `V`. Needs pandas.
     fn to_pandas(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         let pd = py.import("pandas").map_err(|_| {
             errors::err(
@@ -587,12 +604,33 @@ impl PyRun {
                 "Run.to_pandas needs pandas (pip install pandas)",
             )
         })?;
-        let io = py
-            .import("io")?
-            .call_method1("StringIO", (self.csv(py)?,))?;
+        let tip = self.tip_columns();
+        let header = trajectory_header(self.out.trajectory.n, tip);
+        let names: Vec<&str> = header.split(',').collect();
+        let t = &self.out.trajectory;
+        let n = t.n;
+        let axes: &[usize] = match tip {
+            TipColumns::PlanarYz => &[1, 2],
+            TipColumns::Spatial => &[0, 1, 2],
+        };
+        let mut data = Vec::with_capacity(t.len() * names.len());
+        for i in 0..t.len() {
+            data.push(t.t[i]);
+            data.extend_from_slice(t.q_at(i));
+            data.extend_from_slice(t.q_ref_at(i));
+            data.extend_from_slice(t.v_at(i));
+            data.extend_from_slice(t.v_ref_at(i));
+            data.extend((0..n).map(|j| t.error(i, j)));
+            data.extend((0..n).map(|j| t.velocity_error(i, j)));
+            data.extend_from_slice(t.tau_at(i));
+            data.extend(axes.iter().map(|&a| t.tip[i][a]));
+            data.extend(axes.iter().map(|&a| t.tip_ref[i][a]));
+            data.push(t.lyapunov[i]);
+        }
+        let matrix = PyArray1::from_vec(py, data).reshape([t.len(), names.len()])?;
         let kw = PyDict::new(py);
-        kw.set_item("float_precision", "round_trip")?;
-        Ok(pd.call_method("read_csv", (io,), Some(&kw))?.unbind())
+        kw.set_item("columns", names)?;
+        Ok(pd.call_method("DataFrame", (matrix,), Some(&kw))?.unbind())
     }
 
     /// Writes the files of `armctl run` into `out` (default `out/<scenario name>`): `trajectory.csv`,
