@@ -408,8 +408,11 @@ impl PyModel {
             out.par_chunks_mut(len).enumerate().try_for_each_init(
                 || kind.workspace(),
                 |ws, (r, o)| {
-                    let x: Vec<&[f64]> = args.iter().map(|a| &a.data[r * n..(r + 1) * n]).collect();
-                    eval(&kind, ws, algo, &frame, &x, o).map_err(|e| (r, e))
+                    let mut x: [&[f64]; 3] = [&[]; 3];
+                    for (slot, a) in x.iter_mut().zip(&args) {
+                        *slot = &a.data[r * n..(r + 1) * n];
+                    }
+                    eval(&kind, ws, algo, &frame, &x[..args.len()], o).map_err(|e| (r, e))
                 },
             )
         });
