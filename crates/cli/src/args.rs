@@ -202,7 +202,7 @@ pub struct OutputArgs {
 pub struct RunArgs {
     /// Scenario file (TOML) or built-in name; default: the thesis scenario.
     pub scenario: Option<String>,
-    /// Output folder and what to write (default folder: out/<scenario name>/).
+    /// Output folder and what to write (default folder: `out/<scenario name>/`).
     #[command(flatten)]
     pub output: OutputArgs,
     /// Print metrics.json to stdout instead of the table.
@@ -221,7 +221,7 @@ pub struct CompareArgs {
     /// Controllers to compare, comma-separated (default: all seven).
     #[arg(long)]
     pub controllers: Option<String>,
-    /// Output folder and what to write (default folder: out/<scenario name>/compare/).
+    /// Output folder and what to write (default folder: `out/<scenario name>/compare/`).
     #[command(flatten)]
     pub output: OutputArgs,
     /// Scenario overrides (applied to every controller).
@@ -239,7 +239,7 @@ pub struct SweepArgs {
     /// The sweep file (TOML; see scenarios/sweeps/).
     #[arg(required = true)]
     pub file: Option<PathBuf>,
-    /// Output folder and what to write (default folder: out/sweeps/<sweep name>/; `--only ID` writes into its
+    /// Output folder and what to write (default folder: `out/sweeps/<sweep name>/`; `--only ID` writes into its
     /// `run-<ID>/` and compares the run with the folder's results.csv).
     #[command(flatten)]
     pub output: OutputArgs,
@@ -350,7 +350,7 @@ pub struct CertifyArgs {
     /// Print certificate.json to stdout instead of the report.
     #[arg(long)]
     pub json: bool,
-    /// Output folder and what to write (default folder: out/<scenario name>/certify/).
+    /// Output folder and what to write (default folder: `out/<scenario name>/certify/`).
     #[command(flatten)]
     pub output: OutputArgs,
     /// Scenario overrides.

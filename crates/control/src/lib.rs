@@ -1,6 +1,6 @@
 //! armctl-control: classic joint-space controllers and the desired trajectories they track.
 //!
-//! * [`reference`]: desired trajectories `q_d(t)`, `q_d'(t)`, `q_d''(t)`, all exact (no finite differences):
+//! * [`reference`](mod@reference): desired trajectories `q_d(t)`, `q_d'(t)`, `q_d''(t)`, all exact (no finite differences):
 //!   joint set point, joint sinusoid, quintic point-to-point move, and a Cartesian circle through the analytic
 //!   inverse kinematics of the 2-link arm.
 //! * [`laws`]: one file per control law; [`Controller`] dispatches on [`ControlLaw`].

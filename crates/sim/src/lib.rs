@@ -5,7 +5,7 @@
 //! * [`closed_loop`]: plant + controller + reference, continuous or sampled (zero-order hold) control,
 //!   the recorder, divergence detection.
 //! * [`trajectory`]: the recorded samples (columnar, preallocated).
-//! * [`format`]: numbers for people ([`format::sig`]) and for files ([`format::round_trip`]).
+//! * [`format`](mod@format): numbers for people ([`format::sig`]) and for files ([`format::round_trip`]).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
 #![warn(missing_docs)]

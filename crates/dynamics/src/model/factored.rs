@@ -6,11 +6,11 @@
 //! (`rpy` with two zero angles, e.g. the `+-pi/2` twists of the Panda and the UR5). A turn about coordinate axis `k`
 //! mixes only the two other coordinates, so applying it to a vector costs 4 multiplications instead of 9, and to a
 //! symmetric matrix about 15 instead of 75. Origins of any other rotation are multiplied in as one full matrix
-//! together with the joint's turn, exactly as [`super::parent_from_body`] forms it.
+//! together with the joint's turn, exactly as `parent_from_body` forms it.
 //!
 //! The structure (which axis, which kind of origin) depends only on the joint's axis and origin rotation, so
 //! [`super::Data::new`] classifies every joint once ([`JointStructure`]); the angles are read from `q` and from the
-//! origin matrix at every call. The steps reproduce [`super::parent_from_body`] up to rounding (tested).
+//! origin matrix at every call. The steps reproduce `parent_from_body` up to rounding (tested).
 
 use super::spatial::{axis_angle, rotate_symmetric, Inertia};
 use super::{Joint, JointType};

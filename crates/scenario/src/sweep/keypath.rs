@@ -25,7 +25,7 @@ impl KeyPath {
     /// form `a.b[2].c`).
     ///
     /// # Errors
-    /// A message when a segment is empty, an index is not a number or exceeds [`MAX_INDEX`].
+    /// A message when a segment is empty, an index is not a number or exceeds `MAX_INDEX`.
     pub fn parse(text: &str) -> Result<Self, String> {
         let mut segs = Vec::new();
         for part in text.split('.') {
@@ -185,7 +185,7 @@ pub(crate) fn merge(base: &mut toml::Table, patch: &toml::Table) -> Result<(), S
 /// the parsed gains instead. `source` names `base` in errors. The result's `base_dir` is unset.
 ///
 /// # Errors
-/// [`ScenarioError::Invalid`] naming the key path whose value cannot be set; [`ScenarioError::Parse`] naming the
+/// [`crate::ScenarioError::Invalid`] naming the key path whose value cannot be set; [`crate::ScenarioError::Parse`] naming the
 /// edited keys when the edited table is not a valid scenario.
 pub fn edit(
     base: &toml::Table,

@@ -140,7 +140,7 @@ pub(crate) const TAG_LHS: u64 = 0x1A75;
 pub struct Point {
     /// Run id.
     pub id: u64,
-    /// Axis values, in [`Sweep::param_names`] order.
+    /// Axis values, in [`crate::sweep::Sweep::param_names`] order.
     pub values: Vec<toml::Value>,
     /// The run's noise seed (`effects.seed`).
     pub seed: u64,
