@@ -24,6 +24,7 @@ fn _armctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<scenario::PyScenario>()?;
     m.add_class::<scenario::PyRun>()?;
     m.add_function(wrap_pyfunction!(scenario::certify, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

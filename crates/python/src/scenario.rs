@@ -680,3 +680,73 @@ impl PyRun {
         )
     }
 }
+
+/// `_sweep(path, out, threads, resume, shard, figures, progress)`: runs a sweep file into its folder exactly as
+/// `armctl sweep` does (same journal, table, figures, report and manifest; crash-safe and resumable) and returns
+/// `(results.csv path, sweep.json as a dict)`. `progress(done, todo)` is called at most every 0.1 s. The Python
+/// wrapper `armctl.sweep` turns the table into a DataFrame or a dict of arrays.
+#[pyfunction]
+#[pyo3(signature = (path, out=None, threads=None, resume=false, shard=None, figures=true, progress=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn _sweep(
+    py: Python<'_>,
+    path: PathBuf,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    resume: bool,
+    shard: Option<&str>,
+    figures: bool,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(PathBuf, Py<PyAny>)> {
+    use armctl_report::sweep_exec::{execute, SweepOptions};
+    use armctl_scenario::sweep::{Shard, Sweep};
+    guarded(py, || {
+        let sweep =
+            Sweep::from_file(&path).map_err(|e| errors::err(py, "ScenarioError", e.to_string()))?;
+        let shard = match shard {
+            Some(s) => {
+                Shard::parse(s).map_err(|e| errors::err(py, "ScenarioError", e.to_string()))?
+            }
+            None => Shard::ALL,
+        };
+        let threads = threads.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
+        if threads == 0 {
+            return Err(errors::err(
+                py,
+                "ScenarioError",
+                "`threads` must be at least 1",
+            ));
+        }
+        let dir = out.unwrap_or_else(|| PathBuf::from("out").join("sweeps").join(&sweep.name));
+        let oerr = |e: armctl_report::ReportError| errors::err(py, "OutputError", e.to_string());
+        let _lock = lock_folder(&dir).map_err(oerr)?;
+        let opts = SweepOptions {
+            threads,
+            shard,
+            resume,
+            figures,
+        };
+        let mut last = Instant::now();
+        let outcome = py
+            .detach(|| {
+                execute(&sweep, &path, &dir, &opts, &mut |done, todo| {
+                    if let Some(cb) = &progress {
+                        if done == todo || last.elapsed().as_secs_f64() >= 0.1 {
+                            last = Instant::now();
+                            // A failing progress callback never stops the sweep.
+                            Python::attach(|py| {
+                                let _ = cb.call1(py, (done, todo));
+                            });
+                        }
+                    }
+                })
+            })
+            .map_err(oerr)?;
+        let manifest = to_python(py, &outcome.manifest)?;
+        Ok((dir.join("results.csv"), manifest))
+    })
+}

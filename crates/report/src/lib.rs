@@ -6,6 +6,7 @@
 //! * [`run_folder`]: a run's folder (trajectory, metrics with run health, figures, report) and folder locks.
 //! * `parquet` (feature `parquet`): a sweep's `results.csv` as a typed, compressed Parquet file.
 //! * [`sweep`]: sweep journals (crash-safe, resumable), the sorted results table, shard merging.
+//! * [`sweep_exec`]: running a sweep into its folder (thread pool, journal, assembly, figures, report, manifest).
 //! * [`sweep_folder`]: a sweep folder's manifest, notable runs, figures and report, read back from its table.
 //! * [`sweep_plots`]: heatmaps over two grid axes and empirical CDFs of sweep metrics.
 //!
@@ -22,6 +23,7 @@ pub mod parquet;
 pub mod plots;
 pub mod run_folder;
 pub mod sweep;
+pub mod sweep_exec;
 pub mod sweep_folder;
 pub mod sweep_plots;
 

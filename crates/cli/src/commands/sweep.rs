@@ -6,9 +6,8 @@ use crate::commands::output::write_outputs;
 use crate::commands::run::summary;
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
-use armctl_report::sweep::{
-    assemble, done_runs, each_result, is_done, journals, Duplicates, Journal,
-};
+use armctl_report::sweep::{assemble, each_result, Duplicates};
+use armctl_report::sweep_exec::{execute, parquet, SweepOptions};
 use armctl_report::sweep_folder::{
     manifest_runs, notable_runs, sweep_data, sweep_figures, write_sweep_report, Manifest, Summary,
 };
@@ -49,43 +48,10 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         bail!("`--threads` must be at least 1");
     }
     let total = sweep.total();
-    let table = sweep.table();
-    // The folder: new, or the same sweep and shard when resuming.
-    let mut manifest = Manifest::of(&sweep, &file, shard);
-    let existing = journals(&dir)?;
-    match Manifest::read(&dir)? {
-        Some(old) if old.fingerprint != manifest.fingerprint => bail!(
-            "`{}` holds another sweep (`{}`, fingerprint {}); choose another --out",
-            dir.display(),
-            old.name,
-            old.fingerprint
-        ),
-        Some(old) if old.shard != manifest.shard => bail!(
-            "`{}` holds shard {} of this sweep, not {}; choose another --out",
-            dir.display(),
-            old.shard,
-            manifest.shard
-        ),
-        Some(_) if !args.resume => bail!(
-            "`{}` already holds this sweep; pass --resume to continue it (runs already done are skipped), or \
-             choose another --out",
-            dir.display()
-        ),
-        None if !existing.is_empty() => bail!(
-            "`{}` holds sweep chunks but no sweep.json; choose another --out",
-            dir.display()
-        ),
-        _ => {}
-    }
-    write_json(&dir.join("sweep.json"), &manifest)?;
-    let done = done_runs(&dir, &table, total)?;
-    let todo: Vec<u64> = shard.ids(total).filter(|id| !is_done(&done, *id)).collect();
-    let already = shard.len(total) - todo.len() as u64;
-
     let bar = if args.output.quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr())
+        ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
     };
     bar.set_style(
         ProgressStyle::with_template(
@@ -94,101 +60,30 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         .expect("the template is valid")
         .progress_chars("=> "),
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the worker threads")?;
-    let start = Instant::now();
-    // A journal only when there is something to run (a finished sweep resumed adds no empty chunk).
-    let mut journal = if todo.is_empty() {
-        None
-    } else {
-        Some(Journal::create(
-            &dir,
-            shard.index,
-            shard.count,
-            &table.header(),
-        )?)
-    };
-    let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
-    let written: Result<u64> = std::thread::scope(|scope| {
-        let table = &table;
-        let sweep = &sweep;
-        let todo = &todo;
-        scope.spawn(move || {
-            pool.install(|| {
-                todo.par_iter().for_each_init(
-                    || (tx.clone(), Trajectory::default(), BuildCache::new()),
-                    |(tx, traj, cache), &id| {
-                        let rec = run_guarded(sweep, id, traj, cache);
-                        // The receiver only goes away on a write error, which ends the sweep anyway.
-                        let _ = tx.send(table.row(&rec));
-                    },
-                );
-            });
-            drop(tx);
-        });
-        let mut n = 0u64;
-        if let Some(journal) = journal.as_mut() {
-            for line in rx {
-                journal.append(&line)?;
-                n += 1;
-                bar.inc(1);
-            }
-            journal.sync()?;
-        }
-        Ok(n)
-    });
-    let written = written?;
-    bar.finish_and_clear();
-    let wall = start.elapsed().as_secs_f64();
-
-    let results = dir.join("results.csv");
-    let sources = journals(&dir)?;
-    let counts = assemble(
-        &sources,
-        &table,
-        total,
-        |id| shard.contains(id),
-        Duplicates::IdenticalAreOne,
-        &results,
-    )?;
-    let mut files = vec![results.clone()];
-    let rerun_base = format!("armctl sweep {}", file.display());
-    let (worst_rows, failed_rows) = notable_runs(&manifest, &results)?;
-    let (worst, first_failed) = manifest_runs(&worst_rows, &failed_rows, &rerun_base, &dir);
-    manifest.state = "complete".into();
-    manifest.summary = Some(Summary {
-        runs: counts.rows,
-        ok: counts.ok,
-        diverged: counts.diverged,
-        error: counts.error,
-        runs_this_invocation: written,
-        wall_s: wall,
-        runs_per_s: if wall > 0.0 {
-            written as f64 / wall
-        } else {
-            0.0
-        },
+    let opts = SweepOptions {
         threads,
-        worst: worst.clone(),
-        first_failed: first_failed.clone(),
-    });
-    let mut report = None;
-    if shard == Shard::ALL {
-        let data = sweep_data(&manifest, &results, (worst_rows, failed_rows))?;
-        if !args.output.no_figures {
-            files.extend(sweep_figures(&data, &dir)?);
+        shard,
+        resume: args.resume,
+        figures: !args.output.no_figures,
+    };
+    let outcome = execute(&sweep, &file, &dir, &opts, &mut |done, todo| {
+        if done == 1 {
+            bar.set_length(todo);
         }
-        let p = write_sweep_report(&manifest, &data, &rerun_base, &dir)?;
-        files.push(p.clone());
-        report = Some(p);
-    }
-    files.extend(parquet(&results, &table)?);
-    // Last: `sweep.json` says `complete` only once every other file of the folder is written, so a folder whose
-    // manifest says complete is complete (a crash before this leaves it `running`, and `--resume` finishes it).
-    write_json(&dir.join("sweep.json"), &manifest)?;
-    files.push(dir.join("sweep.json"));
+        bar.set_position(done);
+    })?;
+    bar.finish_and_clear();
+    let summary = outcome.summary();
+    let (written, wall, already) = (
+        summary.runs_this_invocation,
+        summary.wall_s,
+        outcome.already,
+    );
+    let (worst, first_failed) = (&summary.worst, &summary.first_failed);
+    let files = &outcome.files;
+    let report = &outcome.report;
+    let rerun_base = format!("armctl sweep {}", file.display());
+    let counts = summary;
     if !args.output.quiet {
         println!(
             "sweep       {} ({} runs{}; fingerprint {})",
@@ -248,46 +143,6 @@ fn threads_or_all(threads: Option<usize>) -> usize {
             .map(|n| n.get())
             .unwrap_or(1)
     })
-}
-
-/// One run, with a panic turned into an error row (one bad run never stops the sweep).
-fn run_guarded(sweep: &Sweep, id: u64, traj: &mut Trajectory, cache: &mut BuildCache) -> RunRecord {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| sweep.run(id, traj, cache))) {
-        Ok(r) => r,
-        Err(payload) => {
-            *traj = Trajectory::default();
-            *cache = BuildCache::new();
-            let msg = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown".into());
-            RunRecord {
-                point: sweep.point(id).unwrap_or(armctl_scenario::sweep::Point {
-                    id,
-                    values: Vec::new(),
-                    seed: 0,
-                }),
-                status: Status::Error,
-                reason: format!("internal error (panic): {msg}").replace(['\n', '\r'], " "),
-                metrics: None,
-                steps: 0,
-            }
-        }
-    }
-}
-
-#[cfg(feature = "parquet")]
-fn parquet(results: &Path, table: &armctl_scenario::sweep::SweepTable) -> Result<Vec<PathBuf>> {
-    let out = results.with_extension("parquet");
-    armctl_report::parquet::csv_to_parquet(results, table, &out)?;
-    Ok(vec![out])
-}
-
-/// Without the `parquet` feature there is no Parquet output.
-#[cfg(not(feature = "parquet"))]
-fn parquet(_results: &Path, _table: &armctl_scenario::sweep::SweepTable) -> Result<Vec<PathBuf>> {
-    Ok(Vec::new())
 }
 
 /// `armctl sweep FILE --only ID`: one run alone, with the full outputs of `armctl run`.

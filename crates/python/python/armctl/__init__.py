@@ -9,11 +9,13 @@ differently):
 * :class:`Scenario` - a scenario file, dict or the built-in thesis scenario; ``with_`` edits it, ``run`` simulates
   it into a :class:`Run` (numpy columns, ``metrics``, ``write`` for the command line's files and report).
 * :func:`certify` - the corrected Lyapunov certificate, the dict ``armctl certify --json`` prints.
+* :func:`sweep` - a sweep file run into its folder as ``armctl sweep`` does, returned as a table (DataFrame).
 * :mod:`armctl.errors` - the exceptions, each also a ``ValueError``/``RuntimeError``/``OSError`` as fits.
 """
 
 from . import errors
 from ._armctl import Model, Run, Scenario, __version__, certify
+from .sweeps import sweep, sweep_manifest
 from .errors import (
     ArmctlError,
     CertifyError,
@@ -34,6 +36,8 @@ __all__ = [
     "Scenario",
     "Run",
     "certify",
+    "sweep",
+    "sweep_manifest",
     "errors",
     "ArmctlError",
     "CertifyError",

@@ -170,3 +170,14 @@ def certify(
     rigor_boxes: int | None = None,
 ) -> dict[str, Any]:
     """The corrected Lyapunov certificate: the dict ``armctl certify --json`` prints."""
+
+def _sweep(
+    path: str,
+    out: str | None = None,
+    threads: int | None = None,
+    resume: bool = False,
+    shard: str | None = None,
+    figures: bool = True,
+    progress: Any = None,
+) -> tuple[str, dict[str, Any]]:
+    """Runs a sweep file into its folder (``armctl.sweep`` wraps it); returns ``(results.csv, sweep.json)``."""
