@@ -10,6 +10,7 @@
 //!   and the continuous Lyapunov equation.
 //! * [`certify`]: `certify` for a whole scenario (applicability, the fitting result, evidence).
 //! * [`check_model`]: the model properties the proof needs, checked numerically with the worst residual.
+//! * [`studies`]: `check-model` and `tune` on a whole scenario (the reports behind their `--json`).
 #![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
@@ -24,6 +25,7 @@ pub mod interval;
 pub mod reference_bounds;
 pub mod rigorous;
 pub mod sampled;
+pub mod studies;
 pub mod tune;
 
 /// Errors of the analyses.

@@ -25,6 +25,8 @@ fn _armctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<scenario::PyRun>()?;
     m.add_function(wrap_pyfunction!(scenario::certify, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::check_model, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::tune, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -750,3 +750,103 @@ pub fn _sweep(
         Ok((dir.join("results.csv"), manifest))
     })
 }
+
+/// `check_model(scenario, samples=2000, seed=1, rigor_boxes=1000, control_rate=None, max_delay=16)`: the model
+/// properties the certificate relies on (M symmetric positive definite, Mdot - 2C skew, the Christoffel identity,
+/// G = dU/dq, passivity), each with its worst residual over seeded random states, the robot constants (labelled
+/// EXACT, RIGOROUS or ESTIMATE) and, at a control rate (default: the scenario's), the sampled-data analysis: the
+/// dict `armctl check-model --json` prints. Raises `ScenarioError`.
+#[pyfunction]
+#[pyo3(signature = (scenario, samples=2000, seed=1, rigor_boxes=1000, control_rate=None, max_delay=16))]
+pub fn check_model(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    samples: usize,
+    seed: u64,
+    rigor_boxes: usize,
+    control_rate: Option<f64>,
+    max_delay: usize,
+) -> PyResult<Py<PyAny>> {
+    use armctl_analysis::studies::{check_setup, CheckModelOptions};
+    guarded(py, || {
+        if samples == 0 || samples > 10_000_000 {
+            return Err(errors::err(
+                py,
+                "ScenarioError",
+                format!("`samples` must be in 1..=10000000, got {samples}"),
+            ));
+        }
+        let setup = scenario.build(py)?;
+        let opts = CheckModelOptions {
+            samples,
+            seed,
+            rigor: armctl_analysis::rigorous::RigorOptions {
+                max_boxes: rigor_boxes,
+                ..Default::default()
+            },
+            control_rate_hz: control_rate.or(scenario.sc.simulation.control_rate_hz),
+            max_delay,
+        };
+        let report = py
+            .detach(|| check_setup(&setup, &opts))
+            .map_err(|e| errors::err(py, "ScenarioError", e.to_string()))?;
+        to_python(py, &report)
+    })
+}
+
+/// `tune(scenario, alpha=None, target_r1=None, poles=None, bandwidth=None, at=None)`: the smallest uniform scale
+/// of the scenario's gains that certifies (docs/theory.md 11.1), the scale reaching an ultimate bound `target_r1`
+/// (rad), and pole placement on the model linearised at `at` (default: the initial `q`) for `poles` (one entry per
+/// joint: a pair of real poles `(a, b)` or a complex pole `re + im j`, taken with its conjugate) or a critically
+/// damped `bandwidth` (rad/s): the dict `armctl tune --json` prints (`kp`, `kd` row by row, `achieved_poles`, ...).
+/// Raises `ScenarioError` naming the argument.
+#[pyfunction]
+#[pyo3(signature = (scenario, alpha=None, target_r1=None, poles=None, bandwidth=None, at=None))]
+pub fn tune(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    alpha: Option<f64>,
+    target_r1: Option<f64>,
+    poles: Option<Vec<Bound<'_, PyAny>>>,
+    bandwidth: Option<f64>,
+    at: Option<Vec<f64>>,
+) -> PyResult<Py<PyAny>> {
+    use armctl_analysis::studies::{tune_setup, TuneOptions};
+    use armctl_analysis::tune::PolePair;
+    guarded(py, || {
+        let poles = match poles {
+            None => None,
+            Some(list) => {
+                let mut out = Vec::new();
+                for (k, p) in list.iter().enumerate() {
+                    if let Ok(z) = p.cast::<pyo3::types::PyComplex>() {
+                        out.push(PolePair::Complex(z.real(), z.imag().abs()));
+                    } else if let Ok((a, b)) = p.extract::<(f64, f64)>() {
+                        out.push(PolePair::Real(a, b));
+                    } else {
+                        return Err(errors::err(
+                            py,
+                            "ScenarioError",
+                            format!(
+                                "`poles`[{k}]: expected a pair of real poles (a, b) or a complex pole, got {p}"
+                            ),
+                        ));
+                    }
+                }
+                Some(out)
+            }
+        };
+        let setup = scenario.build(py)?;
+        let opts = TuneOptions {
+            alpha,
+            target_r1,
+            poles,
+            bandwidth,
+            at,
+        };
+        let report = py
+            .detach(|| tune_setup(&setup, &opts))
+            .map_err(|e| errors::err(py, "ScenarioError", e.to_string()))?;
+        to_python(py, &report)
+    })
+}

@@ -140,3 +140,21 @@ def test_scenario_model_is_the_plant():
     assert m.nv == 7
     p = armctl.Scenario.thesis().model()
     assert np.allclose(p.crba([0.0, 0.0]), armctl.Model.planar2().crba([0.0, 0.0]))
+
+
+def test_check_model_and_tune_equal_the_command_line(armctl_bin):
+    sc = armctl.Scenario.thesis()
+    ref = json.loads(cli(armctl_bin, "check-model", "--json", "--control-rate", "1000", "--samples", "200"))
+    assert armctl.check_model(sc, samples=200, control_rate=1000.0) == ref
+    ref = json.loads(cli(armctl_bin, "tune", "--json", "--target-r1", "0.5", "--poles", "-10,-12;-8+3i"))
+    ours = armctl.tune(sc, target_r1=0.5, poles=[(-10, -12), complex(-8, 3)])
+    assert ours == ref
+    assert np.allclose(np.sort_complex([complex(*z) for z in ours["achieved_poles"]]), np.sort_complex([-12, -10, -8 - 3j, -8 + 3j]))
+    ref = json.loads(cli(armctl_bin, "tune", str(SCENARIOS / "panda-sinusoid.toml"), "--json", "--bandwidth", "10"))
+    assert armctl.tune(armctl.Scenario.load(str(SCENARIOS / "panda-sinusoid.toml")), bandwidth=10.0) == ref
+    with pytest.raises(armctl.ScenarioError, match="poles"):
+        armctl.tune(sc, poles=[(-1, -2)])
+    with pytest.raises(armctl.ScenarioError, match="either poles or a bandwidth"):
+        armctl.tune(sc, poles=[(-1, -2), (-1, -2)], bandwidth=3.0)
+    with pytest.raises(armctl.ScenarioError, match="control_rate_hz"):
+        armctl.check_model(sc, control_rate=-5.0)

@@ -4,65 +4,10 @@ use crate::args::CheckModelArgs;
 use crate::settings;
 use crate::table::{num, Table};
 use anyhow::{bail, Context, Result};
-use armctl_analysis::check_model::check_model as run_checks;
-use armctl_analysis::constants::{model_constants, planar2_constants};
 use armctl_analysis::rigorous::RigorOptions;
-use armctl_analysis::sampled::{Multipliers, SampledLoop, SampledReport};
-use armctl_dynamics::planar2::Planar2;
-use armctl_dynamics::Dynamics;
-use armctl_scenario::{ArmSetup, ArmVisitor};
+use armctl_analysis::sampled::{Multipliers, SampledReport};
+use armctl_analysis::studies::{check_setup, CheckModelOptions, CheckModelReport};
 use std::process::ExitCode;
-
-/// What `check-model` finds on one arm.
-struct Found {
-    checks: Vec<armctl_analysis::check_model::PropertyCheck>,
-    robot: String,
-    constants: armctl_analysis::constants::RobotConstants,
-    sampled: Option<Result<SampledReport, armctl_analysis::sampled::SampledError>>,
-}
-
-/// The checks, the robot constants and (for a control rate) the sampled-data analysis of the concrete setup.
-struct CheckVisit<'a> {
-    args: &'a CheckModelArgs,
-    rigor: &'a RigorOptions,
-    rate: Option<f64>,
-}
-
-impl CheckVisit<'_> {
-    fn found<const N: usize, D: Dynamics<N>>(
-        &self,
-        s: &ArmSetup<N, D>,
-        constants: armctl_analysis::constants::RobotConstants,
-    ) -> Found {
-        Found {
-            checks: run_checks(&s.plant, self.args.samples, self.args.seed),
-            robot: s.plant.name().to_string(),
-            constants,
-            sampled: self.rate.map(|hz| {
-                SampledLoop {
-                    plant: &s.plant,
-                    model: s.model.as_ref().unwrap_or(&s.plant),
-                    controller: s.controller,
-                    reference: &*s.reference,
-                    x0: (s.x0.q, s.x0.v),
-                }
-                .analyse(hz, self.args.max_delay)
-            }),
-        }
-    }
-}
-
-impl ArmVisitor for CheckVisit<'_> {
-    type Output = Found;
-
-    fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Found {
-        self.found(s, model_constants(&s.plant, self.rigor))
-    }
-
-    fn planar2(self, s: &ArmSetup<2, Planar2>) -> Found {
-        self.found(s, planar2_constants(&s.plant))
-    }
-}
 
 /// `armctl check-model`.
 pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
@@ -83,20 +28,28 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             args.max_delay
         );
     }
-    let found = setup.visit(CheckVisit {
-        args: &args,
-        rigor: &rigor,
-        rate,
-    });
-    let sampled =
-        match (found.sampled, rate) {
-            (Some(r), Some(hz)) => Some(r.with_context(|| {
-                format!("`--control-rate` / `simulation.control_rate_hz` = {hz}")
-            })?),
-            _ => None,
-        };
-    let (checks, robot, constants) = (found.checks, found.robot, found.constants);
-    let all_pass = checks.iter().all(|c| c.pass);
+    let report = check_setup(
+        &setup,
+        &CheckModelOptions {
+            samples: args.samples,
+            seed: args.seed,
+            rigor,
+            control_rate_hz: rate,
+            max_delay: args.max_delay,
+        },
+    )
+    .with_context(|| {
+        rate.map_or(String::new(), |hz| {
+            format!("`--control-rate` / `simulation.control_rate_hz` = {hz}")
+        })
+    })?;
+    let CheckModelReport {
+        robot,
+        checks,
+        constants,
+        sampled,
+        pass: all_pass,
+    } = report;
     if args.json {
         let v = serde_json::json!({"robot": robot, "checks": checks, "constants": constants, "sampled": sampled, "pass": all_pass});
         println!("{}", serde_json::to_string_pretty(&v)?);

@@ -9,12 +9,14 @@ differently):
 * :class:`Scenario` - a scenario file, dict or the built-in thesis scenario; ``with_`` edits it, ``run`` simulates
   it into a :class:`Run` (numpy columns, ``metrics``, ``write`` for the command line's files and report).
 * :func:`certify` - the corrected Lyapunov certificate, the dict ``armctl certify --json`` prints.
+* :func:`check_model`, :func:`tune` - the model's properties and constants, certified gain scales and pole
+  placement: the dicts of ``armctl check-model --json`` and ``armctl tune --json``.
 * :func:`sweep` - a sweep file run into its folder as ``armctl sweep`` does, returned as a table (DataFrame).
 * :mod:`armctl.errors` - the exceptions, each also a ``ValueError``/``RuntimeError``/``OSError`` as fits.
 """
 
 from . import errors
-from ._armctl import Model, Run, Scenario, __version__, certify
+from ._armctl import Model, Run, Scenario, __version__, certify, check_model, tune
 from .sweeps import sweep, sweep_manifest
 from .errors import (
     ArmctlError,
@@ -36,6 +38,8 @@ __all__ = [
     "Scenario",
     "Run",
     "certify",
+    "check_model",
+    "tune",
     "sweep",
     "sweep_manifest",
     "errors",

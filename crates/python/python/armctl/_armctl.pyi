@@ -181,3 +181,23 @@ def _sweep(
     progress: Any = None,
 ) -> tuple[str, dict[str, Any]]:
     """Runs a sweep file into its folder (``armctl.sweep`` wraps it); returns ``(results.csv, sweep.json)``."""
+
+def check_model(
+    scenario: Scenario,
+    samples: int = 2000,
+    seed: int = 1,
+    rigor_boxes: int = 1000,
+    control_rate: float | None = None,
+    max_delay: int = 16,
+) -> dict[str, Any]:
+    """Model properties with worst residuals, robot constants, sampled-data analysis: ``check-model --json``."""
+
+def tune(
+    scenario: Scenario,
+    alpha: float | None = None,
+    target_r1: float | None = None,
+    poles: Sequence[tuple[float, float] | complex] | None = None,
+    bandwidth: float | None = None,
+    at: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """Certified gain scales and pole placement: the dict of ``armctl tune --json``."""
