@@ -948,3 +948,82 @@ fn inputs_that_hung_or_aborted_end_with_a_clear_error() {
         );
     }
 }
+
+/// The files of a run folder (names, hidden files left out) with their contents.
+fn folder_files(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .filter(|e| e.file_type().unwrap().is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .map(|n| {
+            let bytes = std::fs::read(dir.join(&n)).unwrap();
+            (n, bytes)
+        })
+        .collect()
+}
+
+/// `run` writes through a staging folder: a run killed with SIGKILL at any moment leaves either the previous run's
+/// files or the new run's, never a mix; the next command removes the half-written staging folder, and a new run
+/// drops the files the previous one wrote but it does not (figures of a run without figures).
+#[cfg(unix)]
+#[test]
+fn a_killed_run_leaves_the_previous_run_or_the_new_one() {
+    let dir = temp_dir("staged");
+    let exe = env!("CARGO_BIN_EXE_armctl");
+    // Reference folders of the two runs: A (thesis gains) and B (other gains).
+    let a = armctl(&["run", "-q", "--out", "a"], &dir);
+    assert!(a.status.success(), "{}", stderr(&a));
+    let b = armctl(&["run", "-q", "--kp", "900,700", "--out", "b"], &dir);
+    assert!(b.status.success(), "{}", stderr(&b));
+    let (fa, fb) = (folder_files(&dir.join("a")), folder_files(&dir.join("b")));
+    for delay_ms in [0u64, 5, 15, 30, 50, 80, 120, 170, 250, 400] {
+        let target = dir.join("t");
+        let _ = std::fs::remove_dir_all(&target);
+        assert!(armctl(&["run", "-q", "--out", "t"], &dir).status.success());
+        let mut child = std::process::Command::new(exe)
+            .args(["run", "-q", "--kp", "900,700", "--out", "t"])
+            .current_dir(&dir)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill();
+        let _ = child.wait();
+        let now = folder_files(&target);
+        // report.html and metrics.json carry the run's wall time, which differs between runs of one scenario.
+        let strip = |m: &std::collections::BTreeMap<String, Vec<u8>>| {
+            let mut m = m.clone();
+            m.remove("report.html");
+            m.remove("metrics.json");
+            m
+        };
+        let comparable = strip(&now);
+        let is_a = comparable == strip(&fa);
+        let is_b = comparable == strip(&fb);
+        assert!(
+            is_a || is_b,
+            "killed after {delay_ms} ms: the folder mixes two runs: {:?}",
+            now.keys().collect::<Vec<_>>()
+        );
+        assert_eq!(
+            now.keys().collect::<Vec<_>>(),
+            fa.keys().collect::<Vec<_>>()
+        );
+        // The next command on the folder finishes or removes what the killed one left.
+        assert!(armctl(&["run", "-q", "--no-figures", "--out", "t"], &dir)
+            .status
+            .success());
+        assert!(!target.join(".armctl-staging").exists());
+        let after = folder_files(&target);
+        assert!(
+            !after
+                .keys()
+                .any(|k| k.ends_with(".png") || k.ends_with(".svg")),
+            "a run without figures keeps the previous run's figures: {:?}",
+            after.keys().collect::<Vec<_>>()
+        );
+    }
+}

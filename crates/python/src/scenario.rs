@@ -8,7 +8,7 @@ use armctl_analysis::certify::{certify_scenario, CertifyOptions};
 use armctl_report::files::{trajectory_csv, trajectory_header, TipColumns};
 use armctl_report::html::Kind;
 use armctl_report::run_folder::{
-    lock_folder, run_health, write_outputs, write_report, MetricsFile, SolverInfo,
+    lock_folder, run_health, write_outputs, write_report, MetricsFile, SolverInfo, Staging,
 };
 use armctl_scenario::sweep::{edit, KeyPath};
 use armctl_scenario::{RunOutput, Scenario, Setup};
@@ -641,14 +641,19 @@ impl PyRun {
         let dir = out.unwrap_or_else(|| PathBuf::from("out").join(&self.name));
         let oerr = |e: armctl_report::ReportError| errors::err(py, "OutputError", e.to_string());
         let _lock = lock_folder(&dir).map_err(oerr)?;
-        let mut files = py
-            .detach(|| write_outputs(&self.setup, &self.out, self.wall, &dir, figures))
-            .map_err(oerr)?;
-        files.push(
-            write_report(Kind::Run, &[("run", &self.setup, &self.out)], None, &dir)
-                .map_err(oerr)?,
-        );
-        Ok(files)
+        py.detach(|| {
+            // Staged, as `armctl run`: a write that is interrupted leaves the previous run's files as they were.
+            let stage = Staging::begin(&dir)?;
+            write_outputs(&self.setup, &self.out, self.wall, stage.path(), figures)?;
+            write_report(
+                Kind::Run,
+                &[("run", &self.setup, &self.out)],
+                None,
+                stage.path(),
+            )?;
+            stage.commit()
+        })
+        .map_err(oerr)
     }
 
     /// The run's `report.html` (self-contained: figures with hover read-outs, the arm animated).

@@ -269,3 +269,156 @@ pub fn lock_folder(dir: &Path) -> Result<FolderLock, ReportError> {
         Err(std::fs::TryLockError::Error(e)) => Err(io(&path)(e)),
     }
 }
+
+/// The folder a staged write fills before [`Staging::commit`] moves its files into the output folder.
+pub const STAGING_DIR: &str = ".armctl-staging";
+/// Written into the staging folder once every file is there: its presence means "move these in" (roll forward).
+const COMPLETE_MARK: &str = ".complete";
+/// The list of the files the last committed run wrote (one name per line), so that the next commit removes the
+/// ones it does not write again (figures of a run that now has none, say).
+pub const FILES_LIST: &str = ".armctl-files";
+
+/// A staged write of a run's files into an output folder: every file goes to `dir/.armctl-staging/` first, and
+/// [`Staging::commit`] moves them in by rename once all are written. A process killed while writing leaves the
+/// previous run untouched (the half-filled staging folder is removed by the next command on the folder); one
+/// killed while committing is finished by the next command ([`recover`]), so the folder holds one complete run.
+/// Hold the folder's lock ([`lock_folder`]) for the whole write.
+#[derive(Debug)]
+pub struct Staging {
+    dir: PathBuf,
+    stage: PathBuf,
+}
+
+fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
+    move |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The regular files directly in `dir` (names), sorted; anything else there is refused (a staging folder holds
+/// only what armctl wrote into it).
+fn staged_files(stage: &Path) -> Result<Vec<String>, ReportError> {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(stage).map_err(io_at(stage))? {
+        let entry = entry.map_err(io_at(stage))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name == COMPLETE_MARK {
+            continue;
+        }
+        let kind = entry.file_type().map_err(io_at(stage))?;
+        if !kind.is_file() {
+            return Err(ReportError::Inconsistent {
+                path: entry.path(),
+                message: "is not a regular file; armctl stages only files it writes".into(),
+            });
+        }
+        names.push(name);
+    }
+    names.sort();
+    Ok(names)
+}
+
+/// Finishes or undoes a staged write that a killed process left in `dir`: with the completion mark, the staged
+/// files are moved in (and the previous run's other files removed); without it, the staging folder is removed and
+/// the previous run stays as it was. Called by [`Staging::begin`]; harmless when there is nothing to do.
+///
+/// # Errors
+/// I/O errors naming the file.
+pub fn recover(dir: &Path) -> Result<(), ReportError> {
+    let stage = dir.join(STAGING_DIR);
+    match std::fs::symlink_metadata(&stage) {
+        Err(_) => return Ok(()),
+        Ok(m) if !m.is_dir() => {
+            return Err(ReportError::Refused {
+                path: stage,
+                message: "is not a folder; remove it (armctl stages run outputs there)".into(),
+            })
+        }
+        Ok(_) => {}
+    }
+    if stage.join(COMPLETE_MARK).exists() {
+        move_in(dir, &stage)
+    } else {
+        std::fs::remove_dir_all(&stage).map_err(io_at(&stage))
+    }
+}
+
+/// Moves every staged file into `dir`, removes the previous run's files that were not written again, records the
+/// new list and removes the staging folder. Idempotent: a second call after a crash in the middle completes it.
+fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
+    let mark = stage.join(COMPLETE_MARK);
+    let new: Vec<String> = std::fs::read_to_string(&mark)
+        .map_err(io_at(&mark))?
+        .lines()
+        .map(str::to_string)
+        .collect();
+    for name in &new {
+        let from = stage.join(name);
+        if from.exists() {
+            std::fs::rename(&from, dir.join(name)).map_err(io_at(&from))?;
+        }
+    }
+    let list = dir.join(FILES_LIST);
+    if let Ok(old) = std::fs::read_to_string(&list) {
+        for name in old.lines().filter(|n| !new.iter().any(|m| m == n)) {
+            // Only plain names that armctl listed itself, never a path.
+            let ok = !name.is_empty()
+                && !name.contains(['/', '\\'])
+                && name != ".."
+                && name != "."
+                && !name.starts_with(".armctl");
+            let p = dir.join(name);
+            if ok && std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
+                std::fs::remove_file(&p).map_err(io_at(&p))?;
+            }
+        }
+    }
+    write_atomic(&list, (new.join("\n") + "\n").as_bytes())?;
+    std::fs::remove_dir_all(stage).map_err(io_at(stage))
+}
+
+impl Staging {
+    /// Starts a staged write into `dir` (created if needed): recovers what a killed process left, then creates an
+    /// empty staging folder.
+    ///
+    /// # Errors
+    /// I/O errors naming the file.
+    pub fn begin(dir: &Path) -> Result<Self, ReportError> {
+        std::fs::create_dir_all(dir).map_err(io_at(dir))?;
+        recover(dir)?;
+        let stage = dir.join(STAGING_DIR);
+        std::fs::create_dir(&stage).map_err(io_at(&stage))?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            stage,
+        })
+    }
+
+    /// Where to write the files (pass it as the folder to the writers).
+    pub fn path(&self) -> &Path {
+        &self.stage
+    }
+
+    /// `path` (a file written into [`Staging::path`]) as it will be named in the output folder.
+    pub fn final_path(&self, path: &Path) -> PathBuf {
+        match path.strip_prefix(&self.stage) {
+            Ok(rel) => self.dir.join(rel),
+            Err(_) => path.to_path_buf(),
+        }
+    }
+
+    /// Moves the staged files into the output folder (see [`Staging`]) and returns their final paths.
+    ///
+    /// # Errors
+    /// I/O errors naming the file; [`ReportError::Inconsistent`] when something other than files was staged.
+    pub fn commit(self) -> Result<Vec<PathBuf>, ReportError> {
+        let names = staged_files(&self.stage)?;
+        write_atomic(
+            &self.stage.join(COMPLETE_MARK),
+            (names.join("\n") + "\n").as_bytes(),
+        )?;
+        move_in(&self.dir, &self.stage)?;
+        Ok(names.iter().map(|n| self.dir.join(n)).collect())
+    }
+}

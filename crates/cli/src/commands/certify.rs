@@ -389,9 +389,11 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name).join("certify"));
     let _lock = super::output::lock_folder(&dir)?;
-    write_json(&dir.join("certificate.json"), &report)?;
+    // Staged: a certify killed while writing leaves the previous files as they were.
+    let stage = armctl_report::run_folder::Staging::begin(&dir)?;
+    write_json(&stage.path().join("certificate.json"), &report)?;
     if !args.output.no_figures {
-        figures(&report, &dir)?;
+        figures(&report, stage.path())?;
     }
     // With --simulate, the report shows the run beside the certificate.
     let html = if args.simulate {
@@ -454,15 +456,16 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
             r2: bounds.map(|b| b.r2).filter(|x| x.is_finite()),
             lines,
         };
-        Some(write_report(
+        Some(stage.final_path(&write_report(
             Kind::Certify,
             &[("run", &setup, &out)],
             Some(&view),
-            &dir,
-        )?)
+            stage.path(),
+        )?))
     } else {
         None
     };
+    stage.commit()?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -6,6 +6,7 @@ use crate::settings;
 use crate::table::{list, num, opt_time, Table};
 use anyhow::{Context, Result};
 use armctl_report::html::Kind;
+use armctl_report::run_folder::Staging;
 use armctl_scenario::RunOutput;
 use armctl_sim::metrics::{threshold_key, SETTLING_THRESHOLDS};
 use std::path::PathBuf;
@@ -101,9 +102,16 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     let _lock = super::output::lock_folder(&dir)?;
-    let mut files = write_outputs(&setup, &out, wall, &dir, !args.output.no_figures)?;
-    let report = write_report(Kind::Run, &[("run", &setup, &out)], None, &dir)?;
-    files.push(report.clone());
+    // Staged: a run killed while writing leaves the previous run's files as they were.
+    let stage = Staging::begin(&dir)?;
+    write_outputs(&setup, &out, wall, stage.path(), !args.output.no_figures)?;
+    let report = stage.final_path(&write_report(
+        Kind::Run,
+        &[("run", &setup, &out)],
+        None,
+        stage.path(),
+    )?);
+    let files = stage.commit()?;
     if !args.output.quiet {
         for w in super::output::run_health(&setup, &out) {
             eprintln!("warning: {w}");

@@ -171,7 +171,15 @@ fn only(
         .with_context(|| format!("run {id} of `{}` failed", file.display()))?;
     let wall = start.elapsed().as_secs_f64();
     let dir = sweep_dir.join(format!("run-{id}"));
-    let files = write_outputs(&setup, &out_run, wall, &dir, !args.output.no_figures)?;
+    let stage = armctl_report::run_folder::Staging::begin(&dir)?;
+    write_outputs(
+        &setup,
+        &out_run,
+        wall,
+        stage.path(),
+        !args.output.no_figures,
+    )?;
+    let files = stage.commit()?;
     // The row this run has in the results table, to compare with the sweep's.
     let row = RunRecord {
         point: point.clone(),
