@@ -30,12 +30,23 @@ pub type MatN<const N: usize> = SMatrix<f64, N, N>;
 /// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
 pub type StickFigure = (Vec<[f64; 3]>, Vec<Option<usize>>);
 
+/// `x` as the shortest text that reads back exactly, in scientific notation when it is very large or very small
+/// (`1e200`, `1e-300`, not 200 digits): for numbers quoted in error messages.
+pub fn value_text(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && x != 0.0 && !(1e-5..1e15).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// Errors of model construction and kinematics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum DynamicsError {
     /// A physical parameter is out of its valid range.
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {}: {reason}", value_text(*.value))]
     InvalidParameter {
         /// Parameter name as it appears in scenario files.
         name: String,

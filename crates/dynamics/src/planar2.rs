@@ -15,6 +15,16 @@ use crate::{Dynamics, DynamicsError, JointType, MatN, VecN};
 use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// Longest plausible link length or centre-of-mass distance (m): beyond it a value is a unit mistake or a typo
+/// (and products such as `m l^2` lose every digit).
+pub const MAX_LENGTH_M: f64 = 1e3;
+/// Heaviest plausible link (kg).
+pub const MAX_MASS_KG: f64 = 1e6;
+/// Largest plausible rotational inertia about a centre of mass (kg m^2).
+pub const MAX_INERTIA: f64 = 1e6;
+/// Largest plausible gravitational acceleration (m/s^2), about 100 times the Earth's.
+pub const MAX_GRAVITY: f64 = 1e3;
+
 /// Physical parameters of the planar 2-link arm (SI units). Defaults: the thesis's Table 5.1.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -166,18 +176,30 @@ impl Planar2 {
     ///
     /// # Errors
     /// [`DynamicsError::InvalidParameter`] when a length or mass is not positive, an inertia or friction
-    /// coefficient is negative, a value is not finite, or `M(q)` would be singular for some `q`.
+    /// coefficient is negative, a value is not finite or beyond its plausible range ([`MAX_LENGTH_M`],
+    /// [`MAX_MASS_KG`], [`MAX_INERTIA`], [`MAX_GRAVITY`]), or `M(q)` would be singular for some `q`.
     pub fn new(params: Planar2Params) -> Result<Self, DynamicsError> {
         let p = &params;
-        check("l1", p.l1, p.l1 > 0.0, "must be positive")?;
-        check("l2", p.l2, p.l2 > 0.0, "must be positive")?;
-        check("lc1", p.lc1, p.lc1 >= 0.0, "must be non-negative")?;
-        check("lc2", p.lc2, p.lc2 >= 0.0, "must be non-negative")?;
-        check("m1", p.m1, p.m1 > 0.0, "must be positive")?;
-        check("m2", p.m2, p.m2 > 0.0, "must be positive")?;
-        check("i1", p.i1, p.i1 >= 0.0, "must be non-negative")?;
-        check("i2", p.i2, p.i2 >= 0.0, "must be non-negative")?;
-        check("g", p.g, true, "must be finite")?;
+        let (len, mass, inertia) = (
+            format!("must be positive and at most {MAX_LENGTH_M} m"),
+            format!("must be positive and at most {MAX_MASS_KG} kg"),
+            format!("must be in [0, {MAX_INERTIA}] kg m^2"),
+        );
+        let lc = format!("must be in [0, {MAX_LENGTH_M}] m");
+        check("l1", p.l1, p.l1 > 0.0 && p.l1 <= MAX_LENGTH_M, &len)?;
+        check("l2", p.l2, p.l2 > 0.0 && p.l2 <= MAX_LENGTH_M, &len)?;
+        check("lc1", p.lc1, p.lc1 >= 0.0 && p.lc1 <= MAX_LENGTH_M, &lc)?;
+        check("lc2", p.lc2, p.lc2 >= 0.0 && p.lc2 <= MAX_LENGTH_M, &lc)?;
+        check("m1", p.m1, p.m1 > 0.0 && p.m1 <= MAX_MASS_KG, &mass)?;
+        check("m2", p.m2, p.m2 > 0.0 && p.m2 <= MAX_MASS_KG, &mass)?;
+        check("i1", p.i1, p.i1 >= 0.0 && p.i1 <= MAX_INERTIA, &inertia)?;
+        check("i2", p.i2, p.i2 >= 0.0 && p.i2 <= MAX_INERTIA, &inertia)?;
+        check(
+            "g",
+            p.g,
+            p.g.abs() <= MAX_GRAVITY,
+            &format!("must be at most {MAX_GRAVITY} m/s^2 in magnitude (Earth: 9.81)"),
+        )?;
         for j in 0..2 {
             check(
                 &format!("viscous[{j}]"),

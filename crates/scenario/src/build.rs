@@ -11,8 +11,9 @@ use armctl_control::reference::{
 };
 use armctl_control::{Controller, Gains, Reference};
 use armctl_dynamics::model::urdf;
-use armctl_dynamics::planar2::{Planar2, Planar2Params};
+use armctl_dynamics::planar2::{Planar2, Planar2Params, MAX_GRAVITY};
 use armctl_dynamics::urdf_arm::UrdfArm;
+use armctl_dynamics::value_text;
 use armctl_dynamics::{MatN, VecN};
 use armctl_sim::closed_loop::{ArmState, ControlTiming, Integrator, SimConfig};
 use std::path::{Path, PathBuf};
@@ -123,6 +124,18 @@ impl Scenario {
         })?;
         let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
         let g = nalgebra::Vector3::new(g[0], g[1], g[2]);
+        if !(g.iter().all(|x| x.is_finite()) && g.norm() <= MAX_GRAVITY) {
+            return Err(invalid(
+                "robot.gravity",
+                format!(
+                    "must be 3 finite numbers of magnitude at most {MAX_GRAVITY} m/s^2 (Earth: [0, 0, -9.81]), got \
+                     [{}, {}, {}]",
+                    value_text(g[0]),
+                    value_text(g[1]),
+                    value_text(g[2])
+                ),
+            ));
+        }
         let model = if key == "robot.dh" {
             for (k, set) in [
                 ("robot.mimic", r.mimic.is_some()),
@@ -225,15 +238,16 @@ impl Scenario {
             },
             coulomb_smoothing: r.coulomb_smoothing.unwrap_or(d.coulomb_smoothing),
         };
+        let arm = Planar2::new(params.clone())?;
         let estimate = match &self.effects.model_error {
-            Some(me) => Some(Planar2::new(
-                params
+            Some(me) => {
+                let perturbed = params
                     .perturbed(&me.perturbation(2)?)
-                    .map_err(|e| invalid("effects.model_error", e.to_string()))?,
-            )?),
+                    .map_err(|e| invalid("effects.model_error", e.to_string()))?;
+                Some(Planar2::new(perturbed).map_err(|e| model_error_key(&e))?)
+            }
             None => None,
         };
-        let arm = Planar2::new(params)?;
         let exact = |arm: &Planar2| -> Result<Box<dyn Reference<2>>, ScenarioError> {
             Ok(match &self.reference {
                 ReferenceSection::Circle {
@@ -553,8 +567,19 @@ impl Scenario {
                     ))
                 }
             };
+            let counts_per_rev = opt(&s.counts_per_rev, "effects.sensors.counts_per_rev")?;
+            if let Some(c) = counts_per_rev
+                .iter()
+                .flatten()
+                .find(|c| !(**c >= 1.0 && **c <= 1e12))
+            {
+                return Err(invalid(
+                    "effects.sensors.counts_per_rev",
+                    format!("an encoder has 1 to 1e12 counts per revolution, got {c}"),
+                ));
+            }
             fx.sensors = Sensors {
-                counts_per_rev: opt(&s.counts_per_rev, "effects.sensors.counts_per_rev")?,
+                counts_per_rev,
                 q_noise_std: opt(&s.q_noise_std, "effects.sensors.q_noise_std")?
                     .unwrap_or_else(VecN::zeros),
                 v_noise_std: opt(&s.v_noise_std, "effects.sensors.v_noise_std")?
@@ -603,6 +628,18 @@ impl Scenario {
                 return Err(invalid(
                     "effects.gravity_rate_hz",
                     format!("must divide control_rate_hz = {rate} Hz, got {hz} Hz"),
+                ));
+            }
+            let samples = rate * self.simulation.t_end;
+            if ratio.round() > samples.max(1.0) {
+                return Err(invalid(
+                    "effects.gravity_rate_hz",
+                    format!(
+                        "{} Hz refreshes the gravity term less than once over the {} s run (at least {} Hz)",
+                        value_text(hz),
+                        self.simulation.t_end,
+                        value_text(rate / samples.max(1.0).floor())
+                    ),
                 ));
             }
             fx.gravity_divider = Some(ratio.round() as usize);
@@ -744,4 +781,23 @@ fn mat_n<const N: usize>(key: &str, g: &GainSpec) -> Result<MatN<N>, ScenarioErr
             Ok(MatN::from_row_slice(&flat))
         }
     }
+}
+
+/// A perturbed planar model that is invalid, blamed on the `[effects.model_error]` key that made it so.
+fn model_error_key(e: &armctl_dynamics::DynamicsError) -> ScenarioError {
+    let name = match e {
+        armctl_dynamics::DynamicsError::InvalidParameter { name, .. } => name.as_str(),
+        _ => "",
+    };
+    let key = match name {
+        "l1" | "l2" => "effects.model_error.length",
+        "lc1" | "lc2" => "effects.model_error.com",
+        "m1" | "m2" => "effects.model_error.mass",
+        "i1" | "i2" => "effects.model_error.inertia",
+        _ => "effects.model_error",
+    };
+    invalid(
+        key,
+        format!("the controller's perturbed model is invalid: {e}"),
+    )
 }

@@ -1,0 +1,97 @@
+//! Values that parse but make no physical sense are refused before anything runs, and every refusal names the key
+//! the user wrote (not a parameter derived from it).
+
+use armctl_scenario::sweep::{edit, KeyPath};
+use armctl_scenario::Scenario;
+
+fn edited(base: &Scenario, pairs: &[(&str, toml::Value)]) -> Scenario {
+    let table = match toml::Value::try_from(base).unwrap() {
+        toml::Value::Table(t) => t,
+        _ => unreachable!(),
+    };
+    let pairs: Vec<(KeyPath, toml::Value)> = pairs
+        .iter()
+        .map(|(k, v)| (KeyPath::parse(k).unwrap(), v.clone()))
+        .collect();
+    let mut sc = edit(&table, &pairs, "test").unwrap();
+    sc.base_dir = base.base_dir.clone();
+    sc
+}
+
+fn error_of(base: &Scenario, pairs: &[(&str, toml::Value)]) -> String {
+    match edited(base, pairs).build() {
+        Ok(_) => panic!("{pairs:?} was accepted"),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn f(x: f64) -> toml::Value {
+    toml::Value::Float(x)
+}
+
+#[test]
+fn implausible_values_are_refused_naming_the_key() {
+    let thesis = Scenario::thesis();
+    let rate = ("simulation.control_rate_hz", f(1000.0));
+    for (pairs, key, also) in [
+        (
+            vec![("effects.model_error.length", f(-1.0))],
+            "effects.model_error.length",
+            "`l1` = 0",
+        ),
+        (
+            vec![(
+                "effects.model_error.com",
+                toml::Value::Array(vec![f(0.0), f(-2.0)]),
+            )],
+            "effects.model_error.com",
+            "`lc2`",
+        ),
+        (
+            vec![("robot.lc2", f(1e200))],
+            "`lc2` = 1e200",
+            "[0, 1000] m",
+        ),
+        (vec![("robot.g", f(1e300))], "`g` = 1e300", "m/s^2"),
+        (vec![("robot.m1", f(1e30))], "`m1` = 1e30", "kg"),
+        (
+            vec![rate.clone(), ("effects.sensors.counts_per_rev", f(0.5))],
+            "effects.sensors.counts_per_rev",
+            "got 0.5",
+        ),
+        (
+            vec![rate.clone(), ("effects.gravity_rate_hz", f(1e-300))],
+            "effects.gravity_rate_hz",
+            "1e-300 Hz",
+        ),
+    ] {
+        let e = error_of(&thesis, &pairs);
+        assert!(e.contains(key) && e.contains(also), "{pairs:?}: {e}");
+    }
+    // in range: accepted
+    edited(
+        &thesis,
+        &[
+            rate.clone(),
+            ("effects.gravity_rate_hz", f(10.0)),
+            ("effects.sensors.counts_per_rev", f(4096.0)),
+        ],
+    )
+    .build()
+    .unwrap();
+}
+
+#[test]
+fn urdf_scenario_gravity_is_validated() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/panda-sinusoid.toml");
+    let panda = Scenario::from_file(&root).unwrap();
+    for g in [[0.0, f64::NAN, -9.81], [0.0, 0.0, 1e300]] {
+        let list = toml::Value::Array(g.iter().map(|x| f(*x)).collect());
+        let e = error_of(&panda, &[("robot.gravity", list)]);
+        assert!(
+            e.contains("robot.gravity") && e.contains("finite numbers of magnitude"),
+            "{e}"
+        );
+    }
+}
