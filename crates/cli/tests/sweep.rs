@@ -458,3 +458,22 @@ fn bench_sweep_json_has_the_documented_keys() {
         assert!(v[k].as_f64().unwrap() > 0.0, "{k}");
     }
 }
+
+/// A `chunks` folder that is a symbolic link would send the journals outside `--out`: refused, and nothing is
+/// written where the link points.
+#[cfg(unix)]
+#[test]
+fn a_chunks_symlink_is_refused() {
+    let dir = temp_dir("chunks-link");
+    std::fs::write(dir.join("small.toml"), SMALL).unwrap();
+    std::fs::create_dir_all(dir.join("elsewhere")).unwrap();
+    std::fs::create_dir_all(dir.join("s")).unwrap();
+    std::os::unix::fs::symlink(dir.join("elsewhere"), dir.join("s/chunks")).unwrap();
+    let o = armctl(&["sweep", "small.toml", "-q", "--out", "s"], &dir);
+    assert!(
+        !o.status.success() && text(&o).contains("symbolic link"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(std::fs::read_dir(dir.join("elsewhere")).unwrap().count(), 0);
+}

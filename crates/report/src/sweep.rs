@@ -26,6 +26,19 @@ pub fn chunks_dir(dir: &Path) -> PathBuf {
     dir.join("chunks")
 }
 
+/// Refuses a `chunks` folder (or a journal in it) that is a symbolic link: journals stay inside the sweep folder.
+fn no_symlink(path: &Path) -> Result<(), ReportError> {
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(ReportError::Refused {
+            path: path.to_path_buf(),
+            message: "is a symbolic link: armctl keeps a sweep's journals inside its folder and does not follow \
+                      links out of it (replace the link by a real folder)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     move |source| ReportError::Io {
         path: path.to_path_buf(),
@@ -55,6 +68,7 @@ impl Journal {
     /// [`ReportError::Io`] naming the file.
     pub fn create(dir: &Path, k: u64, n: u64, header: &str) -> Result<Self, ReportError> {
         let chunks = chunks_dir(dir);
+        no_symlink(&chunks)?;
         std::fs::create_dir_all(&chunks).map_err(io_err(&chunks))?;
         let stamp = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -115,9 +129,11 @@ impl Journal {
 /// The journals in `dir/chunks/` (sorted by name; empty when there are none).
 ///
 /// # Errors
-/// [`ReportError::Io`] when the folder exists but cannot be read.
+/// [`ReportError::Io`] when the folder exists but cannot be read; [`ReportError::Refused`] when `chunks` or a
+/// journal is a symbolic link.
 pub fn journals(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
     let chunks = chunks_dir(dir);
+    no_symlink(&chunks)?;
     if !chunks.exists() {
         return Ok(Vec::new());
     }
@@ -127,6 +143,7 @@ pub fn journals(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
         let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
         if let Some(name) = name {
             if name.starts_with("part-") && name.ends_with(".csv") {
+                no_symlink(&p)?;
                 out.push(p);
             }
         }
