@@ -1027,3 +1027,32 @@ fn a_killed_run_leaves_the_previous_run_or_the_new_one() {
         );
     }
 }
+
+/// A robot, scenario or states file that is a device (`/dev/zero` never ends) or a folder is refused at once, never
+/// read without end.
+#[cfg(unix)]
+#[test]
+fn device_and_folder_inputs_are_refused() {
+    let dir = temp_dir("devices");
+    let panda = std::fs::read_to_string(common::repo("scenarios/panda-sinusoid.toml")).unwrap();
+    std::fs::write(
+        dir.join("zero.toml"),
+        panda.replace("../assets/urdf/panda.urdf", "/dev/zero"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("s.json"), r#"{"samples": []}"#).unwrap();
+    for args in [
+        vec!["run", "zero.toml", "-q", "--no-figures"],
+        vec!["run", "/dev/zero", "-q", "--no-figures"],
+        vec!["dynamics", "--urdf", "/dev/zero", "--states", "s.json"],
+        vec!["dynamics", "--urdf", ".", "--states", "s.json"],
+        vec!["sweep", "/dev/zero", "-q"],
+    ] {
+        let o = armctl(&args, &dir);
+        assert!(
+            !o.status.success() && stderr(&o).contains("not a regular file"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+}

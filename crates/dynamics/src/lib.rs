@@ -30,6 +30,40 @@ pub type MatN<const N: usize> = SMatrix<f64, N, N>;
 /// A stick figure of an arm: points (world frame) and the parent of each (`None`: the base).
 pub type StickFigure = (Vec<[f64; 3]>, Vec<Option<usize>>);
 
+/// The largest input file armctl reads (robot files, scenarios, sweep files, states files): 64 MiB.
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
+/// Reads the text file `path`, refusing what is not a regular file (a device such as `/dev/zero`, a folder, a
+/// pipe) and files larger than [`MAX_INPUT_BYTES`], so that no input can make armctl read without end.
+///
+/// # Errors
+/// The I/O error, or an `InvalidInput` error saying why the file is refused.
+pub fn read_text(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path)?;
+    let refuse = |why: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, why);
+    if !meta.is_file() {
+        return Err(refuse("not a regular file".into()));
+    }
+    let too_big = || {
+        refuse(format!(
+            "larger than the {} MiB armctl reads",
+            MAX_INPUT_BYTES >> 20
+        ))
+    };
+    if meta.len() > MAX_INPUT_BYTES {
+        return Err(too_big());
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(MAX_INPUT_BYTES + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_INPUT_BYTES {
+        return Err(too_big());
+    }
+    Ok(text)
+}
+
 /// `x` as the shortest text that reads back exactly, in scientific notation when it is very large or very small
 /// (`1e200`, `1e-300`, not 200 digits): for numbers quoted in error messages.
 pub fn value_text(x: f64) -> String {

@@ -441,7 +441,7 @@ fn gravity_vector(py: Python<'_>, g: Option<Vec<f64>>) -> PyResult<Vector3<f64>>
 }
 
 fn read(py: Python<'_>, path: &str) -> PyResult<String> {
-    std::fs::read_to_string(path)
+    armctl_dynamics::read_text(std::path::Path::new(path))
         .map_err(|e| errors::err(py, "ModelError", format!("cannot read `{path}`: {e}")))
 }
 

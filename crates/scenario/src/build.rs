@@ -108,7 +108,7 @@ impl Scenario {
             Some(dir) if Path::new(file).is_relative() => dir.join(file),
             _ => PathBuf::from(file),
         };
-        let text = std::fs::read_to_string(&path).map_err(|e| {
+        let text = armctl_dynamics::read_text(&path).map_err(|e| {
             let hint = match &self.base_dir {
                 Some(dir) if Path::new(file).is_relative() => format!(
                     " (a relative `{key}` is resolved against the scenario file's folder `{}`; copy the robot \

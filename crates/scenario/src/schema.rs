@@ -483,7 +483,7 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError::Parse`] naming the file when it cannot be read or parsed.
     pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path)
+        let text = armctl_dynamics::read_text(path)
             .map_err(|e| ScenarioError::Parse(format!("cannot read `{}`: {e}", path.display())))?;
         let mut sc = Self::from_toml(&text, &path.display().to_string())?;
         sc.base_dir = path.parent().map(Path::to_path_buf);
@@ -559,7 +559,7 @@ pub fn builtin(name: &str) -> Option<&'static str> {
 pub fn locate(name: &str, dir: Option<&Path>) -> Result<Source, ScenarioError> {
     let candidate = dir.map_or_else(|| PathBuf::from(name), |d| d.join(name));
     if candidate.exists() {
-        let text = std::fs::read_to_string(&candidate).map_err(|e| {
+        let text = armctl_dynamics::read_text(&candidate).map_err(|e| {
             ScenarioError::Parse(format!("cannot read `{}`: {e}", candidate.display()))
         })?;
         return Ok(Source {

@@ -37,7 +37,7 @@ pub(crate) fn load(robot: &UrdfArgs, g: Vector3<f64>) -> Result<Model> {
 fn load_quiet(robot: &UrdfArgs, g: Vector3<f64>) -> Result<Model> {
     let mimic = MimicMode::parse(&robot.mimic).context("`--mimic`")?;
     let path: &Path = &robot.urdf;
-    let text = std::fs::read_to_string(path)
+    let text = armctl_dynamics::read_text(path)
         .with_context(|| format!("cannot read `{}`", path.display()))?;
     let opts = UrdfOptions {
         strict_inertia: robot.strict_inertia,
@@ -251,7 +251,7 @@ fn default_tip(model: &Model) -> String {
 /// `armctl dynamics`.
 pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
     let states: Value = serde_json::from_str(
-        &std::fs::read_to_string(&args.states)
+        &armctl_dynamics::read_text(&args.states)
             .with_context(|| format!("cannot read `{}`", args.states.display()))?,
     )
     .with_context(|| format!("`{}` is not JSON", args.states.display()))?;

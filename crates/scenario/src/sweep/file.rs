@@ -66,7 +66,7 @@ impl Sweep {
     /// # Errors
     /// [`SweepError`] naming the file and the key.
     pub fn from_file(path: &Path) -> Result<Self, SweepError> {
-        let text = std::fs::read_to_string(path)
+        let text = armctl_dynamics::read_text(path)
             .map_err(|e| SweepError::Parse(format!("cannot read `{}`: {e}", path.display())))?;
         let stem = path
             .file_stem()
