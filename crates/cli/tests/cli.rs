@@ -1056,3 +1056,41 @@ fn device_and_folder_inputs_are_refused() {
         );
     }
 }
+
+/// `compare` writes through the same staging as `run`: a second comparison with fewer controllers replaces the
+/// folder's content (the dropped controller's folder and the figures go), and no staging folder is left behind.
+#[test]
+fn compare_replaces_its_folder_whole() {
+    let dir = temp_dir("compare-staged");
+    let o = armctl(
+        &[
+            "compare",
+            "-q",
+            "--out",
+            "c",
+            "--controllers",
+            "pd-gravity-tracking,computed-torque",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.join("c/computed-torque/trajectory.csv").exists());
+    assert!(dir.join("c/compare_path.png").exists());
+    let o = armctl(
+        &[
+            "compare",
+            "-q",
+            "--no-figures",
+            "--out",
+            "c",
+            "--controllers",
+            "pd-gravity-tracking",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!dir.join("c/computed-torque").exists());
+    assert!(!dir.join("c/compare_path.png").exists());
+    assert!(dir.join("c/pd-gravity-tracking/trajectory.csv").exists());
+    assert!(!dir.join("c/.armctl-staging").exists());
+}

@@ -278,8 +278,8 @@ const COMPLETE_MARK: &str = ".complete";
 /// ones it does not write again (figures of a run that now has none, say).
 pub const FILES_LIST: &str = ".armctl-files";
 
-/// A staged write of a run's files into an output folder: every file goes to `dir/.armctl-staging/` first, and
-/// [`Staging::commit`] moves them in by rename once all are written. A process killed while writing leaves the
+/// A staged write of a run's files into an output folder: every file (and folder: `compare`'s one per controller)
+/// goes to `dir/.armctl-staging/` first, and [`Staging::commit`] moves them in by rename once all are written. A process killed while writing leaves the
 /// previous run untouched (the half-filled staging folder is removed by the next command on the folder); one
 /// killed while committing is finished by the next command ([`recover`]), so the folder holds one complete run.
 /// Hold the folder's lock ([`lock_folder`]) for the whole write.
@@ -296,8 +296,8 @@ fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
     }
 }
 
-/// The regular files directly in `dir` (names), sorted; anything else there is refused (a staging folder holds
-/// only what armctl wrote into it).
+/// The regular files and folders directly in the staging folder (names), sorted; anything else there (a symbolic
+/// link) is refused: a staging folder holds only what armctl wrote into it.
 fn staged_files(stage: &Path) -> Result<Vec<String>, ReportError> {
     let mut names = Vec::new();
     for entry in std::fs::read_dir(stage).map_err(io_at(stage))? {
@@ -307,10 +307,11 @@ fn staged_files(stage: &Path) -> Result<Vec<String>, ReportError> {
             continue;
         }
         let kind = entry.file_type().map_err(io_at(stage))?;
-        if !kind.is_file() {
+        if !(kind.is_file() || kind.is_dir()) {
             return Err(ReportError::Inconsistent {
                 path: entry.path(),
-                message: "is not a regular file; armctl stages only files it writes".into(),
+                message: "is not a regular file or folder; armctl stages only what it writes"
+                    .into(),
             });
         }
         names.push(name);
@@ -356,7 +357,14 @@ fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
     for name in &new {
         let from = stage.join(name);
         if from.exists() {
-            std::fs::rename(&from, dir.join(name)).map_err(io_at(&from))?;
+            let to = dir.join(name);
+            // A staged folder (one per controller of `compare`) replaces the previous one of that name; a folder
+            // cannot be renamed over a non-empty one, so the old is removed first (a kill between the two leaves
+            // the completion mark, and the next command moves the staged folder in).
+            if from.is_dir() && std::fs::symlink_metadata(&to).is_ok_and(|m| m.is_dir()) {
+                std::fs::remove_dir_all(&to).map_err(io_at(&to))?;
+            }
+            std::fs::rename(&from, &to).map_err(io_at(&from))?;
         }
     }
     let list = dir.join(FILES_LIST);
@@ -369,8 +377,10 @@ fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
                 && name != "."
                 && !name.starts_with(".armctl");
             let p = dir.join(name);
-            if ok && std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
-                std::fs::remove_file(&p).map_err(io_at(&p))?;
+            match std::fs::symlink_metadata(&p) {
+                Ok(m) if ok && m.is_file() => std::fs::remove_file(&p).map_err(io_at(&p))?,
+                Ok(m) if ok && m.is_dir() => std::fs::remove_dir_all(&p).map_err(io_at(&p))?,
+                _ => {}
             }
         }
     }

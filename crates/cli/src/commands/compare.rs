@@ -54,6 +54,9 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&base.name).join("compare"));
     let _lock = super::output::lock_folder(&dir)?;
+    // Staged: a compare killed while writing leaves the previous comparison as it was.
+    let stage = armctl_report::run_folder::Staging::begin(&dir)?;
+    let out_dir = stage.path().to_path_buf();
     let mut entries = Vec::new();
     let mut trajectories = Vec::new();
     for law in &laws {
@@ -70,7 +73,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             .run()
             .with_context(|| format!("scenario `{}` with `{law}` failed", sc.name))?;
         let wall = start.elapsed().as_secs_f64();
-        write_outputs(&setup, &out, wall, &dir.join(law.name()), false)?;
+        write_outputs(&setup, &out, wall, &out_dir.join(law.name()), false)?;
         entries.push(Entry {
             controller: law.name().to_string(),
             metrics: out.metrics.clone(),
@@ -122,21 +125,22 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             e.solver.steps
         );
     }
-    write_atomic(&dir.join("compare.csv"), csv.as_bytes())?;
-    write_json(&dir.join("compare.json"), &entries)?;
+    write_atomic(&out_dir.join("compare.csv"), csv.as_bytes())?;
+    write_json(&out_dir.join("compare.json"), &entries)?;
     if !args.output.no_figures {
         let runs: Vec<(String, &armctl_sim::Trajectory)> = trajectories
             .iter()
             .map(|(n, _, o)| (n.clone(), &o.trajectory))
             .collect();
         let planar = trajectories.iter().all(|(_, s, _)| s.planar2().is_some());
-        compare_figures(&runs, &dir, planar)?;
+        compare_figures(&runs, &out_dir, planar)?;
     }
     let views: Vec<(&str, &armctl_scenario::Setup, &armctl_scenario::RunOutput)> = trajectories
         .iter()
         .map(|(n, s, o)| (n.as_str(), s, o))
         .collect();
-    let report = write_report(Kind::Compare, &views, None, &dir)?;
+    let report = stage.final_path(&write_report(Kind::Compare, &views, None, &out_dir)?);
+    stage.commit()?;
     if !args.output.quiet {
         println!(
             "scenario {}: {} controllers, ranked by steady rms |e|\n",
