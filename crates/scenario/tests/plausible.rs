@@ -1,8 +1,9 @@
-//! Values that parse but make no physical sense are refused before anything runs, and every refusal names the key
-//! the user wrote (not a parameter derived from it).
+//! Values that parse but make no physical sense are refused before anything runs, every refusal names the key the
+//! user wrote (not a parameter derived from it), and a sweep's identity covers the files its runs read.
 
-use armctl_scenario::sweep::{edit, KeyPath};
+use armctl_scenario::sweep::{edit, KeyPath, Sweep};
 use armctl_scenario::Scenario;
+use std::path::Path;
 
 fn edited(base: &Scenario, pairs: &[(&str, toml::Value)]) -> Scenario {
     let table = match toml::Value::try_from(base).unwrap() {
@@ -94,4 +95,33 @@ fn urdf_scenario_gravity_is_validated() {
             "{e}"
         );
     }
+}
+
+/// The sweep fingerprint covers the contents of the files the runs read: editing a mass in the URDF changes it,
+/// so a resumed or merged sweep can never mix runs of two robots.
+#[test]
+fn the_sweep_fingerprint_covers_the_robot_file() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = std::env::temp_dir().join(format!("armctl-fp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = std::fs::read_to_string(root.join("assets/urdf/planar2.urdf")).unwrap();
+    std::fs::write(dir.join("arm.urdf"), &urdf).unwrap();
+    let scenario = std::fs::read_to_string(root.join("scenarios/planar2-urdf.toml"))
+        .unwrap()
+        .replace("../assets/urdf/planar2.urdf", "arm.urdf");
+    std::fs::write(dir.join("base.toml"), scenario).unwrap();
+    let sweep = "name = \"fp\"\nscenario = \"base.toml\"\n[[grid]]\nkey = \"controller.gain_scale\"\nvalues = [1.0, 2.0]\n";
+    let fp = || {
+        Sweep::from_toml(sweep, "fp.toml", Some(&dir), "fp")
+            .unwrap()
+            .fingerprint()
+    };
+    let before = fp();
+    assert_eq!(before, fp(), "the fingerprint is deterministic");
+    let first_mass = urdf.find("<mass value=\"").unwrap() + "<mass value=\"".len();
+    let mut edited = urdf.clone();
+    edited.insert(first_mass, '1');
+    std::fs::write(dir.join("arm.urdf"), edited).unwrap();
+    assert_ne!(before, fp(), "a changed URDF must change the fingerprint");
+    let _ = std::fs::remove_dir_all(&dir);
 }
