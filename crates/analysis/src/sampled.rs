@@ -30,7 +30,7 @@ const FD_REL: f64 = 1e-6;
 const NEWTON_MAX: usize = 20;
 
 /// Periods the sampled loop may take to settle onto its orbit before Newton's method takes over.
-const SETTLE_MAX_PERIODS: usize = 40;
+const SETTLE_MAX_PERIODS: usize = 400;
 
 /// Periods simulated from the reference before Newton's method starts.
 const SETTLE_PERIODS: usize = 2;
