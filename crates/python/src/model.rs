@@ -247,6 +247,10 @@ fn arg(py: Python<'_>, name: &str, x: &Bound<'_, PyAny>) -> PyResult<Arg> {
 /// Conventions: `q`, `v`, `a`, `tau` are the independent coordinates (nv; joints driven by a `<mimic>` follow
 /// their source), SI units (rad or m, N m or N), matrices row-major numpy arrays. `M(q) a + C(q, v) v + G(q) = tau`
 /// without joint friction (as Pinocchio), the Coriolis matrix Christoffel-consistent (`Mdot = C + C^T`).
+///
+/// Threads: a `Model` owns one workspace, so a call on it from a second Python thread while a batch runs (the GIL
+/// is released then) raises `RuntimeError` ("already borrowed"); give each thread its own `Model` (loading is
+/// cheap) or use one batch call, which runs on every core by itself.
 #[pyclass(name = "Model", module = "armctl")]
 pub struct PyModel {
     pub kind: Kind,
