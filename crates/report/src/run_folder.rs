@@ -354,6 +354,16 @@ fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
         .lines()
         .map(str::to_string)
         .collect();
+    // The mark lists plain names that armctl wrote; anything else (a path, `..`) was not written by armctl and is
+    // never followed out of the folder.
+    if let Some(bad) = new.iter().find(|n| !plain_name(n)) {
+        return Err(ReportError::Inconsistent {
+            path: mark,
+            message: format!(
+                "lists `{bad}`, which is not a plain file name; remove the staging folder"
+            ),
+        });
+    }
     for name in &new {
         let from = stage.join(name);
         if from.exists() {
@@ -371,11 +381,7 @@ fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
     if let Ok(old) = std::fs::read_to_string(&list) {
         for name in old.lines().filter(|n| !new.iter().any(|m| m == n)) {
             // Only plain names that armctl listed itself, never a path.
-            let ok = !name.is_empty()
-                && !name.contains(['/', '\\'])
-                && name != ".."
-                && name != "."
-                && !name.starts_with(".armctl");
+            let ok = plain_name(name);
             let p = dir.join(name);
             match std::fs::symlink_metadata(&p) {
                 Ok(m) if ok && m.is_file() => std::fs::remove_file(&p).map_err(io_at(&p))?,
@@ -386,6 +392,15 @@ fn move_in(dir: &Path, stage: &Path) -> Result<(), ReportError> {
     }
     write_atomic(&list, (new.join("\n") + "\n").as_bytes())?;
     std::fs::remove_dir_all(stage).map_err(io_at(stage))
+}
+
+/// A file name without any path in it (not empty, no separator, not `.` or `..`, not armctl's own bookkeeping).
+fn plain_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.contains(['/', '\\'])
+        && name != ".."
+        && name != "."
+        && !name.starts_with(".armctl")
 }
 
 impl Staging {
@@ -430,5 +445,66 @@ impl Staging {
         )?;
         move_in(&self.dir, &self.stage)?;
         Ok(names.iter().map(|n| self.dir.join(n)).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("armctl-stage-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn an_interrupted_commit_is_finished_and_a_half_written_stage_removed() {
+        let dir = temp("recover");
+        // The previous run: a.csv and old.png, listed.
+        std::fs::write(dir.join("a.csv"), "old").unwrap();
+        std::fs::write(dir.join("old.png"), "old").unwrap();
+        std::fs::write(dir.join(FILES_LIST), "a.csv\nold.png\n").unwrap();
+        // A commit killed after moving b.csv: the mark lists a.csv and b.csv, a.csv is still staged.
+        let stage = dir.join(STAGING_DIR);
+        std::fs::create_dir_all(&stage).unwrap();
+        std::fs::write(stage.join("a.csv"), "new").unwrap();
+        std::fs::write(dir.join("b.csv"), "new").unwrap();
+        std::fs::write(stage.join(COMPLETE_MARK), "a.csv\nb.csv\n").unwrap();
+        recover(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("a.csv")).unwrap(), "new");
+        assert_eq!(std::fs::read_to_string(dir.join("b.csv")).unwrap(), "new");
+        assert!(
+            !dir.join("old.png").exists(),
+            "the previous run's other file goes"
+        );
+        assert!(!stage.exists());
+        // A stage without the mark (killed while writing) is removed and the run stays as it was.
+        std::fs::create_dir_all(&stage).unwrap();
+        std::fs::write(stage.join("a.csv"), "half").unwrap();
+        recover(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("a.csv")).unwrap(), "new");
+        assert!(!stage.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_forged_mark_never_moves_files_out_of_the_folder() {
+        let dir = temp("forged");
+        let stage = dir.join(STAGING_DIR);
+        std::fs::create_dir_all(&stage).unwrap();
+        std::fs::write(stage.join(COMPLETE_MARK), "../escaped\n").unwrap();
+        let e = recover(&dir).unwrap_err().to_string();
+        assert!(e.contains("not a plain file name"), "{e}");
+        std::fs::write(dir.join(FILES_LIST), "../victim\n").unwrap();
+        std::fs::write(stage.join(COMPLETE_MARK), "x.csv\n").unwrap();
+        std::fs::write(stage.join("x.csv"), "x").unwrap();
+        let victim = dir.parent().unwrap().join("victim");
+        std::fs::write(&victim, "keep").unwrap();
+        recover(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep");
+        let _ = std::fs::remove_file(victim);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
