@@ -965,8 +965,9 @@ fn folder_files(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
 }
 
 /// `run` writes through a staging folder: a run killed with SIGKILL at any moment leaves either the previous run's
-/// files or the new run's, never a mix; the next command removes the half-written staging folder, and a new run
-/// drops the files the previous one wrote but it does not (figures of a run without figures).
+/// files or the new run's, or (killed during the moves of the finished files) a pending commit that the next command
+/// completes; the next command removes a half-written staging folder, and a new run drops the files the previous
+/// one wrote but it does not (figures of a run without figures).
 #[cfg(unix)]
 #[test]
 fn a_killed_run_leaves_the_previous_run_or_the_new_one() {
@@ -1001,15 +1002,23 @@ fn a_killed_run_leaves_the_previous_run_or_the_new_one() {
             m
         };
         let comparable = strip(&now);
-        let is_a = comparable == strip(&fa);
-        let is_b = comparable == strip(&fb);
-        assert!(
-            is_a || is_b,
-            "killed after {delay_ms} ms: the folder mixes two runs: {:?}",
-            now.keys().collect::<Vec<_>>()
-        );
+        let (is_a, is_b) = (comparable == strip(&fa), comparable == strip(&fb));
+        if !(is_a || is_b) {
+            // Killed while the finished files were being moved in: the completion mark is there, and recovering
+            // (what the next command on the folder does first) completes run B.
+            assert!(
+                target.join(".armctl-staging/.complete").exists(),
+                "killed after {delay_ms} ms: the folder mixes two runs without a pending commit: {:?}",
+                now.keys().collect::<Vec<_>>()
+            );
+            armctl_report::run_folder::recover(&target).unwrap();
+            assert!(
+                strip(&folder_files(&target)) == strip(&fb),
+                "killed after {delay_ms} ms: recovery did not complete the new run"
+            );
+        }
         assert_eq!(
-            now.keys().collect::<Vec<_>>(),
+            folder_files(&target).keys().collect::<Vec<_>>(),
             fa.keys().collect::<Vec<_>>()
         );
         // The next command on the folder finishes or removes what the killed one left.
