@@ -33,6 +33,40 @@ impl Default for Knobs {
     }
 }
 
+impl Knobs {
+    /// The knobs given, each one left out taking its [`Knobs::default`] value: the one place the command line and
+    /// the Python package read them.
+    ///
+    /// # Errors
+    /// The message naming the ranges when `alpha <= 0`, `theta` is outside `(0, 1)`, `mu <= 0` or `c <= 0` (NaN
+    /// included).
+    pub fn checked(
+        alpha: Option<f64>,
+        theta: Option<f64>,
+        mu: Option<f64>,
+        c: Option<f64>,
+    ) -> Result<Self, String> {
+        let d = Self::default();
+        let knobs = Self {
+            alpha: alpha.unwrap_or(d.alpha),
+            theta: theta.unwrap_or(d.theta),
+            mu: mu.unwrap_or(d.mu),
+            c: c.unwrap_or(d.c),
+        };
+        let valid = knobs.alpha > 0.0
+            && knobs.theta > 0.0
+            && knobs.theta < 1.0
+            && knobs.mu > 0.0
+            && knobs.c > 0.0;
+        if !valid {
+            return Err(format!(
+                "knobs out of range: need alpha > 0, 0 < theta < 1, mu > 0, c > 0 (got {knobs:?})"
+            ));
+        }
+        Ok(knobs)
+    }
+}
+
 /// Extreme eigenvalues of the gains.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct GainBounds {

@@ -5,7 +5,7 @@ use crate::errors;
 use crate::model::{from_setup, PyModel};
 use armctl_analysis::certificate::Knobs;
 use armctl_analysis::certify::{certify_scenario, CertifyOptions};
-use armctl_report::files::{trajectory_csv, trajectory_header, TipColumns};
+use armctl_report::files::{trajectory_csv, trajectory_header, trajectory_row, TipColumns};
 use armctl_report::html::Kind;
 use armctl_report::run_folder::{
     lock_folder, run_health, write_outputs, write_report, MetricsFile, SolverInfo, Staging,
@@ -393,27 +393,8 @@ pub fn certify(
             sc.controller.kp.scale(s);
             sc.controller.kd.scale(s);
         }
-        let d = Knobs::default();
-        let knobs = Knobs {
-            alpha: alpha.unwrap_or(d.alpha),
-            theta: theta.unwrap_or(d.theta),
-            mu: mu.unwrap_or(d.mu),
-            c: c.unwrap_or(d.c),
-        };
-        let valid = knobs.alpha > 0.0
-            && knobs.theta > 0.0
-            && knobs.theta < 1.0
-            && knobs.mu > 0.0
-            && knobs.c > 0.0;
-        if !valid {
-            return Err(errors::err(
-                py,
-                "CertifyError",
-                format!(
-                    "knobs out of range: need alpha > 0, 0 < theta < 1, mu > 0, c > 0 (got {knobs:?})"
-                ),
-            ));
-        }
+        let knobs =
+            Knobs::checked(alpha, theta, mu, c).map_err(|e| errors::err(py, "CertifyError", e))?;
         let defaults = CertifyOptions::default();
         let opts = CertifyOptions {
             knobs,
@@ -608,24 +589,9 @@ impl PyRun {
         let header = trajectory_header(self.out.trajectory.n, tip);
         let names: Vec<&str> = header.split(',').collect();
         let t = &self.out.trajectory;
-        let n = t.n;
-        let axes: &[usize] = match tip {
-            TipColumns::PlanarYz => &[1, 2],
-            TipColumns::Spatial => &[0, 1, 2],
-        };
         let mut data = Vec::with_capacity(t.len() * names.len());
         for i in 0..t.len() {
-            data.push(t.t[i]);
-            data.extend_from_slice(t.q_at(i));
-            data.extend_from_slice(t.q_ref_at(i));
-            data.extend_from_slice(t.v_at(i));
-            data.extend_from_slice(t.v_ref_at(i));
-            data.extend((0..n).map(|j| t.error(i, j)));
-            data.extend((0..n).map(|j| t.velocity_error(i, j)));
-            data.extend_from_slice(t.tau_at(i));
-            data.extend(axes.iter().map(|&a| t.tip[i][a]));
-            data.extend(axes.iter().map(|&a| t.tip_ref[i][a]));
-            data.push(t.lyapunov[i]);
+            trajectory_row(t, tip, i, &mut data);
         }
         let matrix = PyArray1::from_vec(py, data).reshape([t.len(), names.len()])?;
         let kw = PyDict::new(py);

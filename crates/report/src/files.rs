@@ -71,6 +71,27 @@ pub fn trajectory_header(n: usize, tip: TipColumns) -> String {
     cols.join(",")
 }
 
+/// Appends sample `i` of `traj` to `row` in the columns of [`trajectory_header`]: `t`, `q`, `q_d`, `q'`, `q_d'`,
+/// `e`, `e'`, `tau`, the tip and its reference (`y, z` or `x, y, z` by `tip`), `V`.
+pub fn trajectory_row(traj: &Trajectory, tip: TipColumns, i: usize, row: &mut Vec<f64>) {
+    let n = traj.n;
+    let axes: &[usize] = match tip {
+        TipColumns::PlanarYz => &[1, 2],
+        TipColumns::Spatial => &[0, 1, 2],
+    };
+    row.push(traj.t[i]);
+    row.extend_from_slice(traj.q_at(i));
+    row.extend_from_slice(traj.q_ref_at(i));
+    row.extend_from_slice(traj.v_at(i));
+    row.extend_from_slice(traj.v_ref_at(i));
+    row.extend((0..n).map(|j| traj.error(i, j)));
+    row.extend((0..n).map(|j| traj.velocity_error(i, j)));
+    row.extend_from_slice(traj.tau_at(i));
+    row.extend(axes.iter().map(|&a| traj.tip[i][a]));
+    row.extend(axes.iter().map(|&a| traj.tip_ref[i][a]));
+    row.push(traj.lyapunov[i]);
+}
+
 /// `trajectory.csv` as text (header and one row per sample).
 ///
 /// # Errors
@@ -85,23 +106,10 @@ pub fn trajectory_csv(
     let mut s = String::with_capacity(traj.len() * (20 * (7 * n + 7)) + 256);
     s.push_str(&trajectory_header(n, tip));
     s.push('\n');
-    let axes: &[usize] = match tip {
-        TipColumns::PlanarYz => &[1, 2],
-        TipColumns::Spatial => &[0, 1, 2],
-    };
+    let mut row: Vec<f64> = Vec::with_capacity(7 * n + 8);
     for i in 0..traj.len() {
-        let mut row: Vec<f64> = Vec::with_capacity(7 * n + 8);
-        row.push(traj.t[i]);
-        row.extend_from_slice(traj.q_at(i));
-        row.extend_from_slice(traj.q_ref_at(i));
-        row.extend_from_slice(traj.v_at(i));
-        row.extend_from_slice(traj.v_ref_at(i));
-        row.extend((0..n).map(|j| traj.error(i, j)));
-        row.extend((0..n).map(|j| traj.velocity_error(i, j)));
-        row.extend_from_slice(traj.tau_at(i));
-        row.extend(axes.iter().map(|&a| traj.tip[i][a]));
-        row.extend(axes.iter().map(|&a| traj.tip_ref[i][a]));
-        row.push(traj.lyapunov[i]);
+        row.clear();
+        trajectory_row(traj, tip, i, &mut row);
         if let Some(bad) = row.iter().position(|x| !x.is_finite()) {
             return Err(ReportError::NonFinite {
                 path: path.to_path_buf(),

@@ -356,21 +356,8 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         sc.controller.kp.scale(s);
         sc.controller.kd.scale(s);
     }
-    let d = Knobs::default();
-    let knobs = Knobs {
-        alpha: args.alpha.unwrap_or(d.alpha),
-        theta: args.theta.unwrap_or(d.theta),
-        mu: args.mu.unwrap_or(d.mu),
-        c: args.c.unwrap_or(d.c),
-    };
-    let valid = knobs.alpha > 0.0
-        && knobs.theta > 0.0
-        && knobs.theta < 1.0
-        && knobs.mu > 0.0
-        && knobs.c > 0.0;
-    if !valid {
-        bail!("knobs out of range: need alpha > 0, 0 < theta < 1, mu > 0, c > 0 (got {knobs:?})");
-    }
+    let knobs =
+        Knobs::checked(args.alpha, args.theta, args.mu, args.c).map_err(|e| anyhow::anyhow!(e))?;
     let opts = CertifyOptions {
         knobs,
         optimize: args.optimize,
