@@ -27,9 +27,16 @@ fn main() -> ExitCode {
     match commands::dispatch(cli) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err}");
+            eprintln!("error: {}", settings::name_flags(&err.to_string()));
+            // Error types that show their source in their own message would repeat it as a cause: print each
+            // sentence once.
+            let mut said = err.to_string();
             for cause in err.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
+                let text = cause.to_string();
+                if !said.contains(&text) {
+                    eprintln!("  caused by: {}", settings::name_flags(&text));
+                    said.push_str(&text);
+                }
             }
             ExitCode::from(1)
         }

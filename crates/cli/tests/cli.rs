@@ -244,15 +244,18 @@ fn bad_input_gets_a_clear_error_naming_the_culprit() {
         ),
         (
             vec!["run".into(), "--q0".into(), "1,2,3".into()],
-            &["initial.q", "expected 2 entries"],
+            &["`--q0` (scenario key `initial.q`)", "expected 2 entries"],
         ),
         (
             vec!["run".into(), "--t-end".into(), "-1".into()],
-            &["simulation.t_end"],
+            &["`--t-end` (scenario key `simulation.t_end`)"],
         ),
         (
             vec!["run".into(), "--integrator".into(), "euler".into()],
-            &["simulation.integrator", "euler"],
+            &[
+                "`--integrator` (scenario key `simulation.integrator`)",
+                "euler",
+            ],
         ),
         (
             vec!["compare".into(), "--controllers".into(), "pd,foo".into()],
@@ -268,10 +271,78 @@ fn bad_input_gets_a_clear_error_naming_the_culprit() {
             assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
         }
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+        // No sentence is said twice (a cause already inside the message above it is not repeated).
+        let sentences: Vec<&str> = err
+            .lines()
+            .map(|l| l.trim_start().trim_start_matches("caused by: "))
+            .filter(|l| l.len() > 10)
+            .collect();
+        for (i, a) in sentences.iter().enumerate() {
+            for b in &sentences[..i] {
+                assert!(!b.contains(a), "{args:?} repeats `{a}`: {err}");
+            }
+        }
     }
+    // `--out` naming a file: said once, as what it is.
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let o = armctl(&["run", "--out", file.to_str().unwrap()], &dir);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("is a file: the output must be a folder"),
+        "{err}"
+    );
+    assert!(!err.contains("caused by"), "{err}");
     assert!(
         !dir.join("out").exists(),
         "failed runs must not write results"
+    );
+}
+
+#[test]
+fn terminal_reports_fit_in_100_columns() {
+    let dir = temp_dir("width");
+    let panda = format!(
+        "{}/../../scenarios/panda-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    for args in [
+        vec!["run", "--out", "o1"],
+        vec!["certify", "--out", "o2"],
+        vec!["certify", &panda, "--out", "o3"],
+        vec!["run", &panda, "--out", "o4", "--t-end", "0.5"],
+        vec!["tune", &panda],
+        vec!["check-model", "--samples", "50", "--control-rate", "1000"],
+    ] {
+        let o = armctl(&args, &dir);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(!text.is_empty(), "{args:?}: {}", stderr(&o));
+        for line in text.lines() {
+            assert!(
+                line.chars().count() <= 100,
+                "{args:?}: {} columns: {line}",
+                line.chars().count()
+            );
+        }
+    }
+    // A full gain matrix is printed row by row.
+    let o = armctl(
+        &[
+            "run",
+            "--kp",
+            "800,10;10,600",
+            "--out",
+            "o5",
+            "--t-end",
+            "0.2",
+        ],
+        &dir,
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("Kp = [800  10]\n                 [ 10 600]"),
+        "{text}"
     );
 }
 

@@ -243,6 +243,24 @@ pub fn lock_folder(dir: &Path) -> Result<FolderLock, ReportError> {
         let path = path.to_path_buf();
         move |source| ReportError::Io { path, source }
     };
+    if let Some(what) = std::fs::metadata(dir)
+        .ok()
+        .filter(|m| !m.is_dir())
+        .map(|m| {
+            if m.is_file() {
+                "is a file"
+            } else {
+                "exists and is not a folder"
+            }
+        })
+    {
+        return Err(ReportError::Refused {
+            path: dir.to_path_buf(),
+            message: format!(
+                "{what}: the output must be a folder (give a new or an existing folder's path)"
+            ),
+        });
+    }
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let path = dir.join(LOCK_FILE);
     if symlink(&path) {

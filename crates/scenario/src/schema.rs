@@ -472,8 +472,15 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError::Parse`] with the key, line and column of the first problem.
     pub fn from_toml(text: &str, source: &str) -> Result<Self, ScenarioError> {
-        let sc: Self =
-            toml::from_str(text).map_err(|e| ScenarioError::Parse(format!("{source}: {e}")))?;
+        let sc: Self = toml::from_str(text).map_err(|e| {
+            let message = locate_in_tagged_table(text, &e, "reference", |t| {
+                ReferenceSection::deserialize(toml::Value::Table(t))
+                    .err()
+                    .map(|e| e.to_string())
+            })
+            .unwrap_or_else(|| e.to_string());
+            ScenarioError::Parse(format!("{source}: {message}"))
+        })?;
         check_name(&sc.name).map_err(|e| ScenarioError::Parse(format!("{source}: `name`: {e}")))?;
         Ok(sc)
     }
@@ -506,6 +513,72 @@ impl Scenario {
         sc.base_dir = src.dir;
         Ok(sc)
     }
+}
+
+/// serde reads a table selected by a `type` key (`[reference]`) whole before it knows the variant, so a bad key in
+/// it is reported at the table's header. This finds the key: each key of the table is deserialized alone with `type`
+/// (`probe` returns the error of such a one-key table, if any), and the first that reproduces the message is the
+/// culprit. Returns the message rendered at that key (its value for a bad value, its name for an unknown one), as
+/// `toml` renders positions; `None` when the error is not at the header of `table` or no key reproduces it.
+fn locate_in_tagged_table(
+    text: &str,
+    err: &toml::de::Error,
+    table: &str,
+    probe: impl Fn(toml::Table) -> Option<String>,
+) -> Option<String> {
+    let span = err.span()?;
+    let header = text.get(span.clone())?.trim();
+    if header != format!("[{table}]") {
+        return None;
+    }
+    let spans = toml::de::DeTable::parse(text).ok()?;
+    let spans = spans.get_ref().get(table)?.get_ref().as_table()?;
+    let values = text.parse::<toml::Table>().ok()?;
+    let values = values.get(table)?.as_table()?;
+    let tag = values.get("type");
+    for (key, value) in spans.iter() {
+        let key_name: &str = key.get_ref();
+        let mut alone = toml::Table::new();
+        if let Some(tag) = tag {
+            alone.insert("type".into(), tag.clone());
+        }
+        alone.insert(key_name.into(), values.get(key_name)?.clone());
+        let Some(message) = probe(alone) else {
+            continue;
+        };
+        if message.trim() == err.message().trim() {
+            let at = if message.starts_with("unknown field") {
+                key.span()
+            } else {
+                value.span()
+            };
+            return Some(render_at(text, at, err.message()));
+        }
+    }
+    None
+}
+
+/// `message` with the line of `text` that `span` starts in and a caret line under the span, in the layout of
+/// `toml`'s own errors.
+fn render_at(text: &str, span: std::ops::Range<usize>, message: &str) -> String {
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count();
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1);
+    let content = text
+        .split('\n')
+        .nth(line)
+        .unwrap_or("")
+        .trim_end_matches('\r');
+    let width = (span.end - span.start).clamp(1, content.len().saturating_sub(column).max(1));
+    let number = (line + 1).to_string();
+    let gutter = " ".repeat(number.len());
+    format!(
+        "TOML parse error at line {number}, column {}\n{gutter} |\n{number} | {content}\n{gutter} | {}{}\n{}\n",
+        column + 1,
+        " ".repeat(column),
+        "^".repeat(width),
+        message.trim_end()
+    )
 }
 
 /// Longest scenario or sweep name (it becomes a folder name).

@@ -125,3 +125,36 @@ fn the_sweep_fingerprint_covers_the_robot_file() {
     assert_ne!(before, fp(), "a changed URDF must change the fingerprint");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The line a TOML parse error points at (`line N, column C` of the message).
+fn error_position(text: &str) -> (usize, usize) {
+    let err = Scenario::from_toml(text, "t.toml").unwrap_err().to_string();
+    let at = err
+        .split("at line ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no position in {err}"));
+    let (line, rest) = at.split_once(", column ").unwrap();
+    let column: String = rest.chars().take_while(char::is_ascii_digit).collect();
+    (line.parse().unwrap(), column.parse().unwrap())
+}
+
+#[test]
+fn errors_in_the_type_selected_reference_table_point_at_the_key_not_the_header() {
+    let base = armctl_scenario::THESIS_TOML;
+    let line_of =
+        |text: &str, start: &str| 1 + text.lines().position(|l| l.starts_with(start)).unwrap();
+    for (from, to, column) in [
+        ("radius = 0.075", "radius = \"x\"", 10),
+        ("radius = 0.075", "radus = 0.075", 1),
+        ("type = \"circle\"", "type = \"circl\"", 8),
+        ("center = [0.2, 0.2]", "center = [0.2, 0.2, 0.1]", 10),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let text = base.replacen(from, to, 1);
+        let expected = (line_of(&text, to), column);
+        assert_eq!(error_position(&text), expected, "{to}");
+    }
+    // Errors elsewhere keep toml's own position.
+    let text = base.replacen("m2 = 5.0", "m2 = \"five\"", 1);
+    assert_eq!(error_position(&text), (line_of(&text, "m2 ="), 6));
+}

@@ -3,7 +3,7 @@
 use super::output::{announce_report, open_in_browser, write_report};
 use crate::args::CertifyArgs;
 use crate::settings;
-use crate::table::{num, Table};
+use crate::table::{num, paragraph, Table};
 use anyhow::{bail, Context, Result};
 use armctl_analysis::certificate::{Knobs, Status};
 use armctl_analysis::certify::{certify_scenario, CertifyOptions, CertifyReport};
@@ -11,6 +11,7 @@ use armctl_analysis::evidence::Verdict;
 use armctl_report::files::write_json;
 use armctl_report::html::{CertificateView, Kind};
 use armctl_report::plots::{save_chart, Chart, TIME_CHART};
+use armctl_sim::format::sig_trimmed;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -32,7 +33,10 @@ pub fn render(r: &CertifyReport) -> String {
     let _ = writeln!(
         s,
         "knobs       alpha = {}, theta = {}, mu = {}, c = {}",
-        r.knobs.alpha, r.knobs.theta, r.knobs.mu, r.knobs.c
+        sig_trimmed(r.knobs.alpha, 6),
+        sig_trimmed(r.knobs.theta, 6),
+        sig_trimmed(r.knobs.mu, 6),
+        sig_trimmed(r.knobs.c, 6)
     );
     let _ = writeln!(
         s,
@@ -41,7 +45,7 @@ pub fn render(r: &CertifyReport) -> String {
         if r.vacuous { " (VACUOUS)" } else { "" }
     );
     for reason in r.reasons.iter().chain(&r.vacuous_reasons) {
-        let _ = writeln!(s, "  - {reason}");
+        s.push_str(&paragraph("  - ", "    ", reason));
     }
     render_inputs(r, &mut s);
     render_certificate(r, &mut s);
@@ -456,7 +460,7 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}", render(&report));
+        print!("{}", crate::table::fit_lines(&render(&report)));
         println!(
             "\nwrote certificate.json{} to {}/",
             if args.output.no_figures {

@@ -85,7 +85,7 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
         }
         print!("\n{}", t.render());
         if let Some(r) = &sampled {
-            print!("\n{}", render_sampled(r));
+            print!("\n{}", crate::table::fit_lines(&render_sampled(r)));
         }
     }
     Ok(if all_pass {

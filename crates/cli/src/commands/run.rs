@@ -3,7 +3,7 @@
 use crate::args::RunArgs;
 use crate::commands::output::{announce_report, open_in_browser, write_outputs, write_report};
 use crate::settings;
-use crate::table::{list, num, opt_time, Table};
+use crate::table::{list, num, opt_time, paragraph, Table};
 use anyhow::{Context, Result};
 use armctl_report::html::Kind;
 use armctl_report::run_folder::Staging;
@@ -13,29 +13,84 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+/// A gain matrix for the terminal: `diag(a, b, ...)` when it is diagonal, else one bracketed row per line (each
+/// entry to 4 significant digits, columns aligned), so that a 7 x 7 matrix does not become one wrapped line.
+fn gain_lines(rows: &[Vec<f64>]) -> Vec<String> {
+    let n = rows.len();
+    let diagonal = (0..n).all(|r| (0..rows[r].len()).all(|c| r == c || rows[r][c] == 0.0));
+    let text = |x: f64| armctl_sim::format::sig_trimmed(x, 4);
+    if diagonal {
+        let d: Vec<String> = (0..n)
+            .map(|k| text(rows[k].get(k).copied().unwrap_or(0.0)))
+            .collect();
+        return vec![format!("diag({})", d.join(", "))];
+    }
+    let cells: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| r.iter().map(|&x| text(x)).collect())
+        .collect();
+    let width = cells.iter().flatten().map(String::len).max().unwrap_or(1);
+    cells
+        .iter()
+        .map(|r| {
+            let r: Vec<String> = r.iter().map(|c| format!("{c:>width$}")).collect();
+            format!("[{}]", r.join(" "))
+        })
+        .collect()
+}
+
+/// The `gains` lines of the run summary.
+fn gains_text(kp: &[Vec<f64>], kd: &[Vec<f64>]) -> String {
+    let mut s = String::new();
+    for (k, (name, m)) in [("Kp", kp), ("Kd", kd)].into_iter().enumerate() {
+        for (r, line) in gain_lines(m).iter().enumerate() {
+            let head = if k == 0 && r == 0 { "gains" } else { "" };
+            let label = if r == 0 {
+                format!("{name} = ")
+            } else {
+                " ".repeat(name.len() + 3)
+            };
+            s.push_str(&format!("{head:<12}{label}{line}\n"));
+        }
+    }
+    s
+}
+
 /// The terminal summary of one run.
 pub fn summary(out: &RunOutput, wall: f64) -> String {
     let m = &out.metrics;
     let i = &out.info;
     let mut s = String::new();
-    s.push_str(&format!("scenario    {}\n", i.scenario));
-    s.push_str(&format!("robot       {}\n", i.robot));
-    s.push_str(&format!("reference   {}\n", i.reference));
-    s.push_str(&format!("controller  {}: {}\n", i.controller, i.law));
-    s.push_str(&format!("gains       Kp = {:?}, Kd = {:?}\n", i.kp, i.kd));
+    let pad = " ".repeat(12);
+    let field = |s: &mut String, name: &str, text: &str| {
+        s.push_str(&paragraph(&format!("{name:<12}"), &pad, text));
+    };
+    field(&mut s, "scenario", &i.scenario);
+    field(&mut s, "robot", &i.robot);
+    field(&mut s, "reference", &i.reference);
+    field(
+        &mut s,
+        "controller",
+        &format!("{}: {}", i.controller, i.law),
+    );
+    s.push_str(&gains_text(&i.kp, &i.kd));
     for (k, e) in i.effects.iter().enumerate() {
-        let head = if k == 0 { "effects" } else { "" };
-        s.push_str(&format!("{head:<12}{e}\n"));
+        field(&mut s, if k == 0 { "effects" } else { "" }, e);
     }
-    s.push_str(&format!(
-        "solver      {}, {} control; {} steps ({} rejected), {} samples, {:.3} ms\n\n",
-        i.integrator,
-        i.control,
-        out.stats.ode.accepted,
-        out.stats.ode.rejected,
-        out.stats.samples,
-        wall * 1e3
-    ));
+    field(
+        &mut s,
+        "solver",
+        &format!(
+            "{}, {} control; {} steps ({} rejected), {} samples, {:.3} ms",
+            i.integrator,
+            i.control,
+            out.stats.ode.accepted,
+            out.stats.ode.rejected,
+            out.stats.samples,
+            wall * 1e3
+        ),
+    );
+    s.push('\n');
     let hold = format!("settling (then held >= {} s)", num(m.settling_hold_s));
     let mut t = Table::new(&["max_j |e_j| stays below", &hold, "last crossing"]);
     for h in SETTLING_THRESHOLDS {
@@ -121,7 +176,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         let text = std::fs::read_to_string(dir.join("metrics.json"))?;
         print!("{text}");
     } else if !args.output.quiet {
-        print!("{}", summary(&out, wall));
+        print!("{}", crate::table::fit_lines(&summary(&out, wall)));
         println!("\nwrote {} files to {}/", files.len(), dir.display());
     }
     if !args.output.quiet && !args.json {

@@ -102,7 +102,10 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}", render(&sc.name, &setup.info().controller, &report));
+        print!(
+            "{}",
+            crate::table::fit_lines(&render(&sc.name, &setup.info().controller, &report))
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -115,7 +118,7 @@ fn render(name: &str, law: &str, r: &TuneReport) -> String {
         "scenario {} ({}), alpha = {}: smallest uniform scale of the gains that certifies (docs/theory.md 11.1): {}\n",
         name,
         law,
-        r.alpha,
+        armctl_sim::format::sig_trimmed(r.alpha, 6),
         r.s_min.map_or("none".into(), num)
     ));
     if let (Some(target), Some(st)) = (r.target_r1, r.s_for_target_r1) {

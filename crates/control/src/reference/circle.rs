@@ -224,12 +224,15 @@ impl Reference<2> for PlanarCircle {
 
     fn describe(&self) -> String {
         format!(
-            "Cartesian circle: centre {} m, radius {} m, {} turns/s, phase {} rad, {:?}",
+            "Cartesian circle: centre {} m, radius {} m, {} turns/s, phase {} rad, {}",
             fmt_vec(&self.params.center),
             self.params.radius,
             self.params.frequency_hz,
             self.params.phase,
-            self.params.branch
+            match self.params.branch {
+                ElbowBranch::ElbowDown => "elbow-down",
+                ElbowBranch::ElbowUp => "elbow-up",
+            }
         )
     }
 
