@@ -254,6 +254,10 @@ fn shards_merge_into_exactly_the_unsharded_table() {
     let o = armctl(&["sweep", "merge", "o1", "s2", "s3", "--out", "m4"], &dir);
     assert!(!o.status.success());
     assert!(text(&o).contains("another sweep"), "{}", text(&o));
+    // A failed merge leaves no output folder behind.
+    for out in ["m2", "m3", "m4"] {
+        assert!(!dir.join(out).exists(), "the failed merge left `{out}`");
+    }
 }
 
 #[test]
@@ -331,7 +335,11 @@ fn a_killed_sweep_resumes_without_losing_or_duplicating_runs() {
     );
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(read(&dir.join("k/results.csv")), reference);
-    // Resuming a complete sweep runs nothing and changes nothing.
+    // A complete sweep keeps its runs in results.csv only: the journals are gone.
+    for d in ["ref", "k"] {
+        assert!(!dir.join(d).join("chunks").exists(), "{d}/chunks stayed behind");
+    }
+    // Resuming a complete sweep runs nothing and changes nothing (the runs are read back from results.csv).
     let o = armctl(
         &[
             "sweep",
@@ -370,7 +378,22 @@ fn only_reruns_one_run_and_reproduces_its_row() {
     let out = text(&o);
     assert!(out.contains("controller.gain_scale = 1"), "{out}");
     assert!(out.contains("reproduced exactly"), "{out}");
-    assert!(dir.join("s/run-7/trajectory.csv").exists());
+    // The full outputs of `armctl run`: the same file list, report included.
+    let listing = |d: &Path| {
+        let mut names: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| !n.starts_with('.'))
+            .collect();
+        names.sort();
+        names
+    };
+    let o = armctl(&["run", "--out", "single", "--no-figures", "-q"], &dir);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(listing(&dir.join("s/run-7")), listing(&dir.join("single")));
+    assert!(dir.join("s/run-7/report.html").exists());
+    assert!(out.contains("report: s/run-7/report.html"), "{out}");
     let o = armctl(&["sweep", "small.toml", "--out", "s", "--only", "12"], &dir);
     assert!(!o.status.success());
     assert!(text(&o).contains("run 12 does not exist"), "{}", text(&o));

@@ -217,9 +217,30 @@ pub const LOCK_FILE: &str = ".armctl.lock";
 
 /// An output folder locked for one command; the lock is released when this is dropped (or the process ends, also
 /// by `kill -9`: the operating system drops advisory locks with the process).
+///
+/// A folder this lock created that holds nothing but the lock file when the lock is dropped (the command failed
+/// before writing anything) is removed again, so that a failed command leaves no empty folder behind.
 #[derive(Debug)]
 pub struct FolderLock {
-    _file: std::fs::File,
+    file: Option<std::fs::File>,
+    /// The folder, when this lock created it.
+    created: Option<std::path::PathBuf>,
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        drop(self.file.take());
+        let Some(dir) = self.created.take() else { return };
+        let only_lock = std::fs::read_dir(&dir).is_ok_and(|entries| {
+            entries
+                .flatten()
+                .all(|e| e.file_name() == std::ffi::OsStr::new(LOCK_FILE))
+        });
+        if only_lock {
+            let _ = std::fs::remove_file(dir.join(LOCK_FILE));
+            let _ = std::fs::remove_dir(&dir);
+        }
+    }
 }
 
 /// Creates `dir` if needed and takes its advisory lock, so that two armctl commands never write into one folder at
@@ -261,6 +282,7 @@ pub fn lock_folder(dir: &Path) -> Result<FolderLock, ReportError> {
             ),
         });
     }
+    let created = (!dir.exists()).then(|| dir.to_path_buf());
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let path = dir.join(LOCK_FILE);
     if symlink(&path) {
@@ -276,7 +298,10 @@ pub fn lock_folder(dir: &Path) -> Result<FolderLock, ReportError> {
         .open(&path)
         .map_err(io(&path))?;
     match file.try_lock() {
-        Ok(()) => Ok(FolderLock { _file: file }),
+        Ok(()) => Ok(FolderLock {
+            file: Some(file),
+            created,
+        }),
         Err(std::fs::TryLockError::WouldBlock) => Err(ReportError::Refused {
             path: dir.to_path_buf(),
             message: format!(

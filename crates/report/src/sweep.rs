@@ -5,7 +5,9 @@
 //! * `chunks/part-K-of-N-<pid>-<time>.csv`: one journal per invocation; a header line, then one complete line per
 //!   finished run, appended with one `write` each (so a killed process leaves at most a torn last line, which
 //!   every reader ignores) and flushed to disk about once a second;
-//! * `results.csv`: every run of the shard exactly once, sorted by `run_id`, written atomically at the end.
+//! * `results.csv`: every run of the shard exactly once, sorted by `run_id`, written atomically at the end. Once
+//!   it holds every run of the shard, the journals are removed ([`remove_journals`]): a resumed sweep reads the
+//!   finished runs back from `results.csv` itself.
 //!
 //! Reading journals and merging shards goes through [`assemble`], which sorts in passes over buckets of
 //! [`BUCKET`] run ids, so memory stays bounded by one bucket however many runs a sweep holds.
@@ -208,13 +210,30 @@ fn each_row(
     Ok(())
 }
 
-/// Which runs are already in the journals of `dir`: a bit per run id below `total`.
+/// Removes the journals of `dir` and its `chunks` folder, once `results.csv` holds every run they held.
 ///
 /// # Errors
-/// [`ReportError`] when a journal cannot be read, belongs to another sweep, or holds an id outside the sweep.
-pub fn done_runs(dir: &Path, table: &SweepTable, total: u64) -> Result<Vec<u64>, ReportError> {
-    let mut bits = vec![0u64; total.div_ceil(64) as usize];
+/// [`ReportError::Io`] naming the file that cannot be removed.
+pub fn remove_journals(dir: &Path) -> Result<(), ReportError> {
     for j in journals(dir)? {
+        std::fs::remove_file(&j).map_err(io_err(&j))?;
+    }
+    let chunks = chunks_dir(dir);
+    if chunks.exists() {
+        // Only an empty folder goes (anything else a user put there stays).
+        let _ = std::fs::remove_dir(&chunks);
+    }
+    Ok(())
+}
+
+/// Which runs are already in `sources` (journals, and the results table of a sweep being resumed): a bit per run id
+/// below `total`.
+///
+/// # Errors
+/// [`ReportError`] when a file cannot be read, belongs to another sweep, or holds an id outside the sweep.
+pub fn done_runs(sources: &[PathBuf], table: &SweepTable, total: u64) -> Result<Vec<u64>, ReportError> {
+    let mut bits = vec![0u64; total.div_ceil(64) as usize];
+    for j in sources.iter().cloned() {
         each_row(&j, table, |id, _| {
             if id >= total {
                 return Err(bad(

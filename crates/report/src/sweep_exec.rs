@@ -4,7 +4,7 @@
 //! call [`execute`]; the caller holds the folder's lock ([`crate::run_folder::lock_folder`]).
 
 use crate::files::write_json;
-use crate::sweep::{assemble, done_runs, is_done, journals, Duplicates, Journal};
+use crate::sweep::{assemble, done_runs, is_done, journals, remove_journals, Duplicates, Journal};
 use crate::sweep_folder::{
     manifest_runs, notable_runs, sweep_data, sweep_figures, write_sweep_report, Manifest, Summary,
 };
@@ -144,7 +144,15 @@ pub fn execute(
     // The folder: new, or the same sweep and shard when resuming.
     let mut manifest = Manifest::of(sweep, file, shard);
     let existing = journals(dir)?;
-    match Manifest::read(dir)? {
+    let results = dir.join("results.csv");
+    let previous = Manifest::read(dir)?;
+    // The runs already done: the journals, and the results table of this sweep when it is resumed (a finished
+    // sweep keeps its runs there only; see `remove_journals`).
+    let mut sources = existing.clone();
+    if previous.is_some() && results.exists() {
+        sources.push(results.clone());
+    }
+    match previous {
         Some(old) if old.fingerprint != manifest.fingerprint => {
             return Err(refused(
                 dir,
@@ -180,7 +188,7 @@ pub fn execute(
         _ => {}
     }
     write_json(&dir.join("sweep.json"), &manifest)?;
-    let done = done_runs(dir, &table, total)?;
+    let done = done_runs(&sources, &table, total)?;
     let todo: Vec<u64> = shard.ids(total).filter(|id| !is_done(&done, *id)).collect();
     let already = shard.len(total) - todo.len() as u64;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -231,8 +239,11 @@ pub fn execute(
     let written = written?;
     let wall = start.elapsed().as_secs_f64();
 
-    let results = dir.join("results.csv");
-    let sources = journals(dir)?;
+    let resumed_results = sources.contains(&results);
+    let mut sources = journals(dir)?;
+    if resumed_results {
+        sources.push(results.clone());
+    }
     let counts = assemble(
         &sources,
         &table,
@@ -273,6 +284,11 @@ pub fn execute(
         report = Some(p);
     }
     files.extend(parquet(&results, &table)?);
+    // `assemble` checked that results.csv holds every run of the shard: the journals are no longer needed (a kill
+    // between here and the manifest leaves some of them, which a resume reads as duplicates of results.csv).
+    if counts.rows == shard.len(total) {
+        remove_journals(dir)?;
+    }
     // Last: `sweep.json` says `complete` only once every other file of the folder is written, so a folder whose
     // manifest says complete is complete (a crash before this leaves it `running`, and resuming finishes it).
     write_json(&dir.join("sweep.json"), &manifest)?;

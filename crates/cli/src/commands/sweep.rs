@@ -2,12 +2,13 @@
 
 use crate::args::{BenchSweepArgs, SweepArgs, SweepCommand, SweepMergeArgs};
 use crate::commands::bench::cpu_name;
-use crate::commands::output::write_outputs;
+use crate::commands::output::{announce_report, open_in_browser, write_outputs, write_report};
 use crate::commands::run::summary;
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
 use armctl_report::sweep::{assemble, each_result, Duplicates};
 use armctl_report::sweep_exec::{execute, parquet, SweepOptions};
+use armctl_report::html::Kind;
 use armctl_report::sweep_folder::{
     manifest_runs, notable_runs, sweep_data, sweep_figures, write_sweep_report, Manifest, Summary,
 };
@@ -179,6 +180,14 @@ fn only(
         stage.path(),
         !args.output.no_figures,
     )?;
+    // The full outputs of `armctl run`, report included.
+    let title = format!("run {id} of {}", sweep.name);
+    let report = stage.final_path(&write_report(
+        Kind::Run,
+        &[(title.as_str(), &setup, &out_run)],
+        None,
+        stage.path(),
+    )?);
     let files = stage.commit()?;
     // The row this run has in the results table, to compare with the sweep's.
     let row = RunRecord {
@@ -221,6 +230,9 @@ fn only(
             None => {}
         }
         println!("\nwrote {} files to {}/", files.len(), dir.display());
+        announce_report(&report, args.output.open);
+    } else if args.output.open {
+        open_in_browser(&report);
     }
     Ok(ExitCode::SUCCESS)
 }
