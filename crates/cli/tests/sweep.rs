@@ -79,6 +79,17 @@ fn thesis_gains_sweep_writes_one_row_per_run_a_heatmap_and_rows_that_match_run()
     ] {
         assert!(dir.join("g").join(f).exists(), "{f}");
     }
+    // Every run is ok, but some never settle below 0.05 rad: the settling heatmap shows them as `never` (its own
+    // colour-bar entry), not as failed (hatched), and says so in its key.
+    let never = rows
+        .iter()
+        .filter(|r| r[header.iter().position(|h| *h == "settling_s_0.05").unwrap()] == "inf")
+        .count();
+    assert!(never > 0);
+    let report = read(&dir.join("g/report.html"));
+    assert!(report.contains("light grey (never): a run never got below the threshold"));
+    assert!(report.contains(">never</text>"));
+    assert!(!report.contains("hatched: a run"), "no run failed");
     // Row 0 is the thesis run with Kp, Kd scaled by 0.25: `armctl run` with those gains gives the same numbers.
     let o = armctl(
         &[
@@ -337,7 +348,10 @@ fn a_killed_sweep_resumes_without_losing_or_duplicating_runs() {
     assert_eq!(read(&dir.join("k/results.csv")), reference);
     // A complete sweep keeps its runs in results.csv only: the journals are gone.
     for d in ["ref", "k"] {
-        assert!(!dir.join(d).join("chunks").exists(), "{d}/chunks stayed behind");
+        assert!(
+            !dir.join(d).join("chunks").exists(),
+            "{d}/chunks stayed behind"
+        );
     }
     // Resuming a complete sweep runs nothing and changes nothing (the runs are read back from results.csv).
     let o = armctl(

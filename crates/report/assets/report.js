@@ -17,7 +17,7 @@
     var svg = document.getElementById(c.id);
     if (!svg || !c.series.length) return;
     var g = svg.dataset, l = +g.l, t = +g.t, pw = +g.pw, ph = +g.ph;
-    var x0 = +g.x0, x1 = +g.x1, y0 = +g.y0, y1 = +g.y1, log = g.log === 'true', xy = g.xy === 'true';
+    var x0 = +g.x0, x1 = +g.x1, y0 = +g.y0, y1 = +g.y1, log = g.log === 'true', logx = g.logx === 'true', xy = g.xy === 'true';
     var cursor = svg.querySelector('.cursor');
     function nearest(xs, x) {
       var lo = 0, hi = xs.length - 1;
@@ -30,6 +30,7 @@
       var sy = (ev.clientY - r.top) * (svg.viewBox.baseVal.height / r.height);
       if (sx < l || sx > l + pw || sy < t || sy > t + ph) { tip.style.display = 'none'; cursor.setAttribute('visibility', 'hidden'); return; }
       var x = x0 + (sx - l) / pw * (x1 - x0);
+      if (logx) x = Math.pow(10, x);
       var lines;
       if (xy) {
         var y = y0 + (t + ph - sy) / ph * (y1 - y0);

@@ -6,11 +6,16 @@
 //! [`sweep_report`] holds the sweep's summary, heatmaps (each cell names its runs), empirical CDFs and the runs to
 //! reproduce. The page exposes `window.armctlReport` (current frame, play state, figure count) for browser tests.
 
-use crate::plots::{compare_charts, run_charts, Chart, PALETTE};
-use crate::sweep_plots::{colormap, ecdf_chart, Heatmap};
+use crate::plots::{
+    compare_charts, plotted, run_charts, tick_text, ticks, Chart, Dash, Marker, PALETTE,
+};
+use crate::sweep_plots::{
+    colormap, ecdf_chart, Cell, Heatmap, FAILED_GREY, HATCH_GREY, NEVER_GREY,
+};
 use armctl_scenario::RunInfo;
 use armctl_sim::metrics::{rank_by_steady_rms, threshold_key, Metrics, SETTLING_THRESHOLDS};
 use armctl_sim::trajectory::Trajectory;
+use plotters::style::RGBColor;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 
@@ -109,35 +114,42 @@ fn fmt_num(v: f64) -> String {
     armctl_sim::format::sig_trimmed(v, 4)
 }
 
-/// "Nice" tick values covering `[lo, hi]`.
-fn ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
-    if log {
-        let (a, b) = (lo.floor() as i32, hi.ceil() as i32);
-        let step = ((b - a) / 6).max(1);
-        return (a..=b)
-            .step_by(step as usize)
-            .map(f64::from)
-            .filter(|e| *e >= lo - 1e-9 && *e <= hi + 1e-9)
-            .collect();
+/// Height of a legend row in the report's charts (px).
+const LEGEND_ROW: f64 = 15.0;
+
+/// A marker of the report's charts at `(x, y)` (px).
+fn marker_svg(m: Marker, x: f64, y: f64, color: &str) -> String {
+    let r = 3.5;
+    match m {
+        Marker::Circle => format!(r#"<circle cx="{x:.1}" cy="{y:.1}" r="{r}" fill="{color}"/>"#),
+        Marker::Square => format!(
+            r#"<rect x="{:.1}" y="{:.1}" width="{}" height="{}" fill="{color}"/>"#,
+            x - r,
+            y - r,
+            2.0 * r,
+            2.0 * r
+        ),
+        Marker::Triangle => format!(
+            r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="{color}"/>"#,
+            x,
+            y - 1.2 * r,
+            x + 1.1 * r,
+            y + 0.8 * r,
+            x - 1.1 * r,
+            y + 0.8 * r
+        ),
+        Marker::Diamond => format!(
+            r#"<polygon points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="{color}"/>"#,
+            x,
+            y - 1.3 * r,
+            x + 1.3 * r,
+            y,
+            x,
+            y + 1.3 * r,
+            x - 1.3 * r,
+            y
+        ),
     }
-    let span = hi - lo;
-    if span <= 0.0 || !span.is_finite() {
-        return vec![lo];
-    }
-    let raw = span / 5.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| span / s <= 6.0)
-        .unwrap_or(10.0 * mag);
-    let mut v = Vec::new();
-    let mut x = (lo / step).ceil() * step;
-    while x <= hi + 1e-9 * span {
-        v.push(if x.abs() < 1e-12 * span { 0.0 } else { x });
-        x += step;
-    }
-    v
 }
 
 /// An inline SVG chart with hover data: `(svg markup, hover JSON)`.
@@ -150,55 +162,15 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
     };
     let (l, r, t, b) = (70.0, 14.0, 30.0, 44.0);
     let (pw, ph) = (w - l - r, h - t - b);
-    let yv = |y: f64| if c.log_y { y.log10() } else { y };
-    let mut x0 = f64::INFINITY;
-    let mut x1 = f64::NEG_INFINITY;
-    let mut y0 = f64::INFINITY;
-    let mut y1 = f64::NEG_INFINITY;
-    for s in &c.series {
-        for (&x, &y) in s.x.iter().zip(&s.y) {
-            if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(yv(y));
-                y1 = y1.max(yv(y));
-            }
-        }
-    }
-    for (g, _) in &c.guides {
-        if g.is_finite() && (!c.log_y || *g > 0.0) {
-            y0 = y0.min(yv(*g));
-            y1 = y1.max(yv(*g));
-        }
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-    }
-    if x1 - x0 <= 0.0 {
-        x1 = x0 + 1.0;
-    }
-    if y1 - y0 <= 0.0 {
-        y0 -= 0.5;
-        y1 += 0.5;
-    }
-    if !c.log_y {
-        let pad = 0.05 * (y1 - y0);
-        y0 -= pad;
-        y1 += pad;
-    }
-    if c.equal_aspect {
-        let pad = 0.05 * (x1 - x0).max(y1 - y0);
-        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-        let half = 0.5 * (x1 - x0).max(y1 - y0) + pad;
-        (x0, x1, y0, y1) = (cx - half, cx + half, cy - half, cy + half);
-    }
+    let (lx, ly) = (c.log_x, c.log_y);
+    let f = c.frame((pw, ph), LEGEND_ROW, 6.2);
+    let ((x0, x1), (y0, y1)) = (f.x, f.y);
     let px = |x: f64| l + (x - x0) / (x1 - x0) * pw;
     let py = |y: f64| t + ph - (y - y0) / (y1 - y0) * ph;
     let mut s = String::new();
     let _ = write!(
         s,
-        r#"<svg class="chart" id="{id}" viewBox="0 0 {w} {h}" width="{w}" height="{h}" data-l="{l}" data-t="{t}" data-pw="{pw}" data-ph="{ph}" data-x0="{x0}" data-x1="{x1}" data-y0="{y0}" data-y1="{y1}" data-log="{}" data-xy="{}" role="img" aria-label="{}">"#,
-        c.log_y,
+        r#"<svg class="chart" id="{id}" viewBox="0 0 {w} {h}" width="{w}" height="{h}" data-l="{l}" data-t="{t}" data-pw="{pw}" data-ph="{ph}" data-x0="{x0}" data-x1="{x1}" data-y0="{y0}" data-y1="{y1}" data-log="{ly}" data-logx="{lx}" data-xy="{}" role="img" aria-label="{}">"#,
         c.equal_aspect,
         esc(&c.title)
     );
@@ -212,29 +184,25 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         w / 2.0,
         esc(&c.title)
     );
-    for xt in ticks(x0, x1, false) {
+    for xt in ticks(x0, x1, lx) {
         let x = px(xt);
         let _ = write!(
             s,
             r##"<line x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{:.1}" stroke="#eee"/><text x="{x:.1}" y="{:.1}" class="tx">{}</text>"##,
             t + ph,
             t + ph + 14.0,
-            fmt_num(xt)
+            tick_text(xt, lx, x1 - x0)
         );
     }
-    for yt in ticks(y0, y1, c.log_y) {
+    for yt in ticks(y0, y1, ly) {
         let y = py(yt);
-        let label = if c.log_y {
-            format!("1e{}", yt as i32)
-        } else {
-            fmt_num(yt)
-        };
         let _ = write!(
             s,
-            r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#eee"/><text x="{:.1}" y="{:.1}" class="ty">{label}</text>"##,
+            r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#eee"/><text x="{:.1}" y="{:.1}" class="ty">{}</text>"##,
             l + pw,
             l - 5.0,
-            y + 4.0
+            y + 4.0,
+            tick_text(yt, ly, y1 - y0)
         );
     }
     let _ = write!(
@@ -250,15 +218,21 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         s,
         r#"<clipPath id="{id}-clip"><rect x="{l}" y="{t}" width="{pw}" height="{ph}"/></clipPath><g clip-path="url(#{id}-clip)">"#
     );
-    for (g, _) in &c.guides {
-        if g.is_finite() && (!c.log_y || *g > 0.0) {
-            let y = py(yv(*g));
-            let _ = write!(
-                s,
-                r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#777" stroke-dasharray="3 4"/>"##,
-                l + pw
-            );
-        }
+    for y in c.guides.iter().filter_map(|g| plotted(g.0, ly)) {
+        let y = py(y);
+        let _ = write!(
+            s,
+            r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#6e6e6e" stroke-width="1.2" stroke-dasharray="3 4"/>"##,
+            l + pw
+        );
+    }
+    for x in c.vguides.iter().filter_map(|g| plotted(g.0, lx)) {
+        let x = px(x);
+        let _ = write!(
+            s,
+            r##"<line x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{:.1}" stroke="#6e6e6e" stroke-width="1.2" stroke-dasharray="10 4"/>"##,
+            t + ph
+        );
     }
     let mut hover = Vec::new();
     for se in &c.series {
@@ -269,51 +243,82 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
             let (x, y) = (se.x[i], se.y[i]);
             hx.push(jnum(x));
             hy.push(jnum(y));
-            if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
-                let _ = write!(pts, "{:.1},{:.1} ", px(x), py(yv(y)));
+            if let (Some(a), Some(b)) = (plotted(x, lx), plotted(y, ly)) {
+                let _ = write!(pts, "{:.1},{:.1} ", px(a), py(b));
             }
         }
         let color = hex(se.color);
-        let dash = if se.dashed {
-            r#" stroke-dasharray="6 4""#
-        } else {
-            ""
-        };
+        let dash = se.dash.pattern().map_or(String::new(), |(d, g)| {
+            format!(r#" stroke-dasharray="{d} {g}""#)
+        });
         let _ = write!(
             s,
             r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="1.6"{dash}/>"#,
             pts.trim_end()
         );
+        if let Some(m) = se.marker {
+            for i in se.marker_indices() {
+                if let (Some(a), Some(b)) = (plotted(se.x[i], lx), plotted(se.y[i], ly)) {
+                    s.push_str(&marker_svg(m, px(a), py(b), &color));
+                }
+            }
+        }
         hover.push((se.label.clone(), color, hx, hy));
     }
     s.push_str("</g>");
-    // Legend.
-    let mut ly = t + 12.0;
-    for se in &c.series {
+    // Legend, in the corner the frame chose (no data under it).
+    let (bl, _, _, bt) = f.legend_box((pw, ph));
+    let (lx0, mut ly) = (l + bl * pw, t + (1.0 - bt) * ph);
+    if !c.legend_labels().is_empty() {
         let _ = write!(
             s,
-            r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{}" stroke-width="2"/><text x="{:.1}" y="{:.1}" class="lg">{}</text>"#,
-            l + pw - 130.0,
-            l + pw - 110.0,
-            hex(se.color),
-            l + pw - 105.0,
-            ly + 4.0,
-            esc(&se.label)
+            r##"<rect class="legend" x="{lx0:.1}" y="{ly:.1}" width="{:.1}" height="{:.1}" fill="#fff" fill-opacity="0.85" stroke="#bbb"/>"##,
+            f.legend.0 * pw,
+            f.legend.1 * ph
         );
-        ly += 15.0;
     }
-    for (g, label) in &c.guides {
-        if g.is_finite() {
-            let _ = write!(
-                s,
-                r##"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="#777" stroke-dasharray="3 4"/><text x="{:.1}" y="{:.1}" class="lg">{}</text>"##,
-                l + pw - 130.0,
-                l + pw - 110.0,
-                l + pw - 105.0,
-                ly + 4.0,
-                esc(label)
-            );
-            ly += 15.0;
+    ly += 5.0 + LEGEND_ROW / 2.0;
+    let entry = |s: &mut String,
+                 ly: f64,
+                 stroke: &str,
+                 dash: Dash,
+                 marker: Option<Marker>,
+                 label: &str| {
+        let dash = dash.pattern().map_or(String::new(), |(d, g)| {
+            format!(r#" stroke-dasharray="{d} {g}""#)
+        });
+        let _ = write!(
+            s,
+            r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{stroke}" stroke-width="3"{dash}/>"#,
+            lx0 + 8.0,
+            lx0 + 32.0,
+        );
+        if let Some(m) = marker {
+            s.push_str(&marker_svg(m, lx0 + 20.0, ly, stroke));
+        }
+        let _ = write!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" class="lg">{}</text>"#,
+            lx0 + 38.0,
+            ly + 4.0,
+            esc(label)
+        );
+    };
+    for se in &c.series {
+        if !se.label.is_empty() {
+            entry(&mut s, ly, &hex(se.color), se.dash, se.marker, &se.label);
+            ly += LEGEND_ROW;
+        }
+    }
+    for (label, dash) in c
+        .guides
+        .iter()
+        .map(|g| (&g.1, Dash::Dotted))
+        .chain(c.vguides.iter().map(|g| (&g.1, Dash::LongDash)))
+    {
+        if !label.is_empty() {
+            entry(&mut s, ly, "#6e6e6e", dash, None, label);
+            ly += LEGEND_ROW;
         }
     }
     let _ = write!(
@@ -588,19 +593,25 @@ pub fn run_report(
             );
             for (k, r) in runs.iter().enumerate() {
                 let tr = r.trajectory;
-                ch = ch.line(
-                    r.label,
-                    tr.t.clone(),
-                    (0..tr.len()).map(|i| tr.error(i, j)).collect(),
-                    k,
-                    false,
-                );
+                ch = ch
+                    .line(
+                        r.label,
+                        tr.t.clone(),
+                        (0..tr.len()).map(|i| tr.error(i, j)).collect(),
+                        k,
+                        false,
+                    )
+                    .styled(Dash::cycle(k), Some(Marker::cycle(k)));
             }
             c.push((format!("compare_e{}", j + 1), ch, crate::plots::TIME_CHART));
         }
         c
     } else {
-        let mut c = run_charts(first.trajectory, planar);
+        let mut c = run_charts(
+            first.trajectory,
+            planar,
+            Some(first.metrics.steady.window_s[0]),
+        );
         if let (Some(cert), Some((_, norm, _))) =
             (cert, c.iter_mut().find(|(s, _, _)| s == "error_norm"))
         {
@@ -751,16 +762,23 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
         w / 2.0,
         esc(&h.title)
     );
+    let rgb = |c: RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+    let _ = write!(
+        s,
+        r#"<defs><pattern id="{id}-hatch" width="6" height="6" patternUnits="userSpaceOnUse" patternTransform="rotate(45)"><rect width="6" height="6" fill="{}"/><line x1="0" y1="0" x2="0" y2="6" stroke="{}" stroke-width="1.5"/></pattern></defs>"#,
+        rgb(FAILED_GREY),
+        rgb(HATCH_GREY)
+    );
     for (i, col) in h.values.iter().enumerate() {
         for (j, v) in col.iter().enumerate() {
             let x = l + i as f64 * cw;
             let y = t + ph - (j + 1) as f64 * chh;
-            let fill = match h.level(*v) {
-                Some(lv) => {
-                    let c = colormap(lv);
-                    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
-                }
-                None => "#c8c8c8".into(),
+            let rgb = |c: RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+            let fill = match (h.level(*v), v) {
+                (Some(lv), _) => rgb(colormap(lv)),
+                (None, Cell::Never) => rgb(NEVER_GREY),
+                (None, Cell::Failed) => format!("url(#{id}-hatch)"),
+                (None, _) => "#fff".into(),
             };
             let ids = hm
                 .runs
@@ -776,7 +794,12 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
             } else {
                 format!("{} to {} ({} runs)", ids[0], ids[ids.len() - 1], ids.len())
             };
-            let val = v.map_or("a run failed".to_string(), fmt_num);
+            let val = match v {
+                Cell::Value(x) => fmt_num(*x),
+                Cell::Never => "never (a run never got there)".into(),
+                Cell::Failed => "a run diverged or failed".into(),
+                Cell::Empty => "no run".into(),
+            };
             let first = ids.first().copied().unwrap_or(0);
             let _ = write!(
                 s,
@@ -839,7 +862,12 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
             c.2
         );
     }
-    let finite: Vec<f64> = h.values.iter().flatten().flatten().copied().collect();
+    let finite: Vec<f64> = h
+        .values
+        .iter()
+        .flatten()
+        .filter_map(|c| c.value())
+        .collect();
     let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if lo.is_finite() {
@@ -854,11 +882,35 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
             fmt_num(lo)
         );
     }
+    let has = |c: Cell| h.values.iter().flatten().any(|x| *x == c);
+    if has(Cell::Never) {
+        let _ = write!(
+            s,
+            r#"<rect x="{bx:.1}" y="{:.1}" width="16" height="12" fill="{}"/><text x="{:.1}" y="{:.1}" class="lg">never</text>"#,
+            t + ph + 8.0,
+            rgb(NEVER_GREY),
+            bx + 20.0,
+            t + ph + 18.0
+        );
+    }
+    let mut key = Vec::new();
+    if has(Cell::Failed) {
+        key.push("hatched: a run of the cell diverged or failed");
+    }
+    if has(Cell::Never) {
+        key.push("light grey (never): a run never got below the threshold");
+    }
+    if h.highlight.is_some() {
+        key.push("red outline: the worst run");
+    }
+    if h.log {
+        key.push("colour on a log scale");
+    }
     let _ = write!(
         s,
-        r#"<text x="{l}" y="{:.1}" class="lg">grey: no value (a run failed, or it never got there); red outline: the worst run{}</text>"#,
+        r#"<text x="{l}" y="{:.1}" class="lg">{}</text>"#,
         t + ph + 50.0,
-        if h.log { "; colour on a log scale" } else { "" }
+        key.join("; ")
     );
     s.push_str("</svg>");
     s

@@ -3,10 +3,10 @@
 //! [`save_chart`] draws one [`Chart`] (lines over a shared x axis, optional log-scale y, optional equal aspect);
 //! [`run_figures`] draws the standard set of a run; [`compare_figures`] overlays several runs.
 
-use crate::files::{temp_path, write_atomic};
+use crate::files::write_atomic;
 use crate::ReportError;
+use armctl_sim::metrics::SETTLING_THRESHOLDS;
 use armctl_sim::trajectory::Trajectory;
-use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -34,6 +34,65 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(90, 90, 90),
 ];
 
+/// The pattern of a line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Dash {
+    /// A solid line.
+    #[default]
+    Solid,
+    /// Dashes (references, desired paths).
+    Dashed,
+    /// Dots.
+    Dotted,
+    /// Long dashes.
+    LongDash,
+}
+
+impl Dash {
+    /// `(dash, gap)` lengths in pixels; `None` for a solid line.
+    pub fn pattern(self) -> Option<(u32, u32)> {
+        match self {
+            Dash::Solid => None,
+            Dash::Dashed => Some((8, 5)),
+            Dash::Dotted => Some((2, 4)),
+            Dash::LongDash => Some((16, 6)),
+        }
+    }
+
+    /// The `k`-th pattern of a cycle of four (for overlays whose curves may coincide).
+    pub fn cycle(k: usize) -> Self {
+        [Dash::Solid, Dash::Dashed, Dash::Dotted, Dash::LongDash][k % 4]
+    }
+}
+
+/// A marker shape drawn at a few points of a line, so that overlaid lines stay apart where they coincide.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Marker {
+    /// A circle.
+    Circle,
+    /// A triangle.
+    Triangle,
+    /// A square.
+    Square,
+    /// A diamond.
+    Diamond,
+}
+
+impl Marker {
+    /// The `k`-th shape of a cycle of four.
+    pub fn cycle(k: usize) -> Self {
+        [
+            Marker::Circle,
+            Marker::Triangle,
+            Marker::Square,
+            Marker::Diamond,
+        ][k % 4]
+    }
+}
+
+/// How many markers a line with markers carries.
+pub const MARKERS_PER_LINE: usize = 10;
+
 /// One line of a chart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
@@ -45,8 +104,27 @@ pub struct Series {
     pub y: Vec<f64>,
     /// Index into [`PALETTE`].
     pub color: usize,
-    /// Dashed (references) or solid.
-    pub dashed: bool,
+    /// Line pattern.
+    pub dash: Dash,
+    /// Markers at [`MARKERS_PER_LINE`] evenly spaced samples (shifted by the colour index, so that the markers
+    /// of coinciding lines do not cover each other).
+    pub marker: Option<Marker>,
+}
+
+impl Series {
+    /// The indices of the samples that carry a marker.
+    pub fn marker_indices(&self) -> Vec<usize> {
+        let n = self.x.len().min(self.y.len());
+        if self.marker.is_none() || n == 0 {
+            return Vec::new();
+        }
+        let step = (n / MARKERS_PER_LINE).max(1);
+        let shift = (self.color * step / 5) % step;
+        (0..MARKERS_PER_LINE)
+            .map(|k| shift + k * step)
+            .filter(|&i| i < n)
+            .collect()
+    }
 }
 
 /// A chart: several lines, labelled axes.
@@ -60,12 +138,17 @@ pub struct Chart {
     pub y_label: String,
     /// The lines.
     pub series: Vec<Series>,
-    /// Log-scale y axis (non-positive values are clipped to the smallest positive one).
+    /// Log-scale y axis (non-positive values are left out).
     pub log_y: bool,
+    /// Log-scale x axis (non-positive values are left out).
+    pub log_x: bool,
     /// Same scale on both axes (paths in a plane).
     pub equal_aspect: bool,
-    /// Optional horizontal guide lines `(value, label)` drawn dotted grey.
+    /// Horizontal guide lines `(value, label)` drawn dotted grey; an empty label keeps a guide out of the legend
+    /// (several thresholds under one legend entry).
     pub guides: Vec<(f64, String)>,
+    /// Vertical guide lines `(abscissa, label)` drawn dash-dotted grey (the start of a steady window).
+    pub vguides: Vec<(f64, String)>,
 }
 
 impl Chart {
@@ -77,12 +160,14 @@ impl Chart {
             y_label: y_label.into(),
             series: Vec::new(),
             log_y: false,
+            log_x: false,
             equal_aspect: false,
             guides: Vec::new(),
+            vguides: Vec::new(),
         }
     }
 
-    /// Adds a line.
+    /// Adds a line, dashed or solid.
     pub fn line(
         mut self,
         label: &str,
@@ -96,74 +181,275 @@ impl Chart {
             x,
             y,
             color,
-            dashed,
+            dash: if dashed { Dash::Dashed } else { Dash::Solid },
+            marker: None,
         });
         self
     }
+
+    /// Gives the last line added this pattern and marker.
+    pub fn styled(mut self, dash: Dash, marker: Option<Marker>) -> Self {
+        if let Some(s) = self.series.last_mut() {
+            s.dash = dash;
+            s.marker = marker;
+        }
+        self
+    }
+
+    /// The legend's entries, in order: the lines, then the labelled horizontal and vertical guides.
+    pub fn legend_labels(&self) -> Vec<&str> {
+        self.series
+            .iter()
+            .map(|s| s.label.as_str())
+            .chain(self.guides.iter().map(|g| g.1.as_str()))
+            .chain(self.vguides.iter().map(|g| g.1.as_str()))
+            .filter(|l| !l.is_empty())
+            .collect()
+    }
+
+    /// The axes' ranges in plotted units and the legend's place, for a plot area of `plot` pixels whose legend
+    /// rows are `row` pixels high and whose characters are about `char_w` pixels wide (see [`Frame`]).
+    pub fn frame(&self, plot: (f64, f64), row: f64, char_w: f64) -> Frame {
+        frame(self, plot, row, char_w)
+    }
 }
 
-fn ranges(chart: &Chart) -> ((f64, f64), (f64, f64)) {
-    let mut xr = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut yr = (f64::INFINITY, f64::NEG_INFINITY);
-    for s in &chart.series {
-        for (&x, &y) in s.x.iter().zip(&s.y) {
-            if x.is_finite() && y.is_finite() && (!chart.log_y || y > 0.0) {
-                xr = (xr.0.min(x), xr.1.max(x));
-                yr = (yr.0.min(y), yr.1.max(y));
-            }
+/// A value in plotted units: `log10 v` on a log axis (`None` for a value a log axis cannot show), `v` otherwise.
+pub fn plotted(v: f64, log: bool) -> Option<f64> {
+    if !v.is_finite() || (log && v <= 0.0) {
+        None
+    } else if log {
+        Some(v.log10())
+    } else {
+        Some(v)
+    }
+}
+
+/// A corner of the plot area.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Corner {
+    /// Top right.
+    UpperRight,
+    /// Top left.
+    UpperLeft,
+    /// Bottom right.
+    LowerRight,
+    /// Bottom left.
+    LowerLeft,
+}
+
+/// Where a chart's data and legend go: the axes' ranges in plotted units (`log10` of the values on a log axis),
+/// and the corner of the legend box, whose size is `legend` (fractions of the plot area's width and height).
+/// The corner is one with no plotted sample under the box; when every corner has data, the y range is extended
+/// upwards so that the box sits above the data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// x range (plotted units).
+    pub x: (f64, f64),
+    /// y range (plotted units).
+    pub y: (f64, f64),
+    /// The legend's corner.
+    pub corner: Corner,
+    /// The legend box's width and height as fractions of the plot area.
+    pub legend: (f64, f64),
+}
+
+/// Gap between the legend box and the plot area's edge (pixels).
+pub const LEGEND_INSET: f64 = 6.0;
+
+impl Frame {
+    /// The legend box in plot-area fractions `(left, bottom, right, top)`, 0..1 from the bottom left corner.
+    pub fn legend_box(&self, plot: (f64, f64)) -> (f64, f64, f64, f64) {
+        let (w, h) = self.legend;
+        let (mx, my) = (LEGEND_INSET / plot.0, LEGEND_INSET / plot.1);
+        match self.corner {
+            Corner::UpperRight => (1.0 - mx - w, 1.0 - my - h, 1.0 - mx, 1.0 - my),
+            Corner::UpperLeft => (mx, 1.0 - my - h, mx + w, 1.0 - my),
+            Corner::LowerRight => (1.0 - mx - w, my, 1.0 - mx, my + h),
+            Corner::LowerLeft => (mx, my, mx + w, my + h),
         }
     }
-    for (g, _) in &chart.guides {
-        if g.is_finite() && (!chart.log_y || *g > 0.0) {
-            yr = (yr.0.min(*g), yr.1.max(*g));
-        }
+
+    /// A point in plotted units as plot-area fractions.
+    pub fn unit(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            (x - self.x.0) / (self.x.1 - self.x.0),
+            (y - self.y.0) / (self.y.1 - self.y.0),
+        )
+    }
+}
+
+fn frame(chart: &Chart, plot: (f64, f64), row: f64, char_w: f64) -> Frame {
+    let (lx, ly) = (chart.log_x, chart.log_y);
+    let points = || {
+        chart.series.iter().flat_map(move |s| {
+            s.x.iter()
+                .zip(&s.y)
+                .filter_map(move |(&x, &y)| Some((plotted(x, lx)?, plotted(y, ly)?)))
+        })
+    };
+    let mut xr = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut yr = (f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in points() {
+        xr = (xr.0.min(x), xr.1.max(x));
+        yr = (yr.0.min(y), yr.1.max(y));
+    }
+    for y in chart.guides.iter().filter_map(|g| plotted(g.0, ly)) {
+        yr = (yr.0.min(y), yr.1.max(y));
+    }
+    for x in chart.vguides.iter().filter_map(|g| plotted(g.0, lx)) {
+        xr = (xr.0.min(x), xr.1.max(x));
     }
     if !xr.0.is_finite() {
         xr = (0.0, 1.0);
     }
     if !yr.0.is_finite() {
-        yr = if chart.log_y {
-            (1e-3, 1.0)
-        } else {
-            (-1.0, 1.0)
-        };
+        yr = if ly { (-3.0, 0.0) } else { (-1.0, 1.0) };
     }
     let widen = |(a, b): (f64, f64), log: bool| -> (f64, f64) {
         if log {
-            let (a, b) = if b <= a * 1.0001 {
-                (a / 2.0, b * 2.0)
+            let (a, b) = if b - a < 0.1 {
+                (a - 0.3, b + 0.3)
             } else {
                 (a, b)
             };
-            (a / 1.5, b * 1.5)
+            let pad = 0.04 * (b - a);
+            (a - pad, b + pad)
         } else {
             let span = if b > a { b - a } else { a.abs().max(1e-9) };
             (a - 0.05 * span, b + 0.05 * span)
         }
     };
-    let mut x = if chart.equal_aspect {
-        widen(xr, false)
-    } else {
+    let mut x = if chart.equal_aspect || lx {
+        widen(xr, lx)
+    } else if xr.1 > xr.0 {
         xr
+    } else {
+        (xr.0 - 0.5, xr.0 + 0.5)
     };
-    let mut y = widen(yr, chart.log_y);
+    let mut y = widen(yr, ly);
     if chart.equal_aspect {
         let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
         let half = (x.1 - x.0).max(y.1 - y.0) / 2.0;
         x = (cx - half, cx + half);
         y = (cy - half, cy + half);
     }
-    (x, y)
+    let labels = chart.legend_labels();
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f64;
+    let legend = if labels.is_empty() {
+        (0.0, 0.0)
+    } else {
+        (
+            ((chars * char_w + 44.0) / plot.0).min(0.9),
+            ((labels.len() as f64 * row + 10.0) / plot.1).min(0.9),
+        )
+    };
+    let mut f = Frame {
+        x,
+        y,
+        corner: Corner::UpperRight,
+        legend,
+    };
+    if labels.is_empty() {
+        return f;
+    }
+    let clear = |f: &Frame| {
+        let (l, b, r, t) = f.legend_box(plot);
+        !points().any(|(px, py)| {
+            let (u, v) = f.unit(px, py);
+            u >= l && u <= r && v >= b && v <= t
+        })
+    };
+    for corner in [
+        Corner::UpperRight,
+        Corner::UpperLeft,
+        Corner::LowerRight,
+        Corner::LowerLeft,
+    ] {
+        f.corner = corner;
+        if clear(&f) {
+            return f;
+        }
+    }
+    // Every corner has data: make room above it (the data keep the lower part of the plot).
+    f.corner = Corner::UpperRight;
+    let room = 1.0 - legend.1 - 2.0 * LEGEND_INSET / plot.1;
+    let span = (f.y.1 - f.y.0) / room.max(0.2);
+    f.y.1 = f.y.0 + span;
+    if chart.equal_aspect {
+        let grow = span - (f.x.1 - f.x.0);
+        f.x = (f.x.0 - grow / 2.0, f.x.1 + grow / 2.0);
+    }
+    f
 }
 
-/// Axis tick text: `1e-5` style on log axes, up to 6 significant digits (and a clean `0`) on linear ones.
-fn tick_label(v: f64, log: bool, span: f64) -> String {
+/// Tick positions (plotted units) for the range `lo..hi`: round steps on a linear axis; decades on a log axis,
+/// with 2x and 5x in between when the range spans less than two decades (so that such an axis still has labels).
+pub fn ticks(lo: f64, hi: f64, log: bool) -> Vec<f64> {
     if log {
-        let e = v.log10().round();
-        if (v / 10f64.powf(e) - 1.0).abs() < 1e-6 {
-            return format!("1e{}", e as i32);
+        let (a, b) = (lo.floor() as i32, hi.ceil() as i32);
+        let in_range = |e: &f64| *e >= lo - 1e-9 && *e <= hi + 1e-9;
+        if hi - lo < 0.8 {
+            // Less than a decade: round steps of the values themselves.
+            return ticks(10f64.powf(lo), 10f64.powf(hi), false)
+                .into_iter()
+                .filter(|v| *v > 0.0)
+                .map(f64::log10)
+                .filter(in_range)
+                .collect();
         }
-        return format!("{v:.1e}");
+        if hi - lo < 2.0 {
+            let mut v = Vec::new();
+            for d in a..=b {
+                for m in [1.0f64, 2.0, 5.0] {
+                    v.push(f64::from(d) + m.log10());
+                }
+            }
+            return v.into_iter().filter(in_range).collect();
+        }
+        let step = ((b - a) / 6).max(1);
+        return (a..=b)
+            .step_by(step as usize)
+            .map(f64::from)
+            .filter(in_range)
+            .collect();
+    }
+    let span = hi - lo;
+    if span <= 0.0 || !span.is_finite() {
+        return vec![lo];
+    }
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 6.0)
+        .unwrap_or(10.0 * mag);
+    let mut v = Vec::new();
+    let mut x = (lo / step).ceil() * step;
+    while x <= hi + 1e-9 * span {
+        v.push(if x.abs() < 1e-12 * span { 0.0 } else { x });
+        x += step;
+    }
+    v
+}
+
+/// The text of a tick at `v` (plotted units): `1e-3`, `2e-3` on a log axis, up to 6 significant digits (and a
+/// clean `0`) on a linear one whose range spans `span`.
+pub fn tick_text(v: f64, log: bool, span: f64) -> String {
+    if log {
+        let x = 10f64.powf(v);
+        let e = v.floor();
+        let m = x / 10f64.powf(e);
+        let (m, e) = if m >= 9.995 { (1.0, e + 1.0) } else { (m, e) };
+        let mantissa = armctl_sim::format::sig_trimmed(m, 3);
+        return if (-3.0..=3.0).contains(&e) {
+            armctl_sim::format::sig_trimmed(x, 3)
+        } else if mantissa == "1" {
+            format!("1e{}", e as i32)
+        } else {
+            format!("{mantissa}e{}", e as i32)
+        };
     }
     if v.abs() <= 1e-9 * span.abs().max(f64::MIN_POSITIVE) {
         return "0".into();
@@ -175,109 +461,308 @@ fn tick_label(v: f64, log: bool, span: f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
-fn draw_on<DB, Y>(
+impl Marker {
+    /// The shape's outline around `c`, `size` pixels from the centre to the edge.
+    fn outline(self, c: (i32, i32), size: i32) -> Vec<(i32, i32)> {
+        let r = f64::from(size);
+        let at = |x: f64, y: f64| (c.0 + x.round() as i32, c.1 + y.round() as i32);
+        match self {
+            Marker::Circle => (0..12)
+                .map(|k| {
+                    let a = f64::from(k) * std::f64::consts::TAU / 12.0;
+                    at(r * a.cos(), r * a.sin())
+                })
+                .collect(),
+            Marker::Triangle => vec![
+                at(0.0, -1.2 * r),
+                at(1.1 * r, 0.8 * r),
+                at(-1.1 * r, 0.8 * r),
+            ],
+            Marker::Square => vec![at(-r, -r), at(r, -r), at(r, r), at(-r, r)],
+            Marker::Diamond => vec![
+                at(0.0, -1.3 * r),
+                at(1.3 * r, 0.0),
+                at(0.0, 1.3 * r),
+                at(-1.3 * r, 0.0),
+            ],
+        }
+    }
+}
+
+/// A legend swatch's four segments and its marker's outline.
+type Swatch = ([PathElement<(i32, i32)>; 4], Vec<(i32, i32)>);
+
+/// The parts of a legend swatch: four segments of a 24 px line in the pattern `dash` (always four, so that the
+/// composed element has one type), 3 px thick so that its colour reads, and the outline of the series' marker in
+/// its middle (empty without one). Coordinates are relative to the swatch's anchor.
+fn swatch(style: ShapeStyle, dash: Dash, marker: Option<Marker>, k: f64, size: i32) -> Swatch {
+    let len = (24.0 * k) as i32;
+    let thick = style.stroke_width((3.0 * k).round() as u32);
+    let (d, g) = dash.pattern().map_or((len, 0), |(d, g)| {
+        ((f64::from(d) * k) as i32, (f64::from(g) * k) as i32)
+    });
+    let seg = |i: i32| {
+        let a = (i * (d + g)).min(len);
+        let b = if dash == Dash::Solid {
+            len
+        } else {
+            (a + d).min(len)
+        };
+        PathElement::new(vec![(a, 0), (b, 0)], thick)
+    };
+    let shape = marker.map_or(Vec::new(), |m| m.outline((len / 2, 0), size));
+    ([seg(0), seg(1), seg(2), seg(3)], shape)
+}
+
+/// The legend element of [`swatch`] at `at`.
+macro_rules! swatch_at {
+    ($at:expr, $style:expr, $dash:expr, $marker:expr, $k:expr, $size:expr) => {{
+        let ([a, b, c, d], shape) = swatch($style, $dash, $marker, $k, $size);
+        EmptyElement::at($at) + a + b + c + d + Polygon::new(shape, $style.filled())
+    }};
+}
+
+/// A linear plotters axis over `lo..hi` (plotted units) whose grid lines and labels are at `ticks` (see [`ticks`]),
+/// so that both renderers label the same values.
+struct Axis {
+    lo: f64,
+    hi: f64,
+    ticks: Vec<f64>,
+}
+
+impl Ranged for Axis {
+    type FormatOption = plotters::coord::ranged1d::DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        let f = (value - self.lo) / (self.hi - self.lo);
+        (f64::from(limit.0) + f * f64::from(limit.1 - limit.0)).round() as i32
+    }
+
+    fn key_points<Hint: plotters::coord::ranged1d::KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            Vec::new()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+/// The legend corner as plotters names it.
+fn label_position(c: Corner) -> SeriesLabelPosition {
+    match c {
+        Corner::UpperRight => SeriesLabelPosition::UpperRight,
+        Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+        Corner::LowerRight => SeriesLabelPosition::LowerRight,
+        Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
+    }
+}
+
+/// Pixel sizes of the PNG/SVG figures at scale 1 (the PNG is drawn at [`SUPERSAMPLE`] times and averaged down).
+const FONT_PX: f64 = 14.0;
+
+fn draw_chart<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     chart: &Chart,
-    x: (f64, f64),
-    y: Y,
-) -> Result<(), String>
-where
-    DB: DrawingBackend,
-    Y: AsRangedCoord<Value = f64>,
-    Y::CoordDescType: ValueFormatter<f64>,
-{
+    scale: u32,
+) -> Result<(), String> {
     let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
+    let k = f64::from(scale);
+    let px = |v: f64| (v * k).round() as u32;
+    let font = |v: f64| ("sans-serif", v * k);
     root.fill(&WHITE).map_err(e)?;
+    let (w, h) = root.dim_in_pixel();
+    // The plot area: the figure less the margins, caption and label areas below.
+    let plot = (
+        f64::from(w) / k - 2.0 * 12.0 - 72.0,
+        f64::from(h) / k - 2.0 * 12.0 - 44.0 - 30.0,
+    );
+    let f = chart.frame(plot, 19.0, 0.56 * FONT_PX);
+    let (lx, ly) = (chart.log_x, chart.log_y);
+    let xt = ticks(f.x.0, f.x.1, lx);
+    let yt = ticks(f.y.0, f.y.1, ly);
     let mut ctx = ChartBuilder::on(root)
-        .caption(&chart.title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(44)
-        .y_label_area_size(72)
-        .build_cartesian_2d(x.0..x.1, y)
+        .caption(&chart.title, font(22.0))
+        .margin(px(12.0))
+        .x_label_area_size(px(44.0))
+        .y_label_area_size(px(72.0))
+        .build_cartesian_2d(
+            Axis {
+                lo: f.x.0,
+                hi: f.x.1,
+                ticks: xt,
+            },
+            Axis {
+                lo: f.y.0,
+                hi: f.y.1,
+                ticks: yt,
+            },
+        )
         .map_err(e)?;
-    let (log, xspan) = (chart.log_y, x.1 - x.0);
-    let yr = ranges(chart).1;
-    let yspan = yr.1 - yr.0;
+    let (xspan, yspan) = (f.x.1 - f.x.0, f.y.1 - f.y.0);
     ctx.configure_mesh()
-        .x_label_formatter(&|v| tick_label(*v, false, xspan))
-        .y_label_formatter(&|v| tick_label(*v, log, yspan))
+        .x_label_formatter(&|v| tick_text(*v, lx, xspan))
+        .y_label_formatter(&|v| tick_text(*v, ly, yspan))
         .x_desc(&chart.x_label)
         .y_desc(&chart.y_label)
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 16))
-        .light_line_style(RGBColor(235, 235, 235))
+        .label_style(font(FONT_PX))
+        .axis_desc_style(font(16.0))
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width(px(1.0)))
+        .axis_style(RGBColor(90, 90, 90).stroke_width(px(1.0)))
+        .set_all_tick_mark_size(px(4.0))
         .draw()
         .map_err(e)?;
-    for (g, label) in &chart.guides {
-        let style = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
-        ctx.draw_series(DashedLineSeries::new(
-            vec![(x.0, *g), (x.1, *g)],
-            3,
-            5,
-            style,
-        ))
-        .map_err(e)?
-        .label(label.as_str())
-        .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 20, py)], style));
+    let grey = RGBColor(110, 110, 110);
+    let guide_style = ShapeStyle::from(&grey).stroke_width(px(1.5));
+    let scaled = |(d, g): (u32, u32)| (px(f64::from(d)), px(f64::from(g)));
+    for (value, label) in &chart.guides {
+        let Some(g) = plotted(*value, ly) else {
+            continue;
+        };
+        let (d, gap) = scaled((3, 4));
+        let anno = ctx
+            .draw_series(DashedLineSeries::new(
+                vec![(f.x.0, g), (f.x.1, g)],
+                d,
+                gap,
+                guide_style,
+            ))
+            .map_err(e)?;
+        if !label.is_empty() {
+            anno.label(label.as_str())
+                .legend(move |at| swatch_at!(at, guide_style, Dash::Dotted, None, k, 0));
+        }
+    }
+    for (value, label) in &chart.vguides {
+        let Some(g) = plotted(*value, lx) else {
+            continue;
+        };
+        let (d, gap) = scaled((10, 4));
+        let anno = ctx
+            .draw_series(DashedLineSeries::new(
+                vec![(g, f.y.0), (g, f.y.1)],
+                d,
+                gap,
+                guide_style,
+            ))
+            .map_err(e)?;
+        if !label.is_empty() {
+            anno.label(label.as_str())
+                .legend(move |at| swatch_at!(at, guide_style, Dash::LongDash, None, k, 0));
+        }
     }
     for s in &chart.series {
         let color = PALETTE[s.color % PALETTE.len()];
-        let style = ShapeStyle::from(&color).stroke_width(2);
-        let floor = if chart.log_y {
-            s.y.iter()
-                .copied()
-                .filter(|v| *v > 0.0)
-                .fold(f64::INFINITY, f64::min)
-        } else {
-            f64::NEG_INFINITY
-        };
+        let style = ShapeStyle::from(&color).stroke_width(px(2.0));
         let pts: Vec<(f64, f64)> =
             s.x.iter()
                 .zip(&s.y)
-                .filter(|(a, b)| a.is_finite() && b.is_finite())
-                .map(|(&a, &b)| (a, if chart.log_y { b.max(floor) } else { b }))
+                .filter_map(|(&a, &b)| Some((plotted(a, lx)?, plotted(b, ly)?)))
                 .collect();
-        let anno = if s.dashed {
-            ctx.draw_series(DashedLineSeries::new(pts, 8, 5, style))
-                .map_err(e)?
-        } else {
-            ctx.draw_series(LineSeries::new(pts, style)).map_err(e)?
+        let anno = match s.dash.pattern() {
+            Some(p) => {
+                let (d, g) = scaled(p);
+                ctx.draw_series(DashedLineSeries::new(pts, d, g, style))
+                    .map_err(e)?
+            }
+            None => ctx.draw_series(LineSeries::new(pts, style)).map_err(e)?,
         };
+        let (marker, size, dash) = (s.marker, (4.0 * k) as i32, s.dash);
         anno.label(s.label.as_str())
-            .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 20, py)], style));
+            .legend(move |at| swatch_at!(at, style, dash, marker, k, size));
+        if let Some(m) = s.marker {
+            let at: Vec<(f64, f64)> = s
+                .marker_indices()
+                .into_iter()
+                .filter_map(|i| Some((plotted(s.x[i], lx)?, plotted(s.y[i], ly)?)))
+                .collect();
+            let fill = style.filled();
+            ctx.draw_series(
+                at.into_iter()
+                    .map(|p| EmptyElement::at(p) + Polygon::new(m.outline((0, 0), size), fill)),
+            )
+            .map_err(e)?;
+        }
     }
-    ctx.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 14))
-        .border_style(RGBColor(180, 180, 180))
-        .background_style(WHITE.mix(0.7))
-        .draw()
-        .map_err(e)?;
+    if !chart.legend_labels().is_empty() {
+        ctx.configure_series_labels()
+            .position(label_position(f.corner))
+            .margin(px(LEGEND_INSET))
+            .legend_area_size(px(30.0))
+            .label_font(font(FONT_PX))
+            .border_style(RGBColor(180, 180, 180))
+            .background_style(WHITE.mix(0.85))
+            .draw()
+            .map_err(e)?;
+    }
     root.present().map_err(e)
-}
-
-fn draw_chart<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
-    chart: &Chart,
-) -> Result<(), String> {
-    let (x, y) = ranges(chart);
-    if chart.log_y {
-        draw_on(&root, chart, x, (y.0..y.1).log_scale())
-    } else {
-        draw_on(&root, chart, x, y.0..y.1)
-    }
 }
 
 /// A figure that draws itself on any plotters backend (so that one writer makes its PNG and its SVG).
 pub(crate) trait Figure {
-    /// Draws on `root`; the error is a message.
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>;
+    /// Draws on `root`, every pixel size (fonts, margins, line widths) multiplied by `scale`; the error is a
+    /// message.
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, Shift>,
+        scale: u32,
+    ) -> Result<(), String>;
 }
 
 impl Figure for Chart {
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
-        draw_chart(root, self)
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, Shift>,
+        scale: u32,
+    ) -> Result<(), String> {
+        draw_chart(&root, self, scale)
     }
+}
+
+/// The PNG is drawn this many times larger and averaged down (each pixel the mean of a block of this size
+/// squared), which anti-aliases its lines.
+pub const SUPERSAMPLE: u32 = 3;
+
+/// `fig` as a PNG file's bytes: drawn at [`SUPERSAMPLE`] times `size`, averaged down to `size`.
+fn png_bytes(fig: &impl Figure, size: (u32, u32)) -> Result<Vec<u8>, String> {
+    let k = SUPERSAMPLE;
+    let (w, h) = (size.0 as usize, size.1 as usize);
+    let (bw, bh) = (w * k as usize, h * k as usize);
+    let mut big = vec![255u8; bw * bh * 3];
+    {
+        let root =
+            BitMapBackend::with_buffer(&mut big, (size.0 * k, size.1 * k)).into_drawing_area();
+        fig.draw(root, k)?;
+    }
+    let mut small = vec![0u8; w * h * 3];
+    let n = k * k;
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let mut sum = 0u32;
+                for dy in 0..k as usize {
+                    let row = (y * k as usize + dy) * bw;
+                    for dx in 0..k as usize {
+                        sum += u32::from(big[(row + x * k as usize + dx) * 3 + c]);
+                    }
+                }
+                small[(y * w + x) * 3 + c] = ((sum + n / 2) / n) as u8;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, size.0, size.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+        wr.write_image_data(&small).map_err(|e| e.to_string())?;
+    }
+    Ok(out)
 }
 
 /// Draws `fig` to `<stem>.png` and `<stem>.svg` (each written atomically) at `size` and returns both paths.
@@ -302,20 +787,14 @@ pub(crate) fn save_figure(
         path: path.to_path_buf(),
         message,
     };
-    // PNG: the bitmap backend infers the format from the extension, so the temporary file keeps it.
-    let tmp_png = temp_path(&png, ".png");
-    let drawn = fig.draw(BitMapBackend::new(&tmp_png, size).into_drawing_area());
-    if let Err(m) = drawn {
-        let _ = std::fs::remove_file(&tmp_png);
-        return Err(plot_err(&png, m));
-    }
-    std::fs::rename(&tmp_png, &png).map_err(|source| ReportError::Io {
-        path: png.clone(),
-        source,
-    })?;
+    let bytes = png_bytes(fig, size).map_err(|m| plot_err(&png, m))?;
+    write_atomic(&png, &bytes)?;
     let mut text = String::new();
-    fig.draw(SVGBackend::with_string(&mut text, size).into_drawing_area())
-        .map_err(|m| plot_err(&svg, m))?;
+    fig.draw(
+        SVGBackend::with_string(&mut text, size).into_drawing_area(),
+        1,
+    )
+    .map_err(|m| plot_err(&svg, m))?;
     write_atomic(&svg, text.as_bytes())?;
     Ok(vec![png, svg])
 }
@@ -341,10 +820,16 @@ fn column(traj: &Trajectory, f: impl Fn(usize) -> f64) -> Vec<f64> {
     (0..traj.len()).map(f).collect()
 }
 
-/// The standard charts of a run as `(file stem, chart, size)`: `tracking_errors`, `error_norm` (log), `q<j>` (q_j
-/// against q_dj), `speed_errors`, `dq<j>`, `path` (planar arms: the tip in the y-z plane over the desired path),
-/// `torques` and `lyapunov` (log).
-pub fn run_charts(traj: &Trajectory, planar: bool) -> Vec<(String, Chart, (u32, u32))> {
+/// The standard charts of a run as `(file stem, chart, size)`: `tracking_errors`, `error_norm` (log: |e| and
+/// max_j |e_j| against the settling thresholds), `q<j>` (q_j against q_dj), `speed_errors`, `dq<j>`, `path` (planar
+/// arms: the tip in the y-z plane over the desired path), `torques` and `lyapunov` (log). With the start of the
+/// steady window `steady_from` (s), the time charts mark it, and `tracking_errors_steady` and `torques_steady`
+/// show the window alone (its band is invisible next to the start-up transient on a shared scale).
+pub fn run_charts(
+    traj: &Trajectory,
+    planar: bool,
+    steady_from: Option<f64>,
+) -> Vec<(String, Chart, (u32, u32))> {
     let n = traj.n;
     let t = traj.t.clone();
     let mut charts = Vec::new();
@@ -421,16 +906,51 @@ pub fn run_charts(traj: &Trajectory, planar: bool) -> Vec<(String, Chart, (u32, 
     charts.push(("tracking_errors".to_string(), errors, TIME_CHART));
     charts.push(("speed_errors".to_string(), speed, TIME_CHART));
     charts.push(("torques".to_string(), torques, TIME_CHART));
-    let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "|e| (rad)").line(
-        "|e|",
-        t.clone(),
-        column(traj, |i| traj.error_norm(i)),
-        0,
-        false,
-    );
+    let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "error (rad)")
+        .line(
+            "|e|",
+            t.clone(),
+            column(traj, |i| traj.error_norm(i)),
+            0,
+            false,
+        )
+        .line(
+            "max_j |e_j| (settling is measured on it)",
+            t.clone(),
+            column(traj, |i| {
+                (0..n).map(|j| traj.error(i, j).abs()).fold(0.0, f64::max)
+            }),
+            3,
+            false,
+        );
     norm.log_y = true;
+    // The settling thresholds the errors reach: one legend entry for all of them.
+    let top = norm.series[1].y.iter().copied().fold(0.0, f64::max);
+    let low = norm.series[1]
+        .y
+        .iter()
+        .copied()
+        .filter(|v| *v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let shown: Vec<f64> = SETTLING_THRESHOLDS
+        .iter()
+        .copied()
+        .filter(|h| *h <= top && *h >= low)
+        .collect();
+    for (k, h) in shown.iter().enumerate() {
+        let label = if k == 0 {
+            let list: Vec<String> = shown
+                .iter()
+                .map(|h| armctl_sim::format::sig_trimmed(*h, 3))
+                .collect();
+            format!("settling thresholds {} rad", list.join(", "))
+        } else {
+            String::new()
+        };
+        norm.guides.push((*h, label));
+    }
     charts.push(("error_norm".to_string(), norm, TIME_CHART));
-    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V").line(
+    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V (J)").line(
         "V (eq. 4.3.7)",
         t.clone(),
         traj.lyapunov.clone(),
@@ -458,6 +978,41 @@ pub fn run_charts(traj: &Trajectory, planar: bool) -> Vec<(String, Chart, (u32, 
         path.equal_aspect = true;
         charts.push(("path".to_string(), path, PATH_CHART));
     }
+    if let Some(t0) = steady_from.filter(|t0| t.first().is_some_and(|a| t0 > a)) {
+        let mark = format!(
+            "steady window from {} s",
+            armctl_sim::format::sig_trimmed(t0, 3)
+        );
+        for (stem, c, _) in charts.iter_mut() {
+            if c.x_label == "time (s)" && !stem.starts_with('q') && !stem.starts_with("dq") {
+                c.vguides.push((t0, mark.clone()));
+            }
+        }
+        for (stem, title) in [
+            ("tracking_errors", "Tracking errors in the steady window"),
+            ("torques", "Joint torques in the steady window"),
+        ] {
+            let Some(full) = charts
+                .iter()
+                .find(|(s, _, _)| s == stem)
+                .map(|c| c.1.clone())
+            else {
+                continue;
+            };
+            let mut zoom = Chart::new(title, &full.x_label, &full.y_label);
+            for s in &full.series {
+                let keep: Vec<usize> = (0..s.x.len()).filter(|&i| s.x[i] >= t0).collect();
+                zoom = zoom.line(
+                    &s.label,
+                    keep.iter().map(|&i| s.x[i]).collect(),
+                    keep.iter().map(|&i| s.y[i]).collect(),
+                    s.color,
+                    false,
+                );
+            }
+            charts.push((format!("{stem}_steady"), zoom, TIME_CHART));
+        }
+    }
     charts
 }
 
@@ -469,8 +1024,9 @@ pub fn run_figures(
     traj: &Trajectory,
     dir: &Path,
     planar: bool,
+    steady_from: Option<f64>,
 ) -> Result<Vec<PathBuf>, ReportError> {
-    save_all(&run_charts(traj, planar), dir)
+    save_all(&run_charts(traj, planar, steady_from), dir)
 }
 
 /// Draws overlaid figures of several runs ([`compare_charts`]) into `dir`; returns every file written.
@@ -521,25 +1077,34 @@ pub fn compare_charts(
             true,
         );
     }
+    // Runs can coincide (two laws that differ only in a feedforward term): each gets its own colour, pattern and
+    // marker, so that a curve hidden under another still shows.
     for (k, (name, traj)) in runs.iter().enumerate() {
-        norm = norm.line(
-            name,
-            traj.t.clone(),
-            column(traj, |i| traj.error_norm(i)),
-            k,
-            false,
-        );
+        let (dash, marker) = (Dash::cycle(k), Some(Marker::cycle(k)));
+        norm = norm
+            .line(
+                name,
+                traj.t.clone(),
+                column(traj, |i| traj.error_norm(i)),
+                k,
+                false,
+            )
+            .styled(dash, marker);
         let tn = column(traj, |i| {
             traj.tau_at(i).iter().map(|x| x * x).sum::<f64>().sqrt()
         });
-        tau = tau.line(name, traj.t.clone(), tn, k, false);
-        path = path.line(
-            name,
-            column(traj, |i| traj.tip[i][1]),
-            column(traj, |i| traj.tip[i][2]),
-            k,
-            false,
-        );
+        tau = tau
+            .line(name, traj.t.clone(), tn, k, false)
+            .styled(dash, marker);
+        path = path
+            .line(
+                name,
+                column(traj, |i| traj.tip[i][1]),
+                column(traj, |i| traj.tip[i][2]),
+                k,
+                false,
+            )
+            .styled(dash, marker);
     }
     charts.push(("compare_error_norm".to_string(), norm, TIME_CHART));
     charts.push(("compare_torques".to_string(), tau, TIME_CHART));

@@ -152,6 +152,7 @@ pub fn write_outputs(
             &out.trajectory,
             dir,
             tip == TipColumns::PlanarYz,
+            Some(out.metrics.steady.window_s[0]),
         )?);
     }
     Ok(files)
@@ -230,7 +231,9 @@ pub struct FolderLock {
 impl Drop for FolderLock {
     fn drop(&mut self) {
         drop(self.file.take());
-        let Some(dir) = self.created.take() else { return };
+        let Some(dir) = self.created.take() else {
+            return;
+        };
         let only_lock = std::fs::read_dir(&dir).is_ok_and(|entries| {
             entries
                 .flatten()

@@ -231,13 +231,17 @@ pub fn remove_journals(dir: &Path) -> Result<(), ReportError> {
 ///
 /// # Errors
 /// [`ReportError`] when a file cannot be read, belongs to another sweep, or holds an id outside the sweep.
-pub fn done_runs(sources: &[PathBuf], table: &SweepTable, total: u64) -> Result<Vec<u64>, ReportError> {
+pub fn done_runs(
+    sources: &[PathBuf],
+    table: &SweepTable,
+    total: u64,
+) -> Result<Vec<u64>, ReportError> {
     let mut bits = vec![0u64; total.div_ceil(64) as usize];
-    for j in sources.iter().cloned() {
-        each_row(&j, table, |id, _| {
+    for j in sources {
+        each_row(j, table, |id, _| {
             if id >= total {
                 return Err(bad(
-                    &j,
+                    j,
                     format!("run {id} is outside this sweep (0 to {})", total - 1),
                 ));
             }

@@ -4,7 +4,7 @@
 use crate::html::{sweep_report, SweepEcdf, SweepHeatmap, SweepRunRow, SweepView};
 use crate::plots::{save_chart, Chart, TIME_CHART};
 use crate::sweep::each_result;
-use crate::sweep_plots::{save_ecdf, save_heatmap, Heatmap};
+use crate::sweep_plots::{save_ecdf, save_heatmap, Cell, Heatmap};
 use crate::ReportError;
 use armctl_scenario::sweep::{
     settling_column, value_text, Shard, Status, Sweep, SweepTable, ERROR_PEAK, REASON, RUN_ID,
@@ -355,8 +355,8 @@ pub fn sweep_data(
         let nx = m.grid[0].values.len();
         let ny = m.grid.get(1).map_or(1, |g| g.values.len());
         for (col, label, stem, log) in metrics {
-            // cell -> (worst value, any failure, seen)
-            let mut cells = vec![vec![(f64::NEG_INFINITY, false, false); ny]; nx];
+            // cell -> (worst value, any failed run, any value that is never reached, seen)
+            let mut cells = vec![vec![(f64::NEG_INFINITY, false, false, false); ny]; nx];
             let mut runs = vec![vec![Vec::new(); ny]; nx];
             each_result(results, |_, f| {
                 let id = c.id(f);
@@ -365,23 +365,30 @@ pub fn sweep_data(
                 let ids: &mut Vec<u64> = &mut runs[i][j];
                 ids.push(id);
                 let cell = &mut cells[i][j];
-                cell.2 = true;
+                cell.3 = true;
                 if !c.ok(f) {
                     cell.1 = true;
                     return;
                 }
                 let v = f[col].parse::<f64>().unwrap_or(f64::NAN);
-                if v.is_nan() || v == f64::INFINITY {
+                if v == f64::INFINITY {
+                    cell.2 = true;
+                } else if v.is_nan() {
                     cell.1 = true;
                 } else {
                     cell.0 = cell.0.max(v);
                 }
             })?;
-            let values: Vec<Vec<Option<f64>>> = cells
+            let values: Vec<Vec<Cell>> = cells
                 .iter()
                 .map(|col| {
                     col.iter()
-                        .map(|&(v, failed, seen)| (seen && !failed).then_some(v))
+                        .map(|&(v, failed, never, seen)| match (seen, failed, never) {
+                            (false, _, _) => Cell::Empty,
+                            (true, true, _) => Cell::Failed,
+                            (true, false, true) => Cell::Never,
+                            (true, false, false) => Cell::Value(v),
+                        })
                         .collect()
                 })
                 .collect();
@@ -414,7 +421,10 @@ pub fn sweep_data(
                     .map(|s| s.parse().unwrap_or(f64::NAN))
                     .collect();
                 if xs.iter().all(|x| x.is_finite()) {
-                    let ys: Vec<f64> = values.iter().map(|c| c[0].unwrap_or(f64::NAN)).collect();
+                    let ys: Vec<f64> = values
+                        .iter()
+                        .map(|c| c[0].value().unwrap_or(f64::NAN))
+                        .collect();
                     let mut chart =
                         Chart::new(&format!("{}: {label}{over}", m.name), &m.grid[0].key, label)
                             .line(label, xs, ys, 0, false);
@@ -582,7 +592,7 @@ pub fn write_sweep_report(
 /// A tick label: 4 significant digits.
 fn short(s: &str) -> String {
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() => armctl_sim::format::sig_trimmed(x, 4),
+        Ok(x) if x.is_finite() => armctl_sim::format::sig_trimmed(x, 3),
         _ => s.to_string(),
     }
 }

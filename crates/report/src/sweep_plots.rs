@@ -6,7 +6,38 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// A heatmap: `values[i][j]` at `x_values[i]`, `y_values[j]`; `None` cells (no ok run) are drawn hatched grey.
+/// What a heatmap cell holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cell {
+    /// The value (the worst over the cell's runs), coloured.
+    Value(f64),
+    /// Every run of the cell is ok but at least one never got there (an infinite settling time): light grey,
+    /// the colour bar's `never` entry.
+    Never,
+    /// A run of the cell diverged or failed: hatched dark grey.
+    Failed,
+    /// No run landed in the cell.
+    Empty,
+}
+
+impl Cell {
+    /// The value, for a coloured cell.
+    pub fn value(self) -> Option<f64> {
+        match self {
+            Cell::Value(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+/// The fill of a [`Cell::Never`] cell.
+pub const NEVER_GREY: RGBColor = RGBColor(222, 222, 222);
+/// The fill of a [`Cell::Failed`] cell (hatched in [`HATCH_GREY`]).
+pub const FAILED_GREY: RGBColor = RGBColor(165, 165, 165);
+/// The hatching of a [`Cell::Failed`] cell.
+pub const HATCH_GREY: RGBColor = RGBColor(90, 90, 90);
+
+/// A heatmap: `values[i][j]` at `x_values[i]`, `y_values[j]` (see [`Cell`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Heatmap {
     /// Title.
@@ -22,7 +53,7 @@ pub struct Heatmap {
     /// Tick values of the rows.
     pub y_values: Vec<String>,
     /// Cell values, `[x][y]`.
-    pub values: Vec<Vec<Option<f64>>>,
+    pub values: Vec<Vec<Cell>>,
     /// Colour on a log scale.
     pub log: bool,
     /// A cell to outline in red (the worst run's), `(x, y)`.
@@ -56,8 +87,8 @@ impl Heatmap {
     fn range(&self) -> (f64, f64) {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
-        for v in self.values.iter().flatten().flatten() {
-            let t = if self.log { v.log10() } else { *v };
+        for v in self.values.iter().flatten().filter_map(|c| c.value()) {
+            let t = if self.log { v.log10() } else { v };
             if t.is_finite() {
                 lo = lo.min(t);
                 hi = hi.max(t);
@@ -74,8 +105,8 @@ impl Heatmap {
     }
 
     /// The cell's position in the colour range, or `None` when it has no colour.
-    pub fn level(&self, v: Option<f64>) -> Option<f64> {
-        let v = v?;
+    pub fn level(&self, cell: Cell) -> Option<f64> {
+        let v = cell.value()?;
         let (lo, hi) = self.range();
         let t = if self.log { v.log10() } else { v };
         t.is_finite().then(|| (t - lo) / (hi - lo))
@@ -94,21 +125,31 @@ fn cell_labels(values: &[String]) -> impl Fn(&f64) -> String + '_ {
     }
 }
 
+/// The text of a colour-bar tick at `v` (log10 of the value on a log scale): 3 significant digits.
+fn bar_label(v: f64, log: bool) -> String {
+    armctl_sim::format::sig_trimmed(if log { 10f64.powf(v) } else { v }, 3)
+}
+
 fn draw_heatmap<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     h: &Heatmap,
+    scale: u32,
 ) -> Result<(), String> {
     let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
+    let k = f64::from(scale);
+    let px = |v: f64| (v * k).round() as u32;
+    let font = |v: f64| ("sans-serif", v * k);
     root.fill(&WHITE).map_err(e)?;
-    let (w, _) = root.dim_in_pixel();
-    let (main, bar) = root.split_horizontally(w.saturating_sub(130));
+    let (w, hpx) = root.dim_in_pixel();
+    let (upper, key) = root.split_vertically(hpx.saturating_sub(px(34.0)));
+    let (main, bar) = upper.split_horizontally(w.saturating_sub(px(130.0)));
     let nx = h.x_values.len().max(1);
     let ny = h.y_values.len().max(1);
     let mut ctx = ChartBuilder::on(&main)
-        .caption(&h.title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(50)
-        .y_label_area_size(70)
+        .caption(&h.title, font(20.0))
+        .margin(px(12.0))
+        .x_label_area_size(px(50.0))
+        .y_label_area_size(px(70.0))
         .build_cartesian_2d(0f64..nx as f64, 0f64..ny as f64)
         .map_err(e)?;
     let xl = cell_labels(&h.x_values);
@@ -121,30 +162,34 @@ fn draw_heatmap<DB: DrawingBackend>(
         .y_label_formatter(&yl)
         .x_desc(&h.x_label)
         .y_desc(&h.y_label)
-        .label_style(("sans-serif", 12))
-        .axis_desc_style(("sans-serif", 15))
+        .label_style(font(12.0))
+        .axis_desc_style(font(15.0))
+        .set_all_tick_mark_size(px(4.0))
         .draw()
         .map_err(e)?;
+    let hatch = ShapeStyle::from(&HATCH_GREY).stroke_width(px(1.0));
     for (i, col) in h.values.iter().enumerate() {
         for (j, v) in col.iter().enumerate() {
-            let rect = [(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)];
-            match h.level(*v) {
-                Some(s) => {
-                    ctx.draw_series(std::iter::once(Rectangle::new(rect, colormap(s).filled())))
-                        .map_err(e)?;
-                }
-                None => {
-                    ctx.draw_series(std::iter::once(Rectangle::new(
-                        rect,
-                        RGBColor(200, 200, 200).filled(),
-                    )))
-                    .map_err(e)?;
-                    ctx.draw_series(std::iter::once(PathElement::new(
-                        vec![(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)],
-                        RGBColor(140, 140, 140),
-                    )))
-                    .map_err(e)?;
-                }
+            let (x0, y0) = (i as f64, j as f64);
+            let rect = [(x0, y0), (x0 + 1.0, y0 + 1.0)];
+            let fill = match (h.level(*v), v) {
+                (Some(s), _) => colormap(s),
+                (None, Cell::Never) => NEVER_GREY,
+                (None, Cell::Failed) => FAILED_GREY,
+                (None, _) => WHITE,
+            };
+            ctx.draw_series(std::iter::once(Rectangle::new(rect, fill.filled())))
+                .map_err(e)?;
+            if *v == Cell::Failed {
+                // Three diagonals across the cell.
+                let lines = [0.0, 0.5, -0.5].map(|o: f64| {
+                    let (a, b) = (
+                        (o.max(0.0), (-o).max(0.0)),
+                        (1.0 - (-o).max(0.0), 1.0 - o.max(0.0)),
+                    );
+                    PathElement::new(vec![(x0 + a.0, y0 + a.1), (x0 + b.0, y0 + b.1)], hatch)
+                });
+                ctx.draw_series(lines).map_err(e)?;
             }
         }
     }
@@ -152,17 +197,18 @@ fn draw_heatmap<DB: DrawingBackend>(
         let rect = [(i as f64, j as f64), (i as f64 + 1.0, j as f64 + 1.0)];
         ctx.draw_series(std::iter::once(Rectangle::new(
             rect,
-            ShapeStyle::from(&RGBColor(220, 20, 20)).stroke_width(3),
+            ShapeStyle::from(&RGBColor(220, 20, 20)).stroke_width(px(3.0)),
         )))
         .map_err(e)?;
     }
-    // Colour bar.
+    // Colour bar, with a `never` box below it when a cell never got there.
+    let has_never = h.values.iter().flatten().any(|c| *c == Cell::Never);
     let (lo, hi) = h.range();
     let mut bctx = ChartBuilder::on(&bar)
-        .margin_top(44)
-        .margin_bottom(62)
-        .margin_right(10)
-        .y_label_area_size(70)
+        .margin_top(px(44.0))
+        .margin_bottom(px(if has_never { 90.0 } else { 62.0 }))
+        .margin_right(px(10.0))
+        .y_label_area_size(px(70.0))
         .build_cartesian_2d(0f64..1.0, lo..hi)
         .map_err(e)?;
     let log = h.log;
@@ -170,26 +216,56 @@ fn draw_heatmap<DB: DrawingBackend>(
         .disable_mesh()
         .disable_x_axis()
         .y_labels(6)
-        .y_label_formatter(&|v| {
-            if log {
-                format!("{:.2e}", 10f64.powf(*v))
-            } else {
-                format!("{v:.3}")
-            }
-        })
+        .y_label_formatter(&|v| bar_label(*v, log))
         .y_desc(&h.value_label)
-        .label_style(("sans-serif", 11))
-        .axis_desc_style(("sans-serif", 13))
+        .label_style(font(11.0))
+        .axis_desc_style(font(13.0))
+        .set_all_tick_mark_size(px(4.0))
         .draw()
         .map_err(e)?;
     let steps = 64;
-    for k in 0..steps {
-        let a = lo + (hi - lo) * k as f64 / steps as f64;
-        let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
+    for s in 0..steps {
+        let a = lo + (hi - lo) * s as f64 / steps as f64;
+        let b = lo + (hi - lo) * (s + 1) as f64 / steps as f64;
         bctx.draw_series(std::iter::once(Rectangle::new(
             [(0.0, a), (1.0, b)],
-            colormap((k as f64 + 0.5) / steps as f64).filled(),
+            colormap((s as f64 + 0.5) / steps as f64).filled(),
         )))
+        .map_err(e)?;
+    }
+    if has_never {
+        let (bw, bh) = bar.dim_in_pixel();
+        let (x, y) = ((70.0 * k) as i32, bh as i32 - (70.0 * k) as i32);
+        let side = (bw as i32 - x - (10.0 * k) as i32).max(1);
+        bar.draw(&Rectangle::new(
+            [(x, y), (x + side, y + (18.0 * k) as i32)],
+            NEVER_GREY.filled(),
+        ))
+        .map_err(e)?;
+        bar.draw(&Text::new(
+            "never",
+            (x - (40.0 * k) as i32, y + (3.0 * k) as i32),
+            font(11.0),
+        ))
+        .map_err(e)?;
+    }
+    // Key: what grey and hatching mean, and the outline.
+    let mut notes = Vec::new();
+    if h.values.iter().flatten().any(|c| *c == Cell::Failed) {
+        notes.push("hatched: a run of the cell diverged or failed");
+    }
+    if has_never {
+        notes.push("light grey (never): a run never got below the threshold");
+    }
+    if h.highlight.is_some() {
+        notes.push("red outline: the worst run");
+    }
+    if !notes.is_empty() {
+        key.draw(&Text::new(
+            notes.join(";  "),
+            ((12.0 * k) as i32, (8.0 * k) as i32),
+            font(13.0),
+        ))
         .map_err(e)?;
     }
     root.present().map_err(e)
@@ -207,8 +283,12 @@ pub fn save_heatmap(h: &Heatmap, stem: &Path) -> Result<Vec<PathBuf>, ReportErro
 }
 
 impl Figure for Heatmap {
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
-        draw_heatmap(root, self)
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, Shift>,
+        scale: u32,
+    ) -> Result<(), String> {
+        draw_heatmap(root, self, scale)
     }
 }
 
@@ -243,7 +323,7 @@ pub fn ecdf(values: &[f64], max_points: usize) -> (Vec<f64>, Vec<f64>) {
     (xs, ys)
 }
 
-/// Draws the empirical CDF of `values` to `<stem>.png/.svg`; `log_x` plots log10 of the values.
+/// Draws the empirical CDF of `values` to `<stem>.png/.svg`; `log_x` puts the values on a log axis.
 ///
 /// # Errors
 /// As [`save_chart`].
@@ -261,8 +341,8 @@ pub fn save_ecdf(
     )
 }
 
-/// The chart of the empirical CDF of `values` ([`ecdf`] with at most `max_points` steps); `log_x` plots log10 of
-/// the positive values.
+/// The chart of the empirical CDF of `values` ([`ecdf`] with at most `max_points` steps); `log_x` draws the
+/// positive values on a log axis (labelled in the values' own unit).
 pub fn ecdf_chart(
     title: &str,
     x_label: &str,
@@ -271,27 +351,20 @@ pub fn ecdf_chart(
     max_points: usize,
 ) -> Chart {
     let shown: Vec<f64> = if log_x {
-        values
-            .iter()
-            .filter(|v| **v > 0.0)
-            .map(|v| v.log10())
-            .collect()
+        values.iter().copied().filter(|v| *v > 0.0).collect()
     } else {
         values.to_vec()
     };
     let (x, y) = ecdf(&shown, max_points);
-    let label = if log_x {
-        format!("log10 {x_label}")
-    } else {
-        x_label.to_string()
-    };
-    Chart::new(title, &label, "fraction of runs").line(
+    let mut chart = Chart::new(title, x_label, "fraction of runs").line(
         &format!("{} runs", shown.len()),
         x,
         y,
         0,
         false,
-    )
+    );
+    chart.log_x = log_x;
+    chart
 }
 
 #[cfg(test)]

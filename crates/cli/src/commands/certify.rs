@@ -297,9 +297,39 @@ fn figures(r: &CertifyReport, dir: &Path) -> Result<()> {
             1,
             true,
         );
-        e.guides.push((i.e0, format!("E0 = {:.4} rad", i.e0)));
+        if (i.e0 - b.r1).abs() > 1e-6 * b.r1 {
+            e.guides.push((i.e0, format!("E0 = {:.4} rad", i.e0)));
+        }
     }
-    e.guides.push((b.r1, format!("r1* = {:.4} rad", b.r1)));
+    let same = r
+        .initial
+        .as_ref()
+        .is_some_and(|i| (i.e0 - b.r1).abs() <= 1e-6 * b.r1);
+    let name = if same { "r1* = E0" } else { "r1*" };
+    e.guides.push((b.r1, format!("{name} = {:.4} rad", b.r1)));
+    // The tightened bounds (each a stated bound that `--simulate` checks), named by their section.
+    for tg in &r.tightenings {
+        if let Some(r1) = tg
+            .r1
+            .filter(|x| x.is_finite() && *x > 0.0 && (*x - b.r1).abs() > 1e-3 * b.r1)
+        {
+            let section = tg.method.split("theory.md ").nth(1).map(|s| {
+                let sec: String = s
+                    .chars()
+                    .take_while(|c| c.is_ascii_digit() || *c == '.')
+                    .collect();
+                sec.trim_end_matches('.').to_string()
+            });
+            let short = match section {
+                Some(sec) if tg.method.contains("level sets") && sec == "7.3" => {
+                    "tightened r1 (7.3, level sets)".to_string()
+                }
+                Some(sec) => format!("tightened r1 ({sec})"),
+                None => "tightened r1".into(),
+            };
+            e.guides.push((r1, format!("{short} = {r1:.4} rad")));
+        }
+    }
     e.log_y = true;
     save_chart(&e, &dir.join("certificate_error"), TIME_CHART)?;
     let lower: Vec<f64> = series

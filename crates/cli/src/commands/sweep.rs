@@ -6,9 +6,9 @@ use crate::commands::output::{announce_report, open_in_browser, write_outputs, w
 use crate::commands::run::summary;
 use anyhow::{bail, Context, Result};
 use armctl_report::files::write_json;
+use armctl_report::html::Kind;
 use armctl_report::sweep::{assemble, each_result, Duplicates};
 use armctl_report::sweep_exec::{execute, parquet, SweepOptions};
-use armctl_report::html::Kind;
 use armctl_report::sweep_folder::{
     manifest_runs, notable_runs, sweep_data, sweep_figures, write_sweep_report, Manifest, Summary,
 };
