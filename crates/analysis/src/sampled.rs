@@ -52,11 +52,31 @@ pub struct Multipliers {
     pub largest: f64,
     /// Every multiplier as `[re, im]`, largest modulus first.
     pub values: Vec<[f64; 2]>,
-    /// Stable: every multiplier inside the unit circle.
+    /// Stable: every multiplier inside the unit circle, and the multipliers computed reliably (see
+    /// [`Multipliers::reliable`]).
     pub stable: bool,
+    /// The largest norm of a partial product `J_k ... J_1` of the per-sample Jacobians over the period: how much the
+    /// loop amplifies a perturbation within one period (1 for a frozen system).
+    pub transient_growth: f64,
+    /// Whether the multipliers are trustworthy: the a-priori error of the product of finite-difference Jacobians,
+    /// `samples_per_period * FD_ERROR * transient_growth`, is at most [`MAX_PRODUCT_ERROR`]. Near the smallest
+    /// stable rate the loop can amplify perturbations by 1e9 and more within a period (the fast mode's per-sample
+    /// factor exceeds 1 along part of the orbit); its monodromy is then not computable in double precision, and
+    /// the orbit's stability is reported as unknown, never as a verdict.
+    pub reliable: bool,
+    /// Whether the sampled loop, simulated from the continuous orbit, settles onto a periodic orbit (its state
+    /// repeats after a period to 1e-10): evidence of an attracting orbit from simulation, not a proof.
+    pub settles: bool,
     /// Newton's residual on the orbit (`|Phi_P(x) - x|`), or why no orbit was found.
     pub note: String,
 }
+
+/// An upper estimate of the relative error of one finite-difference Jacobian of the sample map (central
+/// differences with step [`FD_REL`] in double precision: rounding `eps / FD_REL` and truncation `FD_REL^2`).
+pub const FD_ERROR: f64 = 1e-9;
+
+/// The largest a-priori error of the monodromy (relative to the unit circle) at which its multipliers are reported.
+pub const MAX_PRODUCT_ERROR: f64 = 1e-2;
 
 /// The frozen linearisation at the initial state.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -82,8 +102,12 @@ pub struct SampledReport {
     pub orbit: Multipliers,
     /// The smallest rate at which the orbit is stable (Hz) and its multipliers there.
     pub smallest_stable: Option<Multipliers>,
-    /// The next slower rate searched, where the orbit is unstable.
+    /// The next slower rate searched, where the orbit is unstable (or its multipliers are not computable).
     pub fastest_unstable: Option<Multipliers>,
+    /// When the search stopped where the multipliers stop being computable: the smallest rate at which the sampled
+    /// loop, simulated from the continuous orbit, still settles onto a periodic orbit, and the next slower rate
+    /// searched, where it does not (evidence from simulation, not a proof).
+    pub settling_range: Option<(Multipliers, Multipliers)>,
     /// The frozen fast mode at the initial state.
     pub frozen: FrozenMode,
     /// The largest measurement delay (whole samples at the scenario's rate) with a stable orbit.
@@ -269,20 +293,24 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
     }
 
     /// The sampled loop from the continuous orbit's states `xs` (one per sample, with their delay line), for up to
-    /// [`SETTLE_MAX_PERIODS`] periods: the states of its last period when it settles onto a periodic orbit.
+    /// [`SETTLE_MAX_PERIODS`] periods: the states of its last period, and whether they repeat after a period (to
+    /// 1e-10: the loop settled onto a periodic orbit). A loop that does not settle but stays near an orbit (an
+    /// unstable orbit surrounded by a small invariant circle, past a Neimark-Sacker bifurcation) still gives a far
+    /// better start for Newton than the continuous orbit; `None` when the loop leaves the state space.
     fn settle(
         &self,
         ws: &mut Ws<D::Workspace>,
         xs: &[DVector<f64>],
         dt: f64,
         d: usize,
-    ) -> Option<Vec<DVector<f64>>> {
+    ) -> Option<(Vec<DVector<f64>>, bool)> {
         let m = xs.len();
         // The delay line of sample 0: the guessed states of the samples before it.
         let mut line: std::collections::VecDeque<DVector<f64>> = (0..=d)
             .map(|i| xs[(m * (d / m + 1) - i) % m].clone())
             .collect();
         let mut start = xs[0].clone();
+        let mut last = Vec::new();
         for _ in 0..SETTLE_MAX_PERIODS {
             let mut states = Vec::with_capacity(m);
             for k in 0..m {
@@ -300,10 +328,11 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             let change = (end - &start).amax();
             start = end.clone();
             if change <= 1e-10 * (1.0 + start.amax()) {
-                return Some(states);
+                return Some((states, true));
             }
+            last = states;
         }
-        None
+        Some((last, false))
     }
 
     /// The multipliers of the orbit with `m` samples per period `period` (a set point: `m = 1`, `period = T`) and
@@ -327,6 +356,9 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             largest: f64::INFINITY,
             values: Vec::new(),
             stable: false,
+            transient_growth: f64::NAN,
+            reliable: false,
+            settles: false,
             note,
         };
         // The continuous orbit at the sample times (several periods from the reference; a set point: its target).
@@ -374,14 +406,20 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let scale = 1.0 + xs.iter().map(|x| x.amax()).fold(0.0, f64::max);
         // First the sampled loop itself, started on the continuous orbit: when it settles (the state repeats after
         // a period to 1e-10), its last period is the orbit; Newton then only polishes it.
+        let continuous = xs.clone();
         let settled = match self.settle(&mut ws, &xs, dt, d) {
-            Some(on_orbit) => {
-                xs = on_orbit;
-                true
+            Some((near, settled)) => {
+                xs = near;
+                settled
             }
             None => false,
         };
-        let Some((mut lin, mut rs, mut residual, mut merit)) = evaluate(&mut ws, &xs, true) else {
+        // Newton from where the sampled loop ended (on or near its orbit), else from the continuous orbit.
+        let first = evaluate(&mut ws, &xs, true).or_else(|| {
+            xs = continuous;
+            evaluate(&mut ws, &xs, true)
+        });
+        let Some((mut lin, mut rs, mut residual, mut merit)) = first else {
             return failed(
                 "the sample map leaves the state space near the continuous orbit".into(),
             );
@@ -429,6 +467,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         // Monodromy on the state augmented by the delay line (x_k, x_(k-1), .., x_(k-d)).
         let dim = n2 * (d + 1);
         let mut mono = DMatrix::identity(dim, dim);
+        let mut growth: f64 = 1.0;
         for (a, bk) in &lin {
             let mut j = DMatrix::zeros(dim, dim);
             j.view_mut((0, 0), (n2, n2)).copy_from(a);
@@ -439,24 +478,55 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                     .copy_from(&DMatrix::identity(n2, n2));
             }
             mono = j * mono;
+            growth = growth.max(mono.norm());
         }
         if !mono.iter().all(|c| c.is_finite()) {
             return failed("the monodromy matrix overflows".into());
         }
         let values = eig_sorted(&mono);
         let largest = values.first().map_or(0.0, |z| z[0].hypot(z[1]));
+        let error = m as f64 * FD_ERROR * growth;
+        let reliable = error <= MAX_PRODUCT_ERROR;
+        let behaviour = if settled {
+            "the sampled loop started on the continuous orbit settles onto it"
+        } else {
+            "the sampled loop started on the continuous orbit does not settle onto it within the periods simulated"
+        };
+        if !reliable {
+            return Multipliers {
+                rate_hz: 1.0 / dt,
+                samples_per_period: m,
+                largest,
+                values,
+                stable: false,
+                transient_growth: growth,
+                reliable,
+                settles: settled,
+                note: format!(
+                    "the loop amplifies perturbations by {growth:.1e} within a period, so its multipliers are not \
+                     computable from finite-difference Jacobians in double precision (a-priori error {error:.1e}); \
+                     {behaviour} (evidence from simulation, not a verdict)"
+                ),
+            };
+        }
         Multipliers {
             rate_hz: 1.0 / dt,
             samples_per_period: m,
             largest,
             values,
             stable: largest < 1.0,
+            transient_growth: growth,
+            reliable,
+            settles: settled,
             note: if settled {
                 format!(
                     "the sampled loop started on the continuous orbit settles onto it; Newton residual {residual:.1e}"
                 )
             } else {
-                format!("orbit by multiple-shooting Newton from the continuous orbit, residual {residual:.1e}")
+                format!(
+                    "orbit by multiple-shooting Newton from where the sampled loop ended near it, residual \
+                     {residual:.1e}"
+                )
             },
         }
     }
@@ -596,6 +666,26 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 }
             }
         }
+        // Below the multipliers' reach: where the simulated loop still settles onto an orbit.
+        let mut settling_range = None;
+        if let (Some(p), Some(un)) = (period, unstable.as_ref()) {
+            if !un.reliable && un.settles {
+                let (mut lo, mut hi) = (1usize, un.samples_per_period);
+                let (mut lo_orbit, mut hi_orbit) = (self.orbit(p, lo, 0), un.clone());
+                if !lo_orbit.settles {
+                    while hi - lo > 1 {
+                        let mid = lo + (hi - lo) / 2;
+                        let o = self.orbit(p, mid, 0);
+                        if o.settles {
+                            (hi, hi_orbit) = (mid, o);
+                        } else {
+                            (lo, lo_orbit) = (mid, o);
+                        }
+                    }
+                    settling_range = Some((hi_orbit, lo_orbit));
+                }
+            }
+        }
         // Frozen fast mode at the initial state.
         let (a, b, k, at_rate) = self.frozen_at(rate_hz);
         let cont = eig_sorted(&(&a + &b * &k));
@@ -645,6 +735,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             orbit,
             smallest_stable: smallest,
             fastest_unstable: unstable,
+            settling_range,
             frozen: FrozenMode {
                 fastest_modulus: fastest[0].hypot(fastest[1]),
                 fastest_eigenvalue: fastest,
@@ -683,6 +774,9 @@ fn discrete_frozen(
         largest,
         values,
         stable: largest < 1.0,
+        transient_growth: 1.0,
+        reliable: true,
+        settles: largest < 1.0,
         note: "frozen at the initial state (time and state fixed), exact zero-order hold".into(),
     }
 }

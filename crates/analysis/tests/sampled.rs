@@ -80,6 +80,23 @@ fn the_thesis_orbit_at_1_khz_is_stable_and_matches_the_continuous_loop() {
     let unstable = r.fastest_unstable.as_ref().unwrap();
     assert!(smallest.stable && !unstable.stable);
     assert!(smallest.rate_hz < 1000.0 && unstable.rate_hz < smallest.rate_hz);
+    // The multipliers are reported only where the product of finite-difference Jacobians can be trusted: at 1 kHz
+    // the loop amplifies perturbations by less than 100 within a period; the bisection stops where that growth makes
+    // the monodromy incomputable (UNKNOWN, not a verdict), and below it simulation takes over as evidence.
+    assert!(
+        r.orbit.reliable && r.orbit.transient_growth < 100.0,
+        "{:?}",
+        r.orbit
+    );
+    assert!(smallest.reliable && !unstable.reliable, "{unstable:?}");
+    assert!(unstable.transient_growth > 1e4, "{unstable:?}");
+    let (settles, not) = r
+        .settling_range
+        .as_ref()
+        .expect("simulation below the multipliers' reach");
+    assert!(settles.settles && !not.settles);
+    assert!(settles.rate_hz < unstable.rate_hz && not.rate_hz < settles.rate_hz);
+    assert!((760.0..800.0).contains(&settles.rate_hz), "{settles:?}");
     // One sample of delay at 1 kHz already loses the orbit.
     assert_eq!(
         r.largest_stable_delay_samples,

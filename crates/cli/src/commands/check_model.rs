@@ -115,6 +115,15 @@ fn multipliers_line(m: &Multipliers) -> String {
             m.samples_per_period
         );
     }
+    if !m.reliable {
+        return format!(
+            "{} Hz ({} samples/period): multipliers not computable (transient growth {}) -> UNKNOWN (counted as \
+             not stable)",
+            num(m.rate_hz),
+            m.samples_per_period,
+            num(m.transient_growth)
+        );
+    }
     format!(
         "{} Hz ({} samples/period): largest |multiplier| {} -> {} [{}]",
         num(m.rate_hz),
@@ -144,6 +153,9 @@ fn render_sampled(r: &SampledReport) -> String {
             let label = if un.values.is_empty() {
                 "smallest rate with a stable orbit found (just below it no sampled orbit was found, so the \
                  smallest stable rate may be lower)"
+            } else if !un.reliable {
+                "smallest rate with a stable orbit proven by its multipliers (just below it they are not \
+                 computable, so the smallest stable rate may be lower)"
             } else {
                 "smallest stable rate"
             };
@@ -162,6 +174,15 @@ fn render_sampled(r: &SampledReport) -> String {
             "  not stable at any rate up to {} Hz\n",
             num(armctl_analysis::sampled::MAX_RATE_HZ)
         )),
+    }
+    if let Some((settles, not)) = &r.settling_range {
+        s.push_str(&format!(
+            "  simulation evidence, not a proof: the sampled loop started on the continuous orbit settles onto a \
+             periodic orbit down to {} Hz ({} samples/period); at {} Hz it does not\n",
+            num(settles.rate_hz),
+            settles.samples_per_period,
+            num(not.rate_hz)
+        ));
     }
     let f = &r.frozen;
     s.push_str(&format!(
