@@ -803,8 +803,8 @@ fn run_takes_urdf_scenarios() {
     assert_eq!(c["simulation"]["violations_4_4"], 0);
 }
 
-/// A run that does not track, or whose torques pass the robot's effort limits, says so (stderr and
-/// `metrics.json`'s `health`); the thesis run says nothing.
+/// A run that does not track, or whose torques pass the robot's effort limits, says so (stderr,
+/// `metrics.json`'s `health` and the top of `report.html`); the thesis run says nothing.
 #[test]
 fn run_health_warnings() {
     let dir = temp_dir("health");
@@ -826,6 +826,8 @@ fn run_health_warnings() {
     };
     let (h, _) = health(&[]);
     assert!(h.is_empty(), "{h:?}");
+    let quiet = std::fs::read_to_string(dir.join("h/report.html")).unwrap();
+    assert!(!quiet.contains("<h2>Warnings</h2>"));
     let (h, e) = health(&["--control-rate", "1000"]);
     assert!(
         h.len() == 1
@@ -834,6 +836,12 @@ fn run_health_warnings() {
         "{h:?}"
     );
     assert!(e.contains("warning: the arm does not track"), "{e}");
+    // ... and the report says it at the top.
+    let report = std::fs::read_to_string(dir.join("h/report.html")).unwrap();
+    assert!(
+        report.contains("<section class=\"warn\"><h2>Warnings</h2><ul><li>the arm does not track"),
+        "no warning in the report"
+    );
     let scenario = format!(
         "{}/../../scenarios/planar2-urdf.toml",
         env!("CARGO_MANIFEST_DIR")

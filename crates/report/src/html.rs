@@ -43,6 +43,8 @@ pub struct RunView<'a> {
     pub info: &'a RunInfo,
     /// The animation frames.
     pub frames: &'a Frames,
+    /// The run's health warnings (metrics.json's `health`): shown at the top of the report.
+    pub health: &'a [String],
 }
 
 /// The certificate's headline, for `certify --simulate`.
@@ -498,6 +500,25 @@ pub fn run_report(
         esc(&title),
         esc(&first.info.reference)
     );
+    let warnings: Vec<String> = runs
+        .iter()
+        .flat_map(|r| {
+            r.health.iter().map(move |w| {
+                if kind == Kind::Compare {
+                    format!("{}: {w}", r.label)
+                } else {
+                    w.clone()
+                }
+            })
+        })
+        .collect();
+    if !warnings.is_empty() {
+        body.push_str("<section class=\"warn\"><h2>Warnings</h2><ul>");
+        for w in &warnings {
+            let _ = write!(body, "<li>{}</li>", esc(w));
+        }
+        body.push_str("</ul></section>");
+    }
     body.push_str("<section class=\"top\"><div><h2>Scenario</h2>");
     body.push_str(&kv_table(&scenario_rows(first.info)));
     body.push_str("</div><div>");

@@ -182,15 +182,21 @@ pub fn report_html(
         .iter()
         .map(|(_, setup, out)| frames_of(setup, &out.trajectory))
         .collect();
+    let health: Vec<Vec<String>> = runs
+        .iter()
+        .map(|(_, setup, out)| run_health(setup, out))
+        .collect();
     let views: Vec<RunView> = runs
         .iter()
         .zip(&frames)
-        .map(|((label, _, out), f)| RunView {
+        .zip(&health)
+        .map(|(((label, _, out), f), h)| RunView {
             label,
             trajectory: &out.trajectory,
             metrics: &out.metrics,
             info: &out.info,
             frames: f,
+            health: h,
         })
         .collect();
     let planar = runs.iter().all(|(_, s, _)| s.planar2().is_some());
