@@ -11,7 +11,6 @@
 //! * [`certify`]: `certify` for a whole scenario (applicability, the fitting result, evidence).
 //! * [`check_model`]: the model properties the proof needs, checked numerically with the worst residual.
 //! * [`studies`]: `check-model` and `tune` on a whole scenario (the reports behind their `--json`).
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

@@ -331,6 +331,9 @@ impl<T: Num> Ws<T> {
     }
 }
 
+/// The default box budget of the interval branch-and-bound (`--rigor-boxes`).
+pub const DEFAULT_MAX_BOXES: usize = 1000;
+
 /// Budget and tolerance of the branch-and-bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigorOptions {
@@ -344,7 +347,7 @@ impl Default for RigorOptions {
     fn default() -> Self {
         Self {
             tol: 0.02,
-            max_boxes: 1000,
+            max_boxes: DEFAULT_MAX_BOXES,
         }
     }
 }

@@ -17,6 +17,13 @@ use armctl_scenario::{ArmSetup, ArmVisitor, Setup};
 use nalgebra::DMatrix;
 use serde::Serialize;
 
+/// Default random states per property of `check-model`.
+pub const DEFAULT_SAMPLES: usize = 2000;
+/// Default seed of `check-model`'s states.
+pub const DEFAULT_SEED: u64 = 1;
+/// Default largest measurement delay (samples) the sampled analysis of `check-model` tries.
+pub const DEFAULT_MAX_DELAY: usize = 16;
+
 /// Settings of [`check_setup`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckModelOptions {

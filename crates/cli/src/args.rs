@@ -345,7 +345,7 @@ pub struct CertifyArgs {
     pub velocity_limit: Option<f64>,
     /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms (RIGOROUS when the
     /// search gives a usable bound; more boxes, tighter bounds, longer runs).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES)]
     pub rigor_boxes: usize,
     /// Print certificate.json to stdout instead of the report.
     #[arg(long)]
@@ -364,13 +364,13 @@ pub struct CheckModelArgs {
     /// Scenario file (TOML) or built-in name whose robot is checked; default: the thesis scenario.
     pub scenario: Option<String>,
     /// Random states to sample.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = armctl_analysis::studies::DEFAULT_SAMPLES)]
     pub samples: usize,
     /// Seed of the sample states.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = armctl_analysis::studies::DEFAULT_SEED)]
     pub seed: u64,
     /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES)]
     pub rigor_boxes: usize,
     /// Analyse the loop sampled at this rate (Hz) with a zero-order hold: the orbit's Floquet multipliers, the
     /// smallest stable rate, the frozen fast mode, the largest stable delay (docs/theory.md 14). Default: the
@@ -378,7 +378,7 @@ pub struct CheckModelArgs {
     #[arg(long, value_name = "HZ")]
     pub control_rate: Option<f64>,
     /// Largest measurement delay (samples) tried by the sampled-data analysis.
-    #[arg(long, default_value_t = 16, value_name = "SAMPLES")]
+    #[arg(long, default_value_t = armctl_analysis::studies::DEFAULT_MAX_DELAY, value_name = "SAMPLES")]
     pub max_delay: usize,
     /// Print JSON.
     #[arg(long)]

@@ -7,7 +7,6 @@
 //! * [`lyapunov`]: the Lyapunov function of the thesis (eq. 4.3.7).
 //!
 //! Sign convention everywhere: `e = q - q_d`, `e' = q' - q_d'`.
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

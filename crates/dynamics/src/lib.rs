@@ -7,7 +7,6 @@
 //! Every model implements [`Dynamics`]: an immutable model (`Send + Sync`, shared across threads) plus a
 //! per-thread [`Dynamics::Workspace`] created once and reused, so that hot loops never allocate.
 //! The closed-form thesis arm is [`planar2::Planar2`].
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

@@ -728,7 +728,14 @@ pub fn _sweep(
 /// EXACT, RIGOROUS or ESTIMATE) and, at a control rate (default: the scenario's), the sampled-data analysis: the
 /// dict `armctl check-model --json` prints. Raises `ScenarioError`.
 #[pyfunction]
-#[pyo3(signature = (scenario, samples=2000, seed=1, rigor_boxes=1000, control_rate=None, max_delay=16))]
+#[pyo3(signature = (
+    scenario,
+    samples = armctl_analysis::studies::DEFAULT_SAMPLES,
+    seed = armctl_analysis::studies::DEFAULT_SEED,
+    rigor_boxes = armctl_analysis::rigorous::DEFAULT_MAX_BOXES,
+    control_rate = None,
+    max_delay = armctl_analysis::studies::DEFAULT_MAX_DELAY,
+))]
 pub fn check_model(
     py: Python<'_>,
     scenario: &PyScenario,

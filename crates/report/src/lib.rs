@@ -11,7 +11,6 @@
 //! * [`sweep_plots`]: heatmaps over two grid axes and empirical CDFs of sweep metrics.
 //!
 //! This crate never prints; callers decide what to tell the user.
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

@@ -12,7 +12,6 @@
 //! * [`cache`]: [`BuildCache`], the reference reuse of sweeps, keyed by everything the reference depends on.
 //! * [`sweep`]: sweep files (axes over key paths, grids and random draws, run ids, seeds, shards) and the typed
 //!   results table ([`sweep::SweepTable`]) that journals, assembly, manifests, figures and Parquet all read.
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

@@ -8,7 +8,6 @@
 //! * [`format`](mod@format): numbers for people ([`format::sig`]) and for files ([`format::round_trip`]).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
-#![warn(missing_docs)]
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

@@ -11,7 +11,6 @@
 //! hot_loop();
 //! assert_eq!(armctl_testkit::allocations() - before, 0);
 //! ```
-#![warn(missing_docs)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -3,10 +3,11 @@
 use crate::args::CheckModelArgs;
 use crate::settings;
 use crate::table::{num, Table};
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use armctl_analysis::rigorous::RigorOptions;
 use armctl_analysis::sampled::{Multipliers, SampledReport};
 use armctl_analysis::studies::{check_setup, CheckModelOptions, CheckModelReport};
+use armctl_analysis::AnalysisError;
 use std::process::ExitCode;
 
 /// `armctl check-model`.
@@ -21,13 +22,6 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
         ..RigorOptions::default()
     };
     let rate = args.control_rate.or(sc.simulation.control_rate_hz);
-    if args.max_delay > armctl_sim::effects::MAX_DELAY_SAMPLES {
-        bail!(
-            "`--max-delay` must be at most {} samples, got {}",
-            armctl_sim::effects::MAX_DELAY_SAMPLES,
-            args.max_delay
-        );
-    }
     let report = check_setup(
         &setup,
         &CheckModelOptions {
@@ -38,10 +32,14 @@ pub fn check_model(args: CheckModelArgs) -> Result<ExitCode> {
             max_delay: args.max_delay,
         },
     )
-    .with_context(|| {
-        rate.map_or(String::new(), |hz| {
+    .map_err(|e| match e {
+        // The library names its option; the user typed the flag.
+        AnalysisError::Invalid { key, reason } if key == "max_delay" => {
+            anyhow::anyhow!("`--max-delay` {reason}")
+        }
+        e => anyhow::Error::new(e).context(rate.map_or(String::new(), |hz| {
             format!("`--control-rate` / `simulation.control_rate_hz` = {hz}")
-        })
+        })),
     })?;
     let CheckModelReport {
         robot,
