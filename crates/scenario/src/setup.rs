@@ -237,6 +237,8 @@ pub struct RunInfo {
     pub v0: Vec<f64>,
     /// The effects that are on, one line each (empty: an ideal loop).
     pub effects: Vec<String>,
+    /// Each coordinate's unit: `rad` (revolute) or `m` (prismatic); torques are then N m or N.
+    pub joint_units: Vec<&'static str>,
 }
 
 fn rows<const N: usize>(m: &MatN<N>) -> Vec<Vec<f64>> {
@@ -382,6 +384,15 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
                 format!("sampled at {} Hz, zero-order hold", 1.0 / period)
             }
         },
+        joint_units: s
+            .plant
+            .joint_kinds()
+            .iter()
+            .map(|k| match k {
+                armctl_dynamics::JointType::Revolute => "rad",
+                armctl_dynamics::JointType::Prismatic => "m",
+            })
+            .collect(),
         t_end: s.cfg.t_end,
         q0: s.x0.q.iter().copied().collect(),
         v0: s.x0.v.iter().copied().collect(),

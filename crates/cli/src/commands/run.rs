@@ -104,10 +104,36 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
     s.push_str(&t.render());
     s.push('\n');
     let st = &m.steady;
+    // Revolute coordinates in rad (torques in N m); a prismatic one in m (forces in N): the unit goes with each
+    // value when the arm has both.
+    let units = &i.joint_units;
+    let mixed = units.iter().any(|u| *u != "rad");
+    let (eu, tu) = if mixed {
+        ("", "")
+    } else {
+        (" (rad)", " (N m)")
+    };
+    let per_joint = |xs: &[f64], force: bool| {
+        if !mixed {
+            return list(xs);
+        }
+        xs.iter()
+            .zip(units)
+            .map(|(x, u)| {
+                let unit = match (force, *u) {
+                    (false, u) => u,
+                    (true, "m") => "N",
+                    (true, _) => "N m",
+                };
+                format!("{} {unit}", num(*x))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let mut t = Table::new(&["metric", "value"]);
     t.row(vec![
-        "max |e_j| over the run (rad)".into(),
-        list(&m.max_abs_error_rad),
+        format!("max |e_j| over the run{eu}"),
+        per_joint(&m.max_abs_error_rad, false),
     ]);
     t.row(vec![
         format!("steady window (s)"),
@@ -122,8 +148,8 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
         num(st.max_error_norm_rad),
     ]);
     t.row(vec![
-        "steady max |e_j| (rad)".into(),
-        list(&st.max_abs_error_rad),
+        format!("steady max |e_j|{eu}"),
+        per_joint(&st.max_abs_error_rad, false),
     ]);
     t.row(vec![
         "steady max |e'| (rad/s)".into(),
@@ -133,7 +159,10 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
         "steady max tip error (m)".into(),
         num(st.max_cartesian_error_m),
     ]);
-    t.row(vec!["max |tau_j| (N m)".into(), list(&m.max_abs_torque_nm)]);
+    t.row(vec![
+        format!("max |tau_j|{tu}"),
+        per_joint(&m.max_abs_torque_nm, true),
+    ]);
     t.row(vec!["final V".into(), num(m.final_lyapunov)]);
     s.push_str(&t.render());
     s
