@@ -64,12 +64,17 @@ pub struct Multipliers {
     /// factor exceeds 1 along part of the orbit); its monodromy is then not computable in double precision, and
     /// the orbit's stability is reported as unknown, never as a verdict.
     pub reliable: bool,
-    /// Whether the sampled loop, simulated from the continuous orbit, settles onto a periodic orbit (its state
-    /// repeats after a period to 1e-10): evidence of an attracting orbit from simulation, not a proof.
+    /// Whether the sampled loop, simulated from the continuous orbit for up to 400 periods, ends near a periodic
+    /// orbit: its state repeats after a period to [`NEAR_ORBIT`] (relative). Evidence of an attracting orbit from
+    /// simulation, not a proof.
     pub settles: bool,
     /// Newton's residual on the orbit (`|Phi_P(x) - x|`), or why no orbit was found.
     pub note: String,
 }
+
+/// How close to repeating itself after a period (relative to the state's size) the simulated sampled loop must end
+/// to count as settling near an orbit (see [`Multipliers::settles`]).
+pub const NEAR_ORBIT: f64 = 1e-5;
 
 /// An upper estimate of the relative error of one finite-difference Jacobian of the sample map (central
 /// differences with step [`FD_REL`] in double precision: rounding `eps / FD_REL` and truncation `FD_REL^2`).
@@ -303,7 +308,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         xs: &[DVector<f64>],
         dt: f64,
         d: usize,
-    ) -> Option<(Vec<DVector<f64>>, bool)> {
+    ) -> Option<(Vec<DVector<f64>>, bool, f64)> {
         let m = xs.len();
         // The delay line of sample 0: the guessed states of the samples before it.
         let mut line: std::collections::VecDeque<DVector<f64>> = (0..=d)
@@ -311,6 +316,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             .collect();
         let mut start = xs[0].clone();
         let mut last = Vec::new();
+        let mut last_change = f64::INFINITY;
         for _ in 0..SETTLE_MAX_PERIODS {
             let mut states = Vec::with_capacity(m);
             for k in 0..m {
@@ -327,12 +333,14 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             let end = line.front().expect("at least one state");
             let change = (end - &start).amax();
             start = end.clone();
-            if change <= 1e-10 * (1.0 + start.amax()) {
-                return Some((states, true));
+            let relative = change / (1.0 + start.amax());
+            if relative <= 1e-10 {
+                return Some((states, true, relative));
             }
             last = states;
+            last_change = relative;
         }
-        Some((last, false))
+        Some((last, false, last_change))
     }
 
     /// The multipliers of the orbit with `m` samples per period `period` (a set point: `m = 1`, `period = T`) and
@@ -407,12 +415,15 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         // First the sampled loop itself, started on the continuous orbit: when it settles (the state repeats after
         // a period to 1e-10), its last period is the orbit; Newton then only polishes it.
         let continuous = xs.clone();
-        let settled = match self.settle(&mut ws, &xs, dt, d) {
-            Some((near, settled)) => {
-                xs = near;
-                settled
+        // `near`: the loop ends within NEAR_ORBIT of repeating itself after a period. Where the loop amplifies
+        // rounding by 1e10 and more within a period, the state cannot repeat to 1e-10 even on an attracting orbit;
+        // staying this close to periodic is the evidence simulation can give.
+        let (settled, near) = match self.settle(&mut ws, &xs, dt, d) {
+            Some((states, settled, change)) => {
+                xs = states;
+                (settled, change <= NEAR_ORBIT)
             }
-            None => false,
+            None => (false, false),
         };
         // Newton from where the sampled loop ended (on or near its orbit), else from the continuous orbit.
         let first = evaluate(&mut ws, &xs, true).or_else(|| {
@@ -489,8 +500,11 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let reliable = error <= MAX_PRODUCT_ERROR;
         let behaviour = if settled {
             "the sampled loop started on the continuous orbit settles onto it"
+        } else if near {
+            "the sampled loop started on the continuous orbit stays within 1e-5 of repeating itself after a period \
+             (not to 1e-10: rounding is amplified within each period)"
         } else {
-            "the sampled loop started on the continuous orbit does not settle onto it within the periods simulated"
+            "the sampled loop started on the continuous orbit does not stay near a periodic orbit"
         };
         if !reliable {
             return Multipliers {
@@ -501,7 +515,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 stable: false,
                 transient_growth: growth,
                 reliable,
-                settles: settled,
+                settles: near,
                 note: format!(
                     "the loop amplifies perturbations by {growth:.1e} within a period, so its multipliers are not \
                      computable from finite-difference Jacobians in double precision (a-priori error {error:.1e}); \
@@ -517,7 +531,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             stable: largest < 1.0,
             transient_growth: growth,
             reliable,
-            settles: settled,
+            settles: near,
             note: if settled {
                 format!(
                     "the sampled loop started on the continuous orbit settles onto it; Newton residual {residual:.1e}"

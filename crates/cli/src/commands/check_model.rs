@@ -175,8 +175,8 @@ fn render_sampled(r: &SampledReport) -> String {
     }
     if let Some((settles, not)) = &r.settling_range {
         s.push_str(&format!(
-            "  simulation evidence, not a proof: the sampled loop started on the continuous orbit settles onto a \
-             periodic orbit down to {} Hz ({} samples/period); at {} Hz it does not\n",
+            "  simulation evidence, not a proof: the sampled loop started on the continuous orbit ends within 1e-5 \
+             of a periodic orbit down to {} Hz ({} samples/period); at {} Hz it does not\n",
             num(settles.rate_hz),
             settles.samples_per_period,
             num(not.rate_hz)
