@@ -24,7 +24,7 @@ use serde::Serialize;
 pub const FLOW_STEP: f64 = 1e-4;
 
 /// Relative step of the central differences.
-const FD_REL: f64 = 1e-6;
+pub const FD_REL: f64 = 1e-6;
 
 /// Newton iterations for the periodic orbit.
 const NEWTON_MAX: usize = 20;
