@@ -170,6 +170,14 @@ fn constants_report(
 
 /// Certifies the scenario `sc` (already validated by building it).
 ///
+/// ```
+/// use armctl_analysis::certify::{certify_scenario, CertifyOptions};
+/// let r = certify_scenario(&armctl_scenario::Scenario::thesis(), &CertifyOptions::default())?;
+/// assert_eq!(r.status.name(), "CERTIFIED");
+/// assert!((r.certificate.unwrap().e_star - 1.5427).abs() < 1e-3);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+///
 /// # Errors
 /// Any error of building the scenario or of the evidence simulation.
 pub fn certify_scenario(

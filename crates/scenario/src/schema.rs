@@ -498,6 +498,15 @@ impl Scenario {
     }
 
     /// The built-in thesis scenario.
+    ///
+    /// ```
+    /// use armctl_scenario::Scenario;
+    /// let out = Scenario::thesis().build()?.run()?;
+    /// // The thesis's "0.65 s" to get below 0.05 rad, then a band of about 0.02 rad.
+    /// assert!((out.metrics.settling_time_s["0.05"].unwrap() - 0.648).abs() < 1e-3);
+    /// assert!((out.metrics.steady.max_error_norm_rad - 0.0216).abs() < 1e-4);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn thesis() -> Self {
         Self::from_toml(THESIS_TOML, "scenarios/thesis.toml").expect("the embedded scenario parses")
     }

@@ -84,7 +84,6 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
     let files = &outcome.files;
     let report = &outcome.report;
     let rerun_base = format!("armctl sweep {}", file.display());
-    let counts = summary;
     if !args.output.quiet {
         println!(
             "sweep       {} ({} runs{}; fingerprint {})",
@@ -110,7 +109,7 @@ pub fn sweep(args: SweepArgs) -> Result<ExitCode> {
         );
         println!(
             "status      {} ok, {} diverged, {} error",
-            counts.ok, counts.diverged, counts.error
+            summary.ok, summary.diverged, summary.error
         );
         if let Some(w) = &worst {
             println!(

@@ -188,6 +188,23 @@ struct RawJoint {
 
 /// Parses URDF text into a [`Model`] with the given gravity and the default [`UrdfOptions`].
 ///
+/// ```
+/// use armctl_dynamics::model::{urdf, Data};
+/// let text = r#"<robot name="pendulum">
+///   <link name="base"/>
+///   <link name="arm"><inertial><origin xyz="0 0 -0.5"/><mass value="2"/>
+///     <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+///   <joint name="hinge" type="revolute"><parent link="base"/><child link="arm"/>
+///     <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="50" velocity="5"/></joint>
+/// </robot>"#;
+/// let model = urdf::parse(text, nalgebra::Vector3::new(0.0, 0.0, -9.81))?;
+/// let mut data = Data::new(&model);
+/// // Hanging straight down there is no gravity torque; turned by 90 degrees it is m g l.
+/// let g = armctl_dynamics::algorithms::rnea::gravity(&model, &mut data, &[std::f64::consts::FRAC_PI_2])?;
+/// assert!((g[0].abs() - 2.0 * 9.81 * 0.5).abs() < 1e-12);
+/// # Ok::<(), armctl_dynamics::DynamicsError>(())
+/// ```
+///
 /// # Errors
 /// [`DynamicsError::Urdf`] naming the element and the reason (see the module documentation for what is refused).
 pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> {
