@@ -588,6 +588,27 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         (a, b, k, at)
     }
 
+    /// Bisection over the samples per period of the period `p`, from `lo` (whose orbit fails `holds`) and `hi`
+    /// (whose orbit passes it) to adjacent counts: their orbits `(passing, failing)`.
+    fn bisect_samples(
+        &self,
+        p: f64,
+        (mut lo, mut lo_orbit): (usize, Multipliers),
+        (mut hi, mut hi_orbit): (usize, Multipliers),
+        holds: impl Fn(&Multipliers) -> bool,
+    ) -> (Multipliers, Multipliers) {
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            let o = self.orbit(p, mid, 0);
+            if holds(&o) {
+                (hi, hi_orbit) = (mid, o);
+            } else {
+                (lo, lo_orbit) = (mid, o);
+            }
+        }
+        (hi_orbit, lo_orbit)
+    }
+
     /// The whole report at the control rate `rate_hz`, with delays up to `max_delay` samples.
     ///
     /// # Errors
@@ -634,22 +655,15 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                     hi_orbit = self.orbit(p, hi, 0);
                 }
                 if hi_orbit.stable {
-                    let mut lo = 1usize;
-                    let mut lo_orbit = self.orbit(p, lo, 0);
+                    let lo = 1usize;
+                    let lo_orbit = self.orbit(p, lo, 0);
                     if lo_orbit.stable {
                         smallest = Some(lo_orbit);
                     } else {
-                        while hi - lo > 1 {
-                            let mid = lo + (hi - lo) / 2;
-                            let o = self.orbit(p, mid, 0);
-                            if o.stable {
-                                (hi, hi_orbit) = (mid, o);
-                            } else {
-                                (lo, lo_orbit) = (mid, o);
-                            }
-                        }
-                        smallest = Some(hi_orbit);
-                        unstable = Some(lo_orbit);
+                        let (st, un) =
+                            self.bisect_samples(p, (lo, lo_orbit), (hi, hi_orbit), |o| o.stable);
+                        smallest = Some(st);
+                        unstable = Some(un);
                     }
                 }
             }
@@ -684,19 +698,14 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let mut settling_range = None;
         if let (Some(p), Some(un)) = (period, unstable.as_ref()) {
             if !un.reliable && un.settles {
-                let (mut lo, mut hi) = (1usize, un.samples_per_period);
-                let (mut lo_orbit, mut hi_orbit) = (self.orbit(p, lo, 0), un.clone());
+                let lo_orbit = self.orbit(p, 1, 0);
                 if !lo_orbit.settles {
-                    while hi - lo > 1 {
-                        let mid = lo + (hi - lo) / 2;
-                        let o = self.orbit(p, mid, 0);
-                        if o.settles {
-                            (hi, hi_orbit) = (mid, o);
-                        } else {
-                            (lo, lo_orbit) = (mid, o);
-                        }
-                    }
-                    settling_range = Some((hi_orbit, lo_orbit));
+                    settling_range = Some(self.bisect_samples(
+                        p,
+                        (1, lo_orbit),
+                        (un.samples_per_period, un.clone()),
+                        |o| o.settles,
+                    ));
                 }
             }
         }
