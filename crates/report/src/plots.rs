@@ -619,40 +619,22 @@ fn draw_chart<DB: DrawingBackend>(
     let grey = RGBColor(110, 110, 110);
     let guide_style = ShapeStyle::from(&grey).stroke_width(px(1.5));
     let scaled = |(d, g): (u32, u32)| (px(f64::from(d)), px(f64::from(g)));
-    for (value, label) in &chart.guides {
-        let Some(g) = plotted(*value, ly) else {
-            continue;
+    // Horizontal guides dotted, vertical ones (the steady window's start) long-dashed.
+    let horizontal = (chart.guides.iter()).filter_map(|(v, l)| Some((plotted(*v, ly)?, l, false)));
+    let vertical = (chart.vguides.iter()).filter_map(|(v, l)| Some((plotted(*v, lx)?, l, true)));
+    for (g, label, vertical) in horizontal.chain(vertical) {
+        let (line, pattern, legend) = if vertical {
+            (vec![(g, f.y.0), (g, f.y.1)], (10, 4), Dash::LongDash)
+        } else {
+            (vec![(f.x.0, g), (f.x.1, g)], (3, 4), Dash::Dotted)
         };
-        let (d, gap) = scaled((3, 4));
+        let (d, gap) = scaled(pattern);
         let anno = ctx
-            .draw_series(DashedLineSeries::new(
-                vec![(f.x.0, g), (f.x.1, g)],
-                d,
-                gap,
-                guide_style,
-            ))
+            .draw_series(DashedLineSeries::new(line, d, gap, guide_style))
             .map_err(e)?;
         if !label.is_empty() {
             anno.label(label.as_str())
-                .legend(move |at| swatch_at!(at, guide_style, Dash::Dotted, None, k, 0));
-        }
-    }
-    for (value, label) in &chart.vguides {
-        let Some(g) = plotted(*value, lx) else {
-            continue;
-        };
-        let (d, gap) = scaled((10, 4));
-        let anno = ctx
-            .draw_series(DashedLineSeries::new(
-                vec![(g, f.y.0), (g, f.y.1)],
-                d,
-                gap,
-                guide_style,
-            ))
-            .map_err(e)?;
-        if !label.is_empty() {
-            anno.label(label.as_str())
-                .legend(move |at| swatch_at!(at, guide_style, Dash::LongDash, None, k, 0));
+                .legend(move |at| swatch_at!(at, guide_style, legend, None, k, 0));
         }
     }
     for s in &chart.series {

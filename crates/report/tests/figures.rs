@@ -17,6 +17,20 @@ fn thesis_run(law: ControlLaw) -> RunOutput {
     sc.build().unwrap().run().unwrap()
 }
 
+/// The thesis scenario under each of `laws`, named by the law.
+fn thesis_runs(laws: &[ControlLaw]) -> Vec<(String, RunOutput)> {
+    laws.iter()
+        .map(|l| (l.name().to_string(), thesis_run(*l)))
+        .collect()
+}
+
+/// `(name, trajectory)` pairs, as `compare_charts` takes them.
+fn pairs(runs: &[(String, RunOutput)]) -> Vec<(String, &armctl_sim::Trajectory)> {
+    runs.iter()
+        .map(|(n, r)| (n.clone(), &r.trajectory))
+        .collect()
+}
+
 /// The legend box of `c` (report and PNG geometry) holds no plotted sample.
 fn assert_legend_clear(stem: &str, c: &Chart) {
     // (plot area, legend row, character width) of the report's SVG and of the PNG/SVG files.
@@ -48,30 +62,16 @@ fn legends_never_cover_data() {
     for (stem, c, _) in &charts {
         assert_legend_clear(stem, c);
     }
-    let runs: Vec<(String, RunOutput)> = ControlLaw::ALL
-        .iter()
-        .map(|l| (l.name().to_string(), thesis_run(*l)))
-        .collect();
-    let pairs: Vec<(String, &armctl_sim::Trajectory)> = runs
-        .iter()
-        .map(|(n, r)| (n.clone(), &r.trajectory))
-        .collect();
-    for (stem, c, _) in &compare_charts(&pairs, true) {
+    let runs = thesis_runs(&ControlLaw::ALL);
+    for (stem, c, _) in &compare_charts(&pairs(&runs), true) {
         assert_legend_clear(stem, c);
     }
 }
 
 #[test]
 fn overlaid_runs_differ_in_pattern_and_marker() {
-    let runs: Vec<(String, RunOutput)> =
-        [ControlLaw::PdGravityTracking, ControlLaw::PdDesiredGravity]
-            .iter()
-            .map(|l| (l.name().to_string(), thesis_run(*l)))
-            .collect();
-    let pairs: Vec<(String, &armctl_sim::Trajectory)> = runs
-        .iter()
-        .map(|(n, r)| (n.clone(), &r.trajectory))
-        .collect();
+    let runs = thesis_runs(&[ControlLaw::PdGravityTracking, ControlLaw::PdDesiredGravity]);
+    let pairs = pairs(&runs);
     for (stem, c, _) in &compare_charts(&pairs, true) {
         let runs: Vec<_> = c
             .series
