@@ -38,6 +38,9 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// A local web page to tune the scenario by hand: the arm, the error curves and the certificate answer every
+    /// change at once (127.0.0.1 only unless `--host`; the printed URL carries the session's token).
+    Studio(StudioArgs),
     /// Print a built-in scenario as TOML (a starting point for your own).
     Scenario {
         /// Name of the built-in scenario.
@@ -195,6 +198,32 @@ pub struct OutputArgs {
     /// Print only errors (and no progress bar).
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `armctl studio`.
+#[derive(Debug, Args)]
+pub struct StudioArgs {
+    /// Scenario file (TOML) or built-in name; default: the thesis scenario.
+    pub scenario: Option<String>,
+    /// Port to listen on (0: any free port).
+    #[arg(long, default_value_t = 8765)]
+    pub port: u16,
+    /// Address to listen on. Anything but a loopback address makes the studio reachable from other machines (the
+    /// token still guards it).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: std::net::IpAddr,
+    /// Open the page in the browser.
+    #[arg(long)]
+    pub open: bool,
+    /// Folder that "Export report" writes into (`<out>/<scenario name>/`).
+    #[arg(long, default_value = "out/studio")]
+    pub out: PathBuf,
+    /// Wall-clock budget of one simulation (s); a run that takes longer is stopped and shown as stopped.
+    #[arg(long, default_value_t = armctl_studio::DEFAULT_RUN_TIMEOUT_S)]
+    pub run_timeout: f64,
+    /// Simulations at once (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
 }
 
 /// `armctl run`.

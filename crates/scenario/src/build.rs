@@ -743,6 +743,7 @@ impl Scenario {
             },
             reference: bundle.reference.clone(),
             tip_ref: bundle.tip_ref.clone(),
+            watch: None,
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,

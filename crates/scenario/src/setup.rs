@@ -154,6 +154,8 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     /// `FK(q_d)` on the record grid, filled by the first complete run and shared by the setups built from one
     /// cached reference (`None` without a [`crate::BuildCache`]: every run computes its own).
     pub(crate) tip_ref: Option<std::sync::Arc<TipRefCache>>,
+    /// Progress and stop controls of the runs of this setup (`None`: unwatched; see [`armctl_sim::watch`]).
+    pub watch: Option<std::sync::Arc<armctl_sim::Watch>>,
 }
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
@@ -184,6 +186,7 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             &self.cfg,
             out,
             cached,
+            self.watch.as_deref(),
         )?;
         if let Some(c) = &self.tip_ref {
             if c.get().is_none() {
@@ -301,6 +304,12 @@ impl Setup {
     /// Any [`SimError`].
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
         with_dof!(self, s => s.simulate_into(out))
+    }
+
+    /// Hands `watch` to every later run of this setup: the runs report their progress to it and stop (with
+    /// [`SimError::Stopped`]) when it is stopped or its deadline passes.
+    pub fn set_watch(&mut self, watch: std::sync::Arc<armctl_sim::Watch>) {
+        with_dof!(self, s => s.watch = Some(watch))
     }
 
     /// Runs the scenario and computes its metrics.

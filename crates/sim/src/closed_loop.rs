@@ -8,6 +8,7 @@
 
 use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
 use crate::trajectory::Trajectory;
+use crate::watch::Watch;
 use crate::SimError;
 use armctl_control::lyapunov::thesis_v;
 use armctl_control::{Controller, RefSample, Reference};
@@ -559,6 +560,10 @@ struct Recorder<'b, 'c, const N: usize, L: LoopSystem<N>> {
     count: usize,
     /// `FK(q_d)` on the record grid from an earlier run with the same reference and plant (a sweep reuses it).
     tip_ref: Option<&'b [[f64; 3]]>,
+    /// Progress and stop requests of a watched run.
+    watch: Option<&'b Watch>,
+    /// Looks at the watch so far (the clock is read every [`crate::watch::CLOCK_EVERY`]).
+    looks: u32,
 }
 
 impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
@@ -574,6 +579,15 @@ impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
         held: Option<VecN<N>>,
         state_at: impl Fn(f64) -> L::X,
     ) -> Result<(), SimError> {
+        if let Some(w) = self.watch {
+            self.looks = self.looks.wrapping_add(1);
+            if let Some(reason) = w.look(
+                t_limit,
+                self.looks.is_multiple_of(crate::watch::CLOCK_EVERY),
+            ) {
+                return Err(SimError::Stopped { t: t_limit, reason });
+            }
+        }
         let eps = 1e-9 * self.cfg.record_dt;
         while let Some(t) = self.next_time() {
             let due = if inclusive {
@@ -670,19 +684,20 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    run_loop(sys, x0, cfg, out, None)
+    run_loop(sys, x0, cfg, out, None, None)
 }
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
 /// output or RK4 landing on the record grid, divergence checks, recording. `tip_ref`, when given, is `FK(q_d)` on
 /// the record grid (`tip_ref[k]` at sample `k`) from an earlier run with the same reference and plant, recorded
-/// instead of recomputed.
+/// instead of recomputed. `watch`, when given, sees the progress after every step and can stop the run.
 pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     sys: &L,
     x0: L::X,
     cfg: &SimConfig,
     out: &mut Trajectory,
     tip_ref: Option<&[[f64; 3]]>,
+    watch: Option<&Watch>,
 ) -> Result<SimStats, SimError> {
     cfg.validate()?;
     sys.reference().validate(0.0, cfg.t_end)?;
@@ -710,6 +725,8 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         next: 0,
         count,
         tip_ref,
+        watch,
+        looks: 0,
     };
     let mut stats = SimStats::default();
     let mut dopri = match cfg.integrator {

@@ -744,15 +744,16 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    simulate_with_effects_recorded(sys, fx, x0, cfg, out, None)
+    simulate_with_effects_recorded(sys, fx, x0, cfg, out, None, None)
 }
 
 /// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed: `tip_ref[k]` is the
 /// reference tip at record sample `k`, from an earlier run with the same reference, plant and record grid (a
-/// sweep's runs share it). With `None` it is computed, as in [`simulate_with_effects`].
+/// sweep's runs share it). With `None` it is computed, as in [`simulate_with_effects`]. `watch`, when given, sees
+/// the run's progress after every step and can stop it ([`crate::watch::Watch`]).
 ///
 /// # Errors
-/// As [`simulate_with_effects`].
+/// As [`simulate_with_effects`], and [`SimError::Stopped`] when the watch stops the run.
 pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     sys: &ClosedLoop<'_, N, D, R>,
     fx: &Effects<N>,
@@ -760,9 +761,10 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     cfg: &SimConfig,
     out: &mut Trajectory,
     tip_ref: Option<&[[f64; 3]]>,
+    watch: Option<&crate::Watch>,
 ) -> Result<SimStats, SimError> {
     if fx.is_none() {
-        return run_loop(sys, x0, cfg, out, tip_ref);
+        return run_loop(sys, x0, cfg, out, tip_ref, watch);
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
@@ -789,5 +791,5 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
         filter_ramp,
     };
     let x = lp.initial(&x0);
-    run_loop(&lp, x, cfg, out, tip_ref)
+    run_loop(&lp, x, cfg, out, tip_ref, watch)
 }

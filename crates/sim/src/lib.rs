@@ -8,6 +8,7 @@
 //! * [`format`](mod@format): numbers for people ([`format::sig`]) and for files ([`format::round_trip`]).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
+//! * [`watch`]: progress of a run and a way to stop it from another thread (a stop request, a deadline).
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
@@ -18,12 +19,14 @@ pub mod format;
 pub mod metrics;
 pub mod ode;
 pub mod trajectory;
+pub mod watch;
 
 pub use closed_loop::{
     simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
 };
 pub use metrics::Metrics;
 pub use trajectory::Trajectory;
+pub use watch::Watch;
 
 /// Errors of a simulation run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -53,4 +56,21 @@ pub enum SimError {
     /// The reference is not defined over the horizon.
     #[error(transparent)]
     Reference(#[from] armctl_control::ControlError),
+    /// A watched run was stopped before its end (see [`watch::Watch`]).
+    #[error("{}", stopped_message(*.t, *.reason))]
+    Stopped {
+        /// The simulated time reached (s).
+        t: f64,
+        /// A stop request or the deadline.
+        reason: watch::StopReason,
+    },
+}
+
+fn stopped_message(t: f64, reason: watch::StopReason) -> String {
+    match reason {
+        watch::StopReason::Requested => format!("the run was stopped at t = {t:.6} s"),
+        watch::StopReason::Deadline => {
+            format!("the run took longer than its time budget and was stopped at t = {t:.6} s")
+        }
+    }
 }

@@ -7,6 +7,7 @@ mod compare;
 mod dynamics;
 mod output;
 mod run;
+mod studio;
 mod sweep;
 mod tune;
 
@@ -23,6 +24,7 @@ pub fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::CheckModel(a) => check_model::check_model(a),
         Command::Tune(a) => tune::tune(a),
         Command::Sweep(a) => sweep::sweep(a),
+        Command::Studio(a) => studio::studio(a),
         Command::Dynamics(a) => dynamics::dynamics(a),
         Command::Inspect(a) => dynamics::inspect(a),
         Command::Bench { what } => match what {
