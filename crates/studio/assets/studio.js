@@ -187,11 +187,11 @@
     if (o.slider) {
       var v0 = Math.abs(get(path)) || 1;
       var lo = o.lo !== undefined ? o.lo : Math.log10(v0) - 2, hi = o.hi !== undefined ? o.hi : Math.log10(v0) + 2;
-      var slider = el('input', { type: 'range', min: lo, max: hi, step: (hi - lo) / 400, 'data-path': path.join('.') }, r);
+      var slider = el('input', { type: 'range', min: lo, max: hi, step: (hi - lo) / 1000, 'data-path': path.join('.') }, r);
       input = el('input', { type: 'text', inputmode: 'decimal', 'data-path': path.join('.') }, r);
       var sync = function () { var v = get(path); input.value = fmt(v); if (v > 0) slider.value = Math.log10(v); };
       slider.addEventListener('input', function (ev) {
-        var v = +Math.pow(10, +slider.value).toPrecision(4);
+        var v = +Math.pow(10, +slider.value).toPrecision(3);
         put(path, v); input.value = fmt(v); schedule(ev.timeStamp || performance.now());
       });
       slider.addEventListener('change', commit);
@@ -245,7 +245,7 @@
         })(a, b);
       }
     });
-    var r = row(f, 'matrices', 'controller', true);
+    var r = el('span', {}, row(f, 'matrices', 'controller', true));
     var full = Array.isArray(S.controller.kp[0]);
     var box = el('input', { type: 'checkbox', id: 'full-gains' }, r);
     box.checked = full;
@@ -492,7 +492,8 @@
       var y = ty(h.y); if (!isFinite(y)) return;
       g.strokeStyle = h.color; g.setLineDash([6, 4]); g.lineWidth = 1.2;
       g.beginPath(); g.moveTo(L, Y(y)); g.lineTo(L + pw, Y(y)); g.stroke();
-      g.setLineDash([]); g.fillStyle = h.color; g.textAlign = 'right'; g.fillText(h.label, L + pw - 4, Y(y) - 4);
+      g.setLineDash([]); g.fillStyle = h.color; g.textAlign = 'right';
+      g.fillText(h.label, L + pw - 4, Y(y) - 4 < T + 10 ? Y(y) + 13 : Y(y) - 4);
     });
     g.restore(); g.setLineDash([]);
     var lx = L + 6, ly = T + 12;
@@ -634,9 +635,9 @@
     (r.health || []).forEach(function (h) { add('warning', h); });
   }
   function showRun(r) {
+    API.lastRun = r;
     if (r.series) {
       last = r;
-      API.lastRun = r;
       A = r.anim;
       A.desired = r.series.tip_ref;
       if (A.t.length) frame = Math.min(frame, A.t.length - 1);
