@@ -313,6 +313,8 @@ pub struct Certificate {
     pub bounds: Option<Bounds>,
     /// Smallest uniform gain scale `s` (both gains times `s`) that satisfies every condition, if any exists.
     pub min_scale: Option<f64>,
+    /// The binding conditions: those that fail just below `min_scale` (the gains' limiting requirement).
+    pub binding: Vec<String>,
 }
 
 /// Inputs shared by the tracking certificates.
@@ -493,10 +495,30 @@ pub fn min_scale(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> O
     Some(hi)
 }
 
+/// The binding conditions at the smallest scale `s_min` (see [`min_scale`]): the names of those that fail when both
+/// gains are scaled to `s_min (1 - 1e-6)`, i.e. the requirement that limits how small the gains may be.
+pub fn binding_conditions(
+    inp: &Inputs,
+    g: &GainBounds,
+    k: &Knobs,
+    variant: Variant,
+    s_min: f64,
+) -> Vec<String> {
+    let gs = g.scaled(s_min * (1.0 - 1e-6));
+    let d = derived(inp, &gs, k, variant);
+    conditions(inp, &gs, k, &d, variant)
+        .0
+        .into_iter()
+        .filter(|c| !c.holds())
+        .map(|c| c.name)
+        .collect()
+}
+
 /// The tracking certificate (docs/theory.md §6 or §9.3) for gains `g` and knobs `k`.
 pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Variant) -> Certificate {
     let d = derived(inp, g, k, variant);
     let (conds, a1, a2) = conditions(inp, g, k, &d, variant);
+    let s_min = min_scale(inp, g, k, variant);
     let ok = conds.iter().all(Condition::holds) && k.theta > 0.0 && k.theta < 1.0 && k.mu > 0.0;
     let bounds = ok.then(|| bounds(inp, g, k, &d, a1, a2));
     let worst = [
@@ -552,7 +574,8 @@ pub fn certify_tracking(inp: &Inputs, g: &GainBounds, k: &Knobs, variant: Varian
         derived: d,
         conditions: conds,
         bounds,
-        min_scale: min_scale(inp, g, k, variant),
+        min_scale: s_min,
+        binding: s_min.map_or_else(Vec::new, |s| binding_conditions(inp, g, k, variant, s)),
     }
 }
 

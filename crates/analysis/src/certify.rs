@@ -127,6 +127,8 @@ pub struct CertifyReport {
     pub conditions: Vec<crate::certificate::Condition>,
     /// Smallest uniform gain scale that passes every condition.
     pub min_scale: Option<f64>,
+    /// The binding conditions: those that fail first when both gains are scaled below `min_scale`.
+    pub binding: Vec<String>,
     /// Bounds for the scenario's initial state.
     pub initial: Option<InitialBounds>,
     /// Tightened bounds, each with its method.
@@ -491,6 +493,7 @@ fn certify_arm<const N: usize, D: Dynamics<N>>(
         certificate: None,
         conditions: Vec::new(),
         min_scale: None,
+        binding: Vec::new(),
         initial: None,
         tightenings: Vec::new(),
         set_point: None,
@@ -694,6 +697,9 @@ fn certify_set_point<const N: usize, D: Dynamics<N>>(
     report.statements.push(sp.statement.clone());
     report.conditions = sp.conditions.clone();
     report.min_scale = sp.min_scale;
+    if sp.min_scale.is_some_and(|s| s > 0.0) {
+        report.binding = sp.conditions.iter().map(|c| c.name.clone()).collect();
+    }
     for c in sp.conditions.iter().filter(|c| !c.holds()) {
         report.reasons.push(format!(
             "{} fails: {} (margin {:.6})",
@@ -765,6 +771,7 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
     report.vacuous_reasons = cert.vacuous_reasons.clone();
     report.conditions = cert.conditions.clone();
     report.min_scale = cert.min_scale;
+    report.binding = cert.binding.clone();
     report.constants = Some(constants_report(rc, tc, &cert));
     report.certificate = cert.bounds.clone();
     for c in cert.conditions.iter().filter(|c| !c.holds()) {

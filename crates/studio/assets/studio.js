@@ -679,10 +679,13 @@
       add("r2* (limsup |e'|)", fmt(c.r2) + ' rad/s');
       add('rate', fmt(c.rate) + ' 1/s');
     }
-    if (rep.conditions && rep.conditions.length) {
-      var bind = rep.conditions.reduce(function (a, b) { return b.margin < a.margin ? b : a; });
-      add('binding condition', bind.name + ': ' + bind.requirement + ' (margin ' + fmt(bind.margin) + ')');
-    }
+    (rep.binding || []).forEach(function (name) {
+      var c = (rep.conditions || []).filter(function (x) { return x.name === name; })[0];
+      add('binding condition', name + (c ? ': ' + c.requirement + ' (margin ' + fmt(c.margin) + ' at these gains)' : ''));
+    });
+    (rep.conditions || []).filter(function (c) { return c.margin <= 0; }).forEach(function (c) {
+      add('fails', c.name + ': ' + c.requirement + ' (margin ' + fmt(c.margin) + ')');
+    });
     if (rep.min_scale !== null && rep.min_scale !== undefined) add('smallest certified gain scale', fmt(rep.min_scale));
     if (rep.set_point) add('set point', JSON.stringify(rep.set_point).slice(0, 200));
     (rep.reasons || []).forEach(function (x) { add('why', x); });
