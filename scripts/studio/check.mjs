@@ -137,6 +137,24 @@ try {
   await page.click('#undo');
   await settled(page);
 
+  // A long run shows its progress and stops on request (900 s of the loop sampled at 20 kHz).
+  await page.fill('input[type=text][data-path="simulation.control_rate_hz"]', '20000');
+  await page.press('input[type=text][data-path="simulation.control_rate_hz"]', 'Enter');
+  await settled(page);
+  await page.fill('input[type=text][data-path="simulation.t_end"]', '900');
+  await page.press('input[type=text][data-path="simulation.t_end"]', 'Enter');
+  await page.waitForSelector('#progress:not([hidden])', { timeout: 30000 });
+  const shown = await page.evaluate(() => document.getElementById('progress-bar').value);
+  await page.screenshot({ path: path.join(out, 'progress.png') });
+  await page.click('#stop');
+  await page.waitForFunction(() => window.studio.lastRun && window.studio.lastRun.seq === window.studio.seq, null, { timeout: 60000 });
+  const stopped = await page.evaluate(() => ({ r: window.studio.lastRun, status: document.getElementById('status').textContent }));
+  check(!!stopped.r.stopped && !stopped.r.stopped.deadline && /STOPPED at t = /.test(stopped.status),
+    `a long run shows its progress (${(100 * shown).toFixed(0)} % when first shown) and stops on request: ${stopped.status.slice(0, 60)}`);
+  await page.click('#undo');
+  await page.click('#undo');
+  await settled(page);
+
   // Export writes report.html and scenario.toml under the output folder only.
   await page.click('#export');
   await page.waitForFunction(() => window.studio.lastExport, null, { timeout: 60000 });

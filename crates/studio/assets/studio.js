@@ -6,7 +6,7 @@
   var N = INIT.dof;
   var COLORS = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e', '#17becf', '#8c564b'];
   var API = {
-    ready: false, runs: 0, certs: 0, latencies: [], errors: [], lastRun: null, lastCert: null,
+    ready: false, runs: 0, certs: 0, latencies: [], timings: [], errors: [], lastRun: null, lastCert: null,
     pins: [], seq: 0
   };
   window.studio = API;
@@ -100,13 +100,21 @@
     clearTimeout(progressTimer);
     progressTimer = setTimeout(pollProgress, 300);
     var body = { client: CLIENT, seq: seq, scenario: S };
+    var sent = performance.now();
     post('api/run', body, ctl.signal).then(function (r) {
       if (r.stale || seq !== API.seq) return;
       inflight = null;
       hideProgress();
+      var got = performance.now();
       showRun(r);
+      var shown = performance.now();
       requestAnimationFrame(function () {
-        if (t0 !== null && t0 !== undefined) API.latencies.push(performance.now() - t0);
+        var painted = performance.now();
+        if (t0 !== null && t0 !== undefined) {
+          API.latencies.push(painted - t0);
+          // Where the time went: before the request, server + transfer + JSON, drawing, waiting for the frame.
+          API.timings.push({ before: sent - t0, answer: got - sent, draw: shown - got, frame: painted - shown });
+        }
         API.runs++;
       });
       if (r.ok) scheduleCertify(seq);

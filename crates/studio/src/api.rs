@@ -444,6 +444,7 @@ fn animation(setup: &Setup, traj: &Trajectory) -> Value {
 /// `series`, `anim`, and on success `metrics` (as in metrics.json), `info`, `health`, `solver`; a run that diverged
 /// or was stopped keeps the samples recorded until then and says `diverged` / `stopped` with the time.
 pub fn run_answer(sc: &Scenario, toml: &str, watch: Option<Arc<Watch>>) -> Value {
+    let build_started = Instant::now();
     let mut setup = match sc.build() {
         Ok(s) => s,
         Err(e) => return scenario_error(&e, Some(toml)),
@@ -453,6 +454,7 @@ pub fn run_answer(sc: &Scenario, toml: &str, watch: Option<Arc<Watch>>) -> Value
     }
     let mut traj = Trajectory::default();
     let started = Instant::now();
+    let build_ms = (started - build_started).as_secs_f64() * 1e3;
     let result = setup.simulate_into(&mut traj);
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
     let info = setup.info();
@@ -462,6 +464,7 @@ pub fn run_answer(sc: &Scenario, toml: &str, watch: Option<Arc<Watch>>) -> Value
         "info": info,
         "dof": setup.dof(),
         "wall_ms": wall_ms,
+        "build_ms": build_ms,
         "series": series(&traj),
         "anim": animation(&setup, &traj),
         "warnings": setup.model_warnings(),
@@ -503,6 +506,7 @@ pub fn run_answer(sc: &Scenario, toml: &str, watch: Option<Arc<Watch>>) -> Value
         }
         Err(e) => v["error"] = json!(e.to_string()),
     }
+    v["answer_ms"] = json!(build_started.elapsed().as_secs_f64() * 1e3);
     v
 }
 
