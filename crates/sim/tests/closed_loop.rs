@@ -293,3 +293,49 @@ fn invalid_settings_name_their_key() {
         assert!(err.to_string().contains(key), "{key}: {err}");
     }
 }
+
+#[test]
+fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
+    use armctl_sim::effects::{simulate_with_effects_recorded, Effects};
+    use armctl_sim::watch::{StopReason, Watch};
+    let arm = Planar2::thesis();
+    let reference = JointSetPoint {
+        target: Vector2::new(0.5, 0.5),
+    };
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = exact_loop(&arm, ControlLaw::PdGravity, gains, &reference);
+    let x0 = ArmState {
+        q: Vector2::zeros(),
+        v: Vector2::zeros(),
+    };
+    let cfg = SimConfig {
+        t_end: 2.0,
+        ..SimConfig::default()
+    };
+    let fx = Effects::default();
+    let mut out = Trajectory::default();
+    // Unstopped: the run ends normally and the watch saw it reach t_end.
+    let w = Watch::default();
+    simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap();
+    assert_eq!(w.reached(), cfg.t_end);
+    // A stop asked for before the start ends the run at its first look.
+    let w = Watch::default();
+    w.stop();
+    let err =
+        simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap_err();
+    assert!(
+        matches!(err, SimError::Stopped { t, reason: StopReason::Requested } if t < 0.01),
+        "{err}"
+    );
+    // A deadline already past ends it within CLOCK_EVERY steps, with the samples until then recorded.
+    let w = Watch::new(Some(std::time::Instant::now()));
+    let err =
+        simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap_err();
+    let SimError::Stopped { t, reason } = err else {
+        panic!("{err}")
+    };
+    assert_eq!(reason, StopReason::Deadline);
+    assert!(t > 0.0 && t < cfg.t_end, "stopped at {t}");
+    assert!(!out.is_empty() && out.t.last().copied().unwrap() <= t + 1e-12);
+    assert!(text.contains("time budget"), "{text}");
+}
