@@ -331,6 +331,7 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
     let w = Watch::new(Some(std::time::Instant::now()));
     let err =
         simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap_err();
+    let text = err.to_string();
     let SimError::Stopped { t, reason } = err else {
         panic!("{err}")
     };
