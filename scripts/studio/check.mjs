@@ -137,6 +137,38 @@ try {
   await page.click('#undo');
   await settled(page);
 
+  // Outside the theorem: torque limits make the certificate NOT APPLICABLE, naming the key.
+  await page.fill('input[type=text][data-path="effects.saturation.torque_limit.0"]', '50');
+  await page.press('input[type=text][data-path="effects.saturation.torque_limit.0"]', 'Enter');
+  await settled(page);
+  const na = await page.evaluate(() => ({ c: window.studio.lastCert, text: document.getElementById('cert').textContent, r: window.studio.lastRun }));
+  check(na.r.ok && na.c.status === 'NOT APPLICABLE' && na.text.includes('effects.saturation'),
+    `a saturated loop runs and its certificate says NOT APPLICABLE and why: ${(na.c.report.reasons || [])[0] || ''}`.slice(0, 160));
+  await page.click('#undo');
+  await settled(page);
+
+  // Full gain matrices: an off-diagonal entry is taken and run.
+  await page.check('#full-gains');
+  await settled(page);
+  await page.fill('input[data-path="controller.kp.0.1"]', '10');
+  await page.press('input[data-path="controller.kp.0.1"]', 'Enter');
+  await page.fill('input[data-path="controller.kp.1.0"]', '10');
+  await page.press('input[data-path="controller.kp.1.0"]', 'Enter');
+  await settled(page);
+  const full = await page.evaluate(() => ({ s: window.studio.state(), r: window.studio.lastRun }));
+  check(full.r.ok && JSON.stringify(full.s.controller.kp) === JSON.stringify([[2000, 10], [10, 600]]) && full.r.info.kp[0][1] === 10,
+    `full matrices: Kp = ${JSON.stringify(full.s.controller.kp)} runs`);
+
+  // Another reference: a quintic move replaces the circle and runs.
+  await page.selectOption('select[data-key="reference.type"]', 'quintic');
+  await settled(page);
+  const quintic = await page.evaluate(() => window.studio.lastRun);
+  check(quintic.ok && /quintic/i.test(quintic.info.reference), `the reference type switches: ${quintic.info.reference}`);
+  for (let k = 0; k < 4; k++) await page.click('#undo');
+  await settled(page);
+  check(await page.evaluate(() => window.studio.state().reference.type === 'circle' && !Array.isArray(window.studio.state().controller.kp[0])),
+    'undo walks back through the reference and the matrices');
+
   // A long run shows its progress and stops on request (900 s of the loop sampled at 20 kHz).
   await page.fill('input[type=text][data-path="simulation.control_rate_hz"]', '20000');
   await page.press('input[type=text][data-path="simulation.control_rate_hz"]', 'Enter');

@@ -118,7 +118,7 @@
         API.runs++;
       });
       if (r.ok) scheduleCertify(seq);
-      else showCert({ ok: false, error: 'not certified: the run failed' });
+      else showCert({ ok: false, seq: seq, error: 'not certified: the run failed' });
     }).catch(function (e) {
       if (e.name === 'AbortError') return;
       hideProgress();
@@ -356,13 +356,15 @@
     el('div', { 'class': 'hint' }, f, 'control rate empty: continuous control; a rate: zero-order hold');
   }
 
+  var NO_LIMIT = 1e12;
   function effectsSection() {
     var f = fieldset('Effects (empty = off)');
     var E = ['effects'];
     var limit = get(E.concat(['saturation', 'torque_limit']));
     for (var j = 0; j < N; j++) (function (j) {
       var r = row(f, '|tau| limit ' + (j + 1), 'effects.saturation.torque_limit', true);
-      var inp = el('input', { type: 'text', value: fmt(perJoint(limit, j)), 'data-path': 'effects.saturation.torque_limit.' + j }, r);
+      var shown = perJoint(limit, j);
+      var inp = el('input', { type: 'text', value: shown >= NO_LIMIT ? '' : fmt(shown), 'data-path': 'effects.saturation.torque_limit.' + j }, r);
       inp.addEventListener('change', function (ev) {
         var v = parseNum(inp.value), cur = get(E.concat(['saturation', 'torque_limit']));
         var list = [];
@@ -370,7 +372,8 @@
         list[j] = v === undefined ? null : v;
         var any = list.some(function (x) { return x !== null && x !== undefined; });
         if (!any) put(E.concat(['saturation', 'torque_limit']), undefined);
-        else put(E.concat(['saturation', 'torque_limit']), list.map(function (x) { return x === null || x === undefined ? Infinity : x; }));
+        // JSON has no infinity: a joint left empty beside limited ones gets NO_LIMIT (shown empty).
+        else put(E.concat(['saturation', 'torque_limit']), list.map(function (x) { return x === null || x === undefined || x === Infinity ? NO_LIMIT : x; }));
         commit(); schedule(ev.timeStamp);
       });
     })(j);
