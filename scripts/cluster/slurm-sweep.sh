@@ -18,4 +18,4 @@ SWEEP=${SWEEP:-scenarios/sweeps/thesis-montecarlo.toml}
 OUT=${OUT:-out/sweeps/cluster}
 K=${SLURM_ARRAY_TASK_ID:?run this as a job array: sbatch --array=1-N}
 N=${SLURM_ARRAY_TASK_COUNT:?run this as a job array: sbatch --array=1-N}
-"$ARMCTL" sweep "$SWEEP" --shard "$K/$N" --out "$OUT/shard-$K" --threads "${SLURM_CPUS_PER_TASK:-1}" --resume -q
+"$ARMCTL" sweep "$SWEEP" --shard "$K/$N" --out "$OUT/shard-$K" --threads "${SLURM_CPUS_PER_TASK:-1}" --resume
