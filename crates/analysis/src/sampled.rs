@@ -23,14 +23,34 @@ use serde::Serialize;
 /// Largest step of the Runge-Kutta flow inside one sample (s).
 pub const FLOW_STEP: f64 = 1e-4;
 
-/// Relative step of the central differences.
+/// Relative step of the central differences of the frozen linearisation at the initial state.
 pub const FD_REL: f64 = 1e-6;
+
+/// Periods of the power iteration that gives the largest multiplier's modulus (the mean of the second half).
+pub const POWER_PERIODS: usize = 300;
+
+/// Largest deviation of one period's log-growth from the mean over the second half of the power iteration for the
+/// modulus to count as converged.
+pub const POWER_SPREAD: f64 = 1e-3;
+
+/// Largest estimated error of the dominant modulus's logarithm (from the stage Jacobians against ones with a doubled
+/// difference step) for the modulus to count as confirmed.
+pub const MODULUS_AGREEMENT: f64 = 1e-2;
+
+/// Newton's residual (relative to the state's size) below which a periodic orbit counts as found.
+pub const ORBIT_RESIDUAL: f64 = 1e-8;
 
 /// Newton iterations for the periodic orbit.
 const NEWTON_MAX: usize = 20;
 
 /// Periods the sampled loop may take to settle onto its orbit before Newton's method takes over.
 const SETTLE_MAX_PERIODS: usize = 400;
+
+/// The continuation towards slower rates steps by about `1 / CONTINUATION_STEPS` of the samples per period.
+const CONTINUATION_STEPS: usize = 50;
+
+/// Periods the sampled loop may take to settle when it starts from the orbit of a neighbouring rate.
+const SETTLE_CONTINUED_PERIODS: usize = 60;
 
 /// Periods simulated from the reference before Newton's method starts.
 const SETTLE_PERIODS: usize = 2;
@@ -48,21 +68,23 @@ pub struct Multipliers {
     pub rate_hz: f64,
     /// Samples per reference period (1 for a set point or a frozen system).
     pub samples_per_period: usize,
-    /// Largest modulus (`inf` when the loop diverges before an orbit is found).
+    /// Largest modulus, by power iteration over the per-sample Jacobians (`inf` when no orbit is found).
     pub largest: f64,
-    /// Every multiplier as `[re, im]`, largest modulus first.
+    /// Every multiplier as `[re, im]`, largest modulus first, when the explicitly formed monodromy is accurate
+    /// (its a-priori error `samples_per_period * JACOBIAN_ERROR * transient_growth` at most [`MAX_PRODUCT_ERROR`]);
+    /// empty otherwise (then only `largest` is known).
     pub values: Vec<[f64; 2]>,
-    /// Stable: every multiplier inside the unit circle, and the multipliers computed reliably (see
-    /// [`Multipliers::reliable`]).
+    /// Stable: the largest modulus is below 1 and reliable (see [`Multipliers::reliable`]).
     pub stable: bool,
     /// The largest norm of a partial product `J_k ... J_1` of the per-sample Jacobians over the period: how much the
     /// loop amplifies a perturbation within one period (1 for a frozen system).
     pub transient_growth: f64,
-    /// Whether the multipliers are trustworthy: the a-priori error of the product of finite-difference Jacobians,
-    /// `samples_per_period * FD_ERROR * transient_growth`, is at most [`MAX_PRODUCT_ERROR`]. Near the smallest
-    /// stable rate the loop can amplify perturbations by 1e9 and more within a period (the fast mode's per-sample
-    /// factor exceeds 1 along part of the orbit); its monodromy is then not computable in double precision, and
-    /// the orbit's stability is reported as unknown, never as a verdict.
+    /// Whether `largest` is trustworthy: the power iteration converged (per-period spread at most
+    /// [`POWER_SPREAD`]) and its error, estimated from Jacobians with a doubled difference step, is at most
+    /// [`MODULUS_AGREEMENT`] in the logarithm (stable then also needs `ln largest + error < 0`). Near the smallest stable rate the loop amplifies perturbations by
+    /// 1e13 and more within a period (the fast mode's per-sample factor passes -1 along part of the orbit): the
+    /// explicitly formed monodromy is then meaningless in double precision, the power iteration is not. An
+    /// unreliable modulus is never a verdict.
     pub reliable: bool,
     /// Whether the sampled loop, simulated from the continuous orbit for up to 400 periods, ends near a periodic
     /// orbit: its state repeats after a period to [`NEAR_ORBIT`] (relative). Evidence of an attracting orbit from
@@ -76,12 +98,72 @@ pub struct Multipliers {
 /// to count as settling near an orbit (see [`Multipliers::settles`]).
 pub const NEAR_ORBIT: f64 = 1e-5;
 
-/// An upper estimate of the relative error of one finite-difference Jacobian of the sample map (central
-/// differences with step [`FD_REL`] in double precision: rounding `eps / FD_REL` and truncation `FD_REL^2`).
-pub const FD_ERROR: f64 = 1e-9;
+/// An upper estimate of the relative error of one per-sample Jacobian (the tangent-linear RK4 flow with stage
+/// Jacobians by Richardson-extrapolated central differences: truncation `TANGENT_STEP^4`, rounding
+/// `eps / TANGENT_STEP`).
+pub const JACOBIAN_ERROR: f64 = 1e-12;
 
-/// The largest a-priori error of the monodromy (relative to the unit circle) at which its multipliers are reported.
+/// The largest a-priori error of the explicitly formed monodromy (relative to the unit circle) at which all its
+/// multipliers are listed.
 pub const MAX_PRODUCT_ERROR: f64 = 1e-2;
+
+/// The per-sample Jacobians on the state augmented by the delay line `(x_k, x_(k-1), .., x_(k-d))`.
+fn augmented(lin: &[SampleLinearisation], n2: usize, d: usize) -> Vec<DMatrix<f64>> {
+    let dim = n2 * (d + 1);
+    lin.iter()
+        .map(|(a, bk)| {
+            let mut j = DMatrix::zeros(dim, dim);
+            j.view_mut((0, 0), (n2, n2)).copy_from(a);
+            let mut top = j.view_mut((0, d * n2), (n2, n2));
+            top += bk;
+            for i in 1..=d {
+                j.view_mut((i * n2, (i - 1) * n2), (n2, n2))
+                    .copy_from(&DMatrix::identity(n2, n2));
+            }
+            j
+        })
+        .collect()
+}
+
+/// The monodromy `J_m ... J_1` formed explicitly, and the transient growth: the largest norm of a partial product.
+fn monodromy(factors: &[DMatrix<f64>]) -> (DMatrix<f64>, f64) {
+    let dim = factors.first().map_or(0, |j| j.nrows());
+    let mut mono = DMatrix::identity(dim, dim);
+    let mut growth: f64 = 1.0;
+    for j in factors {
+        mono = j * mono;
+        growth = growth.max(mono.norm());
+    }
+    (mono, growth)
+}
+
+/// The largest multiplier's modulus by power iteration over the factors, renormalised after every one (the product
+/// is never formed, so a transient growth of 1e13 and more within a period costs no accuracy): the geometric mean
+/// of the per-period growth over the second half of [`POWER_PERIODS`] periods, and the largest deviation of one
+/// period's log-growth from that mean. `None` when the iteration overflows or vanishes.
+fn dominant_modulus(factors: &[DMatrix<f64>]) -> Option<(f64, f64)> {
+    let dim = factors.first()?.nrows();
+    let mut v = DVector::from_fn(dim, |i, _| 1.0 + 0.1 * i as f64);
+    v /= v.norm();
+    let mut per_period = Vec::with_capacity(POWER_PERIODS);
+    for _ in 0..POWER_PERIODS {
+        let mut log_growth = 0.0;
+        for j in factors {
+            v = j * v;
+            let nv = v.norm();
+            if !(nv.is_finite() && nv > 0.0) {
+                return None;
+            }
+            log_growth += nv.ln();
+            v /= nv;
+        }
+        per_period.push(log_growth);
+    }
+    let tail = &per_period[POWER_PERIODS / 2..];
+    let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+    let spread = tail.iter().map(|g| (g - mean).abs()).fold(0.0, f64::max);
+    Some((mean.exp(), spread))
+}
 
 /// The frozen linearisation at the initial state.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -113,6 +195,9 @@ pub struct SampledReport {
     /// loop, simulated from the continuous orbit, still settles onto a periodic orbit, and the next slower rate
     /// searched, where it does not (evidence from simulation, not a proof).
     pub settling_range: Option<(Multipliers, Multipliers)>,
+    /// Every orbit the continuation towards slower rates computed, in the order computed (see
+    /// docs/theory.md §14).
+    pub continuation: Vec<ContinuationStep>,
     /// The frozen fast mode at the initial state.
     pub frozen: FrozenMode,
     /// The largest measurement delay (whole samples at the scenario's rate) with a stable orbit.
@@ -123,6 +208,33 @@ pub struct SampledReport {
     pub delay_multipliers: Vec<(usize, f64)>,
     /// What the analysis leaves out.
     pub notes: Vec<String>,
+}
+
+/// One orbit of the continuation: the rate, its largest multiplier and how it was judged.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ContinuationStep {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Largest modulus (`inf`: no orbit found).
+    pub largest: f64,
+    /// Transient growth within a period.
+    pub transient_growth: f64,
+    /// Whether the modulus is reliable.
+    pub reliable: bool,
+    /// Whether the orbit is stable.
+    pub stable: bool,
+}
+
+impl ContinuationStep {
+    fn of(m: &Multipliers) -> Self {
+        Self {
+            rate_hz: m.rate_hz,
+            largest: m.largest,
+            transient_growth: m.transient_growth,
+            reliable: m.reliable,
+            stable: m.stable,
+        }
+    }
 }
 
 /// Errors of the analysis.
@@ -167,6 +279,29 @@ fn split<const N: usize>(x: &DVector<f64>) -> (VecN<N>, VecN<N>) {
 
 fn join<const N: usize>(q: &VecN<N>, v: &VecN<N>) -> DVector<f64> {
     DVector::from_iterator(2 * N, q.iter().chain(v.iter()).copied())
+}
+
+/// Relative step of the Richardson-extrapolated central differences of the stage Jacobians.
+pub const TANGENT_STEP: f64 = 1e-3;
+
+/// `d f / d y_c` at `y` by Richardson extrapolation of central differences with steps `h` and `h / 2`:
+/// `(4 D(h/2) - D(h)) / 3`, error of order `h^4`.
+fn richardson<W>(
+    ws: &mut W,
+    y: &DVector<f64>,
+    c: usize,
+    h: f64,
+    mut f: impl FnMut(&mut W, &DVector<f64>) -> DVector<f64>,
+) -> DVector<f64> {
+    let mut d = |ws: &mut W, h: f64| {
+        let (mut yp, mut yn) = (y.clone(), y.clone());
+        yp[c] += h;
+        yn[c] -= h;
+        (f(ws, &yp) - f(ws, &yn)) / (2.0 * h)
+    };
+    let coarse = d(ws, h);
+    let fine = d(ws, h / 2.0);
+    (fine * 4.0 - coarse) / 3.0
 }
 
 fn eig_sorted(m: &DMatrix<f64>) -> Vec<[f64; 2]> {
@@ -221,8 +356,9 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
     }
 
     /// One sample `x_(k+1) = Phi(x_k, law(t_k, x_(k-d)))` from `x = x_k` with the delayed measurement `xm =
-    /// x_(k-d)`: the next state and, when `jacobian`, `A = dPhi/dx` and `BK = dPhi/du dlaw/dx` (central
-    /// differences).
+    /// x_(k-d)`: the next state and, when `jacobian` gives a relative difference step, `A = dPhi/dx` (the
+    /// tangent-linear RK4 flow, [`Self::flow_tangent`]) and `BK = dPhi/du dlaw/dx` (the law's Jacobian by
+    /// Richardson-extrapolated central differences).
     fn sample(
         &self,
         ws: &mut Ws<D::Workspace>,
@@ -230,42 +366,118 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         dt: f64,
         x: &DVector<f64>,
         xm: &DVector<f64>,
-        jacobian: bool,
+        jacobian: Option<f64>,
     ) -> (DVector<f64>, Option<SampleLinearisation>) {
         let n2 = 2 * N;
         let u = self.law(ws, t, xm);
         let next = self.flow(ws, x, &u, dt);
-        if !jacobian {
+        let Some(step) = jacobian else {
             return (next, None);
-        }
-        let mut a = DMatrix::zeros(n2, n2);
-        let mut b = DMatrix::zeros(n2, N);
+        };
+        let (a, b) = self.flow_tangent(ws, x, &u, dt, step);
+        let law_at = |ws: &mut Ws<D::Workspace>, y: &DVector<f64>| {
+            let tau = self.law(ws, t, y);
+            DVector::from_column_slice(tau.as_slice())
+        };
         let mut k = DMatrix::zeros(N, n2);
         for c in 0..n2 {
-            let h = FD_REL * x[c].abs().max(1.0);
-            let (mut xp, mut xn) = (x.clone(), x.clone());
-            xp[c] += h;
-            xn[c] -= h;
-            let col = (self.flow(ws, &xp, &u, dt) - self.flow(ws, &xn, &u, dt)) / (2.0 * h);
-            a.set_column(c, &col);
-            let hm = FD_REL * xm[c].abs().max(1.0);
-            let (mut mp, mut mn) = (xm.clone(), xm.clone());
-            mp[c] += hm;
-            mn[c] -= hm;
-            let kc = (self.law(ws, t, &mp) - self.law(ws, t, &mn)) / (2.0 * hm);
-            for r in 0..N {
-                k[(r, c)] = kc[r];
-            }
-        }
-        for c in 0..N {
-            let h = FD_REL * u[c].abs().max(1.0);
-            let (mut up, mut un) = (u, u);
-            up[c] += h;
-            un[c] -= h;
-            let col = (self.flow(ws, x, &up, dt) - self.flow(ws, x, &un, dt)) / (2.0 * h);
-            b.set_column(c, &col);
+            let col = richardson(ws, xm, c, step * xm[c].abs().max(1.0), law_at);
+            k.set_column(c, &col);
         }
         (next, Some((a, b * k)))
+    }
+
+    /// The plant's acceleration as a vector, and its Jacobians `(d acc / d (q, q'), d acc / d u)` at `x` with the
+    /// torque `u` (Richardson-extrapolated central differences in the state, about 1e-13 relative; exact central
+    /// differences in `u`, in which the acceleration is linear).
+    fn acc_jacobians(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        x: &DVector<f64>,
+        u: &VecN<N>,
+        step: f64,
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
+        let acc = |ws: &mut Ws<D::Workspace>, y: &DVector<f64>| {
+            let (q, v) = split::<N>(y);
+            let a = self.plant.forward_dynamics(&mut ws.plant, &q, &v, u);
+            DVector::from_column_slice(a.as_slice())
+        };
+        let mut jx = DMatrix::zeros(N, 2 * N);
+        for c in 0..2 * N {
+            let col = richardson(ws, x, c, step * x[c].abs().max(1.0), acc);
+            jx.set_column(c, &col);
+        }
+        let (q, v) = split::<N>(x);
+        let mut ju = DMatrix::zeros(N, N);
+        for c in 0..N {
+            let h = u[c].abs().max(1.0);
+            let (mut up, mut un) = (*u, *u);
+            up[c] += h;
+            un[c] -= h;
+            let ap = self.plant.forward_dynamics(&mut ws.plant, &q, &v, &up);
+            let an = self.plant.forward_dynamics(&mut ws.plant, &q, &v, &un);
+            for r in 0..N {
+                ju[(r, c)] = (ap[r] - an[r]) / (2.0 * h);
+            }
+        }
+        (jx, ju)
+    }
+
+    /// [`Self::flow`] differentiated: `(dPhi/dx, dPhi/du)` of the same RK4 steps, by the chain rule through every
+    /// stage (the tangent-linear scheme), with the stage Jacobians of [`Self::acc_jacobians`].
+    fn flow_tangent(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        x: &DVector<f64>,
+        u: &VecN<N>,
+        dt: f64,
+        step: f64,
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
+        let n2 = 2 * N;
+        let steps = (dt / FLOW_STEP).ceil().max(2.0) as usize;
+        let h = dt / steps as f64;
+        let mut x = x.clone();
+        let mut phi = DMatrix::<f64>::identity(n2, n2);
+        let mut gam = DMatrix::<f64>::zeros(n2, N);
+        // f(x) = [v; acc], J = [[0, I], [Jq, Jv]], Ju = [[0], [Ju]].
+        let stage = |ws: &mut Ws<D::Workspace>, y: &DVector<f64>| {
+            let (q, v) = split::<N>(y);
+            let a = self.plant.forward_dynamics(&mut ws.plant, &q, &v, u);
+            let (jx, ju) = self.acc_jacobians(ws, y, u, step);
+            let mut j = DMatrix::zeros(n2, n2);
+            for i in 0..N {
+                j[(i, N + i)] = 1.0;
+            }
+            j.view_mut((N, 0), (N, n2)).copy_from(&jx);
+            let mut b = DMatrix::zeros(n2, N);
+            b.view_mut((N, 0), (N, N)).copy_from(&ju);
+            (join(&v, &a), j, b)
+        };
+        let eye = DMatrix::<f64>::identity(n2, n2);
+        for _ in 0..steps {
+            let (k1, j1, b1) = stage(ws, &x);
+            let x2 = &x + &k1 * (h / 2.0);
+            let (k2, j2, b2) = stage(ws, &x2);
+            let x3 = &x + &k2 * (h / 2.0);
+            let (k3, j3, b3) = stage(ws, &x3);
+            let x4 = &x + &k3 * h;
+            let (k4, j4, b4) = stage(ws, &x4);
+            // Stage derivatives with respect to the step's start state (S) and to u (T).
+            let s1 = &j1;
+            let s2 = &j2 * (&eye + s1 * (h / 2.0));
+            let s3 = &j3 * (&eye + &s2 * (h / 2.0));
+            let s4 = &j4 * (&eye + &s3 * h);
+            let t1 = b1;
+            let t2 = &j2 * &t1 * (h / 2.0) + b2;
+            let t3 = &j3 * &t2 * (h / 2.0) + b3;
+            let t4 = &j4 * &t3 * h + b4;
+            let step_x = &eye + (s1 + &s2 * 2.0 + &s3 * 2.0 + &s4) * (h / 6.0);
+            let step_u = (&t1 + &t2 * 2.0 + &t3 * 2.0 + &t4) * (h / 6.0);
+            gam = &step_x * &gam + step_u;
+            phi = &step_x * &phi;
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+        }
+        (phi, gam)
     }
 
     /// The loop under continuous control from `x` over `[t, t + dt]` (RK4 with steps of at most [`FLOW_STEP`], the
@@ -308,6 +520,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         xs: &[DVector<f64>],
         dt: f64,
         d: usize,
+        periods: usize,
     ) -> Option<(Vec<DVector<f64>>, bool, f64)> {
         let m = xs.len();
         // The delay line of sample 0: the guessed states of the samples before it.
@@ -317,13 +530,13 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let mut start = xs[0].clone();
         let mut last = Vec::new();
         let mut last_change = f64::INFINITY;
-        for _ in 0..SETTLE_MAX_PERIODS {
+        for _ in 0..periods {
             let mut states = Vec::with_capacity(m);
             for k in 0..m {
                 let x = line.front().expect("at least one state").clone();
                 states.push(x.clone());
                 let xm = line.back().expect("at least one state").clone();
-                let (next, _) = self.sample(ws, k as f64 * dt, dt, &x, &xm, false);
+                let (next, _) = self.sample(ws, k as f64 * dt, dt, &x, &xm, None);
                 if !next.iter().all(|c| c.is_finite()) || next.amax() > 1e6 {
                     return None;
                 }
@@ -355,6 +568,19 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
     /// are the eigenvalues of the monodromy matrix, the product of the per-sample Jacobians on the orbit (on the
     /// state augmented by the delay line when `d > 0`).
     pub fn orbit(&self, period: f64, m: usize, d: usize) -> Multipliers {
+        self.orbit_from(period, m, d, None).0
+    }
+
+    /// [`Self::orbit`], starting Newton's method from `guess` (the states of an orbit at another rate, resampled to
+    /// `m` samples by linear interpolation in phase) when given: continuation in the rate. Also returns the orbit's
+    /// states (empty when none was found).
+    pub fn orbit_from(
+        &self,
+        period: f64,
+        m: usize,
+        d: usize,
+        guess: Option<&[DVector<f64>]>,
+    ) -> (Multipliers, Vec<DVector<f64>>) {
         let dt = period / m as f64;
         let mut ws = self.ws();
         let n2 = 2 * N;
@@ -388,16 +614,19 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             }
         }
         if xs.iter().any(|x| !x.iter().all(|c| c.is_finite())) {
-            return failed("the continuous loop diverges from the reference".into());
+            return (
+                failed("the continuous loop diverges from the reference".into()),
+                Vec::new(),
+            );
         }
         let delayed = |k: usize| (k + m * (d / m + 1) - d) % m;
         // Residuals and per-sample linearisations of a candidate; `None` when a sample map leaves the state space.
         type Lin = Vec<SampleLinearisation>;
         let evaluate = |ws: &mut Ws<D::Workspace>,
                         xs: &[DVector<f64>],
-                        jac: bool|
+                        jac: Option<f64>|
          -> Option<(Lin, Vec<DVector<f64>>, f64, f64)> {
-            let mut lin = Vec::with_capacity(if jac { m } else { 0 });
+            let mut lin = Vec::with_capacity(if jac.is_some() { m } else { 0 });
             let mut rs = Vec::with_capacity(m);
             for k in 0..m {
                 let (next, j) = self.sample(ws, k as f64 * dt, dt, &xs[k], &xs[delayed(k)], jac);
@@ -418,7 +647,28 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         // `near`: the loop ends within NEAR_ORBIT of repeating itself after a period. Where the loop amplifies
         // rounding by 1e10 and more within a period, the state cannot repeat to 1e-10 even on an attracting orbit;
         // staying this close to periodic is the evidence simulation can give.
-        let (settled, near) = match self.settle(&mut ws, &xs, dt, d) {
+        let resampled = guess.filter(|g| !g.is_empty()).map(|g| {
+            let m0 = g.len();
+            (0..m)
+                .map(|k| {
+                    let phase = k as f64 * m0 as f64 / m as f64;
+                    let i = phase.floor() as usize % m0;
+                    let w = phase - phase.floor();
+                    &g[i] * (1.0 - w) + &g[(i + 1) % m0] * w
+                })
+                .collect::<Vec<_>>()
+        });
+        // From a neighbouring rate's orbit the loop starts close: fewer periods to settle.
+        let periods = if resampled.is_some() {
+            SETTLE_CONTINUED_PERIODS
+        } else {
+            SETTLE_MAX_PERIODS
+        };
+        if let Some(r) = resampled {
+            xs = r;
+        }
+        let settle_result = self.settle(&mut ws, &xs, dt, d, periods);
+        let (settled, near) = match settle_result {
             Some((states, settled, change)) => {
                 xs = states;
                 (settled, change <= NEAR_ORBIT)
@@ -426,13 +676,14 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             None => (false, false),
         };
         // Newton from where the sampled loop ended (on or near its orbit), else from the continuous orbit.
-        let first = evaluate(&mut ws, &xs, true).or_else(|| {
+        let first = evaluate(&mut ws, &xs, Some(TANGENT_STEP)).or_else(|| {
             xs = continuous;
-            evaluate(&mut ws, &xs, true)
+            evaluate(&mut ws, &xs, Some(TANGENT_STEP))
         });
         let Some((mut lin, mut rs, mut residual, mut merit)) = first else {
-            return failed(
-                "the sample map leaves the state space near the continuous orbit".into(),
+            return (
+                failed("the sample map leaves the state space near the continuous orbit".into()),
+                Vec::new(),
             );
         };
         for _ in 0..NEWTON_MAX {
@@ -440,7 +691,10 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 break;
             }
             let Some(steps) = newton_step(&lin, &rs, m, d, n2) else {
-                return failed("the Newton system of the orbit is singular".into());
+                return (
+                    failed("the Newton system of the orbit is singular".into()),
+                    Vec::new(),
+                );
             };
             // Damped: halve the step until the residual decreases.
             let mut lambda = 1.0;
@@ -453,7 +707,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                     .collect();
                 // Accept on the sum of squared residuals (the merit function Newton's direction decreases),
                 // not on the largest one, which can rise on a step that brings the orbit closer.
-                if let Some((_, _, _, f)) = evaluate(&mut ws, &trial, false) {
+                if let Some((_, _, _, f)) = evaluate(&mut ws, &trial, None) {
                     if f < merit {
                         xs = trial;
                         accepted = true;
@@ -465,84 +719,77 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             if !accepted {
                 break;
             }
-            match evaluate(&mut ws, &xs, true) {
+            match evaluate(&mut ws, &xs, Some(TANGENT_STEP)) {
                 Some((l, r, w, f)) => (lin, rs, residual, merit) = (l, r, w, f),
                 None => break,
             }
         }
-        if residual > 1e-9 * scale {
-            return failed(format!(
-                "no sampled orbit found near the continuous one (Newton residual {residual:.1e}); counted as unstable"
-            ));
+        if residual > ORBIT_RESIDUAL * scale {
+            return (
+                failed(format!(
+                    "no sampled orbit found near the {} (Newton residual {residual:.1e}); counted as unstable",
+                    if guess.is_some() { "orbit at the next faster rate" } else { "continuous one" }
+                )),
+                Vec::new(),
+            );
         }
-        // Monodromy on the state augmented by the delay line (x_k, x_(k-1), .., x_(k-d)).
-        let dim = n2 * (d + 1);
-        let mut mono = DMatrix::identity(dim, dim);
-        let mut growth: f64 = 1.0;
-        for (a, bk) in &lin {
-            let mut j = DMatrix::zeros(dim, dim);
-            j.view_mut((0, 0), (n2, n2)).copy_from(a);
-            let mut top = j.view_mut((0, d * n2), (n2, n2));
-            top += bk;
-            for i in 1..=d {
-                j.view_mut((i * n2, (i - 1) * n2), (n2, n2))
-                    .copy_from(&DMatrix::identity(n2, n2));
-            }
-            mono = j * mono;
-            growth = growth.max(mono.norm());
-        }
-        if !mono.iter().all(|c| c.is_finite()) {
-            return failed("the monodromy matrix overflows".into());
-        }
-        let values = eig_sorted(&mono);
-        let largest = values.first().map_or(0.0, |z| z[0].hypot(z[1]));
-        let error = m as f64 * FD_ERROR * growth;
-        let reliable = error <= MAX_PRODUCT_ERROR;
-        let behaviour = if settled {
-            "the sampled loop started on the continuous orbit settles onto it"
-        } else if near {
-            "the sampled loop started on the continuous orbit stays within 1e-5 of repeating itself after a period \
-             (not to 1e-10: rounding is amplified within each period)"
-        } else {
-            "the sampled loop started on the continuous orbit does not stay near a periodic orbit"
+        let factors = augmented(&lin, n2, d);
+        let (mono, growth) = monodromy(&factors);
+        let Some((largest, spread)) = dominant_modulus(&factors) else {
+            return (failed("the linearised loop overflows".into()), Vec::new());
         };
-        if !reliable {
-            return Multipliers {
-                rate_hz: 1.0 / dt,
-                samples_per_period: m,
-                largest,
-                values,
-                stable: false,
-                transient_growth: growth,
-                reliable,
-                settles: near,
-                note: format!(
-                    "the loop amplifies perturbations by {growth:.1e} within a period, so its multipliers are not \
-                     computable from finite-difference Jacobians in double precision (a-priori error {error:.1e}); \
-                     {behaviour} (evidence from simulation, not a verdict)"
-                ),
-            };
-        }
-        Multipliers {
+        // The same with stage Jacobians from a doubled difference step: their truncation error (order h^4, which
+        // dominates rounding at these steps) is 16 times larger, so the difference is 15 times the error of the
+        // modulus from the finer ones (Richardson's estimate).
+        let coarse = evaluate(&mut ws, &xs, Some(2.0 * TANGENT_STEP))
+            .and_then(|(l, ..)| dominant_modulus(&augmented(&l, n2, d)));
+        let deviation = coarse.map_or(f64::INFINITY, |(c, _)| (c.ln() - largest.ln()).abs());
+        let error = deviation / 15.0;
+        let reliable = spread <= POWER_SPREAD && error <= MODULUS_AGREEMENT;
+        let product_ok = mono.iter().all(|c| c.is_finite())
+            && m as f64 * JACOBIAN_ERROR * growth <= MAX_PRODUCT_ERROR;
+        let values = if product_ok {
+            eig_sorted(&mono)
+        } else {
+            Vec::new()
+        };
+        let orbit_note = if settled {
+            format!("the sampled loop settles onto the orbit; Newton residual {residual:.1e}")
+        } else if near {
+            format!(
+                "the sampled loop stays within 1e-5 of repeating itself after a period (rounding is amplified \
+                 {growth:.1e}-fold within each period); Newton residual {residual:.1e}"
+            )
+        } else {
+            format!("orbit by multiple-shooting Newton, residual {residual:.1e}")
+        };
+        let modulus_note = format!(
+            "largest multiplier by power iteration over {POWER_PERIODS} periods (per-period spread {spread:.1e}; \
+             estimated error {error:.1e} in its logarithm, from Jacobians with a doubled step){}",
+            if product_ok {
+                ""
+            } else {
+                "; the other multipliers are not listed: the product of the per-sample Jacobians is not computable \
+                 in double precision at this transient growth"
+            }
+        );
+        let note = if reliable {
+            format!("{orbit_note}; {modulus_note}")
+        } else {
+            format!("{orbit_note}; {modulus_note}: not converged or not confirmed, so no verdict")
+        };
+        let mult = Multipliers {
             rate_hz: 1.0 / dt,
             samples_per_period: m,
             largest,
             values,
-            stable: largest < 1.0,
+            stable: reliable && largest.ln() + error < 0.0,
             transient_growth: growth,
             reliable,
             settles: near,
-            note: if settled {
-                format!(
-                    "the sampled loop started on the continuous orbit settles onto it; Newton residual {residual:.1e}"
-                )
-            } else {
-                format!(
-                    "orbit by multiple-shooting Newton from where the sampled loop ended near it, residual \
-                     {residual:.1e}"
-                )
-            },
-        }
+            note,
+        };
+        (mult, xs)
     }
 
     /// The frozen linearisation at the initial state: continuous eigenvalues of `A + B K`, and the spectral radius
@@ -609,6 +856,45 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         (hi_orbit, lo_orbit)
     }
 
+    /// From the stable orbit `(m, multipliers, states)` towards fewer samples per period: steps of about 2 % (at
+    /// least one sample), each orbit found from the previous one, until one is not stable (or not found); then
+    /// bisection between the two, again from the stable side. Returns the smallest stable orbit found and the next
+    /// slower one, which is not (`None` when every rate down to one sample per period is stable).
+    fn continue_down(
+        &self,
+        p: f64,
+        (mut m_s, mut o_s, mut x_s): (usize, Multipliers, Vec<DVector<f64>>),
+        trail: &mut Vec<ContinuationStep>,
+    ) -> (Multipliers, Option<Multipliers>) {
+        let mut failed = None;
+        trail.push(ContinuationStep::of(&o_s));
+        while m_s > 1 {
+            let m_try = m_s - (m_s / CONTINUATION_STEPS).max(1);
+            let (o, x) = self.orbit_from(p, m_try, 0, Some(&x_s));
+            trail.push(ContinuationStep::of(&o));
+            if o.stable {
+                (m_s, o_s, x_s) = (m_try, o, x);
+            } else {
+                failed = Some((m_try, o));
+                break;
+            }
+        }
+        let Some((mut m_u, mut o_u)) = failed else {
+            return (o_s, None);
+        };
+        while m_s - m_u > 1 {
+            let mid = m_u + (m_s - m_u) / 2;
+            let (o, x) = self.orbit_from(p, mid, 0, Some(&x_s));
+            trail.push(ContinuationStep::of(&o));
+            if o.stable {
+                (m_s, o_s, x_s) = (mid, o, x);
+            } else {
+                (m_u, o_u) = (mid, o);
+            }
+        }
+        (o_s, Some(o_u))
+    }
+
     /// The whole report at the control rate `rate_hz`, with delays up to `max_delay` samples.
     ///
     /// # Errors
@@ -640,31 +926,26 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                 m as f64 / p
             ));
         }
-        let orbit = self.orbit(p, m, 0);
-        // The smallest stable rate: bisection over the samples per period (a set point: over the rate itself).
+        let (orbit, orbit_states) = self.orbit_from(p, m, 0, None);
+        // The smallest stable rate: from a stable rate downwards by continuation (each orbit found from the one at
+        // the next faster rate), then bisection over the samples per period; a set point: bisection over the rate.
         let (mut smallest, mut unstable) = (None, None);
+        let mut continuation = Vec::new();
         match period {
             Some(p) => {
-                let mut hi = m;
-                let mut hi_orbit = orbit.clone();
+                let (mut hi, mut hi_orbit, mut hi_states) = (m, orbit.clone(), orbit_states);
                 while !hi_orbit.stable
                     && (hi as f64) / p < MAX_RATE_HZ
                     && hi < MAX_SAMPLES_PER_PERIOD
                 {
                     hi = (hi * 2).min(MAX_SAMPLES_PER_PERIOD);
-                    hi_orbit = self.orbit(p, hi, 0);
+                    (hi_orbit, hi_states) = self.orbit_from(p, hi, 0, None);
                 }
                 if hi_orbit.stable {
-                    let lo = 1usize;
-                    let lo_orbit = self.orbit(p, lo, 0);
-                    if lo_orbit.stable {
-                        smallest = Some(lo_orbit);
-                    } else {
-                        let (st, un) =
-                            self.bisect_samples(p, (lo, lo_orbit), (hi, hi_orbit), |o| o.stable);
-                        smallest = Some(st);
-                        unstable = Some(un);
-                    }
+                    let (st, un) =
+                        self.continue_down(p, (hi, hi_orbit, hi_states), &mut continuation);
+                    smallest = Some(st);
+                    unstable = un;
                 }
             }
             None => {
@@ -759,6 +1040,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             smallest_stable: smallest,
             fastest_unstable: unstable,
             settling_range,
+            continuation,
             frozen: FrozenMode {
                 fastest_modulus: fastest[0].hypot(fastest[1]),
                 fastest_eigenvalue: fastest,
@@ -951,5 +1233,82 @@ impl Band {
             b[k] = s / *self.at(k, k);
         }
         b.iter().all(|x| x.is_finite()).then_some(b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armctl_control::reference::JointSetPoint;
+    use armctl_control::{ControlLaw, Gains};
+    use armctl_dynamics::planar2::Planar2;
+    use nalgebra::Vector2;
+
+    /// Tolerance of the tangent-linear flow against central differences of the flow itself (whose own error is
+    /// about 1e-9).
+    const TANGENT_TOL: f64 = 1e-7;
+
+    #[test]
+    fn the_tangent_linear_flow_is_the_derivative_of_the_flow() {
+        let arm = Planar2::thesis();
+        let reference = JointSetPoint {
+            target: Vector2::new(0.4, 0.9),
+        };
+        let gains =
+            Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+        let lp = SampledLoop {
+            plant: &arm,
+            model: &arm,
+            controller: Controller {
+                law: ControlLaw::PdGravityTracking,
+                gains,
+            },
+            reference: &reference,
+            x0: (Vector2::zeros(), Vector2::zeros()),
+        };
+        let mut ws = lp.ws();
+        let x = DVector::from_vec(vec![0.3, 1.1, -2.0, 0.7]);
+        let u = Vector2::new(25.0, -4.0);
+        let dt = 1.3e-3;
+        let (a, b) = lp.flow_tangent(&mut ws, &x, &u, dt, TANGENT_STEP);
+        for c in 0..4 {
+            let h = 1e-6;
+            let (mut xp, mut xn) = (x.clone(), x.clone());
+            xp[c] += h;
+            xn[c] -= h;
+            let col = (lp.flow(&mut ws, &xp, &u, dt) - lp.flow(&mut ws, &xn, &u, dt)) / (2.0 * h);
+            assert!((col - a.column(c)).amax() < TANGENT_TOL, "column {c}");
+        }
+        for c in 0..2 {
+            let (mut up, mut un) = (u, u);
+            up[c] += 1.0;
+            un[c] -= 1.0;
+            let col = (lp.flow(&mut ws, &x, &up, dt) - lp.flow(&mut ws, &x, &un, dt)) / 2.0;
+            assert!((col - b.column(c)).amax() < TANGENT_TOL, "input {c}");
+        }
+    }
+
+    #[test]
+    fn the_power_iteration_gives_the_spectral_radius_of_the_product() {
+        // Factors that amplify a direction by 1e3 for a while and then shrink it back: the product's largest
+        // eigenvalue is known exactly, 0.9 * 0.95 per factor pair.
+        let rot = |t: f64| DMatrix::from_row_slice(2, 2, &[t.cos(), -t.sin(), t.sin(), t.cos()]);
+        let stretch = |s: f64| DMatrix::from_row_slice(2, 2, &[s, 0.0, 0.0, 0.5]);
+        let mut factors = Vec::new();
+        for k in 0..40 {
+            factors.push(
+                rot(0.1 * k as f64)
+                    * stretch(if k < 20 { 1.5 } else { 0.7 })
+                    * rot(-0.1 * k as f64),
+            );
+        }
+        let (mono, _) = monodromy(&factors);
+        let radius = eig_sorted(&mono)[0];
+        let (mu, spread) = dominant_modulus(&factors).unwrap();
+        assert!(
+            (mu - radius[0].hypot(radius[1])).abs() < 1e-12 * mu,
+            "{mu} vs {radius:?}"
+        );
+        assert!(spread < 1e-9);
     }
 }

@@ -76,27 +76,41 @@ fn the_thesis_orbit_at_1_khz_is_stable_and_matches_the_continuous_loop() {
     // At 1 kHz the slow multipliers are those of the continuous loop: the distance between solutions decays at
     // about 5 1/s, exp(-5 * 0.5) = 0.08 per period.
     assert!((0.07..0.09).contains(&r.orbit.largest), "{:?}", r.orbit);
-    let smallest = r.smallest_stable.as_ref().unwrap();
-    let unstable = r.fastest_unstable.as_ref().unwrap();
-    assert!(smallest.stable && !unstable.stable);
-    assert!(smallest.rate_hz < 1000.0 && unstable.rate_hz < smallest.rate_hz);
-    // The multipliers are reported only where the product of finite-difference Jacobians can be trusted: at 1 kHz
-    // the loop amplifies perturbations by less than 100 within a period; the bisection stops where that growth makes
-    // the monodromy incomputable (UNKNOWN, not a verdict), and below it simulation takes over as evidence.
+    // The power iteration (the largest modulus) agrees with the eigenvalues of the explicitly formed monodromy where
+    // that one is accurate.
+    let first = r
+        .orbit
+        .values
+        .first()
+        .expect("the product is accurate at 1 kHz");
+    assert!(
+        (first[0].hypot(first[1]) - r.orbit.largest).abs() < 1e-9,
+        "{:?}",
+        r.orbit
+    );
     assert!(
         r.orbit.reliable && r.orbit.transient_growth < 100.0,
         "{:?}",
         r.orbit
     );
-    assert!(smallest.reliable && !unstable.reliable, "{unstable:?}");
-    assert!(unstable.transient_growth > 1e4, "{unstable:?}");
-    let (settles, not) = r
-        .settling_range
-        .as_ref()
-        .expect("simulation below the multipliers' reach");
-    assert!(settles.settles && !not.settles);
-    assert!(settles.rate_hz < unstable.rate_hz && not.rate_hz < settles.rate_hz);
-    assert!((760.0..800.0).contains(&settles.rate_hz), "{settles:?}");
+    let smallest = r.smallest_stable.as_ref().unwrap();
+    let unstable = r.fastest_unstable.as_ref().unwrap();
+    assert!(smallest.stable && !unstable.stable);
+    assert!(smallest.rate_hz < 1000.0 && unstable.rate_hz < smallest.rate_hz);
+    // Continuation from 1 kHz downwards follows the orbit to about 770 Hz, where the loop amplifies perturbations
+    // by more than 1e13 within a period: the product of the Jacobians means nothing there (no list of multipliers),
+    // the power iteration still gives the largest modulus, with its error estimated, and the sampled loop started
+    // on that orbit stays on it.
+    assert!((760.0..790.0).contains(&smallest.rate_hz), "{smallest:?}");
+    assert!(smallest.reliable && smallest.settles, "{smallest:?}");
+    assert!(
+        smallest.transient_growth > 1e10 && smallest.values.is_empty(),
+        "{smallest:?}"
+    );
+    assert!(
+        smallest.largest < 1.0 && smallest.largest > r.orbit.largest,
+        "{smallest:?}"
+    );
     // One sample of delay at 1 kHz already loses the orbit.
     assert_eq!(
         r.largest_stable_delay_samples,
@@ -125,8 +139,14 @@ fn the_computed_verdicts_agree_with_simulation() {
             .map_or(f64::INFINITY, |o| o.metrics.steady.max_error_norm_rad)
     };
     let r = analyse(&Scenario::thesis(), 1000.0, 0);
+    // 10 Hz above the smallest stable rate the run from the reference reaches the orbit. (At the smallest rate
+    // itself the orbit attracts the loop started on it, but the start from the reference lands elsewhere: see
+    // docs/theory.md 14.)
     let smallest = r.smallest_stable.unwrap().rate_hz;
-    assert!((band(smallest) - 0.02164).abs() < 2e-3, "{smallest} Hz");
+    assert!(
+        (band(smallest + 10.0) - 0.02164).abs() < 2e-3,
+        "{smallest} Hz"
+    );
     assert!((band(1000.0) - 0.02164).abs() < 2e-3);
     let low = analyse(&Scenario::thesis(), 600.0, 0);
     assert!(!low.orbit.stable);

@@ -106,28 +106,33 @@ fn multipliers_line(m: &Multipliers) -> String {
             }
         })
         .collect();
-    if m.values.is_empty() && !m.stable {
-        return format!(
-            "{} Hz ({} samples/period): no sampled orbit found -> UNKNOWN (counted as not stable)",
-            num(m.rate_hz),
-            m.samples_per_period
-        );
+    let head = format!(
+        "{} Hz ({} samples/period)",
+        num(m.rate_hz),
+        m.samples_per_period
+    );
+    if !m.largest.is_finite() {
+        return format!("{head}: no sampled orbit found -> UNKNOWN (counted as not stable)");
     }
     if !m.reliable {
         return format!(
-            "{} Hz ({} samples/period): multipliers not computable (transient growth {}) -> UNKNOWN (counted as \
-             not stable)",
-            num(m.rate_hz),
-            m.samples_per_period,
+            "{head}: largest |multiplier| {} not confirmed (transient growth {}) -> UNKNOWN (counted as not stable)",
+            num(m.largest),
+            num(m.transient_growth)
+        );
+    }
+    let verdict = if m.stable { "stable" } else { "UNSTABLE" };
+    if list.is_empty() {
+        return format!(
+            "{head}: largest |multiplier| {} -> {verdict} (transient growth {}: the other multipliers are not \
+             computable)",
+            num(m.largest),
             num(m.transient_growth)
         );
     }
     format!(
-        "{} Hz ({} samples/period): largest |multiplier| {} -> {} [{}]",
-        num(m.rate_hz),
-        m.samples_per_period,
+        "{head}: largest |multiplier| {} -> {verdict} [{}]",
         num(m.largest),
-        if m.stable { "stable" } else { "UNSTABLE" },
         list.join(", ")
     )
 }
@@ -148,12 +153,12 @@ fn render_sampled(r: &SampledReport) -> String {
     s.push_str(&format!("    {}\n", r.orbit.note));
     match (&r.smallest_stable, &r.fastest_unstable) {
         (Some(st), Some(un)) => {
-            let label = if un.values.is_empty() {
-                "smallest rate with a stable orbit found (just below it no sampled orbit was found, so the \
-                 smallest stable rate may be lower)"
+            let label = if !un.largest.is_finite() {
+                "smallest rate with a stable orbit found by continuation (just below it no sampled orbit was \
+                 found, so the smallest stable rate may be lower)"
             } else if !un.reliable {
-                "smallest rate with a stable orbit proven by its multipliers (just below it they are not \
-                 computable, so the smallest stable rate may be lower)"
+                "smallest rate with a stable orbit confirmed (just below it the largest multiplier is not \
+                 confirmed, so the smallest stable rate may be lower)"
             } else {
                 "smallest stable rate"
             };
@@ -172,6 +177,31 @@ fn render_sampled(r: &SampledReport) -> String {
             "  not stable at any rate up to {} Hz\n",
             num(armctl_analysis::sampled::MAX_RATE_HZ)
         )),
+    }
+    if r.continuation.len() > 1 {
+        let steps: Vec<String> = r
+            .continuation
+            .iter()
+            .map(|c| {
+                let v = if c.largest.is_finite() {
+                    num(c.largest)
+                } else {
+                    "no orbit".to_string()
+                };
+                let mark = if c.stable {
+                    ""
+                } else if c.reliable {
+                    " UNSTABLE"
+                } else {
+                    " ?"
+                };
+                format!("{}: {v}{mark}", num(c.rate_hz))
+            })
+            .collect();
+        s.push_str(&format!(
+            "  continuation (Hz: largest |multiplier|, in the order computed): {}\n",
+            steps.join(", ")
+        ));
     }
     if let Some((settles, not)) = &r.settling_range {
         s.push_str(&format!(
