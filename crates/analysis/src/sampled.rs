@@ -8,9 +8,11 @@
 //! of measurement delay. For a reference of period `P` and `m = P / T` samples per period, the period map is the
 //! composition of `m` sample maps; its fixed point (found by Newton's method from a run that starts on the
 //! reference) is the sampled tracking orbit, and the eigenvalues of its Jacobian (the monodromy matrix, the
-//! product of the per-sample Jacobians, each by central differences) are the orbit's Floquet multipliers. A set
-//! point is treated as a period of one sample. The orbit is stable when every multiplier lies inside the unit
-//! circle.
+//! product of the per-sample Jacobians, each the tangent-linear RK4 map) are the orbit's Floquet multipliers. The
+//! largest modulus, which decides stability, comes from power iteration over the factors (the product itself
+//! loses all accuracy where the loop amplifies perturbations by 1e13 within a period), with an error estimate; the
+//! smallest stable rate from continuation towards slower rates. A set point is treated as a period of one sample.
+//! The orbit is stable when the largest modulus is below 1.
 //!
 //! These are computed values of a linearisation, reported without a status: a stable orbit does not make every
 //! start converge, which is why the frozen fast mode at the initial state is reported beside it.
@@ -81,14 +83,14 @@ pub struct Multipliers {
     pub transient_growth: f64,
     /// Whether `largest` is trustworthy: the power iteration converged (per-period spread at most
     /// [`POWER_SPREAD`]) and its error, estimated from Jacobians with a doubled difference step, is at most
-    /// [`MODULUS_AGREEMENT`] in the logarithm (stable then also needs `ln largest + error < 0`). Near the smallest stable rate the loop amplifies perturbations by
-    /// 1e13 and more within a period (the fast mode's per-sample factor passes -1 along part of the orbit): the
-    /// explicitly formed monodromy is then meaningless in double precision, the power iteration is not. An
-    /// unreliable modulus is never a verdict.
+    /// [`MODULUS_AGREEMENT`] in the logarithm (stable then also needs `ln largest + error < 0`). Near the smallest
+    /// stable rate the loop amplifies perturbations by 1e13 and more within a period (the fast mode's per-sample
+    /// factor passes -1 along part of the orbit): the explicitly formed monodromy is then meaningless in double
+    /// precision, the power iteration is not. An unreliable modulus is never a verdict.
     pub reliable: bool,
-    /// Whether the sampled loop, simulated from the continuous orbit for up to 400 periods, ends near a periodic
-    /// orbit: its state repeats after a period to [`NEAR_ORBIT`] (relative). Evidence of an attracting orbit from
-    /// simulation, not a proof.
+    /// Whether the sampled loop, simulated from the continuous orbit for up to 400 periods (from the orbit of the
+    /// next faster rate for up to 60 periods, in the continuation), ends near a periodic orbit: its state repeats
+    /// after a period to [`NEAR_ORBIT`] (relative). Evidence of an attracting orbit from simulation, not a proof.
     pub settles: bool,
     /// Newton's residual on the orbit (`|Phi_P(x) - x|`), or why no orbit was found.
     pub note: String,
