@@ -16,7 +16,7 @@
 
 use crate::{StudioError, StudioOptions, MAX_BODY, MAX_CERTIFY_HORIZON_S, MAX_QUEUE};
 use armctl_report::html::Kind;
-use armctl_scenario::{RunOutput, Scenario, ScenarioError, Setup};
+use armctl_scenario::{BuildCache, RunOutput, Scenario, ScenarioError, Setup};
 use armctl_sim::{SimError, Trajectory, Watch};
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, Query, State as AxState};
@@ -52,6 +52,9 @@ pub(crate) struct State {
     permits: tokio::sync::Semaphore,
     waiting: AtomicUsize,
     clients: Mutex<HashMap<String, Client>>,
+    /// Build caches (each keeps the last loop reference it built, e.g. a Cartesian path's inverse kinematics), one
+    /// per simulation at a time: a change of gains does not solve the path again.
+    caches: Mutex<Vec<BuildCache>>,
 }
 
 #[derive(Default)]
@@ -98,7 +101,23 @@ impl State {
             permits: tokio::sync::Semaphore::new(opts.workers),
             waiting: AtomicUsize::new(0),
             clients: Mutex::new(HashMap::new()),
+            caches: Mutex::new(Vec::new()),
         })
+    }
+
+    fn take_cache(&self) -> BuildCache {
+        self.caches
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .pop()
+            .unwrap_or_default()
+    }
+
+    fn put_cache(&self, cache: BuildCache) {
+        let mut caches = self.caches.lock().unwrap_or_else(|p| p.into_inner());
+        if caches.len() < self.workers {
+            caches.push(cache);
+        }
     }
 
     fn clients(&self) -> std::sync::MutexGuard<'_, HashMap<String, Client>> {
@@ -345,7 +364,19 @@ async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
         c.t_end = sc.simulation.t_end;
     }
     let w = watch.clone();
-    let result = tokio::task::spawn_blocking(move || run_answer(&sc, &text, Some(w))).await;
+    let mut cache = state.take_cache();
+    let (result, cache) = match tokio::task::spawn_blocking(move || {
+        let v = run_answer(&sc, &text, Some(w), Some(&mut cache));
+        (v, cache)
+    })
+    .await
+    {
+        Ok((v, c)) => (Ok(v), Some(c)),
+        Err(e) => (Err(e), None),
+    };
+    if let Some(c) = cache {
+        state.put_cache(c);
+    }
     drop(permit);
     {
         let mut clients = state.clients();
@@ -440,12 +471,22 @@ fn animation(setup: &Setup, traj: &Trajectory) -> Value {
     })
 }
 
-/// Builds and runs a scenario (with `watch`, when given) and gives what the page shows: `ok`, the `toml` text,
+/// Builds (through `cache`, when given: the loop reference is reused when only other keys changed) and runs a
+/// scenario (with `watch`, when given) and gives what the page shows: `ok`, the `toml` text,
 /// `series`, `anim`, and on success `metrics` (as in metrics.json), `info`, `health`, `solver`; a run that diverged
 /// or was stopped keeps the samples recorded until then and says `diverged` / `stopped` with the time.
-pub fn run_answer(sc: &Scenario, toml: &str, watch: Option<Arc<Watch>>) -> Value {
+pub fn run_answer(
+    sc: &Scenario,
+    toml: &str,
+    watch: Option<Arc<Watch>>,
+    cache: Option<&mut BuildCache>,
+) -> Value {
     let build_started = Instant::now();
-    let mut setup = match sc.build() {
+    let built = match cache {
+        Some(c) => sc.build_with(c),
+        None => sc.build(),
+    };
+    let mut setup = match built {
         Ok(s) => s,
         Err(e) => return scenario_error(&e, Some(toml)),
     };

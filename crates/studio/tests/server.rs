@@ -361,6 +361,24 @@ fn a_studio_run_equals_the_library_run_and_certify_answers_as_the_cli() {
     assert_eq!(sc, Scenario::thesis());
     let lib = Scenario::thesis().build().unwrap().run().unwrap();
     assert_eq!(v["metrics"], serde_json::to_value(&lib.metrics).unwrap());
+    // Later runs reuse the built reference (a cache hit): other gains, then the thesis again, still the library's.
+    let mut other = thesis_json();
+    other["controller"]["kp"] = json!([1600.0, 600.0]);
+    let o = api(
+        &s,
+        "/api/run",
+        &json!({"client": "a", "seq": 2, "scenario": other}),
+    );
+    assert_ne!(o["metrics"], v["metrics"]);
+    let again = api(
+        &s,
+        "/api/run",
+        &json!({"client": "a", "seq": 3, "scenario": thesis_json()}),
+    );
+    assert_eq!(
+        again["metrics"],
+        serde_json::to_value(&lib.metrics).unwrap()
+    );
     assert_eq!(
         v["series"]["t"].as_array().unwrap().len(),
         armctl_studio::api::MAX_POINTS
