@@ -334,6 +334,38 @@ fn stale(seq: u64) -> Response {
     )
 }
 
+/// Admits request `seq` of `client` to a simulation worker: refused as stale when a newer request of the page was
+/// seen before it arrived or while it waited, as busy when too many wait.
+async fn admit<'s>(
+    state: &'s State,
+    client: &str,
+    seq: u64,
+    cert: bool,
+) -> Result<tokio::sync::SemaphorePermit<'s>, Response> {
+    if !register(state, client, seq, cert) {
+        return Err(stale(seq));
+    }
+    let permit = worker(state).await?;
+    if !is_latest(state, client, seq, cert) {
+        return Err(stale(seq));
+    }
+    Ok(permit)
+}
+
+/// The answer of a job run on the blocking pool, with the request's `seq`.
+fn finish(result: Result<Value, tokio::task::JoinError>, seq: u64, what: &str) -> Response {
+    match result {
+        Ok(mut v) => {
+            v["seq"] = json!(seq);
+            answer(StatusCode::OK, &v)
+        }
+        Err(e) => answer(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            &json!({"ok": false, "seq": seq, "error": format!("{what} failed inside the server: {e}")}),
+        ),
+    }
+}
+
 async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
     let ask = match parse_ask(&body) {
         Ok(a) => a,
@@ -346,16 +378,10 @@ async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
             return answer(StatusCode::OK, &v);
         }
     };
-    if !register(&state, &ask.client, ask.seq, false) {
-        return stale(ask.seq);
-    }
-    let permit = match worker(&state).await {
+    let permit = match admit(&state, &ask.client, ask.seq, false).await {
         Ok(p) => p,
         Err(r) => return r,
     };
-    if !is_latest(&state, &ask.client, ask.seq, false) {
-        return stale(ask.seq);
-    }
     let watch = Arc::new(Watch::new(Some(Instant::now() + state.run_timeout)));
     {
         let mut clients = state.clients();
@@ -386,16 +412,7 @@ async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
             }
         }
     }
-    match result {
-        Ok(mut v) => {
-            v["seq"] = json!(ask.seq);
-            answer(StatusCode::OK, &v)
-        }
-        Err(e) => answer(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            &json!({"ok": false, "seq": ask.seq, "error": format!("the run failed inside the server: {e}")}),
-        ),
-    }
+    finish(result, ask.seq, "the run")
 }
 
 /// Evenly spaced sample indices, at most `max` of them, first and last included.
@@ -571,28 +588,13 @@ async fn certify(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
             )}),
         );
     }
-    if !register(&state, &ask.client, ask.seq, true) {
-        return stale(ask.seq);
-    }
-    let permit = match worker(&state).await {
+    let permit = match admit(&state, &ask.client, ask.seq, true).await {
         Ok(p) => p,
         Err(r) => return r,
     };
-    if !is_latest(&state, &ask.client, ask.seq, true) {
-        return stale(ask.seq);
-    }
     let result = tokio::task::spawn_blocking(move || certify_answer(&sc)).await;
     drop(permit);
-    match result {
-        Ok(mut v) => {
-            v["seq"] = json!(ask.seq);
-            answer(StatusCode::OK, &v)
-        }
-        Err(e) => answer(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            &json!({"ok": false, "seq": ask.seq, "error": format!("certify failed inside the server: {e}")}),
-        ),
-    }
+    finish(result, ask.seq, "certify")
 }
 
 /// `armctl certify --json`'s report of `sc` (default options) as `report`, with `ok`.
