@@ -701,6 +701,13 @@ impl Scenario {
                     t_end: cfg.t_end,
                     table: self.simulation.reference_table,
                     table_dt: self.simulation.reference_table_dt,
+                    initial_q: match &self.reference {
+                        ReferenceSection::Quintic { start: None, .. }
+                        | ReferenceSection::CartesianCircle { seed: None, .. } => {
+                            self.initial.q.clone()
+                        }
+                        _ => None,
+                    },
                 },
                 || make(true),
             )?,

@@ -14,7 +14,8 @@ use std::hash::{Hash, Hasher};
 use std::sync::{Arc, OnceLock};
 
 /// Everything a loop reference depends on: the robot (its section and the contents of its file), the reference
-/// section, the joint count, the horizon and the table settings.
+/// section, the joint count, the horizon, the table settings, and the initial joint angles when the reference takes
+/// its start from them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceKey {
     /// The joint count.
@@ -31,6 +32,9 @@ pub struct ReferenceKey {
     pub table: bool,
     /// `simulation.reference_table_dt` (s).
     pub table_dt: f64,
+    /// `initial.q`, when the reference depends on it (a quintic move without `start`, a Cartesian circle without
+    /// `seed`); `None` otherwise, so that runs differing only in their initial state share the reference.
+    pub initial_q: Option<Vec<f64>>,
 }
 
 impl Eq for ReferenceKey {}
@@ -42,6 +46,9 @@ impl Hash for ReferenceKey {
         self.t_end.to_bits().hash(h);
         self.table.hash(h);
         self.table_dt.to_bits().hash(h);
+        if let Some(q) = &self.initial_q {
+            q.iter().for_each(|x| x.to_bits().hash(h));
+        }
         // The sections have floats; their TOML text is exact (shortest round-trip numbers) and equal for equal
         // sections.
         toml::to_string(&self.robot).unwrap_or_default().hash(h);
