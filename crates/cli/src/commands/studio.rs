@@ -3,7 +3,7 @@
 use crate::args::StudioArgs;
 use crate::commands::output::open_in_browser;
 use crate::settings;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -27,8 +27,11 @@ pub fn studio(a: StudioArgs) -> Result<ExitCode> {
         opts.workers = w;
     }
     let name = sc.name.clone();
-    let studio = armctl_studio::Studio::bind(sc, opts).with_context(|| {
-        format!("cannot start the studio on scenario `{name}` (a busy port? try `--port 0` for any free one)")
+    let studio = armctl_studio::Studio::bind(sc, opts).map_err(|e| match e {
+        armctl_studio::StudioError::Bind { .. } => anyhow::Error::new(e).context(format!(
+            "cannot start the studio on scenario `{name}` (a busy port? try `--port 0` for any free one)"
+        )),
+        other => anyhow::Error::new(other).context(format!("cannot start the studio on scenario `{name}`")),
     })?;
     if !studio.addr().ip().is_loopback() {
         eprintln!(
