@@ -366,17 +366,23 @@ fn finish(result: Result<Value, tokio::task::JoinError>, seq: u64, what: &str) -
     }
 }
 
-async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
-    let ask = match parse_ask(&body) {
-        Ok(a) => a,
-        Err(e) => return bad_request(e),
-    };
-    let (sc, text) = match scenario_of(&state, ask.scenario) {
-        Ok(x) => x,
+/// A page's ordered request read whole: the request (its scenario taken out), the scenario and its TOML text, or
+/// the answer refusing it (a bad body, or the scenario's error with the request's `seq`).
+fn read_ordered(state: &State, body: &[u8]) -> Result<(Ask, Scenario, String), Response> {
+    let mut ask = parse_ask(body).map_err(bad_request)?;
+    match scenario_of(state, ask.scenario.take()) {
+        Ok((sc, text)) => Ok((ask, sc, text)),
         Err(mut v) => {
             v["seq"] = json!(ask.seq);
-            return answer(StatusCode::OK, &v);
+            Err(answer(StatusCode::OK, &v))
         }
+    }
+}
+
+async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
+    let (ask, sc, text) = match read_ordered(&state, &body) {
+        Ok(x) => x,
+        Err(r) => return r,
     };
     let permit = match admit(&state, &ask.client, ask.seq, false).await {
         Ok(p) => p,
@@ -415,18 +421,6 @@ async fn run(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
     finish(result, ask.seq, "the run")
 }
 
-/// Evenly spaced sample indices, at most `max` of them, first and last included.
-fn thin(len: usize, max: usize) -> Vec<usize> {
-    if len <= max {
-        return (0..len).collect();
-    }
-    let mut idx: Vec<usize> = (0..max)
-        .map(|k| (k as f64 * (len - 1) as f64 / (max - 1) as f64).round() as usize)
-        .collect();
-    idx.dedup();
-    idx
-}
-
 /// A number for drawing: single precision (7 significant digits, half the bytes of a full `f64`), non-finite
 /// values and those beyond `f32` as `null`. Metrics are sent in full precision.
 fn pixel(x: f64) -> Value {
@@ -441,7 +435,7 @@ fn pixel(x: f64) -> Value {
 /// The recorded series the page draws (single precision), thinned to [`MAX_POINTS`]: time, errors and torques per joint, `|e|`,
 /// `max_j |e_j|`, `V`, the tip and the desired tip.
 fn series(traj: &Trajectory) -> Value {
-    let idx = thin(traj.len(), MAX_POINTS);
+    let idx = armctl_report::html::frame_indices(traj.len(), MAX_POINTS);
     let n = traj.n;
     let col =
         |f: &dyn Fn(usize) -> f64| -> Vec<Value> { idx.iter().map(|&i| pixel(f(i))).collect() };
@@ -569,16 +563,9 @@ pub fn run_answer(
 }
 
 async fn certify(AxState(state): AxState<Arc<State>>, body: Bytes) -> Response {
-    let ask = match parse_ask(&body) {
-        Ok(a) => a,
-        Err(e) => return bad_request(e),
-    };
-    let (sc, _) = match scenario_of(&state, ask.scenario) {
+    let (ask, sc, _) = match read_ordered(&state, &body) {
         Ok(x) => x,
-        Err(mut v) => {
-            v["seq"] = json!(ask.seq);
-            return answer(StatusCode::OK, &v);
-        }
+        Err(r) => return r,
     };
     if sc.simulation.t_end > MAX_CERTIFY_HORIZON_S {
         return answer(

@@ -88,6 +88,15 @@ fn thesis_json() -> Value {
     serde_json::to_value(Scenario::thesis()).unwrap()
 }
 
+/// `route` with the thesis scenario as request `seq` of page `client`.
+fn thesis_request(s: &Running, route: &str, client: &str, seq: u64) -> Value {
+    api(
+        s,
+        route,
+        &json!({"client": client, "seq": seq, "scenario": thesis_json()}),
+    )
+}
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("armctl-studio-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -282,11 +291,7 @@ fn a_hundred_concurrent_requests_are_answered() {
     }
     assert_eq!(ok, 100, "every run (each its own page) completes");
     // Still serving.
-    let v = api(
-        &s,
-        "/api/run",
-        &json!({"client": "after", "seq": 1, "scenario": thesis_json()}),
-    );
+    let v = thesis_request(&s, "/api/run", "after", 1);
     assert_eq!(v["ok"], true);
 }
 
@@ -325,11 +330,7 @@ fn a_runaway_run_is_stopped_by_its_budget_and_a_newer_request_stops_an_older_one
         )
     });
     std::thread::sleep(Duration::from_millis(150));
-    let newer = api(
-        &s,
-        "/api/run",
-        &json!({"client": "b", "seq": 2, "scenario": thesis_json()}),
-    );
+    let newer = thesis_request(&s, "/api/run", "b", 2);
     let older = first.join().unwrap();
     assert_eq!(newer["ok"], true);
     assert!(
@@ -338,11 +339,7 @@ fn a_runaway_run_is_stopped_by_its_budget_and_a_newer_request_stops_an_older_one
         older["error"]
     );
     // An older request arriving late is not run.
-    let late = api(
-        &s,
-        "/api/run",
-        &json!({"client": "b", "seq": 1, "scenario": thesis_json()}),
-    );
+    let late = thesis_request(&s, "/api/run", "b", 1);
     assert_eq!(late["stale"], true);
 }
 
@@ -350,11 +347,7 @@ fn a_runaway_run_is_stopped_by_its_budget_and_a_newer_request_stops_an_older_one
 fn a_studio_run_equals_the_library_run_and_certify_answers_as_the_cli() {
     let dir = tmp("equal");
     let s = start(Scenario::thesis(), 30.0, &dir);
-    let v = api(
-        &s,
-        "/api/run",
-        &json!({"client": "a", "seq": 1, "scenario": thesis_json()}),
-    );
+    let v = thesis_request(&s, "/api/run", "a", 1);
     assert_eq!(v["ok"], true, "{v}");
     // The TOML the page saves is read back as the same scenario.
     let sc = Scenario::from_toml(v["toml"].as_str().unwrap(), "saved").unwrap();
@@ -370,11 +363,7 @@ fn a_studio_run_equals_the_library_run_and_certify_answers_as_the_cli() {
         &json!({"client": "a", "seq": 2, "scenario": other}),
     );
     assert_ne!(o["metrics"], v["metrics"]);
-    let again = api(
-        &s,
-        "/api/run",
-        &json!({"client": "a", "seq": 3, "scenario": thesis_json()}),
-    );
+    let again = thesis_request(&s, "/api/run", "a", 3);
     assert_eq!(
         again["metrics"],
         serde_json::to_value(&lib.metrics).unwrap()
@@ -383,11 +372,7 @@ fn a_studio_run_equals_the_library_run_and_certify_answers_as_the_cli() {
         v["series"]["t"].as_array().unwrap().len(),
         armctl_studio::api::MAX_POINTS
     );
-    let c = api(
-        &s,
-        "/api/certify",
-        &json!({"client": "a", "seq": 1, "scenario": thesis_json()}),
-    );
+    let c = thesis_request(&s, "/api/certify", "a", 1);
     assert_eq!(c["status"], "CERTIFIED");
     assert_eq!(c["report"]["binding"], json!(["C2"]));
     assert!((c["report"]["certificate"]["r1"].as_f64().unwrap() - 1.5427).abs() < 1e-3);
