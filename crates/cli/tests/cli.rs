@@ -4,9 +4,9 @@
 mod common;
 
 use common::{armctl, stderr};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn temp_dir(name: &str) -> PathBuf {
+fn temp_dir(name: &str) -> common::TempDir {
     common::temp_dir("cli", name)
 }
 

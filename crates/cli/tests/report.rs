@@ -5,10 +5,10 @@
 mod common;
 
 use common::{armctl_env as armctl, text};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn temp_dir(name: &str) -> PathBuf {
+fn temp_dir(name: &str) -> common::TempDir {
     common::temp_dir("report", name)
 }
 

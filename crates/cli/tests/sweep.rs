@@ -4,10 +4,10 @@
 mod common;
 
 use common::{armctl, repo, text};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
-fn temp_dir(name: &str) -> PathBuf {
+fn temp_dir(name: &str) -> common::TempDir {
     common::temp_dir("sweep", name)
 }
 

@@ -20,12 +20,38 @@ pub fn armctl_env(args: &[&str], dir: &Path, env: &[(&str, &str)]) -> Output {
     c.output().expect("armctl runs")
 }
 
-/// A fresh, empty folder `armctl-<suite>-<name>-<pid>` in the system's temporary folder.
-pub fn temp_dir(suite: &str, name: &str) -> PathBuf {
+/// A fresh, empty folder in the system's temporary folder, removed when dropped (kept if the test panicked, to be
+/// looked at). It dereferences to its path.
+pub struct TempDir(PathBuf);
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TempDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh, empty folder `armctl-<suite>-<name>-<pid>` in the system's temporary folder, removed when the returned
+/// guard drops.
+pub fn temp_dir(suite: &str, name: &str) -> TempDir {
     let dir = std::env::temp_dir().join(format!("armctl-{suite}-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir
+    TempDir(dir)
 }
 
 /// Standard output and standard error together.
