@@ -154,6 +154,34 @@ fn marker_svg(m: Marker, x: f64, y: f64, color: &str) -> String {
     }
 }
 
+/// The plotting area of an inline SVG chart: its left and top offsets and size in px, the data range it shows
+/// (in axis space: log10 of a log axis) and its log axes.
+struct Area {
+    l: f64,
+    t: f64,
+    pw: f64,
+    ph: f64,
+    x: (f64, f64),
+    y: (f64, f64),
+    log_x: bool,
+    log_y: bool,
+}
+
+impl Area {
+    /// The px abscissa of the axis-space value `x`.
+    fn px(&self, x: f64) -> f64 {
+        self.l + (x - self.x.0) / (self.x.1 - self.x.0) * self.pw
+    }
+
+    /// The px ordinate of the axis-space value `y`.
+    fn py(&self, y: f64) -> f64 {
+        self.t + self.ph - (y - self.y.0) / (self.y.1 - self.y.0) * self.ph
+    }
+}
+
+/// One series' hover data: label, colour, abscissae and ordinates.
+type HoverSeries = (String, String, Vec<Value>, Vec<Value>);
+
 /// An inline SVG chart with hover data: `(svg markup, hover JSON)`.
 fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
     let (w, h) = (f64::from(size.0.min(900)), f64::from(size.1.min(640)));
@@ -167,8 +195,16 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
     let (lx, ly) = (c.log_x, c.log_y);
     let f = c.frame((pw, ph), LEGEND_ROW, 6.2);
     let ((x0, x1), (y0, y1)) = (f.x, f.y);
-    let px = |x: f64| l + (x - x0) / (x1 - x0) * pw;
-    let py = |y: f64| t + ph - (y - y0) / (y1 - y0) * ph;
+    let area = Area {
+        l,
+        t,
+        pw,
+        ph,
+        x: f.x,
+        y: f.y,
+        log_x: lx,
+        log_y: ly,
+    };
     let mut s = String::new();
     let _ = write!(
         s,
@@ -186,8 +222,44 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         w / 2.0,
         esc(&c.title)
     );
+    push_axes(&mut s, c, &area, h);
+    let _ = write!(
+        s,
+        r#"<clipPath id="{id}-clip"><rect x="{l}" y="{t}" width="{pw}" height="{ph}"/></clipPath><g clip-path="url(#{id}-clip)">"#
+    );
+    let hover = push_series(&mut s, c, &area);
+    s.push_str("</g>");
+    push_legend(&mut s, c, &area, &f);
+    let _ = write!(
+        s,
+        r##"<line class="cursor" x1="0" y1="{t}" x2="0" y2="{:.1}" stroke="#333" stroke-width="0.8" visibility="hidden"/></svg>"##,
+        t + ph
+    );
+    // Series that share their abscissae (time charts) store them once.
+    let shared = hover.windows(2).all(|w| w[0].2 == w[1].2);
+    let series: Vec<Value> = hover
+        .iter()
+        .enumerate()
+        .map(|(k, (label, color, hx, hy))| {
+            if shared && k > 0 {
+                json!({"label": label, "color": color, "y": hy})
+            } else {
+                json!({"label": label, "color": color, "x": hx, "y": hy})
+            }
+        })
+        .collect();
+    (
+        s,
+        json!({"id": id, "title": c.title, "xlabel": c.x_label, "series": series}),
+    )
+}
+
+/// The grid lines, tick labels and axis labels of a chart `h` px high.
+fn push_axes(s: &mut String, c: &Chart, a: &Area, h: f64) {
+    let Area { l, t, pw, ph, .. } = *a;
+    let ((x0, x1), (y0, y1), lx, ly) = (a.x, a.y, a.log_x, a.log_y);
     for xt in ticks(x0, x1, lx) {
-        let x = px(xt);
+        let x = a.px(xt);
         let _ = write!(
             s,
             r##"<line x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{:.1}" stroke="#eee"/><text x="{x:.1}" y="{:.1}" class="tx">{}</text>"##,
@@ -197,7 +269,7 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         );
     }
     for yt in ticks(y0, y1, ly) {
-        let y = py(yt);
+        let y = a.py(yt);
         let _ = write!(
             s,
             r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#eee"/><text x="{:.1}" y="{:.1}" class="ty">{}</text>"##,
@@ -216,12 +288,15 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         t + ph / 2.0,
         esc(&c.y_label)
     );
-    let _ = write!(
-        s,
-        r#"<clipPath id="{id}-clip"><rect x="{l}" y="{t}" width="{pw}" height="{ph}"/></clipPath><g clip-path="url(#{id}-clip)">"#
-    );
+}
+
+/// The guide lines and every series (polyline and markers) inside the clipped plotting area; returns each series'
+/// hover data (at most `MAX_POINTS` points).
+fn push_series(s: &mut String, c: &Chart, a: &Area) -> Vec<HoverSeries> {
+    let Area { l, t, pw, ph, .. } = *a;
+    let (lx, ly) = (a.log_x, a.log_y);
     for y in c.guides.iter().filter_map(|g| plotted(g.0, ly)) {
-        let y = py(y);
+        let y = a.py(y);
         let _ = write!(
             s,
             r##"<line x1="{l}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#6e6e6e" stroke-width="1.2" stroke-dasharray="3 4"/>"##,
@@ -229,7 +304,7 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         );
     }
     for x in c.vguides.iter().filter_map(|g| plotted(g.0, lx)) {
-        let x = px(x);
+        let x = a.px(x);
         let _ = write!(
             s,
             r##"<line x1="{x:.1}" y1="{t}" x2="{x:.1}" y2="{:.1}" stroke="#6e6e6e" stroke-width="1.2" stroke-dasharray="10 4"/>"##,
@@ -245,8 +320,8 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
             let (x, y) = (se.x[i], se.y[i]);
             hx.push(jnum(x));
             hy.push(jnum(y));
-            if let (Some(a), Some(b)) = (plotted(x, lx), plotted(y, ly)) {
-                let _ = write!(pts, "{:.1},{:.1} ", px(a), py(b));
+            if let (Some(u), Some(v)) = (plotted(x, lx), plotted(y, ly)) {
+                let _ = write!(pts, "{:.1},{:.1} ", a.px(u), a.py(v));
             }
         }
         let color = hex(se.color);
@@ -260,14 +335,19 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         );
         if let Some(m) = se.marker {
             for i in se.marker_indices() {
-                if let (Some(a), Some(b)) = (plotted(se.x[i], lx), plotted(se.y[i], ly)) {
-                    s.push_str(&marker_svg(m, px(a), py(b), &color));
+                if let (Some(u), Some(v)) = (plotted(se.x[i], lx), plotted(se.y[i], ly)) {
+                    s.push_str(&marker_svg(m, a.px(u), a.py(v), &color));
                 }
             }
         }
         hover.push((se.label.clone(), color, hx, hy));
     }
-    s.push_str("</g>");
+    hover
+}
+
+/// The legend box and its entries (series, then labelled guides), in the corner the frame chose.
+fn push_legend(s: &mut String, c: &Chart, a: &Area, f: &crate::plots::Frame) {
+    let Area { l, t, pw, ph, .. } = *a;
     // Legend, in the corner the frame chose (no data under it).
     let (bl, _, _, bt) = f.legend_box((pw, ph));
     let (lx0, mut ly) = (l + bl * pw, t + (1.0 - bt) * ph);
@@ -308,7 +388,7 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
     };
     for se in &c.series {
         if !se.label.is_empty() {
-            entry(&mut s, ly, &hex(se.color), se.dash, se.marker, &se.label);
+            entry(s, ly, &hex(se.color), se.dash, se.marker, &se.label);
             ly += LEGEND_ROW;
         }
     }
@@ -319,32 +399,10 @@ fn svg_chart(id: &str, c: &Chart, size: (u32, u32)) -> (String, Value) {
         .chain(c.vguides.iter().map(|g| (&g.1, Dash::LongDash)))
     {
         if !label.is_empty() {
-            entry(&mut s, ly, "#6e6e6e", dash, None, label);
+            entry(s, ly, "#6e6e6e", dash, None, label);
             ly += LEGEND_ROW;
         }
     }
-    let _ = write!(
-        s,
-        r##"<line class="cursor" x1="0" y1="{t}" x2="0" y2="{:.1}" stroke="#333" stroke-width="0.8" visibility="hidden"/></svg>"##,
-        t + ph
-    );
-    // Series that share their abscissae (time charts) store them once.
-    let shared = hover.windows(2).all(|w| w[0].2 == w[1].2);
-    let series: Vec<Value> = hover
-        .iter()
-        .enumerate()
-        .map(|(k, (label, color, hx, hy))| {
-            if shared && k > 0 {
-                json!({"label": label, "color": color, "y": hy})
-            } else {
-                json!({"label": label, "color": color, "x": hx, "y": hy})
-            }
-        })
-        .collect();
-    (
-        s,
-        json!({"id": id, "title": c.title, "xlabel": c.x_label, "series": series}),
-    )
 }
 
 /// The order figures appear in.
@@ -500,6 +558,32 @@ pub fn run_report(
         esc(&title),
         esc(&first.info.reference)
     );
+    push_warnings(&mut body, kind, runs);
+    push_summary(&mut body, kind, runs, cert);
+    push_animation(&mut body, planar);
+    let mut charts = report_charts(kind, runs, planar, cert);
+    charts.sort_by_key(|(s, _, _)| figure_rank(s));
+    body.push_str("<section><h2>Figures</h2><p class=\"note\">Hover a figure to read its values.</p><div class=\"figs\">");
+    let mut hover = Vec::new();
+    for (k, (stem, chart, size)) in charts.iter().enumerate() {
+        let (svg, h) = svg_chart(&format!("fig{k}"), chart, *size);
+        let _ = write!(body, "<figure data-stem=\"{}\">{svg}</figure>", esc(stem));
+        hover.push(h);
+    }
+    body.push_str("</div></section>");
+    body.push_str(&footer());
+    let data = json!({
+        "kind": format!("{kind:?}").to_lowercase(),
+        "planar": planar,
+        "figures": charts.len(),
+        "charts": hover,
+        "anim": animation_data(runs, planar),
+    });
+    page(&title, &body, &data)
+}
+
+/// The health warnings of the runs (each prefixed by its run's label in a comparison), if any.
+fn push_warnings(body: &mut String, kind: Kind, runs: &[RunView]) {
     let warnings: Vec<String> = runs
         .iter()
         .flat_map(|r| {
@@ -519,6 +603,12 @@ pub fn run_report(
         }
         body.push_str("</ul></section>");
     }
+}
+
+/// The top section: the scenario, the certificate (if any), and the ranking of a comparison or the headline
+/// numbers of one run.
+fn push_summary(body: &mut String, kind: Kind, runs: &[RunView], cert: Option<&CertificateView>) {
+    let first = &runs[0];
     body.push_str("<section class=\"top\"><div><h2>Scenario</h2>");
     body.push_str(&kv_table(&scenario_rows(first.info)));
     body.push_str("</div><div>");
@@ -574,8 +664,10 @@ pub fn run_report(
         body.push_str(&kv_table(&headline(first.metrics)));
     }
     body.push_str("</div></section>");
+}
 
-    // Animation.
+/// The animation's stage and controls (a view-plane selector for a spatial arm).
+fn push_animation(body: &mut String, planar: bool) {
     body.push_str(
         "<section><h2>The arm in motion</h2><div class=\"anim\"><svg id=\"arm\" viewBox=\"0 0 560 460\" width=\"560\" height=\"460\"></svg>\
          <div class=\"controls\"><button id=\"play\" type=\"button\">Play</button>\
@@ -597,9 +689,18 @@ pub fn run_report(
         ", the joints' origins projected on the chosen plane"
     });
     body.push_str(": dashed the desired tip path, solid the traced tip path.</p></div></section>");
+}
 
-    // Figures.
-    let charts = if kind == Kind::Compare {
+/// The report's figures: the comparison overlays (with one per-joint error overlay per joint) or one run's charts,
+/// the certified r1* drawn on the error norm.
+fn report_charts(
+    kind: Kind,
+    runs: &[RunView],
+    planar: bool,
+    cert: Option<&CertificateView>,
+) -> Vec<(String, Chart, (u32, u32))> {
+    let first = &runs[0];
+    if kind == Kind::Compare {
         let pairs: Vec<(String, &Trajectory)> = runs
             .iter()
             .map(|r| (r.label.to_string(), r.trajectory))
@@ -642,20 +743,13 @@ pub fn run_report(
             }
         }
         c
-    };
-    let mut charts = charts;
-    charts.sort_by_key(|(s, _, _)| figure_rank(s));
-    body.push_str("<section><h2>Figures</h2><p class=\"note\">Hover a figure to read its values.</p><div class=\"figs\">");
-    let mut hover = Vec::new();
-    for (k, (stem, chart, size)) in charts.iter().enumerate() {
-        let (svg, h) = svg_chart(&format!("fig{k}"), chart, *size);
-        let _ = write!(body, "<figure data-stem=\"{}\">{svg}</figure>", esc(stem));
-        hover.push(h);
     }
-    body.push_str("</div></section>");
-    body.push_str(&footer());
+}
 
-    // Animation data.
+/// The animation's data: frame times, the tree's parents, each run's joint points (colours by run index) and the
+/// desired tip path, thinned to at most 800 frames.
+fn animation_data(runs: &[RunView], planar: bool) -> Value {
+    let first = &runs[0];
     let colors: Vec<String> = (0..runs.len()).map(hex).collect();
     let anim_runs: Vec<Value> = runs
         .iter()
@@ -681,21 +775,14 @@ pub fn run_report(
         .iter()
         .map(|p| p.map_or(Value::Null, Value::from))
         .collect();
-    let data = json!({
-        "kind": format!("{kind:?}").to_lowercase(),
+    json!({
         "planar": planar,
-        "figures": charts.len(),
-        "charts": hover,
-        "anim": {
-            "planar": planar,
-            "t": first.frames.t.iter().map(|x| jnum(*x)).collect::<Vec<_>>(),
-            "parents": parents,
-            "runs": anim_runs,
-            "colors": colors,
-            "desired": desired,
-        }
-    });
-    page(&title, &body, &data)
+        "t": first.frames.t.iter().map(|x| jnum(*x)).collect::<Vec<_>>(),
+        "parents": parents,
+        "runs": anim_runs,
+        "colors": colors,
+        "desired": desired,
+    })
 }
 
 fn footer() -> String {
@@ -763,6 +850,22 @@ pub struct SweepView {
     pub total: u64,
 }
 
+/// The cell grid of a sweep heatmap: left and top offsets, cell width and height, plotting width and height (px).
+#[derive(Clone, Copy)]
+struct Grid {
+    l: f64,
+    t: f64,
+    cw: f64,
+    chh: f64,
+    pw: f64,
+    ph: f64,
+}
+
+/// `#rrggbb` of a colour.
+fn rgb_hex(c: RGBColor) -> String {
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
 fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
     let h = &hm.map;
     let nx = h.x_values.len().max(1);
@@ -774,6 +877,14 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
         (380.0 / ny as f64).min(44.0),
     );
     let (pw, ph) = (cw * nx as f64, chh * ny as f64);
+    let g = Grid {
+        l,
+        t,
+        cw,
+        chh,
+        pw,
+        ph,
+    };
     let (w, hh) = (l + pw + 110.0, t + ph + 60.0);
     let mut s = String::new();
     let _ = write!(
@@ -783,7 +894,7 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
         w / 2.0,
         esc(&h.title)
     );
-    let rgb = |c: RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+    let rgb = rgb_hex;
     let _ = write!(
         s,
         r#"<defs><pattern id="{id}-hatch" width="6" height="6" patternUnits="userSpaceOnUse" patternTransform="rotate(45)"><rect width="6" height="6" fill="{}"/><line x1="0" y1="0" x2="0" y2="6" stroke="{}" stroke-width="1.5"/></pattern></defs>"#,
@@ -792,46 +903,7 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
     );
     for (i, col) in h.values.iter().enumerate() {
         for (j, v) in col.iter().enumerate() {
-            let x = l + i as f64 * cw;
-            let y = t + ph - (j + 1) as f64 * chh;
-            let rgb = |c: RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
-            let fill = match (h.level(*v), v) {
-                (Some(lv), _) => rgb(colormap(lv)),
-                (None, Cell::Never) => rgb(NEVER_GREY),
-                (None, Cell::Failed) => format!("url(#{id}-hatch)"),
-                (None, _) => "#fff".into(),
-            };
-            let ids = hm
-                .runs
-                .get(i)
-                .and_then(|c| c.get(j))
-                .cloned()
-                .unwrap_or_default();
-            let id_text = if ids.len() <= 6 {
-                ids.iter()
-                    .map(u64::to_string)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            } else {
-                format!("{} to {} ({} runs)", ids[0], ids[ids.len() - 1], ids.len())
-            };
-            let val = match v {
-                Cell::Value(x) => fmt_num(*x),
-                Cell::Never => "never (a run never got there)".into(),
-                Cell::Failed => "a run diverged or failed".into(),
-                Cell::Empty => "no run".into(),
-            };
-            let first = ids.first().copied().unwrap_or(0);
-            let _ = write!(
-                s,
-                r##"<rect class="cell" x="{x:.1}" y="{y:.1}" width="{cw:.1}" height="{chh:.1}" fill="{fill}" stroke="#fff" data-run="{first}"><title>{} = {}, {} = {}: {} = {val}; runs {id_text}; re-run: {}</title></rect>"##,
-                esc(&h.x_label),
-                esc(&h.x_values[i]),
-                esc(&h.y_label),
-                esc(h.y_values.get(j).map_or("", |s| s.as_str())),
-                esc(&h.value_label),
-                esc(&rerun.replace("{ID}", &first.to_string()))
-            );
+            push_heat_cell(&mut s, id, hm, (i, j), *v, g, rerun);
         }
     }
     for (i, xv) in h.x_values.iter().enumerate() {
@@ -869,6 +941,73 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
             t + ph - (j + 1) as f64 * chh
         );
     }
+    push_heat_scale(&mut s, h, g);
+    s.push_str("</svg>");
+    s
+}
+
+/// One cell `(i, j)` of a heatmap with value `v`: its fill (colour, never, hatched failure) and its tooltip (the
+/// axis values, the value, the run ids and the re-run command of its first run).
+fn push_heat_cell(
+    s: &mut String,
+    id: &str,
+    hm: &SweepHeatmap,
+    (i, j): (usize, usize),
+    v: Cell,
+    g: Grid,
+    rerun: &str,
+) {
+    let h = &hm.map;
+    let Grid {
+        l, t, cw, chh, ph, ..
+    } = g;
+    let v = &v;
+    let x = l + i as f64 * cw;
+    let y = t + ph - (j + 1) as f64 * chh;
+    let rgb = rgb_hex;
+    let fill = match (h.level(*v), v) {
+        (Some(lv), _) => rgb(colormap(lv)),
+        (None, Cell::Never) => rgb(NEVER_GREY),
+        (None, Cell::Failed) => format!("url(#{id}-hatch)"),
+        (None, _) => "#fff".into(),
+    };
+    let ids = hm
+        .runs
+        .get(i)
+        .and_then(|c| c.get(j))
+        .cloned()
+        .unwrap_or_default();
+    let id_text = if ids.len() <= 6 {
+        ids.iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    } else {
+        format!("{} to {} ({} runs)", ids[0], ids[ids.len() - 1], ids.len())
+    };
+    let val = match v {
+        Cell::Value(x) => fmt_num(*x),
+        Cell::Never => "never (a run never got there)".into(),
+        Cell::Failed => "a run diverged or failed".into(),
+        Cell::Empty => "no run".into(),
+    };
+    let first = ids.first().copied().unwrap_or(0);
+    let _ = write!(
+        s,
+        r##"<rect class="cell" x="{x:.1}" y="{y:.1}" width="{cw:.1}" height="{chh:.1}" fill="{fill}" stroke="#fff" data-run="{first}"><title>{} = {}, {} = {}: {} = {val}; runs {id_text}; re-run: {}</title></rect>"##,
+        esc(&h.x_label),
+        esc(&h.x_values[i]),
+        esc(&h.y_label),
+        esc(h.y_values.get(j).map_or("", |s| s.as_str())),
+        esc(&h.value_label),
+        esc(&rerun.replace("{ID}", &first.to_string()))
+    );
+}
+
+/// The colour bar with its range, the `never` box and the key line under a heatmap.
+fn push_heat_scale(s: &mut String, h: &crate::sweep_plots::Heatmap, g: Grid) {
+    let Grid { l, t, pw, ph, .. } = g;
+    let rgb = rgb_hex;
     // Colour bar.
     let bx = l + pw + 20.0;
     for k in 0..32 {
@@ -933,8 +1072,6 @@ fn heatmap_svg(id: &str, hm: &SweepHeatmap, rerun: &str) -> String {
         t + ph + 50.0,
         key.join("; ")
     );
-    s.push_str("</svg>");
-    s
 }
 
 fn run_rows(rows: &[SweepRunRow], rerun: &str, with_value: bool) -> String {
