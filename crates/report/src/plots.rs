@@ -812,6 +812,30 @@ pub fn run_charts(
     planar: bool,
     steady_from: Option<f64>,
 ) -> Vec<(String, Chart, (u32, u32))> {
+    let t = &traj.t;
+    let mut charts = joint_charts(traj);
+    charts.push(("error_norm".to_string(), error_norm_chart(traj), TIME_CHART));
+    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V (J)").line(
+        "V (eq. 4.3.7)",
+        t.clone(),
+        traj.lyapunov.clone(),
+        4,
+        false,
+    );
+    v.log_y = true;
+    charts.push(("lyapunov".to_string(), v, TIME_CHART));
+    if planar {
+        charts.push(("path".to_string(), path_chart(traj), PATH_CHART));
+    }
+    if let Some(t0) = steady_from.filter(|t0| t.first().is_some_and(|a| t0 > a)) {
+        mark_steady_window(&mut charts, t0);
+    }
+    charts
+}
+
+/// Per joint `q<j>` and `dq<j>` (against the reference), then `tracking_errors`, `speed_errors` and `torques`
+/// with one line per joint.
+fn joint_charts(traj: &Trajectory) -> Vec<(String, Chart, (u32, u32))> {
     let n = traj.n;
     let t = traj.t.clone();
     let mut charts = Vec::new();
@@ -888,6 +912,13 @@ pub fn run_charts(
     charts.push(("tracking_errors".to_string(), errors, TIME_CHART));
     charts.push(("speed_errors".to_string(), speed, TIME_CHART));
     charts.push(("torques".to_string(), torques, TIME_CHART));
+    charts
+}
+
+/// `error_norm` on a log axis: |e| and max_j |e_j| against the settling thresholds they cross (one legend entry).
+fn error_norm_chart(traj: &Trajectory) -> Chart {
+    let n = traj.n;
+    let t = traj.t.clone();
     let mut norm = Chart::new("Error norm |e| (log scale)", "time (s)", "error (rad)")
         .line(
             "|e|",
@@ -931,71 +962,66 @@ pub fn run_charts(
         };
         norm.guides.push((*h, label));
     }
-    charts.push(("error_norm".to_string(), norm, TIME_CHART));
-    let mut v = Chart::new("Lyapunov function V(t) (log scale)", "time (s)", "V (J)").line(
-        "V (eq. 4.3.7)",
-        t.clone(),
-        traj.lyapunov.clone(),
-        4,
-        false,
+    norm
+}
+
+/// The tip's path in the y-z plane over the desired one, to scale.
+fn path_chart(traj: &Trajectory) -> Chart {
+    let mut path = Chart::new("End-effector path in the y-z plane", "y (m)", "z (m)")
+        .line(
+            "desired",
+            column(traj, |i| traj.tip_ref[i][1]),
+            column(traj, |i| traj.tip_ref[i][2]),
+            1,
+            true,
+        )
+        .line(
+            "actual",
+            column(traj, |i| traj.tip[i][1]),
+            column(traj, |i| traj.tip[i][2]),
+            0,
+            false,
+        );
+    path.equal_aspect = true;
+    path
+}
+
+/// Marks the steady window's start `t0` (s) on the time charts (not on `q<j>`, `dq<j>`) and adds the
+/// `tracking_errors_steady` and `torques_steady` views of the window alone.
+fn mark_steady_window(charts: &mut Vec<(String, Chart, (u32, u32))>, t0: f64) {
+    let mark = format!(
+        "steady window from {} s",
+        armctl_sim::format::sig_trimmed(t0, 3)
     );
-    v.log_y = true;
-    charts.push(("lyapunov".to_string(), v, TIME_CHART));
-    if planar {
-        let mut path = Chart::new("End-effector path in the y-z plane", "y (m)", "z (m)")
-            .line(
-                "desired",
-                column(traj, |i| traj.tip_ref[i][1]),
-                column(traj, |i| traj.tip_ref[i][2]),
-                1,
-                true,
-            )
-            .line(
-                "actual",
-                column(traj, |i| traj.tip[i][1]),
-                column(traj, |i| traj.tip[i][2]),
-                0,
+    for (stem, c, _) in charts.iter_mut() {
+        if c.x_label == "time (s)" && !stem.starts_with('q') && !stem.starts_with("dq") {
+            c.vguides.push((t0, mark.clone()));
+        }
+    }
+    for (stem, title) in [
+        ("tracking_errors", "Tracking errors in the steady window"),
+        ("torques", "Joint torques in the steady window"),
+    ] {
+        let Some(full) = charts
+            .iter()
+            .find(|(s, _, _)| s == stem)
+            .map(|c| c.1.clone())
+        else {
+            continue;
+        };
+        let mut zoom = Chart::new(title, &full.x_label, &full.y_label);
+        for s in &full.series {
+            let keep: Vec<usize> = (0..s.x.len()).filter(|&i| s.x[i] >= t0).collect();
+            zoom = zoom.line(
+                &s.label,
+                keep.iter().map(|&i| s.x[i]).collect(),
+                keep.iter().map(|&i| s.y[i]).collect(),
+                s.color,
                 false,
             );
-        path.equal_aspect = true;
-        charts.push(("path".to_string(), path, PATH_CHART));
-    }
-    if let Some(t0) = steady_from.filter(|t0| t.first().is_some_and(|a| t0 > a)) {
-        let mark = format!(
-            "steady window from {} s",
-            armctl_sim::format::sig_trimmed(t0, 3)
-        );
-        for (stem, c, _) in charts.iter_mut() {
-            if c.x_label == "time (s)" && !stem.starts_with('q') && !stem.starts_with("dq") {
-                c.vguides.push((t0, mark.clone()));
-            }
         }
-        for (stem, title) in [
-            ("tracking_errors", "Tracking errors in the steady window"),
-            ("torques", "Joint torques in the steady window"),
-        ] {
-            let Some(full) = charts
-                .iter()
-                .find(|(s, _, _)| s == stem)
-                .map(|c| c.1.clone())
-            else {
-                continue;
-            };
-            let mut zoom = Chart::new(title, &full.x_label, &full.y_label);
-            for s in &full.series {
-                let keep: Vec<usize> = (0..s.x.len()).filter(|&i| s.x[i] >= t0).collect();
-                zoom = zoom.line(
-                    &s.label,
-                    keep.iter().map(|&i| s.x[i]).collect(),
-                    keep.iter().map(|&i| s.y[i]).collect(),
-                    s.color,
-                    false,
-                );
-            }
-            charts.push((format!("{stem}_steady"), zoom, TIME_CHART));
-        }
+        charts.push((format!("{stem}_steady"), zoom, TIME_CHART));
     }
-    charts
 }
 
 /// Draws the standard figures of a run ([`run_charts`]) into `dir`; returns every file written.

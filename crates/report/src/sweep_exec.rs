@@ -152,91 +152,13 @@ pub fn execute(
     if previous.is_some() && results.exists() {
         sources.push(results.clone());
     }
-    match previous {
-        Some(old) if old.fingerprint != manifest.fingerprint => {
-            return Err(refused(
-                dir,
-                format!(
-                    "holds another sweep (`{}`, fingerprint {}); choose another output folder",
-                    old.name, old.fingerprint
-                ),
-            ))
-        }
-        Some(old) if old.shard != manifest.shard => {
-            return Err(refused(
-                dir,
-                format!(
-                    "holds shard {} of this sweep, not {}; choose another output folder",
-                    old.shard, manifest.shard
-                ),
-            ))
-        }
-        Some(_) if !resume => {
-            return Err(refused(
-                dir,
-                "already holds this sweep; resume it (`--resume`, or `resume=True` from Python: runs already done \
-                 are skipped) or choose another output folder"
-                    .into(),
-            ))
-        }
-        None if !existing.is_empty() => {
-            return Err(refused(
-                dir,
-                "holds sweep chunks but no sweep.json; choose another output folder".into(),
-            ))
-        }
-        _ => {}
-    }
+    check_folder(dir, previous.as_ref(), &manifest, resume, &existing)?;
     write_json(&dir.join("sweep.json"), &manifest)?;
     let done = done_runs(&sources, &table, total)?;
     let todo: Vec<u64> = shard.ids(total).filter(|id| !is_done(&done, *id)).collect();
     let already = shard.len(total) - todo.len() as u64;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| refused(dir, format!("cannot start the worker threads: {e}")))?;
     let start = Instant::now();
-    // A journal only when there is something to run (a finished sweep resumed adds no empty chunk).
-    let mut journal = if todo.is_empty() {
-        None
-    } else {
-        Some(Journal::create(
-            dir,
-            shard.index,
-            shard.count,
-            &table.header(),
-        )?)
-    };
-    let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
-    let goal = todo.len() as u64;
-    let written: Result<u64, ReportError> = std::thread::scope(|scope| {
-        let table = &table;
-        let todo = &todo;
-        scope.spawn(move || {
-            pool.install(|| {
-                todo.par_iter().for_each_init(
-                    || (tx.clone(), Trajectory::default(), BuildCache::new()),
-                    |(tx, traj, cache), &id| {
-                        let rec = run_guarded(sweep, id, traj, cache);
-                        // The receiver only goes away on a write error, which ends the sweep anyway.
-                        let _ = tx.send(table.row(&rec));
-                    },
-                );
-            });
-            drop(tx);
-        });
-        let mut n = 0u64;
-        if let Some(journal) = journal.as_mut() {
-            for line in rx {
-                journal.append(&line)?;
-                n += 1;
-                progress(n, goal);
-            }
-            journal.sync()?;
-        }
-        Ok(n)
-    });
-    let written = written?;
+    let written = run_todo(sweep, &table, &todo, dir, threads, shard, progress)?;
     let wall = start.elapsed().as_secs_f64();
 
     let resumed_results = sources.contains(&results);
@@ -298,5 +220,107 @@ pub fn execute(
         files,
         report,
         already,
+    })
+}
+
+/// Refuses a folder that holds another sweep or shard, this sweep without `resume`, or chunks without a manifest
+/// (`previous`: the folder's manifest, `existing`: its journals).
+fn check_folder(
+    dir: &Path,
+    previous: Option<&Manifest>,
+    manifest: &Manifest,
+    resume: bool,
+    existing: &[PathBuf],
+) -> Result<(), ReportError> {
+    match previous {
+        Some(old) if old.fingerprint != manifest.fingerprint => {
+            return Err(refused(
+                dir,
+                format!(
+                    "holds another sweep (`{}`, fingerprint {}); choose another output folder",
+                    old.name, old.fingerprint
+                ),
+            ))
+        }
+        Some(old) if old.shard != manifest.shard => {
+            return Err(refused(
+                dir,
+                format!(
+                    "holds shard {} of this sweep, not {}; choose another output folder",
+                    old.shard, manifest.shard
+                ),
+            ))
+        }
+        Some(_) if !resume => {
+            return Err(refused(
+                dir,
+                "already holds this sweep; resume it (`--resume`, or `resume=True` from Python: runs already done \
+                 are skipped) or choose another output folder"
+                    .into(),
+            ))
+        }
+        None if !existing.is_empty() => {
+            return Err(refused(
+                dir,
+                "holds sweep chunks but no sweep.json; choose another output folder".into(),
+            ))
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// Runs `todo` on `threads` workers (each with its own trajectory buffer and build cache) and journals every row
+/// from the calling thread, calling `progress(done, todo)` after each; returns the rows written.
+fn run_todo(
+    sweep: &Sweep,
+    table: &armctl_scenario::sweep::SweepTable,
+    todo: &[u64],
+    dir: &Path,
+    threads: usize,
+    shard: Shard,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<u64, ReportError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| refused(dir, format!("cannot start the worker threads: {e}")))?;
+    // A journal only when there is something to run (a finished sweep resumed adds no empty chunk).
+    let mut journal = if todo.is_empty() {
+        None
+    } else {
+        Some(Journal::create(
+            dir,
+            shard.index,
+            shard.count,
+            &table.header(),
+        )?)
+    };
+    let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
+    let goal = todo.len() as u64;
+    std::thread::scope(|scope| {
+        scope.spawn(move || {
+            pool.install(|| {
+                todo.par_iter().for_each_init(
+                    || (tx.clone(), Trajectory::default(), BuildCache::new()),
+                    |(tx, traj, cache), &id| {
+                        let rec = run_guarded(sweep, id, traj, cache);
+                        // The receiver only goes away on a write error, which ends the sweep anyway.
+                        let _ = tx.send(table.row(&rec));
+                    },
+                );
+            });
+            drop(tx);
+        });
+        let mut n = 0u64;
+        if let Some(journal) = journal.as_mut() {
+            for line in rx {
+                journal.append(&line)?;
+                n += 1;
+                progress(n, goal);
+            }
+            journal.sync()?;
+        }
+        Ok(n)
     })
 }

@@ -352,148 +352,186 @@ pub fn sweep_data(
         ),
     ];
     if !m.grid.is_empty() {
-        let nx = m.grid[0].values.len();
-        let ny = m.grid.get(1).map_or(1, |g| g.values.len());
         for (col, label, stem, log) in metrics {
-            // cell -> (worst value, any failed run, any value that is never reached, seen)
-            let mut cells = vec![vec![(f64::NEG_INFINITY, false, false, false); ny]; nx];
-            let mut runs = vec![vec![Vec::new(); ny]; nx];
-            each_result(results, |_, f| {
-                let id = c.id(f);
-                let (idx, _) = m.indices(id);
-                let (i, j) = (idx[0], idx.get(1).copied().unwrap_or(0));
-                let ids: &mut Vec<u64> = &mut runs[i][j];
-                ids.push(id);
-                let cell = &mut cells[i][j];
-                cell.3 = true;
-                if !c.ok(f) {
-                    cell.1 = true;
-                    return;
-                }
-                let v = f[col].parse::<f64>().unwrap_or(f64::NAN);
-                if v == f64::INFINITY {
-                    cell.2 = true;
-                } else if v.is_nan() {
-                    cell.1 = true;
-                } else {
-                    cell.0 = cell.0.max(v);
-                }
-            })?;
-            let values: Vec<Vec<Cell>> = cells
-                .iter()
-                .map(|col| {
-                    col.iter()
-                        .map(|&(v, failed, never, seen)| match (seen, failed, never) {
-                            (false, _, _) => Cell::Empty,
-                            (true, true, _) => Cell::Failed,
-                            (true, false, true) => Cell::Never,
-                            (true, false, false) => Cell::Value(v),
-                        })
-                        .collect()
-                })
-                .collect();
-            let over = if m.grid.len() > 2 || m.samples > 1 {
-                " (worst over the other axes and samples)"
-            } else {
-                ""
-            };
-            if m.grid.len() >= 2 {
-                let map = Heatmap {
-                    title: format!("{}: {label}{over}", m.name),
-                    x_label: m.grid[0].key.clone(),
-                    y_label: m.grid[1].key.clone(),
-                    value_label: label.into(),
-                    x_values: m.grid[0].values.iter().map(|s| short(s)).collect(),
-                    y_values: m.grid[1].values.iter().map(|s| short(s)).collect(),
-                    values,
-                    log,
-                    highlight: data.worst.first().map(|w| {
-                        let (idx, _) = m.indices(w.id);
-                        (idx[0], idx[1])
-                    }),
-                };
-                data.heatmaps
-                    .push((format!("heatmap_{stem}"), SweepHeatmap { map, runs }));
-            } else {
-                let xs: Vec<f64> = m.grid[0]
-                    .values
-                    .iter()
-                    .map(|s| s.parse().unwrap_or(f64::NAN))
-                    .collect();
-                if xs.iter().all(|x| x.is_finite()) {
-                    let ys: Vec<f64> = values
-                        .iter()
-                        .map(|c| c[0].value().unwrap_or(f64::NAN))
-                        .collect();
-                    let mut chart =
-                        Chart::new(&format!("{}: {label}{over}", m.name), &m.grid[0].key, label)
-                            .line(label, xs, ys, 0, false);
-                    chart.log_y = log;
-                    data.lines.push((format!("{stem}_vs_axis"), chart));
-                }
-            }
+            let (values, runs) = grid_cells(m, &c, results, col)?;
+            push_grid_figure(&mut data, m, (label, stem, log), values, runs);
         }
     }
     if m.samples > 1 {
-        let mut steady = Vec::new();
-        let mut settle = Vec::new();
-        let mut never = 0usize;
-        let mut torque = Vec::new();
-        each_result(results, |_, f| {
-            if !c.ok(f) {
-                return;
-            }
-            if let Ok(v) = f[c.steady].parse::<f64>() {
-                steady.push(v);
-            }
-            if let Ok(v) = f[c.settle].parse::<f64>() {
-                if v.is_finite() {
-                    settle.push(v);
-                } else {
-                    never += 1;
-                }
-            }
-            let peak = c
-                .torque
-                .iter()
-                .filter_map(|&k| f[k].parse::<f64>().ok())
-                .fold(f64::NEG_INFINITY, f64::max);
-            if peak.is_finite() {
-                torque.push(peak);
-            }
-        })?;
-        data.ecdfs.push((
-            "ecdf_steady_error".into(),
-            SweepEcdf {
-                title: format!("{}: steady max |e| over {} ok runs", m.name, steady.len()),
-                label: "steady max |e| (rad)".into(),
-                values: steady,
-                log: true,
-            },
-        ));
-        data.ecdfs.push((
-            "ecdf_settling".into(),
-            SweepEcdf {
-                title: format!(
-                    "{}: settling time below 0.05 rad ({} runs never settle)",
-                    m.name, never
-                ),
-                label: "settling time (s)".into(),
-                values: settle,
-                log: false,
-            },
-        ));
-        data.ecdfs.push((
-            "ecdf_max_torque".into(),
-            SweepEcdf {
-                title: format!("{}: peak torque, largest over the joints", m.name),
-                label: "max_j max |tau_j| (N m)".into(),
-                values: torque,
-                log: false,
-            },
-        ));
+        data.ecdfs = sample_ecdfs(m, &c, results)?;
     }
     Ok(data)
+}
+
+/// The cells of the sweep's first two grid axes for the metric in column `col`: per cell the worst value, failed
+/// (a run of the cell failed or gave NaN), never (a run never reached the threshold) or empty; and the run ids of
+/// each cell.
+#[allow(clippy::type_complexity)]
+fn grid_cells(
+    m: &Manifest,
+    c: &Columns,
+    results: &Path,
+    col: usize,
+) -> Result<(Vec<Vec<Cell>>, Vec<Vec<Vec<u64>>>), ReportError> {
+    let nx = m.grid[0].values.len();
+    let ny = m.grid.get(1).map_or(1, |g| g.values.len());
+    // cell -> (worst value, any failed run, any value that is never reached, seen)
+    let mut cells = vec![vec![(f64::NEG_INFINITY, false, false, false); ny]; nx];
+    let mut runs = vec![vec![Vec::new(); ny]; nx];
+    each_result(results, |_, f| {
+        let id = c.id(f);
+        let (idx, _) = m.indices(id);
+        let (i, j) = (idx[0], idx.get(1).copied().unwrap_or(0));
+        let ids: &mut Vec<u64> = &mut runs[i][j];
+        ids.push(id);
+        let cell = &mut cells[i][j];
+        cell.3 = true;
+        if !c.ok(f) {
+            cell.1 = true;
+            return;
+        }
+        let v = f[col].parse::<f64>().unwrap_or(f64::NAN);
+        if v == f64::INFINITY {
+            cell.2 = true;
+        } else if v.is_nan() {
+            cell.1 = true;
+        } else {
+            cell.0 = cell.0.max(v);
+        }
+    })?;
+    let values: Vec<Vec<Cell>> = cells
+        .iter()
+        .map(|col| {
+            col.iter()
+                .map(|&(v, failed, never, seen)| match (seen, failed, never) {
+                    (false, _, _) => Cell::Empty,
+                    (true, true, _) => Cell::Failed,
+                    (true, false, true) => Cell::Never,
+                    (true, false, false) => Cell::Value(v),
+                })
+                .collect()
+        })
+        .collect();
+    Ok((values, runs))
+}
+
+/// The figure of one metric over the grid: a heatmap over two axes, else a line over the one axis (when its
+/// values are numbers). `(label, stem, log)` name the metric, its file stem and its log scale.
+fn push_grid_figure(
+    data: &mut SweepData,
+    m: &Manifest,
+    (label, stem, log): (&str, &str, bool),
+    values: Vec<Vec<Cell>>,
+    runs: Vec<Vec<Vec<u64>>>,
+) {
+    let over = if m.grid.len() > 2 || m.samples > 1 {
+        " (worst over the other axes and samples)"
+    } else {
+        ""
+    };
+    if m.grid.len() >= 2 {
+        let map = Heatmap {
+            title: format!("{}: {label}{over}", m.name),
+            x_label: m.grid[0].key.clone(),
+            y_label: m.grid[1].key.clone(),
+            value_label: label.into(),
+            x_values: m.grid[0].values.iter().map(|s| short(s)).collect(),
+            y_values: m.grid[1].values.iter().map(|s| short(s)).collect(),
+            values,
+            log,
+            highlight: data.worst.first().map(|w| {
+                let (idx, _) = m.indices(w.id);
+                (idx[0], idx[1])
+            }),
+        };
+        data.heatmaps
+            .push((format!("heatmap_{stem}"), SweepHeatmap { map, runs }));
+    } else {
+        let xs: Vec<f64> = m.grid[0]
+            .values
+            .iter()
+            .map(|s| s.parse().unwrap_or(f64::NAN))
+            .collect();
+        if xs.iter().all(|x| x.is_finite()) {
+            let ys: Vec<f64> = values
+                .iter()
+                .map(|c| c[0].value().unwrap_or(f64::NAN))
+                .collect();
+            let mut chart =
+                Chart::new(&format!("{}: {label}{over}", m.name), &m.grid[0].key, label)
+                    .line(label, xs, ys, 0, false);
+            chart.log_y = log;
+            data.lines.push((format!("{stem}_vs_axis"), chart));
+        }
+    }
+}
+
+/// The ECDFs of a sweep with random samples: steady max |e|, settling time below 0.05 rad (with the count of runs
+/// that never settle) and the peak torque over the joints, over the runs that ended ok.
+fn sample_ecdfs(
+    m: &Manifest,
+    c: &Columns,
+    results: &Path,
+) -> Result<Vec<(String, SweepEcdf)>, ReportError> {
+    let mut ecdfs = Vec::new();
+    let mut steady = Vec::new();
+    let mut settle = Vec::new();
+    let mut never = 0usize;
+    let mut torque = Vec::new();
+    each_result(results, |_, f| {
+        if !c.ok(f) {
+            return;
+        }
+        if let Ok(v) = f[c.steady].parse::<f64>() {
+            steady.push(v);
+        }
+        if let Ok(v) = f[c.settle].parse::<f64>() {
+            if v.is_finite() {
+                settle.push(v);
+            } else {
+                never += 1;
+            }
+        }
+        let peak = c
+            .torque
+            .iter()
+            .filter_map(|&k| f[k].parse::<f64>().ok())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if peak.is_finite() {
+            torque.push(peak);
+        }
+    })?;
+    ecdfs.push((
+        "ecdf_steady_error".into(),
+        SweepEcdf {
+            title: format!("{}: steady max |e| over {} ok runs", m.name, steady.len()),
+            label: "steady max |e| (rad)".into(),
+            values: steady,
+            log: true,
+        },
+    ));
+    ecdfs.push((
+        "ecdf_settling".into(),
+        SweepEcdf {
+            title: format!(
+                "{}: settling time below 0.05 rad ({} runs never settle)",
+                m.name, never
+            ),
+            label: "settling time (s)".into(),
+            values: settle,
+            log: false,
+        },
+    ));
+    ecdfs.push((
+        "ecdf_max_torque".into(),
+        SweepEcdf {
+            title: format!("{}: peak torque, largest over the joints", m.name),
+            label: "max_j max |tau_j| (N m)".into(),
+            values: torque,
+            log: false,
+        },
+    ));
+    Ok(ecdfs)
 }
 
 /// Draws the figures of [`sweep_data`] into `dir` as PNG and SVG.
