@@ -305,6 +305,38 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
     s: &ArmSetup<N, D>,
     admits_viscous: bool,
 ) -> (Vec<(String, String)>, Vec<String>) {
+    let (mut out, mut admitted) = effect_breaches(sc, admits_viscous);
+    robot_friction_breaches(sc, s, admits_viscous, &mut out, &mut admitted);
+    let fx = &sc.effects;
+    if fx.elasticity.is_some() {
+        out.push((
+            "effects.elasticity".into(),
+            "makes the joints elastic (a fourth-order plant, not the rigid arm of the theorem)"
+                .into(),
+        ));
+    }
+    if fx.model_error.is_some() || s.model.is_some() {
+        out.push((
+            "effects.model_error".into(),
+            "gives the controller a model other than the plant, so the exact G is not cancelled"
+                .into(),
+        ));
+    }
+    (out, admitted)
+}
+
+/// Whether a per-joint value is set and not zero on some joint.
+fn nonzero(p: &Option<armctl_scenario::PerJoint>) -> bool {
+    match p {
+        Some(armctl_scenario::PerJoint::All(x)) => *x != 0.0,
+        Some(armctl_scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
+        None => false,
+    }
+}
+
+/// The sampled-control, saturation, sensor, two-rate gravity and `[effects.friction]` keys that leave the
+/// theorem, as `(key, why)`, and the admitted ones (viscous friction where `admits_viscous`).
+fn effect_breaches(sc: &Scenario, admits_viscous: bool) -> (Vec<(String, String)>, Vec<String>) {
     let mut out: Vec<(String, String)> = Vec::new();
     let mut admitted = Vec::new();
     let mut push = |key: &str, why: &str| out.push((key.to_string(), why.to_string()));
@@ -332,24 +364,19 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
         }
     }
     if let Some(se) = &fx.sensors {
-        let on = |p: &Option<armctl_scenario::PerJoint>| match p {
-            Some(armctl_scenario::PerJoint::All(x)) => *x != 0.0,
-            Some(armctl_scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
-            None => false,
-        };
         if se.counts_per_rev.is_some() {
             push(
                 "effects.sensors.counts_per_rev",
                 "quantises the measured positions; the theorem needs exact measurements",
             );
         }
-        if on(&se.q_noise_std) {
+        if nonzero(&se.q_noise_std) {
             push(
                 "effects.sensors.q_noise_std",
                 "adds noise to the measured positions; the theorem needs exact measurements",
             );
         }
-        if on(&se.v_noise_std) {
+        if nonzero(&se.v_noise_std) {
             push(
                 "effects.sensors.v_noise_std",
                 "adds noise to the measured velocities; the theorem needs exact measurements",
@@ -376,11 +403,6 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
     }
     let mut viscous_note = |what: String| admitted.push(what);
     if let Some(f) = &fx.friction {
-        let nonzero = |p: &Option<armctl_scenario::PerJoint>| match p {
-            Some(armctl_scenario::PerJoint::All(x)) => *x != 0.0,
-            Some(armctl_scenario::PerJoint::Each(v)) => v.iter().any(|x| *x != 0.0),
-            None => false,
-        };
         if nonzero(&f.viscous) {
             if admits_viscous {
                 viscous_note(
@@ -406,6 +428,19 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
             );
         }
     }
+    (out, admitted)
+}
+
+/// The robot file's own friction (`<dynamics damping/friction>` of a URDF, `robot.viscous/coulomb` of the planar
+/// arm), named with the joints that have it: viscous damping is admitted where `admits_viscous`, else a breach.
+fn robot_friction_breaches<const N: usize, D: Dynamics<N>>(
+    sc: &Scenario,
+    s: &ArmSetup<N, D>,
+    admits_viscous: bool,
+    out: &mut Vec<(String, String)>,
+    admitted: &mut Vec<String>,
+) {
+    let mut viscous_note = |what: String| admitted.push(what);
     let jf = s.plant.joint_friction();
     let names = s.plant.joint_names();
     let planar = sc.robot.urdf.is_none() && sc.robot.dh.is_none();
@@ -449,21 +484,6 @@ fn a3_breaches<const N: usize, D: Dynamics<N>>(
             ));
         }
     }
-    if fx.elasticity.is_some() {
-        out.push((
-            "effects.elasticity".into(),
-            "makes the joints elastic (a fourth-order plant, not the rigid arm of the theorem)"
-                .into(),
-        ));
-    }
-    if fx.model_error.is_some() || s.model.is_some() {
-        out.push((
-            "effects.model_error".into(),
-            "gives the controller a model other than the plant, so the exact G is not cancelled"
-                .into(),
-        ));
-    }
-    (out, admitted)
 }
 
 fn certify_arm<const N: usize, D: Dynamics<N>>(

@@ -398,32 +398,7 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
         s.vdot.push(vdot);
         s.vdot_bound.push(bound);
     }
-    let (observed_rate, rate_method) = if reference.is_set_point() {
-        (
-            fit_decay(&s.t, &s.e, 1e-7, 1e-2),
-            "fit of ln |e| between 1e-2 and 1e-7 rad".to_string(),
-        )
-    } else if let Some(o) = other {
-        let d: Vec<f64> = (0..traj.len().min(o.len()))
-            .map(|i| {
-                (0..N)
-                    .map(|j| {
-                        (traj.q_at(i)[j] - o.q_at(i)[j]).powi(2)
-                            + (traj.v_at(i)[j] - o.v_at(i)[j]).powi(2)
-                    })
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .collect();
-        (
-            fit_decay(&s.t[..d.len()], &d, 1e-7, 1e-2),
-            "fit of the decay of the distance (q, q') to a run started on the reference (the periodic orbit), \
-             between 1e-2 and 1e-7"
-                .to_string(),
-        )
-    } else {
-        (None, "no second run".to_string())
-    };
+    let (observed_rate, rate_method) = observed_rate(reference, traj, other, &s);
     let ratios = [
         bounds.map(|b| b.r1 / band_e),
         bounds.map(|b| b.r2 / band_de),
@@ -451,6 +426,43 @@ pub fn check_run<const N: usize, D: Dynamics<N>>(
         },
         s,
     )
+}
+
+/// The observed convergence rate and how it was measured: for a set point the fitted decay of ln |e| between
+/// 1e-2 and 1e-7 rad; for tracking, of the distance in (q, q') between `traj` and `other` (a run started on the
+/// reference); none without a second run.
+fn observed_rate<const N: usize>(
+    reference: &dyn Reference<N>,
+    traj: &Trajectory,
+    other: Option<&Trajectory>,
+    s: &Series,
+) -> (Option<f64>, String) {
+    if reference.is_set_point() {
+        (
+            fit_decay(&s.t, &s.e, 1e-7, 1e-2),
+            "fit of ln |e| between 1e-2 and 1e-7 rad".to_string(),
+        )
+    } else if let Some(o) = other {
+        let d: Vec<f64> = (0..traj.len().min(o.len()))
+            .map(|i| {
+                (0..N)
+                    .map(|j| {
+                        (traj.q_at(i)[j] - o.q_at(i)[j]).powi(2)
+                            + (traj.v_at(i)[j] - o.v_at(i)[j]).powi(2)
+                    })
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        (
+            fit_decay(&s.t[..d.len()], &d, 1e-7, 1e-2),
+            "fit of the decay of the distance (q, q') to a run started on the reference (the periodic orbit), \
+             between 1e-2 and 1e-7"
+                .to_string(),
+        )
+    } else {
+        (None, "no second run".to_string())
+    }
 }
 
 /// One [`BoundCheck`] per stated bound (docs/theory.md §15).

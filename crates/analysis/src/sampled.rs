@@ -96,6 +96,23 @@ pub struct Multipliers {
     pub note: String,
 }
 
+impl Multipliers {
+    /// No orbit at `rate_hz` with `samples_per_period`: unstable, unreliable, with `note` saying why.
+    fn failed(rate_hz: f64, samples_per_period: usize, note: String) -> Self {
+        Self {
+            rate_hz,
+            samples_per_period,
+            largest: f64::INFINITY,
+            values: Vec::new(),
+            stable: false,
+            transient_growth: f64::NAN,
+            reliable: false,
+            settles: false,
+            note,
+        }
+    }
+}
+
 /// How close to repeating itself after a period (relative to the state's size) the simulated sampled loop must end
 /// to count as settling near an orbit (see [`Multipliers::settles`]).
 pub const NEAR_ORBIT: f64 = 1e-5;
@@ -585,62 +602,12 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
     ) -> (Multipliers, Vec<DVector<f64>>) {
         let dt = period / m as f64;
         let mut ws = self.ws();
-        let n2 = 2 * N;
-        let failed = |note: String| Multipliers {
-            rate_hz: 1.0 / dt,
-            samples_per_period: m,
-            largest: f64::INFINITY,
-            values: Vec::new(),
-            stable: false,
-            transient_growth: f64::NAN,
-            reliable: false,
-            settles: false,
-            note,
-        };
-        // The continuous orbit at the sample times (several periods from the reference; a set point: its target).
-        let r0 = self.reference.sample(0.0);
-        let mut x = join(&r0.q, &r0.v);
-        let settle = if m == 1 {
-            0.0
-        } else {
-            SETTLE_PERIODS as f64 * period
-        };
-        if settle > 0.0 {
-            x = self.flow_continuous(&mut ws, 0.0, &x, settle);
-        }
-        let mut xs = Vec::with_capacity(m);
-        for k in 0..m {
-            xs.push(x.clone());
-            if m > 1 {
-                x = self.flow_continuous(&mut ws, settle + k as f64 * dt, &x, dt);
-            }
-        }
-        if xs.iter().any(|x| !x.iter().all(|c| c.is_finite())) {
+        let failed = |note: String| Multipliers::failed(1.0 / dt, m, note);
+        let Some(mut xs) = self.continuous_orbit(&mut ws, period, m) else {
             return (
                 failed("the continuous loop diverges from the reference".into()),
                 Vec::new(),
             );
-        }
-        let delayed = |k: usize| (k + m * (d / m + 1) - d) % m;
-        // Residuals and per-sample linearisations of a candidate; `None` when a sample map leaves the state space.
-        type Lin = Vec<SampleLinearisation>;
-        let evaluate = |ws: &mut Ws<D::Workspace>,
-                        xs: &[DVector<f64>],
-                        jac: Option<f64>|
-         -> Option<(Lin, Vec<DVector<f64>>, f64, f64)> {
-            let mut lin = Vec::with_capacity(if jac.is_some() { m } else { 0 });
-            let mut rs = Vec::with_capacity(m);
-            for k in 0..m {
-                let (next, j) = self.sample(ws, k as f64 * dt, dt, &xs[k], &xs[delayed(k)], jac);
-                if !next.iter().all(|c| c.is_finite()) || next.amax() > 1e8 {
-                    return None;
-                }
-                rs.push(next - &xs[(k + 1) % m]);
-                lin.extend(j);
-            }
-            let worst = rs.iter().map(|r| r.amax()).fold(0.0, f64::max);
-            let merit = rs.iter().map(|r| r.norm_squared()).sum::<f64>();
-            Some((lin, rs, worst, merit))
         };
         let scale = 1.0 + xs.iter().map(|x| x.amax()).fold(0.0, f64::max);
         // First the sampled loop itself, started on the continuous orbit: when it settles (the state repeats after
@@ -649,17 +616,9 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         // `near`: the loop ends within NEAR_ORBIT of repeating itself after a period. Where the loop amplifies
         // rounding by 1e10 and more within a period, the state cannot repeat to 1e-10 even on an attracting orbit;
         // staying this close to periodic is the evidence simulation can give.
-        let resampled = guess.filter(|g| !g.is_empty()).map(|g| {
-            let m0 = g.len();
-            (0..m)
-                .map(|k| {
-                    let phase = k as f64 * m0 as f64 / m as f64;
-                    let i = phase.floor() as usize % m0;
-                    let w = phase - phase.floor();
-                    &g[i] * (1.0 - w) + &g[(i + 1) % m0] * w
-                })
-                .collect::<Vec<_>>()
-        });
+        let resampled = guess
+            .filter(|g| !g.is_empty())
+            .map(|g| resample_orbit(g, m));
         // From a neighbouring rate's orbit the loop starts close: fewer periods to settle.
         let periods = if resampled.is_some() {
             SETTLE_CONTINUED_PERIODS
@@ -678,25 +637,114 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             None => (false, false),
         };
         // Newton from where the sampled loop ended (on or near its orbit), else from the continuous orbit.
-        let first = evaluate(&mut ws, &xs, Some(TANGENT_STEP)).or_else(|| {
-            xs = continuous;
-            evaluate(&mut ws, &xs, Some(TANGENT_STEP))
-        });
-        let Some((mut lin, mut rs, mut residual, mut merit)) = first else {
+        let first = self
+            .residuals(&mut ws, &xs, dt, d, Some(TANGENT_STEP))
+            .or_else(|| {
+                xs = continuous;
+                self.residuals(&mut ws, &xs, dt, d, Some(TANGENT_STEP))
+            });
+        let Some(first) = first else {
             return (
                 failed("the sample map leaves the state space near the continuous orbit".into()),
                 Vec::new(),
             );
         };
+        let (lin, residual) = match self.newton(&mut ws, &mut xs, first, dt, d, scale) {
+            Ok(found) => found,
+            Err(note) => return (failed(note), Vec::new()),
+        };
+        if residual > ORBIT_RESIDUAL * scale {
+            return (
+                failed(format!(
+                    "no sampled orbit found near the {} (Newton residual {residual:.1e}); counted as unstable",
+                    if guess.is_some() { "orbit at the next faster rate" } else { "continuous one" }
+                )),
+                Vec::new(),
+            );
+        }
+        let mult = self.multipliers_on(&mut ws, &xs, &lin, (dt, m, d), residual, (settled, near));
+        (mult, xs)
+    }
+
+    /// The continuous loop's orbit at the `m` sample times of a period `period` (settled for `SETTLE_PERIODS`
+    /// periods from the reference; a set point, `m = 1`: its target); `None` when it diverges.
+    fn continuous_orbit(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        period: f64,
+        m: usize,
+    ) -> Option<Vec<DVector<f64>>> {
+        let dt = period / m as f64;
+        let r0 = self.reference.sample(0.0);
+        let mut x = join(&r0.q, &r0.v);
+        let settle = if m == 1 {
+            0.0
+        } else {
+            SETTLE_PERIODS as f64 * period
+        };
+        if settle > 0.0 {
+            x = self.flow_continuous(ws, 0.0, &x, settle);
+        }
+        let mut xs = Vec::with_capacity(m);
+        for k in 0..m {
+            xs.push(x.clone());
+            if m > 1 {
+                x = self.flow_continuous(ws, settle + k as f64 * dt, &x, dt);
+            }
+        }
+        xs.iter()
+            .all(|x| x.iter().all(|c| c.is_finite()))
+            .then_some(xs)
+    }
+
+    /// The cyclic residuals `r_k = Phi(x_k, law(t_k, x_(k-d))) - x_(k+1)` of the candidate orbit `xs` with sample
+    /// period `dt` and delay `d`, with the per-sample linearisations when `jac` (the tangent step) is given:
+    /// `(linearisations, residuals, largest |r_k|, sum |r_k|^2)`; `None` when a sample map leaves the state space.
+    fn residuals(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        xs: &[DVector<f64>],
+        dt: f64,
+        d: usize,
+        jac: Option<f64>,
+    ) -> Option<Residuals> {
+        let m = xs.len();
+        let delayed = |k: usize| (k + m * (d / m + 1) - d) % m;
+        let mut lin = Vec::with_capacity(if jac.is_some() { m } else { 0 });
+        let mut rs = Vec::with_capacity(m);
+        for k in 0..m {
+            let (next, j) = self.sample(ws, k as f64 * dt, dt, &xs[k], &xs[delayed(k)], jac);
+            if !next.iter().all(|c| c.is_finite()) || next.amax() > 1e8 {
+                return None;
+            }
+            rs.push(next - &xs[(k + 1) % m]);
+            lin.extend(j);
+        }
+        let worst = rs.iter().map(|r| r.amax()).fold(0.0, f64::max);
+        let merit = rs.iter().map(|r| r.norm_squared()).sum::<f64>();
+        Some((lin, rs, worst, merit))
+    }
+
+    /// Damped Newton on the orbit `xs` (updated in place) from its residuals `first`, until the largest residual
+    /// is below 1e-11 `scale`, no step decreases the merit, or `NEWTON_MAX` steps; returns the linearisations on
+    /// the final orbit and its largest residual, or why the Newton system could not be solved.
+    fn newton(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        xs: &mut Vec<DVector<f64>>,
+        first: Residuals,
+        dt: f64,
+        d: usize,
+        scale: f64,
+    ) -> Result<(Vec<SampleLinearisation>, f64), String> {
+        let (m, n2) = (xs.len(), 2 * N);
+        let (mut lin, mut rs, mut residual, mut merit) = first;
         for _ in 0..NEWTON_MAX {
             if residual <= 1e-11 * scale {
                 break;
             }
             let Some(steps) = newton_step(&lin, &rs, m, d, n2) else {
-                return (
-                    failed("the Newton system of the orbit is singular".into()),
-                    Vec::new(),
-                );
+                return Err("the Newton system of the orbit is singular".into());
             };
             // Damped: halve the step until the residual decreases.
             let mut lambda = 1.0;
@@ -709,9 +757,9 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
                     .collect();
                 // Accept on the sum of squared residuals (the merit function Newton's direction decreases),
                 // not on the largest one, which can rise on a step that brings the orbit closer.
-                if let Some((_, _, _, f)) = evaluate(&mut ws, &trial, None) {
+                if let Some((_, _, _, f)) = self.residuals(ws, &trial, dt, d, None) {
                     if f < merit {
-                        xs = trial;
+                        *xs = trial;
                         accepted = true;
                         break;
                     }
@@ -721,29 +769,38 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             if !accepted {
                 break;
             }
-            match evaluate(&mut ws, &xs, Some(TANGENT_STEP)) {
+            match self.residuals(ws, xs, dt, d, Some(TANGENT_STEP)) {
                 Some((l, r, w, f)) => (lin, rs, residual, merit) = (l, r, w, f),
                 None => break,
             }
         }
-        if residual > ORBIT_RESIDUAL * scale {
-            return (
-                failed(format!(
-                    "no sampled orbit found near the {} (Newton residual {residual:.1e}); counted as unstable",
-                    if guess.is_some() { "orbit at the next faster rate" } else { "continuous one" }
-                )),
-                Vec::new(),
-            );
-        }
-        let factors = augmented(&lin, n2, d);
+        Ok((lin, residual))
+    }
+
+    /// The multipliers of the found orbit `xs` with linearisations `lin` at `(dt, m, d)`: the largest modulus by
+    /// power iteration with its error estimate from a doubled tangent step, all eigenvalues of the monodromy
+    /// matrix where the product is computable, and the note on how the orbit was found (`(settled, near)`).
+    fn multipliers_on(
+        &self,
+        ws: &mut Ws<D::Workspace>,
+        xs: &[DVector<f64>],
+        lin: &[SampleLinearisation],
+        (dt, m, d): (f64, usize, usize),
+        residual: f64,
+        (settled, near): (bool, bool),
+    ) -> Multipliers {
+        let n2 = 2 * N;
+        let failed = |note: String| Multipliers::failed(1.0 / dt, m, note);
+        let factors = augmented(lin, n2, d);
         let (mono, growth) = monodromy(&factors);
         let Some((largest, spread)) = dominant_modulus(&factors) else {
-            return (failed("the linearised loop overflows".into()), Vec::new());
+            return failed("the linearised loop overflows".into());
         };
         // The same with stage Jacobians from a doubled difference step: their truncation error (order h^4, which
         // dominates rounding at these steps) is 16 times larger, so the difference is 15 times the error of the
         // modulus from the finer ones (Richardson's estimate).
-        let coarse = evaluate(&mut ws, &xs, Some(2.0 * TANGENT_STEP))
+        let coarse = self
+            .residuals(ws, xs, dt, d, Some(2.0 * TANGENT_STEP))
             .and_then(|(l, ..)| dominant_modulus(&augmented(&l, n2, d)));
         let deviation = coarse.map_or(f64::INFINITY, |(c, _)| (c.ln() - largest.ln()).abs());
         let error = deviation / 15.0;
@@ -780,7 +837,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         } else {
             format!("{orbit_note}; {modulus_note}: not converged or not confirmed, so no verdict")
         };
-        let mult = Multipliers {
+        Multipliers {
             rate_hz: 1.0 / dt,
             samples_per_period: m,
             largest,
@@ -790,8 +847,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             reliable,
             settles: near,
             note,
-        };
-        (mult, xs)
+        }
     }
 
     /// The frozen linearisation at the initial state: continuous eigenvalues of `A + B K`, and the spectral radius
@@ -931,52 +987,13 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let (orbit, orbit_states) = self.orbit_from(p, m, 0, None);
         // The smallest stable rate: from a stable rate downwards by continuation (each orbit found from the one at
         // the next faster rate), then bisection over the samples per period; a set point: bisection over the rate.
-        let (mut smallest, mut unstable) = (None, None);
         let mut continuation = Vec::new();
-        match period {
-            Some(p) => {
-                let (mut hi, mut hi_orbit, mut hi_states) = (m, orbit.clone(), orbit_states);
-                while !hi_orbit.stable
-                    && (hi as f64) / p < MAX_RATE_HZ
-                    && hi < MAX_SAMPLES_PER_PERIOD
-                {
-                    hi = (hi * 2).min(MAX_SAMPLES_PER_PERIOD);
-                    (hi_orbit, hi_states) = self.orbit_from(p, hi, 0, None);
-                }
-                if hi_orbit.stable {
-                    let (st, un) =
-                        self.continue_down(p, (hi, hi_orbit, hi_states), &mut continuation);
-                    smallest = Some(st);
-                    unstable = un;
-                }
-            }
-            None => {
-                let (mut lo, mut hi) = (1.0f64, rate_hz.max(1.0));
-                let mut hi_orbit = orbit.clone();
-                while !hi_orbit.stable && hi < MAX_RATE_HZ {
-                    hi = (hi * 2.0).min(MAX_RATE_HZ);
-                    hi_orbit = self.orbit(1.0 / hi, 1, 0);
-                }
-                if hi_orbit.stable {
-                    let mut lo_orbit = self.orbit(1.0 / lo, 1, 0);
-                    if lo_orbit.stable {
-                        smallest = Some(lo_orbit);
-                    } else {
-                        while hi / lo > 1.0 + 1e-4 {
-                            let mid = (lo * hi).sqrt();
-                            let o = self.orbit(1.0 / mid, 1, 0);
-                            if o.stable {
-                                (hi, hi_orbit) = (mid, o);
-                            } else {
-                                (lo, lo_orbit) = (mid, o);
-                            }
-                        }
-                        smallest = Some(hi_orbit);
-                        unstable = Some(lo_orbit);
-                    }
-                }
-            }
-        }
+        let (smallest, unstable) = self.smallest_stable(
+            period,
+            rate_hz,
+            (m, &orbit, orbit_states),
+            &mut continuation,
+        );
         // Below the multipliers' reach: where the simulated loop still settles onto an orbit.
         let mut settling_range = None;
         if let (Some(p), Some(un)) = (period, unstable.as_ref()) {
@@ -996,25 +1013,7 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let (a, b, k, at_rate) = self.frozen_at(rate_hz);
         let cont = eig_sorted(&(&a + &b * &k));
         let fastest = cont.first().copied().unwrap_or([0.0, 0.0]);
-        let frozen_stable = |hz: f64| discrete_frozen(&a, &b, &k, hz).stable;
-        let smallest_frozen = if frozen_stable(MAX_RATE_HZ) {
-            let (mut lo, mut hi) = (1.0f64, MAX_RATE_HZ);
-            if frozen_stable(lo) {
-                Some(lo)
-            } else {
-                while hi / lo > 1.0 + 1e-6 {
-                    let mid = (lo * hi).sqrt();
-                    if frozen_stable(mid) {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                Some(hi)
-            }
-        } else {
-            None
-        };
+        let smallest_frozen = smallest_frozen_rate(&a, &b, &k);
         // Delays: the largest d with a stable orbit (stop at the first unstable one).
         let mut delay_multipliers = Vec::new();
         let mut largest_delay = None;
@@ -1054,6 +1053,89 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             delay_multipliers,
             notes,
         })
+    }
+
+    /// The smallest stable rate and the fastest unstable one below it. A reference with period `period`: from the
+    /// orbit at `rate_hz` (`(m samples, multipliers, states)`; doubled until stable) downwards by continuation
+    /// (steps recorded in `continuation`), then bisection over the samples per period; a set point: bisection
+    /// over the rate from `rate_hz`.
+    #[allow(clippy::type_complexity)]
+    fn smallest_stable(
+        &self,
+        period: Option<f64>,
+        rate_hz: f64,
+        (m, orbit, orbit_states): (usize, &Multipliers, Vec<DVector<f64>>),
+        continuation: &mut Vec<ContinuationStep>,
+    ) -> (Option<Multipliers>, Option<Multipliers>) {
+        let (mut smallest, mut unstable) = (None, None);
+        match period {
+            Some(p) => {
+                let (mut hi, mut hi_orbit, mut hi_states) = (m, orbit.clone(), orbit_states);
+                while !hi_orbit.stable
+                    && (hi as f64) / p < MAX_RATE_HZ
+                    && hi < MAX_SAMPLES_PER_PERIOD
+                {
+                    hi = (hi * 2).min(MAX_SAMPLES_PER_PERIOD);
+                    (hi_orbit, hi_states) = self.orbit_from(p, hi, 0, None);
+                }
+                if hi_orbit.stable {
+                    let (st, un) = self.continue_down(p, (hi, hi_orbit, hi_states), continuation);
+                    smallest = Some(st);
+                    unstable = un;
+                }
+            }
+            None => {
+                let (mut lo, mut hi) = (1.0f64, rate_hz.max(1.0));
+                let mut hi_orbit = orbit.clone();
+                while !hi_orbit.stable && hi < MAX_RATE_HZ {
+                    hi = (hi * 2.0).min(MAX_RATE_HZ);
+                    hi_orbit = self.orbit(1.0 / hi, 1, 0);
+                }
+                if hi_orbit.stable {
+                    let mut lo_orbit = self.orbit(1.0 / lo, 1, 0);
+                    if lo_orbit.stable {
+                        smallest = Some(lo_orbit);
+                    } else {
+                        while hi / lo > 1.0 + 1e-4 {
+                            let mid = (lo * hi).sqrt();
+                            let o = self.orbit(1.0 / mid, 1, 0);
+                            if o.stable {
+                                (hi, hi_orbit) = (mid, o);
+                            } else {
+                                (lo, lo_orbit) = (mid, o);
+                            }
+                        }
+                        smallest = Some(hi_orbit);
+                        unstable = Some(lo_orbit);
+                    }
+                }
+            }
+        }
+        (smallest, unstable)
+    }
+}
+
+/// The smallest rate (Hz, to a relative 1e-6 by bisection in [1, MAX_RATE_HZ]) at which the frozen loop
+/// `x' = (A + B K) x` under a zero-order hold is stable; `None` when it is not stable even at `MAX_RATE_HZ`.
+fn smallest_frozen_rate(a: &DMatrix<f64>, b: &DMatrix<f64>, k: &DMatrix<f64>) -> Option<f64> {
+    let frozen_stable = |hz: f64| discrete_frozen(a, b, k, hz).stable;
+    if frozen_stable(MAX_RATE_HZ) {
+        let (mut lo, mut hi) = (1.0f64, MAX_RATE_HZ);
+        if frozen_stable(lo) {
+            Some(lo)
+        } else {
+            while hi / lo > 1.0 + 1e-6 {
+                let mid = (lo * hi).sqrt();
+                if frozen_stable(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            Some(hi)
+        }
+    } else {
+        None
     }
 }
 
@@ -1099,6 +1181,22 @@ fn banded_position(k: usize, m: usize) -> usize {
 
 /// The Newton step of the multiple-shooting system `A_k dx_k + BK_k dx_(k-d) - dx_(k+1) = -r_k` (indices cyclic),
 /// solved by banded elimination with partial pivoting in the order of [`banded_position`].
+/// Residuals of a candidate orbit: `(linearisations, residuals, largest |r_k|, sum |r_k|^2)`.
+type Residuals = (Vec<SampleLinearisation>, Vec<DVector<f64>>, f64, f64);
+
+/// The orbit `g` (states at equal phase steps) resampled to `m` states by linear interpolation in phase.
+fn resample_orbit(g: &[DVector<f64>], m: usize) -> Vec<DVector<f64>> {
+    let m0 = g.len();
+    (0..m)
+        .map(|k| {
+            let phase = k as f64 * m0 as f64 / m as f64;
+            let i = phase.floor() as usize % m0;
+            let w = phase - phase.floor();
+            &g[i] * (1.0 - w) + &g[(i + 1) % m0] * w
+        })
+        .collect()
+}
+
 fn newton_step(
     lin: &[SampleLinearisation],
     rs: &[DVector<f64>],
