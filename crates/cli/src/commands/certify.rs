@@ -424,59 +424,7 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         let out = setup
             .run()
             .with_context(|| format!("scenario `{}` failed", sc.name))?;
-        let mut status = report.status.name().to_string();
-        if report.vacuous {
-            status.push_str(" (vacuous)");
-        }
-        let bounds = report.certificate.as_ref();
-        let mut lines = vec![("result".to_string(), report.result.clone())];
-        lines.extend(
-            report
-                .statements
-                .iter()
-                .take(4)
-                .map(|st| (String::new(), st.clone())),
-        );
-        for reason in report
-            .reasons
-            .iter()
-            .filter(|r| r.starts_with("CONTRADICTED"))
-        {
-            lines.push(("VIOLATED".to_string(), reason.clone()));
-        }
-        if let Some(ev) = &report.simulation {
-            for c in &ev.checks {
-                lines.push((
-                    format!("check ({}): {}", c.run, c.bound),
-                    format!(
-                        "{}: simulated {} against {}{}",
-                        match c.verdict {
-                            Verdict::Holds => "holds",
-                            Verdict::Violated => "VIOLATED",
-                            Verdict::NotConverged => "not converged",
-                        },
-                        num(c.simulated),
-                        num(c.stated),
-                        c.t.map_or(String::new(), |t| format!(" at t = {} s", num(t)))
-                    ),
-                ));
-            }
-            if let Ok(v) = serde_json::to_value(ev) {
-                if let Some(obj) = v.as_object() {
-                    for (k, x) in obj.iter().take(8) {
-                        if x.is_number() || x.is_string() || x.is_boolean() {
-                            lines.push((format!("simulation: {k}"), x.to_string()));
-                        }
-                    }
-                }
-            }
-        }
-        let view = CertificateView {
-            status,
-            r1: bounds.map(|b| b.r1).filter(|x| x.is_finite()),
-            r2: bounds.map(|b| b.r2).filter(|x| x.is_finite()),
-            lines,
-        };
+        let view = certificate_view(&report);
         Some(stage.final_path(&write_report(
             Kind::Certify,
             &[("run", &setup, &out)],
@@ -518,4 +466,62 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// The certificate as report.html shows it beside the run: status (vacuous marked), r1*, r2*, the result, the first
+/// four statements, every contradiction, each per-bound check of the simulation and its scalar fields.
+fn certificate_view(report: &CertifyReport) -> CertificateView {
+    let mut status = report.status.name().to_string();
+    if report.vacuous {
+        status.push_str(" (vacuous)");
+    }
+    let bounds = report.certificate.as_ref();
+    let mut lines = vec![("result".to_string(), report.result.clone())];
+    lines.extend(
+        report
+            .statements
+            .iter()
+            .take(4)
+            .map(|st| (String::new(), st.clone())),
+    );
+    for reason in report
+        .reasons
+        .iter()
+        .filter(|r| r.starts_with("CONTRADICTED"))
+    {
+        lines.push(("VIOLATED".to_string(), reason.clone()));
+    }
+    if let Some(ev) = &report.simulation {
+        for c in &ev.checks {
+            lines.push((
+                format!("check ({}): {}", c.run, c.bound),
+                format!(
+                    "{}: simulated {} against {}{}",
+                    match c.verdict {
+                        Verdict::Holds => "holds",
+                        Verdict::Violated => "VIOLATED",
+                        Verdict::NotConverged => "not converged",
+                    },
+                    num(c.simulated),
+                    num(c.stated),
+                    c.t.map_or(String::new(), |t| format!(" at t = {} s", num(t)))
+                ),
+            ));
+        }
+        if let Ok(v) = serde_json::to_value(ev) {
+            if let Some(obj) = v.as_object() {
+                for (k, x) in obj.iter().take(8) {
+                    if x.is_number() || x.is_string() || x.is_boolean() {
+                        lines.push((format!("simulation: {k}"), x.to_string()));
+                    }
+                }
+            }
+        }
+    }
+    CertificateView {
+        status,
+        r1: bounds.map(|b| b.r1).filter(|x| x.is_finite()),
+        r2: bounds.map(|b| b.r2).filter(|x| x.is_finite()),
+        lines,
+    }
 }

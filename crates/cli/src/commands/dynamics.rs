@@ -175,71 +175,9 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
 pub fn inspect(args: InspectArgs) -> Result<ExitCode> {
     let model = load_quiet(&args.robot, Vector3::new(0.0, 0.0, -9.81))?;
     let tip = default_tip(&model);
-    let coordinate_of = |b: usize| model.topology().free_bodies.iter().position(|&f| f == b);
-    let mimic_text = |j: &Joint| {
-        j.mimic.as_ref().map(|m| {
-            format!(
-                "{} * {} + {}",
-                num(m.multiplier),
-                model.joints[m.source].name,
-                num(m.offset)
-            )
-        })
-    };
-    let mut notes = model.warnings.clone();
-    for (i, j) in model.joints.iter().enumerate() {
-        if j.limits.is_none() && !j.continuous && j.mimic.is_none() {
-            notes.push(format!("joint `{}` has no position limits", j.name));
-        }
-        let is_leaf = !model.joints.iter().any(|c| c.parent == Some(i));
-        if is_leaf && model.inertias[i].m == 0.0 {
-            notes.push(format!("leaf body of joint `{}` is massless", j.name));
-        }
-    }
-    if model.nv() == 0 {
-        notes.push("the robot has no moving joint: every vector and matrix is empty".into());
-    }
+    let notes = inspect_notes(&model);
     if args.json {
-        let joints: Vec<Value> = model
-            .joints
-            .iter()
-            .enumerate()
-            .map(|(b, j)| {
-                json!({
-                    "name": j.name,
-                    "type": type_name(j),
-                    "axis": j.axis.as_slice(),
-                    "parent_joint": j.parent.map(|p| model.joints[p].name.clone()),
-                    "coordinate": coordinate_of(b),
-                    "mimics": j.mimic.as_ref().map(|m| json!({
-                        "joint": model.joints[m.source].name,
-                        "multiplier": m.multiplier,
-                        "offset": m.offset,
-                    })),
-                    "lower": j.limits.map(|l| l.0),
-                    "upper": j.limits.map(|l| l.1),
-                    "effort": j.effort,
-                    "velocity": j.velocity,
-                    "damping": j.damping,
-                    "friction": j.friction,
-                    "body_mass": model.inertias[b].m,
-                    "links": model.frames.iter().filter(|f| f.body == Some(b)).map(|f| f.name.clone()).collect::<Vec<_>>(),
-                })
-            })
-            .collect();
-        let order: Vec<&str> = model.coordinate_joints().map(|j| j.name.as_str()).collect();
-        let doc = json!({
-            "robot": model.name,
-            "urdf": args.robot.urdf.display().to_string(),
-            "mimic_mode": args.robot.mimic,
-            "nv": model.nv(),
-            "nbodies": model.nbodies(),
-            "joint_order": order,
-            "default_tip": tip,
-            "moving_mass": model.mass(),
-            "joints": joints,
-            "warnings": notes,
-        });
+        let doc = inspect_json(&model, &args, &tip, &notes);
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(ExitCode::SUCCESS);
     }
@@ -252,46 +190,7 @@ pub fn inspect(args: InspectArgs) -> Result<ExitCode> {
         args.robot.mimic,
         num(model.mass())
     );
-    let mut t = Table::new(&[
-        "coord",
-        "joint",
-        "type",
-        "axis",
-        "parent",
-        "mimics",
-        "limits (rad or m)",
-        "effort",
-        "velocity",
-        "damping",
-        "friction",
-        "body mass (kg)",
-    ]);
-    for (i, j) in model.joints.iter().enumerate() {
-        let opt = |x: Option<f64>| x.map_or("-".to_string(), num);
-        t.row(vec![
-            coordinate_of(i).map_or("-".to_string(), |c| format!("{}", c + 1)),
-            j.name.clone(),
-            type_name(j).into(),
-            format!(
-                "({}, {}, {})",
-                num(j.axis[0]),
-                num(j.axis[1]),
-                num(j.axis[2])
-            ),
-            j.parent
-                .map_or("base".to_string(), |p| model.joints[p].name.clone()),
-            mimic_text(j).unwrap_or_else(|| "-".into()),
-            j.limits.map_or("-".to_string(), |(a, b)| {
-                format!("[{}, {}]", num(a), num(b))
-            }),
-            opt(j.effort),
-            opt(j.velocity),
-            num(j.damping),
-            num(j.friction),
-            num(model.inertias[i].m),
-        ]);
-    }
-    print!("{}", t.render());
+    print!("{}", joints_table(&model).render());
     println!(
         "\njoint order (the order of q, v, tau): {}",
         model
@@ -326,6 +225,129 @@ pub fn inspect(args: InspectArgs) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The model's warnings, then joints without position limits, massless leaf bodies and an arm with no moving
+/// joint.
+fn inspect_notes(model: &Model) -> Vec<String> {
+    let mut notes = model.warnings.clone();
+    for (i, j) in model.joints.iter().enumerate() {
+        if j.limits.is_none() && !j.continuous && j.mimic.is_none() {
+            notes.push(format!("joint `{}` has no position limits", j.name));
+        }
+        let is_leaf = !model.joints.iter().any(|c| c.parent == Some(i));
+        if is_leaf && model.inertias[i].m == 0.0 {
+            notes.push(format!("leaf body of joint `{}` is massless", j.name));
+        }
+    }
+    if model.nv() == 0 {
+        notes.push("the robot has no moving joint: every vector and matrix is empty".into());
+    }
+    notes
+}
+
+/// The coordinate index of body `b` (`None` for a mimic joint, which has none).
+fn coordinate_of(model: &Model, b: usize) -> Option<usize> {
+    model.topology().free_bodies.iter().position(|&f| f == b)
+}
+
+/// `inspect --json`: the robot, its joint order, default tip, mass, every joint and the warnings.
+fn inspect_json(model: &Model, args: &InspectArgs, tip: &str, notes: &[String]) -> Value {
+    let joints: Vec<Value> = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(b, j)| {
+            json!({
+                "name": j.name,
+                "type": type_name(j),
+                "axis": j.axis.as_slice(),
+                "parent_joint": j.parent.map(|p| model.joints[p].name.clone()),
+                "coordinate": coordinate_of(model, b),
+                "mimics": j.mimic.as_ref().map(|m| json!({
+                    "joint": model.joints[m.source].name,
+                    "multiplier": m.multiplier,
+                    "offset": m.offset,
+                })),
+                "lower": j.limits.map(|l| l.0),
+                "upper": j.limits.map(|l| l.1),
+                "effort": j.effort,
+                "velocity": j.velocity,
+                "damping": j.damping,
+                "friction": j.friction,
+                "body_mass": model.inertias[b].m,
+                "links": model.frames.iter().filter(|f| f.body == Some(b)).map(|f| f.name.clone()).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let order: Vec<&str> = model.coordinate_joints().map(|j| j.name.as_str()).collect();
+    json!({
+        "robot": model.name,
+        "urdf": args.robot.urdf.display().to_string(),
+        "mimic_mode": args.robot.mimic,
+        "nv": model.nv(),
+        "nbodies": model.nbodies(),
+        "joint_order": order,
+        "default_tip": tip,
+        "moving_mass": model.mass(),
+        "joints": joints,
+        "warnings": notes,
+    })
+}
+
+/// The table of `inspect`: one row per joint (coordinate, type, axis, parent, mimic, limits, effort, velocity,
+/// damping, friction, body mass).
+fn joints_table(model: &Model) -> Table {
+    let mimic_text = |j: &Joint| {
+        j.mimic.as_ref().map(|m| {
+            format!(
+                "{} * {} + {}",
+                num(m.multiplier),
+                model.joints[m.source].name,
+                num(m.offset)
+            )
+        })
+    };
+    let mut t = Table::new(&[
+        "coord",
+        "joint",
+        "type",
+        "axis",
+        "parent",
+        "mimics",
+        "limits (rad or m)",
+        "effort",
+        "velocity",
+        "damping",
+        "friction",
+        "body mass (kg)",
+    ]);
+    for (i, j) in model.joints.iter().enumerate() {
+        let opt = |x: Option<f64>| x.map_or("-".to_string(), num);
+        t.row(vec![
+            coordinate_of(model, i).map_or("-".to_string(), |c| format!("{}", c + 1)),
+            j.name.clone(),
+            type_name(j).into(),
+            format!(
+                "({}, {}, {})",
+                num(j.axis[0]),
+                num(j.axis[1]),
+                num(j.axis[2])
+            ),
+            j.parent
+                .map_or("base".to_string(), |p| model.joints[p].name.clone()),
+            mimic_text(j).unwrap_or_else(|| "-".into()),
+            j.limits.map_or("-".to_string(), |(a, b)| {
+                format!("[{}, {}]", num(a), num(b))
+            }),
+            opt(j.effort),
+            opt(j.velocity),
+            num(j.damping),
+            num(j.friction),
+            num(model.inertias[i].m),
+        ]);
+    }
+    t
 }
 
 /// `armctl bench dynamics`.
