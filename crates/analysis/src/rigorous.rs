@@ -847,7 +847,7 @@ mod tests {
         );
         urdf::parse(
             &std::fs::read_to_string(path).unwrap(),
-            nalgebra::Vector3::new(0.0, 0.0, -9.81),
+            armctl_dynamics::GRAVITY_Z_UP,
         )
         .unwrap()
     }

@@ -87,7 +87,7 @@ pub fn gravity_of(states: &Value, flag: Option<&str>) -> Result<Vector3<f64>> {
                     .with_context(|| format!("`--gravity`: `{s}` is not a finite number"))
             })
             .collect::<Result<_>>()?,
-        (None, None) => vec![0.0, 0.0, -9.81],
+        (None, None) => armctl_dynamics::GRAVITY_Z_UP.as_slice().to_vec(),
     };
     if v.len() != 3 {
         bail!(

@@ -19,7 +19,17 @@ pub mod sampling;
 pub mod trig;
 pub mod urdf_arm;
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector};
+
+/// The linear-algebra crate armctl's types come from, re-exported so that a user needs no version of their own.
+pub use nalgebra;
+pub use nalgebra::{DMatrix, DVector, Vector3};
+
+/// Standard gravity `g0` as armctl uses it (m/s^2): 9.81, the thesis' value.
+pub const STANDARD_GRAVITY: f64 = 9.81;
+
+/// Gravity for a robot whose base z axis points up: `(0, 0, -g0)` m/s^2, the default of URDF and DH robots.
+pub const GRAVITY_Z_UP: Vector3<f64> = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY);
 
 /// Joint-space vector of `N` entries.
 pub type VecN<const N: usize> = SVector<f64, N>;

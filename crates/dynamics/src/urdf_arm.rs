@@ -26,6 +26,54 @@ pub struct UrdfArm<const N: usize> {
 const LEN: &str = "lengths are fixed by N, checked at construction";
 
 impl<const N: usize> UrdfArm<N> {
+    /// Wraps `model` with its default tip ([`Model::default_tip`]) and the exact Coulomb sign; then
+    /// [`Self::with_tip`] and [`Self::with_coulomb_smoothing`] change them.
+    ///
+    /// ```
+    /// use armctl_dynamics::{model::urdf, urdf_arm::UrdfArm, Dynamics, VecN};
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/urdf/ur5.urdf");
+    /// let model = urdf::parse_file(path.as_ref(), armctl_dynamics::GRAVITY_Z_UP, &Default::default())?;
+    /// let arm = UrdfArm::<6>::from_model(model)?.with_tip("tool0")?.with_coulomb_smoothing(1e-3)?;
+    /// let mut ws = arm.workspace();
+    /// let m = arm.mass_matrix(&mut ws, &VecN::<6>::zeros());
+    /// assert!((m - m.transpose()).norm() < 1e-12 && m[(0, 0)] > 0.0);
+    /// assert!(arm.clone().with_tip("no_such_frame").is_err());
+    /// assert!(arm.with_coulomb_smoothing(-1.0).is_err());
+    /// # Ok::<(), armctl_dynamics::DynamicsError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Self::new`].
+    pub fn from_model(model: Model) -> Result<Self, DynamicsError> {
+        Self::new(model, None, 0.0)
+    }
+
+    /// The same arm with the tool frame `tip`.
+    ///
+    /// # Errors
+    /// [`DynamicsError::UnknownFrame`] when the model has no frame `tip`.
+    pub fn with_tip(mut self, tip: &str) -> Result<Self, DynamicsError> {
+        self.model.frame_or_err(tip)?;
+        self.tip = tip.to_string();
+        Ok(self)
+    }
+
+    /// The same arm with Coulomb friction smoothed as `tanh(v / eps)` (rad/s; 0: the exact sign).
+    ///
+    /// # Errors
+    /// [`DynamicsError::InvalidParameter`] for a negative or non-finite `eps`.
+    pub fn with_coulomb_smoothing(mut self, eps: f64) -> Result<Self, DynamicsError> {
+        if !(eps >= 0.0 && eps.is_finite()) {
+            return Err(DynamicsError::InvalidParameter {
+                name: "coulomb_smoothing".into(),
+                value: eps,
+                reason: "must be a finite number >= 0".into(),
+            });
+        }
+        self.coulomb_smoothing = eps;
+        Ok(self)
+    }
+
     /// Wraps `model`; `tip` names the tool frame (default: [`Model::default_tip`], the last frame on the deepest
     /// body).
     ///

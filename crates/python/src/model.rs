@@ -434,7 +434,7 @@ fn shaped(py: Python<'_>, data: Vec<f64>, shape: &[usize]) -> PyResult<Py<PyAny>
 }
 
 fn gravity_vector(py: Python<'_>, g: Option<Vec<f64>>) -> PyResult<Vector3<f64>> {
-    let g = g.unwrap_or_else(|| vec![0.0, 0.0, -9.81]);
+    let g = g.unwrap_or_else(|| armctl_dynamics::GRAVITY_Z_UP.as_slice().to_vec());
     if g.len() != 3 || g.iter().any(|x| !x.is_finite()) {
         return Err(errors::shape(
             py,

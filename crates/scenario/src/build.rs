@@ -122,7 +122,7 @@ impl Scenario {
             };
             invalid(key, format!("cannot read `{}`: {e}{hint}", path.display()))
         })?;
-        let g = r.gravity.unwrap_or([0.0, 0.0, -9.81]);
+        let g = r.gravity.unwrap_or(armctl_dynamics::GRAVITY_Z_UP.into());
         let g = nalgebra::Vector3::new(g[0], g[1], g[2]);
         if !(g.iter().all(|x| x.is_finite()) && g.norm() <= MAX_GRAVITY) {
             return Err(invalid(

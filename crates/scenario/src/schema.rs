@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The thesis scenario (`scenarios/thesis.toml`), embedded in the binary.
-pub const THESIS_TOML: &str = include_str!("../../../scenarios/thesis.toml");
+pub const THESIS_TOML: &str = include_str!("../data/thesis.toml");
 
 /// Built-in scenarios by name: usable wherever a scenario file is expected.
 pub const BUILTIN: &[(&str, &str)] = &[("thesis", THESIS_TOML)];
@@ -446,21 +446,24 @@ pub struct SimulationSection {
 }
 
 impl Default for SimulationSection {
+    /// The engine's own defaults ([`armctl_sim::SimConfig::default`], [`armctl_sim::Integrator::DEFAULT`]), so a
+    /// scenario file, the CLI and a library run agree.
     fn default() -> Self {
+        let engine = armctl_sim::SimConfig::default();
         Self {
-            t_end: 5.0,
+            t_end: engine.t_end,
             integrator: "dopri5".into(),
-            rtol: 1e-5,
-            atol: 1e-7,
+            rtol: armctl_sim::closed_loop::DEFAULT_RTOL,
+            atol: armctl_sim::closed_loop::DEFAULT_ATOL,
             h_max: None,
             dt: 1e-4,
-            record_dt: 1e-3,
+            record_dt: engine.record_dt,
             control_rate_hz: None,
             reference_table: true,
             reference_table_dt: 1e-3,
             steady_fraction: DEFAULT_STEADY_FRACTION,
-            lyapunov_alpha: armctl_control::lyapunov::DEFAULT_ALPHA,
-            blowup_limit: 1e6,
+            lyapunov_alpha: engine.lyapunov_alpha,
+            blowup_limit: engine.blowup_limit,
             budget_scale: 1.0,
         }
     }

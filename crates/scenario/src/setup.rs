@@ -166,12 +166,12 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     /// # Errors
     /// Any [`SimError`] of the engine.
     pub fn simulate_into(&self, out: &mut Trajectory) -> Result<SimStats, SimError> {
-        let sys = ClosedLoop {
-            plant: &self.plant,
-            model: self.model.as_ref().unwrap_or(&self.plant),
-            controller: self.controller,
-            reference: &*self.reference,
-        };
+        let sys = ClosedLoop::with_model(
+            &self.plant,
+            self.model.as_ref().unwrap_or(&self.plant),
+            self.controller,
+            &*self.reference,
+        );
         let key = self.cfg.record_dt.to_bits();
         let cached = self
             .tip_ref

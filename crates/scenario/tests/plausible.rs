@@ -158,3 +158,20 @@ fn errors_in_the_type_selected_reference_table_point_at_the_key_not_the_header()
     let text = base.replacen("m2 = 5.0", "m2 = \"five\"", 1);
     assert_eq!(error_position(&text), (line_of(&text, "m2 ="), 6));
 }
+
+/// One set of defaults: a scenario file without a `[simulation]` key runs with the engine's own settings, so a
+/// library run (`SimConfig::default()`) and the CLI agree.
+#[test]
+fn scenario_defaults_are_the_engines() {
+    let section = armctl_scenario::SimulationSection::default();
+    let engine = armctl_sim::SimConfig::default();
+    assert_eq!(section.t_end, engine.t_end);
+    assert_eq!(section.record_dt, engine.record_dt);
+    assert_eq!(section.blowup_limit, engine.blowup_limit);
+    assert_eq!(section.lyapunov_alpha, engine.lyapunov_alpha);
+    let armctl_sim::Integrator::Dopri5 { rtol, atol, .. } = engine.integrator else {
+        panic!("the engine's default integrator is Dormand-Prince");
+    };
+    assert_eq!((section.rtol, section.atol), (rtol, atol));
+    assert_eq!(section.integrator, "dopri5");
+}

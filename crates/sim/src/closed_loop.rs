@@ -88,11 +88,18 @@ pub enum Integrator {
     },
 }
 
+/// The default relative tolerance of the adaptive integrator, the same for the library, scenario files and the CLI.
+pub const DEFAULT_RTOL: f64 = 1e-5;
+
+/// The default absolute tolerance of the adaptive integrator (rad, rad/s).
+pub const DEFAULT_ATOL: f64 = 1e-7;
+
 impl Integrator {
-    /// The default: Dormand-Prince 5(4) at `rtol = 1e-8`, `atol = 1e-10`.
+    /// The default: Dormand-Prince 5(4) at [`DEFAULT_RTOL`] and [`DEFAULT_ATOL`], no largest step (the scenario
+    /// files' and the CLI's default too).
     pub const DEFAULT: Integrator = Integrator::Dopri5 {
-        rtol: 1e-8,
-        atol: 1e-10,
+        rtol: DEFAULT_RTOL,
+        atol: DEFAULT_ATOL,
         h_max: f64::INFINITY,
     };
 }
@@ -235,6 +242,33 @@ pub struct ClosedLoop<
     pub controller: Controller<N>,
     /// The desired trajectory.
     pub reference: &'a R,
+}
+
+impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a, N, D, R> {
+    /// The loop with an exact model: the controller's model is the plant itself.
+    pub fn exact(plant: &'a D, controller: Controller<N>, reference: &'a R) -> Self {
+        Self {
+            plant,
+            model: plant,
+            controller,
+            reference,
+        }
+    }
+
+    /// The loop whose controller uses `model` (model error: another arm than the plant `plant`).
+    pub fn with_model(
+        plant: &'a D,
+        model: &'a D,
+        controller: Controller<N>,
+        reference: &'a R,
+    ) -> Self {
+        Self {
+            plant,
+            model,
+            controller,
+            reference,
+        }
+    }
 }
 
 /// Counters of a run.

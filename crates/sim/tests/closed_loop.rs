@@ -27,12 +27,7 @@ fn exact_loop<'a>(
     gains: Gains<2>,
     reference: &'a (dyn Reference<2> + 'static),
 ) -> ClosedLoop<'a, 2, Planar2> {
-    ClosedLoop {
-        plant: arm,
-        model: arm,
-        controller: Controller { law, gains },
-        reference,
-    }
+    ClosedLoop::exact(arm, Controller { law, gains }, reference)
 }
 
 #[test]

@@ -173,7 +173,7 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
 
 /// `armctl inspect`.
 pub fn inspect(args: InspectArgs) -> Result<ExitCode> {
-    let model = load_quiet(&args.robot, Vector3::new(0.0, 0.0, -9.81))?;
+    let model = load_quiet(&args.robot, armctl_dynamics::GRAVITY_Z_UP)?;
     let tip = default_tip(&model);
     let notes = inspect_notes(&model);
     if args.json {
@@ -359,7 +359,7 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
     if args.states.saturating_mul(args.batches) > MAX_CALLS {
         bail!("`--states` x `--batches` is above {MAX_CALLS} calls per algorithm");
     }
-    let model = load(&args.robot, Vector3::new(0.0, 0.0, -9.81))?;
+    let model = load(&args.robot, armctl_dynamics::GRAVITY_Z_UP)?;
     let n = model.nv();
     let mut rng = armctl_dynamics::sampling::SplitMix64::new(12345);
     let mut draw = |scale: f64| -> Vec<f64> { (0..n).map(|_| rng.symmetric(scale)).collect() };

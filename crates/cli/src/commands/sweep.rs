@@ -407,8 +407,7 @@ fn throughput(pool: &rayon::ThreadPool, sweep: &Sweep, runs: u64) -> f64 {
 }
 
 /// The default sweep of `armctl bench sweep`, embedded so that the command runs from any folder.
-const BUILTIN_BENCH_SWEEP: &str =
-    include_str!("../../../../scenarios/sweeps/thesis-initial-states.toml");
+const BUILTIN_BENCH_SWEEP: &str = include_str!("../../data/thesis-initial-states.toml");
 
 /// `armctl bench sweep`: runs per second of a sweep (no files), on one thread and on all, and the time per phase.
 pub fn bench(args: BenchSweepArgs) -> Result<ExitCode> {

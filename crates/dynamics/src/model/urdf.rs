@@ -211,6 +211,34 @@ pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> 
     parse_with(text, gravity, &UrdfOptions::default())
 }
 
+/// Reads and parses the URDF file `path` into a [`Model`] with the given gravity and options (see [`parse_with`]).
+///
+/// ```
+/// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/urdf/ur5.urdf");
+/// let model = armctl_dynamics::model::urdf::parse_file(
+///     std::path::Path::new(path),
+///     armctl_dynamics::GRAVITY_Z_UP,
+///     &Default::default(),
+/// )?;
+/// assert_eq!(model.nv(), 6);
+/// # Ok::<(), armctl_dynamics::DynamicsError>(())
+/// ```
+///
+/// # Errors
+/// [`DynamicsError::Urdf`] naming the file: when it cannot be read (see [`crate::read_text`]), or for what
+/// [`parse_with`] refuses.
+pub fn parse_file(
+    path: &std::path::Path,
+    gravity: Vector3<f64>,
+    opts: &UrdfOptions,
+) -> Result<Model, DynamicsError> {
+    let text = crate::read_text(path).map_err(|e| err(format!("`{}`: {e}", path.display())))?;
+    parse_with(&text, gravity, opts).map_err(|e| match e {
+        DynamicsError::Urdf { reason } => err(format!("`{}`: {reason}", path.display())),
+        other => other,
+    })
+}
+
 /// Parses URDF text into a [`Model`] with the given gravity and options.
 ///
 /// # Errors
