@@ -390,8 +390,7 @@ pub fn certify(
                     format!("`scale` must be positive, got {s}"),
                 ));
             }
-            sc.controller.kp.scale(s);
-            sc.controller.kd.scale(s);
+            sc.controller.scale_gains(s);
         }
         let knobs =
             Knobs::checked(alpha, theta, mu, c).map_err(|e| errors::err(py, "CertifyError", e))?;

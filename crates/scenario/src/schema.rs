@@ -238,6 +238,15 @@ pub struct ControllerSection {
     pub kd: GainSpec,
 }
 
+impl ControllerSection {
+    /// Multiplies both gains by `s` (`certify --scale`, Python's `certify(scale=)`: the theorem's gain scale; sweeps
+    /// scale `Kp` and `Kd` on their own through `controller.kp_scale` / `kd_scale`, and both through `gain_scale`).
+    pub fn scale_gains(&mut self, s: f64) {
+        self.kp.scale(s);
+        self.kd.scale(s);
+    }
+}
+
 /// `[initial]`.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

@@ -387,8 +387,7 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
         if !(s > 0.0 && s.is_finite()) {
             bail!("`--scale` must be positive, got {s}");
         }
-        sc.controller.kp.scale(s);
-        sc.controller.kd.scale(s);
+        sc.controller.scale_gains(s);
     }
     let knobs =
         Knobs::checked(args.alpha, args.theta, args.mu, args.c).map_err(|e| anyhow::anyhow!(e))?;
