@@ -2,7 +2,8 @@
 # Byte-identical output check between two armctl binaries (e.g. before and after a refactoring):
 #   bash scripts/same_outputs.sh OLD_ARMCTL NEW_ARMCTL
 # Runs the bundled scenarios through run, compare, certify, check-model, dynamics and a sweep with each binary,
-# drops the fields that hold wall time, and diffs every JSON and CSV file. Exit 0 when all are identical.
+# drops the fields that hold wall time, and diffs every JSON and CSV file; a few of them again with figures, whose
+# report.html, PNG and SVG files are diffed too. Exit 0 when all are identical.
 set -euo pipefail
 old=$(realpath "$1")
 new=$(realpath "$2")
@@ -48,6 +49,17 @@ produce() {
   done
   "$bin" sweep scenarios/sweeps/thesis-gains.toml -q --no-figures --out "$out/sweep"
   rm -rf "$out/sweep/chunks" "$out/sweep/report.html"
+  # With figures and report.html (they hold no wall time): a run of the thesis and of the Panda, compare,
+  # certify --simulate, a grid sweep and a Monte Carlo sweep.
+  "$bin" run -q --out "$out/fig-run"
+  "$bin" run scenarios/panda-circle.toml -q --out "$out/fig-panda"
+  "$bin" compare -q --out "$out/fig-compare"
+  "$bin" certify --simulate --out "$out/fig-certify" > /dev/null
+  "$bin" sweep scenarios/sweeps/thesis-gains.toml -q --out "$out/fig-sweep" > /dev/null
+  "$bin" sweep scenarios/sweeps/thesis-montecarlo.toml -q --out "$out/fig-mc" > /dev/null
+  rm -rf "$out"/fig-*/chunks
+  # The sweep reports' throughput row is wall time.
+  sed -i -E 's#<tr><th>throughput</th><td>[^<]*</td></tr>##' "$out"/fig-*/report.html
   while IFS= read -r -d '' f; do
     strip "$f"
   done < <(find "$out" -name '*.json' -print0)
@@ -57,9 +69,9 @@ produce() {
 produce "$old" "$work/out" && mv "$work/out" "$work/old"
 produce "$new" "$work/out" && mv "$work/out" "$work/new"
 if diff -r "$work/old" "$work/new" > "$work/diff.txt"; then
-  echo "identical: $(find "$work/new" -type f | wc -l) files (JSON without wall times, CSV)"
+  echo "identical: $(find "$work/new" -type f | wc -l) files (JSON without wall times, CSV, report.html, PNG, SVG)"
 else
-  head -50 "$work/diff.txt"
+  cut -c1-300 "$work/diff.txt" | head -50
   echo "outputs differ"
   exit 1
 fi
