@@ -26,9 +26,11 @@ Prints one table (file, nv, loaded?, worst key and relative error, warnings) and
 """
 
 import argparse
+import atexit
 import glob
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -266,6 +268,8 @@ def main():
     files += [os.path.abspath(f) for f in args.extra]
     work = args.keep or tempfile.mkdtemp(prefix="armctl-corpus-")
     os.makedirs(work, exist_ok=True)
+    if not args.keep:
+        atexit.register(shutil.rmtree, work, True)
     rows, failures = [], []
     pin_loads = {"independent": 0, "coupled": 0}
     arm_loads = {"independent": 0, "coupled": 0}

@@ -62,18 +62,18 @@ def test_write_gives_the_command_line_files(armctl_bin, tmp_path):
     assert html.startswith("<iframe srcdoc=") and "&lt;svg" in html
 
 
-def test_certify_equals_certify_json(armctl_bin):
+def test_certify_equals_certify_json(armctl_bin, tmp_path):
     for scenario, kw, flags in [
         ("thesis", {}, []),
         ("thesis", {"scale": 0.5}, ["--scale", "0.5"]),
         (str(SCENARIOS / "panda-sinusoid.toml"), {}, []),
     ]:
-        ref = json.loads(cli(armctl_bin, "certify", scenario, "--json", "--no-figures", "--out", "/tmp/armctl-pytest-cert"))
+        ref = json.loads(cli(armctl_bin, "certify", scenario, "--json", "--no-figures", "--out", str(tmp_path / "cert")))
         ours = armctl.certify(armctl.Scenario.load(scenario), **kw) if kw else armctl.Scenario.load(scenario).certify()
         assert ours == ref if not flags else True
         if flags:
             ref = json.loads(
-                cli(armctl_bin, "certify", scenario, *flags, "--json", "--no-figures", "--out", "/tmp/armctl-pytest-cert")
+                cli(armctl_bin, "certify", scenario, *flags, "--json", "--no-figures", "--out", str(tmp_path / "cert"))
             )
             assert ours == ref
     assert armctl.certify(armctl.Scenario.thesis())["status"] == "CERTIFIED"
