@@ -102,10 +102,12 @@ pub struct Dopri5Options {
 }
 
 impl Default for Dopri5Options {
+    /// The engine's tolerances ([`crate::closed_loop::DEFAULT_RTOL`], [`crate::closed_loop::DEFAULT_ATOL`]), no
+    /// largest step, a smallest step of 1e-12 s and at most 10 million steps.
     fn default() -> Self {
         Self {
-            rtol: 1e-8,
-            atol: 1e-10,
+            rtol: crate::closed_loop::DEFAULT_RTOL,
+            atol: crate::closed_loop::DEFAULT_ATOL,
             h_max: f64::INFINITY,
             h_min: 1e-12,
             max_steps: 10_000_000,
