@@ -288,6 +288,94 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
     assert!(e.to_string().contains("`q` has 5 entries"), "{e}");
 }
 
+/// Finite but absurd magnitudes (a fuzzer found `xyz="0 0 -1e200"`, which overflowed RNEA to inf) are refused with
+/// the element and the bound named; a model at the bounds evaluates to finite numbers.
+#[test]
+fn magnitudes_beyond_the_model_bounds_are_refused() {
+    use armctl_dynamics::model::{dh, MAX_INERTIA, MAX_LENGTH, MAX_MASS, MAX_MIMIC};
+    let arm = |joint_xyz: f64, com: f64, mass: f64, ixx: f64| {
+        format!(
+            "<robot name='x'><link name='a'/><link name='b'><inertial><origin xyz='0 0 {com:e}'/><mass value='{mass:e}'/>\
+             <inertia ixx='{ixx:e}' iyy='{ixx:e}' izz='{ixx:e}' ixy='0' ixz='0' iyz='0'/></inertial></link>\
+             <joint name='j' type='revolute'><origin xyz='{joint_xyz:e} 0 0'/><parent link='a'/><child link='b'/>\
+             <axis xyz='0 1 0'/></joint></robot>"
+        )
+    };
+    let g = Vector3::new(0.0, 0.0, -9.81);
+    let ok = urdf::parse(&arm(MAX_LENGTH, -MAX_LENGTH, MAX_MASS, MAX_INERTIA), g).unwrap();
+    let mut data = Data::new(&ok);
+    let tau = rnea(&ok, &mut data, &[0.3], &[2.0], &[1.0]).unwrap()[0];
+    assert!(tau.is_finite(), "{tau}");
+    for (text, needle) in [
+        (
+            arm(1e200, 0.0, 1.0, 1.0),
+            "joint `j` origin xyz: 1e200 m is beyond the largest accepted length",
+        ),
+        (
+            arm(0.0, -1e5, 1.0, 1.0),
+            "link `b` inertial origin xyz: -1e5 m",
+        ),
+        (
+            arm(0.0, 0.0, 2e9, 1.0),
+            "link `b` inertial: mass 2e9 kg is beyond",
+        ),
+        (
+            arm(0.0, 0.0, 1.0, 1e300),
+            "inertia component 1e300 kg m^2 is beyond",
+        ),
+    ] {
+        let e = urdf::parse(&text, g).unwrap_err().to_string();
+        assert!(e.contains(needle), "`{needle}` not in `{e}`");
+    }
+    // Mimic chains: each gear ratio 1e4 is fine alone, composed to 1e8 it is refused (in coupled mode only).
+    let chain = |mult: f64| {
+        let mut t = String::from("<robot name='m'><link name='l0'/>");
+        for k in 1..=3 {
+            t += &format!(
+                "<link name='l{k}'><inertial><mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/>\
+                 </inertial></link><joint name='j{k}' type='revolute'><parent link='l{}'/><child link='l{k}'/>{}</joint>",
+                k - 1,
+                if k > 1 { format!("<mimic joint='j{}' multiplier='{mult:e}'/>", k - 1) } else { String::new() }
+            );
+        }
+        t + "</robot>"
+    };
+    assert!(MAX_MIMIC < 1e8);
+    let e = urdf::parse(&chain(1e4), g).unwrap_err().to_string();
+    assert!(
+        e.contains("joint `j3`") && e.contains("1e8 q_source"),
+        "{e}"
+    );
+    assert_eq!(urdf::parse(&chain(1e3), g).unwrap().nv(), 1);
+    let independent = urdf::UrdfOptions {
+        mimic: urdf::MimicMode::Independent,
+        ..Default::default()
+    };
+    assert_eq!(
+        urdf::parse_with(&chain(1e4), g, &independent).unwrap().nv(),
+        3
+    );
+    // DH tables: the same bounds, naming the link and key.
+    let table = |a: f64, mass: f64, ixx: f64| {
+        format!(
+            "convention = \"standard\"\n[[link]]\ntype = \"revolute\"\na = {a:e}\nalpha = 0.0\nd = 0.0\ntheta = 0.0\n\
+             mass = {mass:e}\ncom = [0.0, 0.0, 0.0]\ninertia = [{ixx:e}, {ixx:e}, {ixx:e}, 0.0, 0.0, 0.0]\n"
+        )
+    };
+    assert_eq!(dh::parse(&table(1.0, 1.0, 1.0), g).unwrap().nv(), 1);
+    for (text, needle) in [
+        (table(2e4, 1.0, 1.0), "link 1: `a` = 2e4 m is beyond"),
+        (table(1.0, 1e10, 1.0), "link 1: mass 1e10 kg is beyond"),
+        (
+            table(1.0, 1.0, 1e13),
+            "link 1: inertia component 1e13 kg m^2 is beyond",
+        ),
+    ] {
+        let e = dh::parse(&text, g).unwrap_err().to_string();
+        assert!(e.contains(needle), "`{needle}` not in `{e}`");
+    }
+}
+
 #[test]
 fn jacobian_matches_finite_differences_of_forward_kinematics() {
     const H: f64 = 1e-6;

@@ -20,7 +20,7 @@
 //! `link1`..`linkn` are the DH frames; `tool` is the last frame.
 
 use super::spatial::{axis_angle, Inertia, Transform};
-use super::{Frame, Joint, JointType, Model};
+use super::{Frame, Joint, JointType, Model, MAX_INERTIA, MAX_LENGTH, MAX_MASS};
 use crate::DynamicsError;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
@@ -135,8 +135,8 @@ pub fn parse(text: &str, gravity: Vector3<f64>) -> Result<Model, DynamicsError> 
 /// Builds a [`Model`] from a DH table.
 ///
 /// # Errors
-/// [`DynamicsError::Dh`] for an unknown joint type, a negative mass, non-finite values or an inertia that no rigid
-/// body has.
+/// [`DynamicsError::Dh`] for an unknown joint type, a negative mass, non-finite values, magnitudes beyond
+/// [`MAX_LENGTH`], [`MAX_MASS`] and [`MAX_INERTIA`] or an inertia that no rigid body has.
 pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, DynamicsError> {
     let bad = |i: usize, reason: String| DynamicsError::Dh {
         reason: format!("link {}: {reason}", i + 1),
@@ -169,6 +169,31 @@ pub fn from_table(table: &DhTable, gravity: Vector3<f64>) -> Result<Model, Dynam
         }
         if l.mass < 0.0 {
             return Err(bad(i, format!("negative mass {}", l.mass)));
+        }
+        if let Some((key, x)) = [("a", l.a), ("d", l.d)]
+            .into_iter()
+            .chain(l.com.map(|x| ("com", x)))
+            .find(|(_, x)| x.abs() > MAX_LENGTH)
+        {
+            return Err(bad(
+                i,
+                format!("`{key}` = {x:e} m is beyond the largest accepted length {MAX_LENGTH:e} m"),
+            ));
+        }
+        if l.mass > MAX_MASS {
+            return Err(bad(
+                i,
+                format!(
+                    "mass {:e} kg is beyond the largest accepted {MAX_MASS:e} kg",
+                    l.mass
+                ),
+            ));
+        }
+        if let Some(x) = l.inertia.iter().find(|x| x.abs() > MAX_INERTIA) {
+            return Err(bad(
+                i,
+                format!("inertia component {x:e} kg m^2 is beyond the largest accepted {MAX_INERTIA:e} kg m^2"),
+            ));
         }
         let [ixx, iyy, izz, ixy, ixz, iyz] = l.inertia;
         let i_com = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);

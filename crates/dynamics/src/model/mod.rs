@@ -18,6 +18,19 @@ pub mod urdf;
 use nalgebra::Vector3;
 use spatial::{Inertia, Transform};
 
+/// Largest length an imported model may hold (m): every `<origin xyz>` component, centre-of-mass position and DH
+/// `a`, `d` and centre of mass, in absolute value. Real manipulators stay below 100 m; with this bound and
+/// [`MAX_MASS`] and [`MAX_INERTIA`], products like `m c c^T` stay below 1e20 and the algorithms cannot overflow
+/// at states of ordinary size.
+pub const MAX_LENGTH: f64 = 1e4;
+/// Largest mass of one link an imported model may hold (kg).
+pub const MAX_MASS: f64 = 1e9;
+/// Largest component of a rotational inertia an imported model may hold (kg m^2), in absolute value.
+pub const MAX_INERTIA: f64 = 1e12;
+/// Largest multiplier and offset of a mimic coupling, in absolute value, after composing a chain of mimic joints
+/// (`q_m = multiplier q_s + offset`, offset in rad or m).
+pub const MAX_MIMIC: f64 = 1e6;
+
 /// Joint types that move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointType {

@@ -14,7 +14,8 @@
 //! joint whose parent and child are one link, a link with two parents, several roots, links the tree from the root
 //! does not reach, non-finite numbers, a zero axis on a moving joint, `lower > upper`, negative effort, velocity,
 //! damping or friction, negative mass, a mimic joint that follows an unknown or fixed joint or a cycle of mimic
-//! joints. A coordinate that moves neither mass nor inertia (M singular) is loaded with a warning: inverse
+//! joints, and magnitudes beyond [`MAX_LENGTH`], [`MAX_MASS`], [`MAX_INERTIA`] and [`MAX_MIMIC`] (composed along
+//! chains of mimic joints). A coordinate that moves neither mass nor inertia (M singular) is loaded with a warning: inverse
 //! dynamics is defined, ABA and simulation refuse it.
 //! Physically inconsistent inertias (not positive semi-definite, or principal moments breaking the triangle
 //! inequality, both with tolerances relative to the tensor's size) are accepted with a warning in
@@ -23,7 +24,7 @@
 //! `<calibration>`, `<safety_controller>`.
 
 use super::spatial::{rpy, Inertia, Transform};
-use super::{Frame, Joint, JointType, Mimic, Model};
+use super::{Frame, Joint, JointType, Mimic, Model, MAX_INERTIA, MAX_LENGTH, MAX_MASS, MAX_MIMIC};
 use crate::DynamicsError;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
@@ -121,6 +122,11 @@ fn origin(node: Option<roxmltree::Node>, what: &str) -> Result<Transform, Dynami
         .attribute("xyz")
         .map(|t| numbers(t, &format!("{what} origin xyz"), 3))
         .transpose()?;
+    if let Some(x) = xyz.iter().flatten().find(|x| x.abs() > MAX_LENGTH) {
+        return Err(err(format!(
+            "{what} origin xyz: {x:e} m is beyond the largest accepted length {MAX_LENGTH:e} m"
+        )));
+    }
     let r = o
         .attribute("rpy")
         .map(|t| numbers(t, &format!("{what} origin rpy"), 3))
@@ -330,6 +336,7 @@ pub fn parse_with(
         couple_mimics(&mut model, &joints, &body_of_joint)?;
     }
     model.refresh();
+    bound_mimics(&model)?;
     warn_massless(&model, &mut warnings);
     model.warnings = warnings;
     Ok(model)
@@ -389,6 +396,11 @@ fn read_links(robot: roxmltree::Node, opts: &UrdfOptions) -> Result<Links, Dynam
                 if m < 0.0 {
                     return Err(err(format!("{what}: negative mass {m}")));
                 }
+                if m > MAX_MASS {
+                    return Err(err(format!(
+                        "{what}: mass {m:e} kg is beyond the largest accepted mass {MAX_MASS:e} kg"
+                    )));
+                }
                 let i = match child(inl, "inertia") {
                     None => Matrix3::zeros(),
                     Some(t) => {
@@ -401,7 +413,14 @@ fn read_links(robot: roxmltree::Node, opts: &UrdfOptions) -> Result<Links, Dynam
                             g("iyz")?,
                             g("izz")?,
                         );
-                        Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz)
+                        let i = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+                        if i.amax() > MAX_INERTIA {
+                            return Err(err(format!(
+                                "{what}: inertia component {:e} kg m^2 is beyond the largest accepted {MAX_INERTIA:e} kg m^2",
+                                i.amax()
+                            )));
+                        }
+                        i
                     }
                 };
                 if let Some(problem) = inertia_problem(&i) {
@@ -672,6 +691,23 @@ fn couple_mimics(
                 }
                 Some(m) => b = m.source,
             }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a mimic joint whose coupling, composed along its chain of mimic joints, has a multiplier or offset beyond
+/// [`MAX_MIMIC`] (a chain of large gear ratios would otherwise overflow).
+fn bound_mimics(model: &Model) -> Result<(), DynamicsError> {
+    for (j, c) in model.joints.iter().zip(&model.topology().coordinates) {
+        // Written so that a NaN (inf times a zero multiplier further up the chain) is refused too.
+        let within = |x: f64| x.abs() <= MAX_MIMIC;
+        if j.mimic.is_some() && !(within(c.multiplier) && within(c.offset)) {
+            return Err(err(format!(
+                "joint `{}`: its mimic coupling, composed along its chain of mimic joints, is q = {:e} q_source + {:e}, \
+                 beyond the largest accepted multiplier and offset {MAX_MIMIC:e}",
+                j.name, c.multiplier, c.offset
+            )));
         }
     }
     Ok(())
