@@ -340,7 +340,7 @@ fn magnitudes_beyond_the_model_bounds_are_refused() {
         }
         t + "</robot>"
     };
-    assert!(MAX_MIMIC < 1e8);
+    const { assert!(MAX_MIMIC < 1e8) };
     let e = urdf::parse(&chain(1e4), g).unwrap_err().to_string();
     assert!(
         e.contains("joint `j3`") && e.contains("1e8 q_source"),
