@@ -1,6 +1,6 @@
 //! Sampled-data stability (docs/theory.md §14) against identities and against simulation.
 
-use armctl_analysis::sampled::SampledLoop;
+use armctl_analysis::sampled::{SampledLoop, JACOBIAN_ERROR, MAX_PRODUCT_ERROR};
 use armctl_scenario::{InitialSection, ReferenceSection, Scenario, Setup};
 
 /// Agreement of the orbit's multipliers (finite differences of a Runge-Kutta flow) with the exact zero-order-hold
@@ -97,19 +97,24 @@ fn the_thesis_orbit_at_1_khz_is_stable_and_matches_the_continuous_loop() {
     let unstable = r.fastest_unstable.as_ref().unwrap();
     assert!(smallest.stable && !unstable.stable);
     assert!(smallest.rate_hz < 1000.0 && unstable.rate_hz < smallest.rate_hz);
-    // Continuation from 1 kHz downwards follows the orbit to about 770 Hz, where the loop amplifies perturbations
-    // by more than 1e13 within a period: the product of the Jacobians means nothing there (no list of multipliers),
-    // the power iteration still gives the largest modulus, with its error estimated, and the sampled loop started
-    // on that orbit stays on it.
-    assert!((760.0..790.0).contains(&smallest.rate_hz), "{smallest:?}");
+    // Continuation from 1 kHz downwards follows the orbit to about 840 Hz, with the same largest multiplier; just
+    // below, the loop amplifies perturbations by more than 2e7 within a period, so Jacobian errors of 1e-12 could
+    // move the product by more than 1e-2: no verdict (UNKNOWN), whatever the power iteration gives. Both ends have
+    // their multipliers; the stable end's list matches its largest modulus.
+    assert!((820.0..860.0).contains(&smallest.rate_hz), "{smallest:?}");
     assert!(smallest.reliable && smallest.settles, "{smallest:?}");
     assert!(
-        smallest.transient_growth > 1e10 && smallest.values.is_empty(),
+        (smallest.largest / r.orbit.largest - 1.0).abs() < 1e-4,
         "{smallest:?}"
     );
+    let first = smallest.values.first().expect("listed at the stable end");
+    assert!((first[0].hypot(first[1]) - smallest.largest).abs() < 1e-9);
     assert!(
-        smallest.largest < 1.0 && smallest.largest > r.orbit.largest,
-        "{smallest:?}"
+        !unstable.reliable
+            && unstable.values.is_empty()
+            && unstable.samples_per_period as f64 * JACOBIAN_ERROR * unstable.transient_growth
+                > MAX_PRODUCT_ERROR,
+        "{unstable:?}"
     );
     // One sample of delay at 1 kHz already loses the orbit.
     assert_eq!(

@@ -9,9 +9,10 @@
 //! composition of `m` sample maps; its fixed point (found by Newton's method from a run that starts on the
 //! reference) is the sampled tracking orbit, and the eigenvalues of its Jacobian (the monodromy matrix, the
 //! product of the per-sample Jacobians, each the tangent-linear RK4 map) are the orbit's Floquet multipliers. The
-//! largest modulus, which decides stability, comes from power iteration over the factors (the product itself
-//! loses all accuracy where the loop amplifies perturbations by 1e13 within a period), with an error estimate; the
-//! smallest stable rate from continuation towards slower rates. A set point is treated as a period of one sample.
+//! largest modulus, which decides stability, comes from power iteration over the factors (free of the rounding of
+//! forming the product), with an error estimate, and is a verdict only where the factors' own errors, amplified by
+//! the loop's transient growth within a period, cannot move it; the smallest stable rate from continuation towards
+//! slower rates. A set point is treated as a period of one sample.
 //! The orbit is stable when the largest modulus is below 1.
 //!
 //! These are computed values of a linearisation, reported without a status: a stable orbit does not make every
@@ -88,12 +89,15 @@ pub struct Multipliers {
     /// The largest norm of a partial product `J_k ... J_1` of the per-sample Jacobians over the period: how much the
     /// loop amplifies a perturbation within one period (1 for a frozen system).
     pub transient_growth: f64,
-    /// Whether `largest` is trustworthy: the power iteration converged (per-period spread at most
-    /// [`POWER_SPREAD`]) and its error, estimated from Jacobians with a doubled difference step, is at most
-    /// [`MODULUS_AGREEMENT`] in the logarithm (stable then also needs `ln largest + error < 0`). Near the smallest
-    /// stable rate the loop amplifies perturbations by 1e13 and more within a period (the fast mode's per-sample
-    /// factor passes -1 along part of the orbit): the explicitly formed monodromy is then meaningless in double
-    /// precision, the power iteration is not. An unreliable modulus is never a verdict.
+    /// Whether `largest` is trustworthy: the a-priori bound on what the factors' errors can do to the product,
+    /// `samples_per_period * JACOBIAN_ERROR * transient_growth`, is at most [`MAX_PRODUCT_ERROR`]; the power
+    /// iteration converged (per-period spread at most [`POWER_SPREAD`]); and its error is at most
+    /// [`MODULUS_AGREEMENT`] in the logarithm, the larger of the truncation error estimated from Jacobians with a
+    /// doubled difference step and the change when every Jacobian entry is perturbed by up to [`JACOBIAN_ERROR`]
+    /// (relative; [`SENSITIVITY_TRIALS`] seeded draws). Stable then also needs `ln largest + error < 0`. The power
+    /// iteration never forms the product, so rounding does not limit it; the factors' errors do, once the loop
+    /// amplifies perturbations by 1e7 and more within a period (the fast mode's per-sample factor passes -1 along
+    /// part of the orbit). An unreliable modulus is never a verdict.
     pub reliable: bool,
     /// Whether the sampled loop, simulated from the continuous orbit for up to 400 periods (from the orbit of the
     /// next faster rate for up to 60 periods, in the continuation), ends near a periodic orbit: its state repeats
@@ -128,6 +132,10 @@ pub const NEAR_ORBIT: f64 = 1e-5;
 /// Jacobians by Richardson-extrapolated central differences: truncation `TANGENT_STEP^4`, rounding
 /// `eps / TANGENT_STEP`).
 pub const JACOBIAN_ERROR: f64 = 1e-12;
+
+/// How many perturbed copies of the per-sample Jacobians (see [`JACOBIAN_ERROR`]) the largest modulus is
+/// recomputed on to measure its sensitivity to the Jacobians' own error.
+pub const SENSITIVITY_TRIALS: u64 = 2;
 
 /// The largest a-priori error of the explicitly formed monodromy (relative to the unit circle) at which all its
 /// multipliers are listed.

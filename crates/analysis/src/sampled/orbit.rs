@@ -232,10 +232,22 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
             .residuals(ws, xs, dt, d, Some(2.0 * TANGENT_STEP))
             .and_then(|(l, ..)| dominant_modulus(&augmented(&l, n2, d)));
         let deviation = coarse.map_or(f64::INFINITY, |(c, _)| (c.ln() - largest.ln()).abs());
-        let error = deviation / 15.0;
-        let reliable = spread <= POWER_SPREAD && error <= MODULUS_AGREEMENT;
-        let product_ok = mono.iter().all(|c| c.is_finite())
-            && m as f64 * JACOBIAN_ERROR * growth <= MAX_PRODUCT_ERROR;
+        // The doubled step estimates the truncation error only. Where the loop amplifies perturbations strongly
+        // within a period, errors of the Jacobians' own size can move the modulus far more: measured directly by
+        // repeating the iteration on factors perturbed entry by entry by up to JACOBIAN_ERROR (relative, seeded).
+        let sensitivity = (1..=SENSITIVITY_TRIALS)
+            .map(|seed| {
+                dominant_modulus(&perturbed(&factors, JACOBIAN_ERROR, seed))
+                    .map_or(f64::INFINITY, |(p, _)| (p.ln() - largest.ln()).abs())
+            })
+            .fold(0.0, f64::max);
+        let error = (deviation / 15.0).max(sensitivity);
+        // The power iteration avoids the rounding of forming the product, not the errors of the factors: a
+        // Jacobian error of relative size JACOBIAN_ERROR in one sample can move the product by up to that times the
+        // transient growth, so the modulus is only a verdict where that a-priori bound is small.
+        let factors_ok = m as f64 * JACOBIAN_ERROR * growth <= MAX_PRODUCT_ERROR;
+        let reliable = spread <= POWER_SPREAD && error <= MODULUS_AGREEMENT && factors_ok;
+        let product_ok = mono.iter().all(|c| c.is_finite()) && factors_ok;
         let values = if product_ok {
             eig_sorted(&mono)
         } else {
@@ -253,7 +265,9 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         };
         let modulus_note = format!(
             "largest multiplier by power iteration over {POWER_PERIODS} periods (per-period spread {spread:.1e}; \
-             estimated error {error:.1e} in its logarithm, from Jacobians with a doubled step){}",
+             estimated error {error:.1e} in its logarithm: {:.1e} from Jacobians with a doubled step, {sensitivity:.1e} \
+             from Jacobians perturbed by {JACOBIAN_ERROR:.0e}){}",
+            deviation / 15.0,
             if product_ok {
                 ""
             } else {
@@ -264,7 +278,16 @@ impl<const N: usize, D: Dynamics<N>> SampledLoop<'_, N, D> {
         let note = if reliable {
             format!("{orbit_note}; {modulus_note}")
         } else {
-            format!("{orbit_note}; {modulus_note}: not converged or not confirmed, so no verdict")
+            let why = if factors_ok {
+                "not converged or not confirmed".to_string()
+            } else {
+                format!(
+                    "Jacobian errors of {JACOBIAN_ERROR:.0e} amplified by the transient growth can move it by up to \
+                     {:.1e} (more than {MAX_PRODUCT_ERROR:.0e})",
+                    m as f64 * JACOBIAN_ERROR * growth
+                )
+            };
+            format!("{orbit_note}; {modulus_note}: {why}, so no verdict")
         };
         Multipliers {
             rate_hz: 1.0 / dt,
@@ -313,6 +336,24 @@ pub(super) fn augmented(lin: &[SampleLinearisation], n2: usize, d: usize) -> Vec
             }
             j
         })
+        .collect()
+}
+
+/// The factors with every entry multiplied by `1 + size r`, `r` in `[-1, 1]` from a seeded SplitMix64 stream: what
+/// Jacobian errors of relative size `size` could do to a quantity computed from them.
+pub(super) fn perturbed(factors: &[DMatrix<f64>], size: f64, seed: u64) -> Vec<DMatrix<f64>> {
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    factors
+        .iter()
+        .map(|j| j.map(|x| x * (1.0 + size * uniform())))
         .collect()
 }
 
