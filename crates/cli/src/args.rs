@@ -150,7 +150,8 @@ pub struct Overrides {
     /// Horizon (s).
     #[arg(long, allow_hyphen_values = true)]
     pub t_end: Option<f64>,
-    /// Integrator: dopri5 (adaptive) or rk4 (fixed step).
+    /// Integrator: dopri5 (adaptive), bdf (adaptive implicit, for stiff loops under continuous control) or rk4
+    /// (fixed step).
     #[arg(long)]
     pub integrator: Option<String>,
     /// Dormand-Prince relative tolerance.

@@ -390,11 +390,16 @@ impl Scenario {
                 atol: s.atol,
                 h_max: s.h_max.unwrap_or(f64::INFINITY),
             },
+            "bdf" => Integrator::Bdf {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
             "rk4" => Integrator::Rk4 { dt: s.dt },
             other => {
                 return Err(invalid(
                     "simulation.integrator",
-                    format!("unknown integrator `{other}`; expected `dopri5` or `rk4`"),
+                    format!("unknown integrator `{other}`; expected `dopri5`, `bdf` or `rk4`"),
                 ))
             }
         };

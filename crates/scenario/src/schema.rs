@@ -425,13 +425,14 @@ impl ModelErrorSection {
 pub struct SimulationSection {
     /// Horizon (s).
     pub t_end: f64,
-    /// `"dopri5"` (adaptive, default) or `"rk4"` (fixed step).
+    /// `"dopri5"` (adaptive, default), `"bdf"` (adaptive implicit NDF for stiff loops under continuous control)
+    /// or `"rk4"` (fixed step).
     pub integrator: String,
-    /// Dormand-Prince relative tolerance.
+    /// Relative tolerance of the adaptive integrators.
     pub rtol: f64,
-    /// Dormand-Prince absolute tolerance.
+    /// Absolute tolerance of the adaptive integrators.
     pub atol: f64,
-    /// Largest Dormand-Prince step (s); default unlimited.
+    /// Largest step of the adaptive integrators (s); default unlimited.
     pub h_max: Option<f64>,
     /// RK4 step (s).
     pub dt: f64,

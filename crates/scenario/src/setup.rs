@@ -385,6 +385,13 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
                     format!("dopri5 (rtol {rtol:e}, atol {atol:e})")
                 }
             }
+            Integrator::Bdf { rtol, atol, h_max } => {
+                if h_max.is_finite() {
+                    format!("bdf (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
+                } else {
+                    format!("bdf (rtol {rtol:e}, atol {atol:e})")
+                }
+            }
             Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
         },
         control: match s.cfg.timing {

@@ -47,6 +47,45 @@ fn every_controller_default_run_matches_the_tight_solution() {
     }
 }
 
+/// The implicit NDF integrator (`integrator = "bdf"`) on the thesis circle at 1x and 4x the thesis gains: within
+/// 1e-6 rad of the tight solution at every recorded sample, and at 4x, where the explicit method's step is held at
+/// its stability limit, with far fewer right-hand-side evaluations than Dormand-Prince at its default tolerances.
+#[test]
+fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains() {
+    for scale in [1.0, 4.0] {
+        let mut sc = Scenario::thesis();
+        sc.controller.scale_gains(scale);
+        let dopri = sc.build().unwrap().run().unwrap();
+        let mut exact = sc.clone();
+        exact.simulation.reference_table = false;
+        exact.simulation.rtol = 1e-10;
+        exact.simulation.atol = 1e-12;
+        let reference = exact.build().unwrap().run().unwrap();
+        sc.simulation.integrator = "bdf".into();
+        sc.simulation.rtol = 3e-7;
+        sc.simulation.atol = 3e-9;
+        let bdf = sc.build().unwrap().run().unwrap();
+        let dev = max_dev(&bdf.trajectory, &reference.trajectory);
+        assert!(dev < DEFAULT_ACCURACY, "gains x{scale}: {dev:e} rad");
+        // The torque peak is found on the implicit method's interpolant as on Dormand-Prince's.
+        for (a, b) in bdf
+            .trajectory
+            .tau_peak
+            .iter()
+            .zip(&reference.trajectory.tau_peak)
+        {
+            assert!((a - b).abs() < 1e-3 * b.abs().max(1.0), "peak {a} vs {b}");
+        }
+        let (nb, nd) = (bdf.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
+        if scale == 4.0 {
+            assert!(
+                4 * nb < nd,
+                "gains x4: {nb} evaluations against Dormand-Prince's {nd}"
+            );
+        }
+    }
+}
+
 #[test]
 fn thesis_metrics_show_a_band_not_convergence() {
     let out = Scenario::thesis().build().unwrap().run().unwrap();

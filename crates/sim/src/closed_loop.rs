@@ -6,6 +6,7 @@
 //! Every accepted step is checked: a non-finite state or one beyond the blow-up limit stops the run with
 //! [`SimError::Diverged`].
 
+use crate::bdf::{Bdf, BdfOptions};
 use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
 use crate::trajectory::Trajectory;
 use crate::watch::Watch;
@@ -67,6 +68,30 @@ impl<const N: usize> OdeState for ArmState<N> {
     fn max_abs(&self) -> f64 {
         self.q.amax().max(self.v.amax())
     }
+
+    #[inline]
+    fn dim(&self) -> usize {
+        2 * N
+    }
+
+    /// `q` then `q'`.
+    #[inline]
+    fn get(&self, i: usize) -> f64 {
+        if i < N {
+            self.q[i]
+        } else {
+            self.v[i - N]
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, x: f64) {
+        if i < N {
+            self.q[i] = x;
+        } else {
+            self.v[i - N] = x;
+        }
+    }
 }
 
 /// The integration method.
@@ -79,6 +104,16 @@ pub enum Integrator {
     },
     /// Adaptive Dormand-Prince 5(4) with dense output.
     Dopri5 {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// Largest step (s).
+        h_max: f64,
+    },
+    /// Variable-order implicit NDF (orders 1-4, [`crate::bdf`]) with dense output, for stiff closed loops under
+    /// continuous control (under sampled control every sample restarts it at order 1).
+    Bdf {
         /// Relative tolerance.
         rtol: f64,
         /// Absolute tolerance.
@@ -186,7 +221,7 @@ impl SimConfig {
                     return bad("simulation.dt", "more than 1e9 steps".into());
                 }
             }
-            Integrator::Dopri5 { rtol, atol, h_max } => {
+            Integrator::Dopri5 { rtol, atol, h_max } | Integrator::Bdf { rtol, atol, h_max } => {
                 if !(rtol > 0.0 && rtol < 1.0) {
                     return bad("simulation.rtol", format!("must be in (0, 1), got {rtol}"));
                 }
@@ -489,6 +524,12 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
     }
 }
 
+/// The adaptive integrator of a run.
+enum Adaptive {
+    Dopri5(Dopri5),
+    Bdf(Bdf),
+}
+
 /// The right-hand side handed to the integrators.
 struct Rhs<'s, L, W, const N: usize> {
     sys: &'s L,
@@ -763,13 +804,21 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         looks: 0,
     };
     let mut stats = SimStats::default();
-    let mut dopri = match cfg.integrator {
-        Integrator::Dopri5 { rtol, atol, h_max } => Some(Dopri5::new(Dopri5Options {
+    let mut adaptive = match cfg.integrator {
+        Integrator::Dopri5 { rtol, atol, h_max } => {
+            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+                rtol,
+                atol,
+                h_max,
+                ..Dopri5Options::default()
+            })))
+        }
+        Integrator::Bdf { rtol, atol, h_max } => Some(Adaptive::Bdf(Bdf::new(BdfOptions {
             rtol,
             atol,
             h_max,
-            ..Dopri5Options::default()
-        })),
+            ..BdfOptions::default()
+        }))),
         Integrator::Rk4 { .. } => None,
     };
     let period = match cfg.timing {
@@ -797,27 +846,38 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         let held = rhs.held;
         let x_start = x;
         rec.record_until(t0, true, held, |_| x_start)?;
-        match (&mut dopri, cfg.integrator) {
+        match (&mut adaptive, cfg.integrator) {
             (Some(ode), _) => {
                 let limit = cfg.blowup_limit;
+                // Dormand-Prince's last stage is the step's end point (FSAL), so the right-hand side's last torque is
+                // the end torque; the implicit method's last evaluation is a Newton iterate, not the end point.
+                let fsal = matches!(ode, Adaptive::Dopri5(_));
                 let mut step_start = (
                     t0,
                     held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
                 );
                 torques.see(&step_start.1);
-                x = ode.integrate(&mut rhs, t0, x, t1, |step: &DenseStep<L::X>| {
+                let on_step = |step: &DenseStep<L::X>| {
                     let t_end = step.t_end();
                     check_state(t_end, &step.eval(t_end), L::arm, limit)?;
                     if held.is_none() {
-                        let tau_end = last_tau.get();
                         let ws = &mut rec.ws;
+                        let tau_end = if fsal {
+                            last_tau.get()
+                        } else {
+                            sys.continuous_torque(ws, t_end, &step.eval(t_end))
+                        };
                         torques.step(step_start.0, t_end, &step_start.1, &tau_end, |t| {
                             sys.continuous_torque(ws, t, &step.eval(t))
                         });
                         step_start = (t_end, tau_end);
                     }
                     rec.record_until(t_end, false, held, |t| step.eval(t))
-                })?;
+                };
+                x = match ode {
+                    Adaptive::Dopri5(o) => o.integrate(&mut rhs, t0, x, t1, on_step)?,
+                    Adaptive::Bdf(o) => o.integrate(&mut rhs, t0, x, t1, on_step)?,
+                };
             }
             (None, Integrator::Rk4 { dt }) => {
                 let mut t = t0;
@@ -856,8 +916,8 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                     }
                 }
             }
-            (None, Integrator::Dopri5 { .. }) => {
-                unreachable!("a Dormand-Prince run always has its integrator")
+            (None, Integrator::Dopri5 { .. } | Integrator::Bdf { .. }) => {
+                unreachable!("an adaptive run always has its integrator")
             }
         }
     }
@@ -869,8 +929,10 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     };
     let x_end = x;
     rec.record_until(cfg.t_end, true, held_end, |_| x_end)?;
-    if let Some(ode) = &dopri {
-        stats.ode = ode.stats;
+    match &adaptive {
+        Some(Adaptive::Dopri5(o)) => stats.ode = o.stats,
+        Some(Adaptive::Bdf(o)) => stats.ode = o.stats,
+        None => {}
     }
     stats.samples = rec.out.len();
     if let Some(u) = held_end {

@@ -476,6 +476,30 @@ impl<const N: usize> OdeState for ExtState<N> {
             .max(self.th.amax())
             .max(self.om.amax())
     }
+
+    #[inline]
+    fn dim(&self) -> usize {
+        5 * N
+    }
+
+    /// `q`, `q'`, `z`, `theta`, `omega`, `N` components each.
+    #[inline]
+    fn get(&self, i: usize) -> f64 {
+        let part = [&self.q, &self.v, &self.z, &self.th, &self.om][i / N];
+        part[i % N]
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, x: f64) {
+        let part = match i / N {
+            0 => &mut self.q,
+            1 => &mut self.v,
+            2 => &mut self.z,
+            3 => &mut self.th,
+            _ => &mut self.om,
+        };
+        part[i % N] = x;
+    }
 }
 
 /// The loop with effects.

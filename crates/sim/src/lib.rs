@@ -13,6 +13,7 @@
 // several arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+pub mod bdf;
 pub mod closed_loop;
 pub mod effects;
 pub mod format;

@@ -16,6 +16,12 @@ pub trait OdeState: Copy {
     fn is_finite(&self) -> bool;
     /// Largest absolute component.
     fn max_abs(&self) -> f64;
+    /// Number of components (the implicit integrator's Jacobian is `dim x dim`).
+    fn dim(&self) -> usize;
+    /// Component `i < dim`.
+    fn get(&self, i: usize) -> f64;
+    /// Sets component `i < dim`.
+    fn set(&mut self, i: usize, x: f64);
 }
 
 /// The right-hand side `f(t, y)`; `&mut self` so that it can own scratch space.
@@ -126,6 +132,12 @@ pub struct DenseStep<S> {
 }
 
 impl<S: OdeState> DenseStep<S> {
+    /// A step `[t, t + h]` whose interpolant at `th = (s - t) / h` is
+    /// `r1 + th (r2 + (1 - th) (r3 + th (r4 + (1 - th) r5)))` (any polynomial of degree 4 has this form).
+    pub(crate) fn from_parts(t: f64, h: f64, rcont: [S; 5]) -> Self {
+        Self { t, h, rcont }
+    }
+
     /// End of the step.
     pub fn t_end(&self) -> f64 {
         self.t + self.h
@@ -153,6 +165,41 @@ pub struct OdeStats {
     pub rejected: usize,
     /// Evaluations of the right-hand side.
     pub rhs_evals: usize,
+}
+
+/// The first step size (Hairer's heuristic): a step whose explicit Euler error estimate is about 1 % of the
+/// tolerance, for a method whose local error grows like `h^error_order`; at most `span` and `h_max`. One extra
+/// evaluation of `sys`, counted in `stats`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn initial_step<S: OdeState, F: OdeSystem<S>>(
+    sys: &mut F,
+    t: f64,
+    y: &S,
+    f0: &S,
+    span: f64,
+    (rtol, atol, h_max): (f64, f64, f64),
+    error_order: u32,
+    stats: &mut OdeStats,
+) -> f64 {
+    let d0 = S::error_norm(y, y, y, rtol, atol);
+    let d1 = S::error_norm(f0, y, y, rtol, atol);
+    let h0 = if d0 < 1e-10 || d1 < 1e-10 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
+    let h0 = h0.min(span).min(h_max);
+    let y1 = y.add_scaled(h0, f0);
+    let f1 = sys.derivative(t + h0, &y1);
+    stats.rhs_evals += 1;
+    let d2 = S::error_norm(&f1.add_scaled(-1.0, f0), y, y, rtol, atol) / h0;
+    let dm = d1.max(d2);
+    let h1 = if dm <= 1e-15 || !dm.is_finite() {
+        (h0 * 1e-3).max(1e-6)
+    } else {
+        (0.01 / dm).powf(1.0 / error_order as f64)
+    };
+    (100.0 * h0).min(h1).min(h_max).min(span)
 }
 
 /// Adaptive Dormand-Prince 5(4) integrator (Hairer, Norsett and Wanner, `DOPRI5`).
@@ -226,36 +273,6 @@ impl Dopri5 {
         &self.opts
     }
 
-    fn initial_step<S: OdeState, F: OdeSystem<S>>(
-        &mut self,
-        sys: &mut F,
-        t: f64,
-        y: &S,
-        f0: &S,
-        span: f64,
-    ) -> f64 {
-        let (rtol, atol) = (self.opts.rtol, self.opts.atol);
-        let d0 = S::error_norm(y, y, y, rtol, atol);
-        let d1 = S::error_norm(f0, y, y, rtol, atol);
-        let h0 = if d0 < 1e-10 || d1 < 1e-10 {
-            1e-6
-        } else {
-            0.01 * d0 / d1
-        };
-        let h0 = h0.min(span).min(self.opts.h_max);
-        let y1 = y.add_scaled(h0, f0);
-        let f1 = sys.derivative(t + h0, &y1);
-        self.stats.rhs_evals += 1;
-        let d2 = S::error_norm(&f1.add_scaled(-1.0, f0), y, y, rtol, atol) / h0;
-        let dm = d1.max(d2);
-        let h1 = if dm <= 1e-15 || !dm.is_finite() {
-            (h0 * 1e-3).max(1e-6)
-        } else {
-            (0.01 / dm).powf(0.2)
-        };
-        (100.0 * h0).min(h1).min(self.opts.h_max).min(span)
-    }
-
     /// Integrates from `(t0, y0)` to `t1 > t0`, calling `on_step` after every accepted step, and returns `y(t1)`.
     ///
     /// The derivative is evaluated afresh at `t0` (call this once per segment of a piecewise-defined right-hand
@@ -285,7 +302,16 @@ impl Dopri5 {
         let span = t1 - t0;
         let mut h = match self.h {
             Some(h) => h.min(self.opts.h_max),
-            None => self.initial_step(sys, t, &y, &k1, span),
+            None => initial_step(
+                sys,
+                t,
+                &y,
+                &k1,
+                span,
+                (rtol, atol, self.opts.h_max),
+                5,
+                &mut self.stats,
+            ),
         };
         let mut last_rejected = false;
         let mut steps = 0usize;

@@ -1,0 +1,612 @@
+//! A stiff integrator: variable-order numerical differentiation formulas (NDF, orders 1 to [`MAX_ORDER`]) with a
+//! quasi-constant step size, in the backward-difference form of Shampine and Reichelt (the MATLAB ODE suite's
+//! `ode15s` family), for closed loops whose fast mode (about `Kd / M`) holds an explicit method's step at its
+//! stability limit.
+//!
+//! One step of order `k` from `t_n` with step `h` solves for `y = y_(n+1)`
+//!
+//! `sum_(j=1..k) gamma_j nabla^j y - kappa_k gamma_k (y - y_pred) = h f(t_(n+1), y)`, `gamma_j = sum_(i<=j) 1/i`,
+//!
+//! by a simplified Newton iteration on the correction `d = y - y_pred` (predictor `y_pred = sum_(j=0..k) D_j`,
+//! the backward differences `D_j` of the past solution on the current step size) with the matrix
+//! `I - h / alpha_k J`, `alpha_k = (1 - kappa_k) gamma_k`, where the Jacobian `J` of the right-hand side is formed
+//! by forward differences and reused across steps until Newton's method stalls. The local error is estimated as
+//! `(kappa_k gamma_k + 1 / (k + 1)) d`; the order moves by at most one after `k + 1` steps of one size, to the
+//! order whose estimated error allows the largest next step. A change of step size re-interpolates the
+//! differences on the new grid (`D <- (R U)^T D`).
+//!
+//! Every accepted step is reported as a [`DenseStep`]: the interpolating polynomial of degree `k <= 4` through the
+//! step's past points, written exactly in the Dormand-Prince interpolant's basis (so the recorder, the torque
+//! peaks and the saturation timer treat both integrators alike). Nothing allocates after the first call: the
+//! Jacobian and its factorisation live in buffers kept between calls.
+
+use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
+
+/// The highest order used (degree of the interpolant; at most 4 so that it is exact in the dense-output basis).
+pub const MAX_ORDER: usize = 4;
+/// Newton iterations per attempt before the Jacobian is refreshed or the step is cut.
+const NEWTON_MAXITER: usize = 4;
+/// Step-size change limits per step.
+const MIN_FACTOR: f64 = 0.2;
+const MAX_FACTOR: f64 = 10.0;
+/// The NDF coefficients `kappa_k` (Shampine and Reichelt; order 0 unused).
+const KAPPA: [f64; MAX_ORDER + 2] = [0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0];
+
+/// `gamma_k = sum_(i <= k) 1 / i`.
+fn gamma(k: usize) -> f64 {
+    (1..=k).map(|i| 1.0 / i as f64).sum()
+}
+
+/// `alpha_k = (1 - kappa_k) gamma_k`.
+fn alpha(k: usize) -> f64 {
+    (1.0 - KAPPA[k]) * gamma(k)
+}
+
+/// The error constant `kappa_k gamma_k + 1 / (k + 1)`.
+fn error_const(k: usize) -> f64 {
+    KAPPA[k] * gamma(k) + 1.0 / (k as f64 + 1.0)
+}
+
+/// Tolerances and limits of [`Bdf`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BdfOptions {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// Largest step (s); `f64::INFINITY` for none.
+    pub h_max: f64,
+    /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
+    pub h_min: f64,
+    /// Largest number of attempted steps in one [`Bdf::integrate`] call.
+    pub max_steps: usize,
+}
+
+impl Default for BdfOptions {
+    /// The engine's tolerances, no largest step, a smallest step of 1e-12 s and at most 10 million steps.
+    fn default() -> Self {
+        Self {
+            rtol: crate::closed_loop::DEFAULT_RTOL,
+            atol: crate::closed_loop::DEFAULT_ATOL,
+            h_max: f64::INFINITY,
+            h_min: 1e-12,
+            max_steps: 10_000_000,
+        }
+    }
+}
+
+/// The variable-order NDF integrator (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct Bdf {
+    opts: BdfOptions,
+    /// The Jacobian `J` (row-major, `n x n`).
+    jac: Vec<f64>,
+    /// The LU factors of `I - c J` (row-major) and the row permutation.
+    lu: Vec<f64>,
+    perm: Vec<usize>,
+    /// Counters since creation.
+    pub stats: OdeStats,
+    /// Jacobian evaluations since creation.
+    pub jacobians: usize,
+    /// Factorisations since creation.
+    pub factorisations: usize,
+}
+
+/// `(R U)` for a step-size change by `factor` at order `k` (only the leading `(k + 1) x (k + 1)` block is used).
+fn rescale_matrix(k: usize, factor: f64) -> [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] {
+    // R(f)[i][j] = prod_(m=1..i) (m - 1 - f j) / m for i >= 1, R[0][j] = 1; U = R(1).
+    let r = |f: f64| {
+        let mut m = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
+        for j in 0..=k {
+            m[0][j] = 1.0;
+            for i in 1..=k {
+                m[i][j] = m[i - 1][j] * ((i as f64 - 1.0 - f * j as f64) / i as f64);
+            }
+        }
+        m
+    };
+    let (rf, u) = (r(factor), r(1.0));
+    let mut ru = [[0.0; MAX_ORDER + 1]; MAX_ORDER + 1];
+    for (i, row) in ru.iter_mut().enumerate().take(k + 1) {
+        for (j, x) in row.iter_mut().enumerate().take(k + 1) {
+            *x = (0..=k).map(|m| rf[i][m] * u[m][j]).sum();
+        }
+    }
+    ru
+}
+
+/// Re-expresses the differences `d[0..=k]` on a step size `factor` times the current one.
+fn rescale<S: OdeState>(d: &mut [S; MAX_ORDER + 3], k: usize, factor: f64) {
+    if factor == 1.0 {
+        return;
+    }
+    let ru = rescale_matrix(k, factor);
+    let old = *d;
+    for (i, di) in d.iter_mut().enumerate().take(k + 1).skip(1) {
+        // D_i <- sum_j RU[j][i] D_j (RU[j][0] = delta_j0, so D_0 stays).
+        let mut acc = old[0].scale(ru[0][i]);
+        for (j, dj) in old.iter().enumerate().take(k + 1).skip(1) {
+            acc = acc.add_scaled(ru[j][i], dj);
+        }
+        *di = acc;
+    }
+}
+
+impl Bdf {
+    /// A new integrator; the first step size is chosen automatically.
+    pub fn new(opts: BdfOptions) -> Self {
+        Self {
+            opts,
+            jac: Vec::new(),
+            lu: Vec::new(),
+            perm: Vec::new(),
+            stats: OdeStats::default(),
+            jacobians: 0,
+            factorisations: 0,
+        }
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &BdfOptions {
+        &self.opts
+    }
+
+    /// `J = df/dy` at `(t, y)` by forward differences (`f0 = f(t, y)`), `n` evaluations.
+    fn jacobian<S: OdeState, F: OdeSystem<S>>(&mut self, sys: &mut F, t: f64, y: &S, f0: &S) {
+        let n = y.dim();
+        for j in 0..n {
+            let yj = y.get(j);
+            let delta = f64::EPSILON.sqrt() * yj.abs().max(1.0);
+            let mut yp = *y;
+            yp.set(j, yj + delta);
+            let delta = yp.get(j) - yj;
+            let fp = sys.derivative(t, &yp);
+            for i in 0..n {
+                self.jac[i * n + j] = (fp.get(i) - f0.get(i)) / delta;
+            }
+        }
+        self.stats.rhs_evals += n;
+        self.jacobians += 1;
+    }
+
+    /// Factors `I - c J` with partial pivoting; `false` when it is singular.
+    fn factor(&mut self, n: usize, c: f64) -> bool {
+        self.factorisations += 1;
+        let a = &mut self.lu;
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = if i == j { 1.0 } else { 0.0 } - c * self.jac[i * n + j];
+            }
+            self.perm[i] = i;
+        }
+        for col in 0..n {
+            let p = (col..n)
+                .max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs()))
+                .unwrap_or(col);
+            if !(a[p * n + col].abs() > 0.0) || !a[p * n + col].is_finite() {
+                return false;
+            }
+            if p != col {
+                for j in 0..n {
+                    a.swap(p * n + j, col * n + j);
+                }
+                self.perm.swap(p, col);
+            }
+            let pivot = a[col * n + col];
+            for r in col + 1..n {
+                let l = a[r * n + col] / pivot;
+                a[r * n + col] = l;
+                for j in col + 1..n {
+                    a[r * n + j] -= l * a[col * n + j];
+                }
+            }
+        }
+        true
+    }
+
+    /// Solves `(I - c J) x = b` with the factors.
+    fn solve<S: OdeState>(&self, b: &S) -> S {
+        let n = b.dim();
+        let a = &self.lu;
+        let mut x = *b;
+        // Forward substitution with the permutation, then backward.
+        let mut z = [0.0f64; 64];
+        let big = n > z.len();
+        if big {
+            return self.solve_slow(b);
+        }
+        for i in 0..n {
+            let mut s = b.get(self.perm[i]);
+            for j in 0..i {
+                s -= a[i * n + j] * z[j];
+            }
+            z[i] = s;
+        }
+        for i in (0..n).rev() {
+            let mut s = z[i];
+            for j in i + 1..n {
+                s -= a[i * n + j] * z[j];
+            }
+            z[i] = s / a[i * n + i];
+        }
+        for (i, zi) in z.iter().enumerate().take(n) {
+            x.set(i, *zi);
+        }
+        x
+    }
+
+    /// [`Self::solve`] for states of more than 64 components, in place in the state itself.
+    fn solve_slow<S: OdeState>(&self, b: &S) -> S {
+        let n = b.dim();
+        let a = &self.lu;
+        let mut x = *b;
+        for i in 0..n {
+            x.set(i, b.get(self.perm[i]));
+        }
+        for i in 0..n {
+            let mut s = x.get(i);
+            for j in 0..i {
+                s -= a[i * n + j] * x.get(j);
+            }
+            x.set(i, s);
+        }
+        for i in (0..n).rev() {
+            let mut s = x.get(i);
+            for j in i + 1..n {
+                s -= a[i * n + j] * x.get(j);
+            }
+            x.set(i, s / a[i * n + i]);
+        }
+        x
+    }
+
+    /// Integrates from `(t0, y0)` to `t1 > t0`, calling `on_step` after every accepted step, and returns `y(t1)`.
+    /// Each call starts at order 1 from the derivative at `t0` (the method is meant for one long segment:
+    /// continuous control); the step size carries over from the first step's automatic choice only.
+    ///
+    /// # Errors
+    /// [`OdeError`] when the step size underflows or the step limit is hit; any error of `on_step` stops the
+    /// integration and is returned.
+    pub fn integrate<S, F, E>(
+        &mut self,
+        sys: &mut F,
+        t0: f64,
+        y0: S,
+        t1: f64,
+        mut on_step: impl FnMut(&DenseStep<S>) -> Result<(), E>,
+    ) -> Result<S, E>
+    where
+        S: OdeState,
+        F: OdeSystem<S>,
+        E: From<OdeError>,
+    {
+        let (rtol, atol) = (self.opts.rtol, self.opts.atol);
+        let n = y0.dim();
+        if self.jac.len() != n * n {
+            self.jac = vec![0.0; n * n];
+            self.lu = vec![0.0; n * n];
+            self.perm = vec![0; n];
+        }
+        let newton_tol = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
+        let mut t = t0;
+        let f0 = sys.derivative(t, &y0);
+        self.stats.rhs_evals += 1;
+        let span = t1 - t0;
+        let mut h = initial_step(
+            sys,
+            t,
+            &y0,
+            &f0,
+            span,
+            (rtol, atol, self.opts.h_max),
+            2,
+            &mut self.stats,
+        );
+        self.jacobian(sys, t, &y0, &f0);
+        let mut jac_current = true;
+        let mut d = [y0.scale(0.0); MAX_ORDER + 3];
+        d[0] = y0;
+        d[1] = f0.scale(h);
+        let mut k = 1usize;
+        let mut n_equal = 0usize;
+        let mut lu_for = f64::NAN;
+        let mut steps = 0usize;
+        while t < t1 {
+            steps += 1;
+            if steps > self.opts.max_steps {
+                return Err(OdeError::TooManySteps {
+                    t,
+                    max_steps: self.opts.max_steps,
+                }
+                .into());
+            }
+            // Land exactly on t1 (stretch the last step by up to 1 %).
+            let remaining = t1 - t;
+            let mut h_try = h.min(self.opts.h_max);
+            if h_try >= remaining * 0.99 {
+                h_try = remaining;
+            }
+            if h_try != h {
+                rescale(&mut d, k, h_try / h);
+                h = h_try;
+                n_equal = 0;
+            }
+            let last = h == remaining;
+            let t_new = if last { t1 } else { t + h };
+            let c = h / alpha(k);
+            if c != lu_for {
+                if !self.factor(n, c) {
+                    return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                }
+                lu_for = c;
+            }
+            // Predictor and the history term psi.
+            let mut y_pred = d[0];
+            for dj in d.iter().take(k + 1).skip(1) {
+                y_pred = y_pred.add_scaled(1.0, dj);
+            }
+            let mut psi = d[1].scale(gamma(1) / alpha(k));
+            for (j, dj) in d.iter().enumerate().take(k + 1).skip(2) {
+                psi = psi.add_scaled(gamma(j) / alpha(k), dj);
+            }
+            // Simplified Newton on the correction.
+            let mut y = y_pred;
+            let mut corr = y_pred.scale(0.0);
+            let mut converged = false;
+            let mut iters = 0;
+            let mut old_norm = f64::NAN;
+            for it in 0..NEWTON_MAXITER {
+                iters = it + 1;
+                let fy = sys.derivative(t_new, &y);
+                self.stats.rhs_evals += 1;
+                if !fy.is_finite() {
+                    break;
+                }
+                let b = fy.scale(c).add_scaled(-1.0, &psi).add_scaled(-1.0, &corr);
+                let dy = self.solve(&b);
+                let norm = S::error_norm(&dy, &y_pred, &y_pred, rtol, atol);
+                let rate = norm / old_norm;
+                if old_norm.is_finite()
+                    && (rate >= 1.0
+                        || rate.powi((NEWTON_MAXITER - it) as i32) / (1.0 - rate) * norm
+                            > newton_tol)
+                {
+                    break;
+                }
+                y = y.add_scaled(1.0, &dy);
+                corr = corr.add_scaled(1.0, &dy);
+                if norm == 0.0 || (old_norm.is_finite() && rate / (1.0 - rate) * norm < newton_tol)
+                {
+                    converged = true;
+                    break;
+                }
+                old_norm = norm;
+            }
+            if !converged || !y.is_finite() {
+                if !jac_current {
+                    let fp = sys.derivative(t_new, &y_pred);
+                    self.stats.rhs_evals += 1;
+                    self.jacobian(sys, t_new, &y_pred, &fp);
+                    jac_current = true;
+                    lu_for = f64::NAN;
+                } else {
+                    self.stats.rejected += 1;
+                    rescale(&mut d, k, 0.5);
+                    h *= 0.5;
+                    n_equal = 0;
+                    if h < self.opts.h_min {
+                        return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                    }
+                }
+                continue;
+            }
+            let safety =
+                0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
+            let err_norm = S::error_norm(&corr.scale(error_const(k)), &y, &y, rtol, atol);
+            if err_norm > 1.0 {
+                self.stats.rejected += 1;
+                let factor = (safety * err_norm.powf(-1.0 / (k as f64 + 1.0))).max(MIN_FACTOR);
+                rescale(&mut d, k, factor);
+                h *= factor;
+                n_equal = 0;
+                if h < self.opts.h_min {
+                    return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                }
+                continue;
+            }
+            // Accept: update the differences.
+            self.stats.accepted += 1;
+            n_equal += 1;
+            d[k + 2] = corr.add_scaled(-1.0, &d[k + 1]);
+            d[k + 1] = corr;
+            for i in (0..=k).rev() {
+                d[i] = d[i].add_scaled(1.0, &d[i + 1]);
+            }
+            jac_current = false;
+            on_step(&dense(&d, k, t, t_new))?;
+            t = t_new;
+            if n_equal < k + 1 {
+                continue;
+            }
+            // Order and step for what follows.
+            let norm = |x: &S| S::error_norm(x, &y, &y, rtol, atol);
+            let e_down = if k > 1 {
+                norm(&d[k].scale(error_const(k - 1)))
+            } else {
+                f64::INFINITY
+            };
+            let e_up = if k < MAX_ORDER {
+                norm(&d[k + 2].scale(error_const(k + 1)))
+            } else {
+                f64::INFINITY
+            };
+            let f_of = |e: f64, p: usize| {
+                if e == 0.0 {
+                    MAX_FACTOR
+                } else {
+                    e.powf(-1.0 / (p as f64 + 1.0))
+                }
+            };
+            let candidates = [
+                (
+                    f_of(e_down, k.saturating_sub(1).max(1)),
+                    k.saturating_sub(1).max(1),
+                ),
+                (f_of(err_norm, k), k),
+                (f_of(e_up, k + 1), (k + 1).min(MAX_ORDER)),
+            ];
+            let (best, order) =
+                candidates
+                    .into_iter()
+                    .fold((f64::NEG_INFINITY, k), |a, b| if b.0 > a.0 { b } else { a });
+            k = order;
+            let factor = (safety * best).min(MAX_FACTOR);
+            let factor = factor.min(self.opts.h_max / h);
+            rescale(&mut d, k, factor);
+            h *= factor;
+            n_equal = 0;
+        }
+        Ok(d[0])
+    }
+}
+
+/// The step `[t_old, t_new]`'s interpolant `y(s) = D_0 + sum_(j=1..k) D_j prod_(m<j) (s - t_new + m h) / ((m + 1) h)`
+/// (degree `k <= 4`), written exactly in the Dormand-Prince dense-output basis by its values at five points.
+fn dense<S: OdeState>(d: &[S; MAX_ORDER + 3], k: usize, t_old: f64, t_new: f64) -> DenseStep<S> {
+    let h = t_new - t_old;
+    let at = |th: f64| {
+        // s - t_new = (th - 1) h, so each factor is (th - 1 + m) / (m + 1).
+        let mut y = d[0];
+        let mut p = 1.0;
+        for (j, dj) in d.iter().enumerate().take(k + 1).skip(1) {
+            let m = (j - 1) as f64;
+            p *= (th - 1.0 + m) / (m + 1.0);
+            y = y.add_scaled(p, dj);
+        }
+        y
+    };
+    let (p0, p1) = (at(0.0), at(1.0));
+    let r1 = p0;
+    let r2 = p1.add_scaled(-1.0, &p0);
+    // w(th) = (y(th) - r1 - th r2) / (th (1 - th)) = r3 + th r4 + th (1 - th) r5.
+    let w = |th: f64| {
+        at(th)
+            .add_scaled(-1.0, &r1)
+            .add_scaled(-th, &r2)
+            .scale(1.0 / (th * (1.0 - th)))
+    };
+    let (w1, w2, w3) = (w(0.25), w(0.5), w(0.75));
+    let r4 = w3.add_scaled(-1.0, &w1).scale(2.0);
+    let r5 = w2.scale(16.0).add_scaled(-8.0, &w1).add_scaled(-8.0, &w3);
+    let r3 = w2.add_scaled(-0.5, &r4).add_scaled(-0.25, &r5);
+    DenseStep::from_parts(t_old, h, [r1, r2, r3, r4, r5])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 1-D state for the tests.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct S2([f64; 2]);
+
+    impl OdeState for S2 {
+        fn add_scaled(&self, h: f64, k: &Self) -> Self {
+            S2([self.0[0] + h * k.0[0], self.0[1] + h * k.0[1]])
+        }
+        fn scale(&self, s: f64) -> Self {
+            S2([self.0[0] * s, self.0[1] * s])
+        }
+        fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
+            let mut sum = 0.0;
+            for i in 0..2 {
+                let s = atol + rtol * y0.0[i].abs().max(y1.0[i].abs());
+                sum += (err.0[i] / s).powi(2);
+            }
+            (sum / 2.0).sqrt()
+        }
+        fn is_finite(&self) -> bool {
+            self.0.iter().all(|x| x.is_finite())
+        }
+        fn max_abs(&self) -> f64 {
+            self.0[0].abs().max(self.0[1].abs())
+        }
+        fn dim(&self) -> usize {
+            2
+        }
+        fn get(&self, i: usize) -> f64 {
+            self.0[i]
+        }
+        fn set(&mut self, i: usize, x: f64) {
+            self.0[i] = x;
+        }
+    }
+
+    /// A stiff linear system with a slow forced mode: `y1' = -1000 (y1 - cos t) - sin t` (solution `cos t` once
+    /// the fast transient dies), `y2' = -y2` (`e^-t`).
+    struct Stiff;
+    impl OdeSystem<S2> for Stiff {
+        fn derivative(&mut self, t: f64, y: &S2) -> S2 {
+            S2([-1000.0 * (y.0[0] - t.cos()) - t.sin(), -y.0[1]])
+        }
+    }
+
+    #[test]
+    fn stiff_solution_is_accurate_with_few_steps() {
+        const TOL: f64 = 1e-5;
+        let mut bdf = Bdf::new(BdfOptions {
+            rtol: 1e-7,
+            atol: 1e-9,
+            ..Default::default()
+        });
+        let mut worst = 0.0f64;
+        let y = bdf
+            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |step| {
+                // The interpolant at the step's midpoint and end, against the exact solution.
+                for s in [0.5, 1.0] {
+                    let t = step.t + s * step.h;
+                    let y = step.eval(t);
+                    worst = worst
+                        .max((y.0[0] - t.cos()).abs())
+                        .max((y.0[1] - (-t).exp()).abs());
+                }
+                Ok(())
+            })
+            .unwrap();
+        assert!((y.0[0] - 10f64.cos()).abs() < TOL, "{y:?}");
+        assert!((y.0[1] - (-10f64).exp()).abs() < TOL, "{y:?}");
+        assert!(worst < TOL, "worst interpolated error {worst:e}");
+        // An explicit method needs at least 10 / (3.3 / 1000) = 3000 steps here.
+        assert!(bdf.stats.accepted < 1000, "{:?}", bdf.stats);
+    }
+
+    #[test]
+    fn a_step_size_change_keeps_the_interpolating_polynomial() {
+        // Differences of a cubic on step 1, rescaled to step 0.5, must be those of the same cubic on step 0.5.
+        let p = |s: f64| S2([1.0 + 2.0 * s - 0.5 * s * s + 0.25 * s * s * s, 0.0]);
+        let diffs = |h: f64| {
+            let pts: Vec<S2> = (0..4).map(|i| p(-(i as f64) * h)).collect();
+            let mut d = [S2([0.0; 2]); MAX_ORDER + 3];
+            let mut cur = pts.clone();
+            for (j, dj) in d.iter_mut().enumerate().take(4) {
+                *dj = cur[0];
+                cur = (0..cur.len().saturating_sub(1))
+                    .map(|i| cur[i].add_scaled(-1.0, &cur[i + 1]))
+                    .collect();
+                let _ = j;
+            }
+            d
+        };
+        let mut d = diffs(1.0);
+        rescale(&mut d, 3, 0.5);
+        let want = diffs(0.5);
+        for j in 0..4 {
+            assert!(
+                (d[j].0[0] - want[j].0[0]).abs() < 1e-12,
+                "D{j}: {:?} vs {:?}",
+                d[j],
+                want[j]
+            );
+        }
+    }
+}
