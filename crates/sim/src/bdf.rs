@@ -204,47 +204,14 @@ impl Bdf {
         true
     }
 
-    /// Solves `(I - c J) x = b` with the factors.
+    /// Solves `(I - c J) x = b` with the factors (forward substitution with the row permutation, then backward),
+    /// in place in the state.
     fn solve<S: OdeState>(&self, b: &S) -> S {
         let n = b.dim();
         let a = &self.lu;
         let mut x = *b;
-        // Forward substitution with the permutation, then backward.
-        let mut z = [0.0f64; 64];
-        let big = n > z.len();
-        if big {
-            return self.solve_slow(b);
-        }
         for i in 0..n {
             let mut s = b.get(self.perm[i]);
-            for j in 0..i {
-                s -= a[i * n + j] * z[j];
-            }
-            z[i] = s;
-        }
-        for i in (0..n).rev() {
-            let mut s = z[i];
-            for j in i + 1..n {
-                s -= a[i * n + j] * z[j];
-            }
-            z[i] = s / a[i * n + i];
-        }
-        for (i, zi) in z.iter().enumerate().take(n) {
-            x.set(i, *zi);
-        }
-        x
-    }
-
-    /// [`Self::solve`] for states of more than 64 components, in place in the state itself.
-    fn solve_slow<S: OdeState>(&self, b: &S) -> S {
-        let n = b.dim();
-        let a = &self.lu;
-        let mut x = *b;
-        for i in 0..n {
-            x.set(i, b.get(self.perm[i]));
-        }
-        for i in 0..n {
-            let mut s = x.get(i);
             for j in 0..i {
                 s -= a[i * n + j] * x.get(j);
             }
