@@ -227,6 +227,48 @@ impl Bdf {
         x
     }
 
+    /// The simplified Newton iteration for the correction `d = y - y_pred` at `t_new` with the factored
+    /// `I - c J`: `(y, d, iterations)`, or `None` when it diverges or does not converge in [`NEWTON_MAXITER`]
+    /// iterations (the contraction rate predicts the remaining error, Shampine and Reichelt's test).
+    fn newton<S: OdeState, F: OdeSystem<S>>(
+        &mut self,
+        sys: &mut F,
+        t_new: f64,
+        y_pred: &S,
+        psi: &S,
+        c: f64,
+        newton_tol: f64,
+    ) -> Option<(S, S, usize)> {
+        let (rtol, atol) = (self.opts.rtol, self.opts.atol);
+        let mut y = *y_pred;
+        let mut corr = y_pred.scale(0.0);
+        let mut old_norm = f64::NAN;
+        for it in 0..NEWTON_MAXITER {
+            let fy = sys.derivative(t_new, &y);
+            self.stats.rhs_evals += 1;
+            if !fy.is_finite() {
+                return None;
+            }
+            let b = fy.scale(c).add_scaled(-1.0, psi).add_scaled(-1.0, &corr);
+            let dy = self.solve(&b);
+            let norm = S::error_norm(&dy, y_pred, y_pred, rtol, atol);
+            let rate = norm / old_norm;
+            if old_norm.is_finite()
+                && (rate >= 1.0
+                    || rate.powi((NEWTON_MAXITER - it) as i32) / (1.0 - rate) * norm > newton_tol)
+            {
+                return None;
+            }
+            y = y.add_scaled(1.0, &dy);
+            corr = corr.add_scaled(1.0, &dy);
+            if norm == 0.0 || (old_norm.is_finite() && rate / (1.0 - rate) * norm < newton_tol) {
+                return Some((y, corr, it + 1));
+            }
+            old_norm = norm;
+        }
+        None
+    }
+
     /// Integrates from `(t0, y0)` to `t1 > t0`, calling `on_step` after every accepted step, and returns `y(t1)`.
     /// Each call starts at order 1 from the derivative at `t0` (the method is meant for one long segment:
     /// continuous control); the step size carries over from the first step's automatic choice only.
@@ -307,49 +349,9 @@ impl Bdf {
                 }
                 lu_for = c;
             }
-            // Predictor and the history term psi.
-            let mut y_pred = d[0];
-            for dj in d.iter().take(k + 1).skip(1) {
-                y_pred = y_pred.add_scaled(1.0, dj);
-            }
-            let mut psi = d[1].scale(gamma(1) / alpha(k));
-            for (j, dj) in d.iter().enumerate().take(k + 1).skip(2) {
-                psi = psi.add_scaled(gamma(j) / alpha(k), dj);
-            }
-            // Simplified Newton on the correction.
-            let mut y = y_pred;
-            let mut corr = y_pred.scale(0.0);
-            let mut converged = false;
-            let mut iters = 0;
-            let mut old_norm = f64::NAN;
-            for it in 0..NEWTON_MAXITER {
-                iters = it + 1;
-                let fy = sys.derivative(t_new, &y);
-                self.stats.rhs_evals += 1;
-                if !fy.is_finite() {
-                    break;
-                }
-                let b = fy.scale(c).add_scaled(-1.0, &psi).add_scaled(-1.0, &corr);
-                let dy = self.solve(&b);
-                let norm = S::error_norm(&dy, &y_pred, &y_pred, rtol, atol);
-                let rate = norm / old_norm;
-                if old_norm.is_finite()
-                    && (rate >= 1.0
-                        || rate.powi((NEWTON_MAXITER - it) as i32) / (1.0 - rate) * norm
-                            > newton_tol)
-                {
-                    break;
-                }
-                y = y.add_scaled(1.0, &dy);
-                corr = corr.add_scaled(1.0, &dy);
-                if norm == 0.0 || (old_norm.is_finite() && rate / (1.0 - rate) * norm < newton_tol)
-                {
-                    converged = true;
-                    break;
-                }
-                old_norm = norm;
-            }
-            if !converged || !y.is_finite() {
+            let (y_pred, psi) = predict(&d, k);
+            let solved = self.newton(sys, t_new, &y_pred, &psi, c, newton_tol);
+            let Some((y, corr, iters)) = solved.filter(|(y, ..)| y.is_finite()) else {
                 if !jac_current {
                     let fp = sys.derivative(t_new, &y_pred);
                     self.stats.rhs_evals += 1;
@@ -366,7 +368,7 @@ impl Bdf {
                     }
                 }
                 continue;
-            }
+            };
             let safety =
                 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
             let err_norm = S::error_norm(&corr.scale(error_const(k)), &y, &y, rtol, atol);
@@ -396,36 +398,7 @@ impl Bdf {
                 continue;
             }
             // Order and step for what follows.
-            let norm = |x: &S| S::error_norm(x, &y, &y, rtol, atol);
-            let e_down = if k > 1 {
-                norm(&d[k].scale(error_const(k - 1)))
-            } else {
-                f64::INFINITY
-            };
-            let e_up = if k < MAX_ORDER {
-                norm(&d[k + 2].scale(error_const(k + 1)))
-            } else {
-                f64::INFINITY
-            };
-            let f_of = |e: f64, p: usize| {
-                if e == 0.0 {
-                    MAX_FACTOR
-                } else {
-                    e.powf(-1.0 / (p as f64 + 1.0))
-                }
-            };
-            let candidates = [
-                (
-                    f_of(e_down, k.saturating_sub(1).max(1)),
-                    k.saturating_sub(1).max(1),
-                ),
-                (f_of(err_norm, k), k),
-                (f_of(e_up, k + 1), (k + 1).min(MAX_ORDER)),
-            ];
-            let (best, order) =
-                candidates
-                    .into_iter()
-                    .fold((f64::NEG_INFINITY, k), |a, b| if b.0 > a.0 { b } else { a });
+            let (best, order) = next_order(&d, k, err_norm, &y, (rtol, atol));
             k = order;
             let factor = (safety * best).min(MAX_FACTOR);
             let factor = factor.min(self.opts.h_max / h);
@@ -435,6 +408,57 @@ impl Bdf {
         }
         Ok(d[0])
     }
+}
+
+/// The predictor `y_pred = sum_(j=0..k) D_j` and the history term `psi = sum_(j=1..k) gamma_j D_j / alpha_k`.
+fn predict<S: OdeState>(d: &[S; MAX_ORDER + 3], k: usize) -> (S, S) {
+    let mut y_pred = d[0];
+    for dj in d.iter().take(k + 1).skip(1) {
+        y_pred = y_pred.add_scaled(1.0, dj);
+    }
+    let mut psi = d[1].scale(gamma(1) / alpha(k));
+    for (j, dj) in d.iter().enumerate().take(k + 1).skip(2) {
+        psi = psi.add_scaled(gamma(j) / alpha(k), dj);
+    }
+    (y_pred, psi)
+}
+
+/// The order for the next steps (`k - 1`, `k` or `k + 1`, within `1..=MAX_ORDER`) and its step factor before the
+/// safety factor: the one whose estimated error (`err_norm` at `k`; from `D_k` and `D_(k+2)` at the neighbours)
+/// allows the largest step.
+fn next_order<S: OdeState>(
+    d: &[S; MAX_ORDER + 3],
+    k: usize,
+    err_norm: f64,
+    y: &S,
+    (rtol, atol): (f64, f64),
+) -> (f64, usize) {
+    let norm = |x: &S| S::error_norm(x, y, y, rtol, atol);
+    let e_down = if k > 1 {
+        norm(&d[k].scale(error_const(k - 1)))
+    } else {
+        f64::INFINITY
+    };
+    let e_up = if k < MAX_ORDER {
+        norm(&d[k + 2].scale(error_const(k + 1)))
+    } else {
+        f64::INFINITY
+    };
+    let f_of = |e: f64, p: usize| {
+        if e == 0.0 {
+            MAX_FACTOR
+        } else {
+            e.powf(-1.0 / (p as f64 + 1.0))
+        }
+    };
+    let down = k.saturating_sub(1).max(1);
+    [
+        (f_of(e_down, down), down),
+        (f_of(err_norm, k), k),
+        (f_of(e_up, k + 1), (k + 1).min(MAX_ORDER)),
+    ]
+    .into_iter()
+    .fold((f64::NEG_INFINITY, k), |a, b| if b.0 > a.0 { b } else { a })
 }
 
 /// The step `[t_old, t_new]`'s interpolant `y(s) = D_0 + sum_(j=1..k) D_j prod_(m<j) (s - t_new + m h) / ((m + 1) h)`

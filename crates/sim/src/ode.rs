@@ -302,16 +302,10 @@ impl Dopri5 {
         let span = t1 - t0;
         let mut h = match self.h {
             Some(h) => h.min(self.opts.h_max),
-            None => initial_step(
-                sys,
-                t,
-                &y,
-                &k1,
-                span,
-                (rtol, atol, self.opts.h_max),
-                5,
-                &mut self.stats,
-            ),
+            None => {
+                let limits = (rtol, atol, self.opts.h_max);
+                initial_step(sys, t, &y, &k1, span, limits, 5, &mut self.stats)
+            }
         };
         let mut last_rejected = false;
         let mut steps = 0usize;
