@@ -345,7 +345,15 @@ impl Bdf {
             let c = h / alpha(k);
             if c != lu_for {
                 if !self.factor(n, c) {
-                    return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                    // `I - c J` is singular (`c` meets the inverse of an eigenvalue of J): another step size.
+                    self.stats.rejected += 1;
+                    rescale(&mut d, k, 0.5);
+                    h *= 0.5;
+                    n_equal = 0;
+                    if h < self.opts.h_min {
+                        return Err(OdeError::StepSizeUnderflow { t, h }.into());
+                    }
+                    continue;
                 }
                 lu_for = c;
             }
