@@ -16,15 +16,21 @@ fn max_dev(a: &Trajectory, b: &Trajectory) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// `sc` run with the reference evaluated exactly at every stage and Dormand-Prince at rtol 1e-10, atol 1e-12.
+fn tight_run(sc: &Scenario) -> armctl_scenario::RunOutput {
+    let mut exact = sc.clone();
+    exact.simulation.integrator = "dopri5".into();
+    exact.simulation.reference_table = false;
+    exact.simulation.rtol = 1e-10;
+    exact.simulation.atol = 1e-12;
+    exact.build().unwrap().run().unwrap()
+}
+
 #[test]
 fn default_thesis_run_matches_a_tight_exact_solution_to_1e_6_rad() {
     let sc = Scenario::thesis();
     let default = sc.build().unwrap().run().unwrap();
-    let mut exact = sc.clone();
-    exact.simulation.reference_table = false;
-    exact.simulation.rtol = 1e-10;
-    exact.simulation.atol = 1e-12;
-    let reference = exact.build().unwrap().run().unwrap();
+    let reference = tight_run(&sc);
     let dev = max_dev(&default.trajectory, &reference.trajectory);
     assert!(
         dev < DEFAULT_ACCURACY,
@@ -38,10 +44,7 @@ fn every_controller_default_run_matches_the_tight_solution() {
         let mut sc = Scenario::thesis();
         sc.controller.law = law;
         let default = sc.build().unwrap().run().unwrap();
-        sc.simulation.reference_table = false;
-        sc.simulation.rtol = 1e-10;
-        sc.simulation.atol = 1e-12;
-        let reference = sc.build().unwrap().run().unwrap();
+        let reference = tight_run(&sc);
         let dev = max_dev(&default.trajectory, &reference.trajectory);
         assert!(dev < DEFAULT_ACCURACY, "{law}: {dev:e} rad");
     }
@@ -56,11 +59,7 @@ fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains
         let mut sc = Scenario::thesis();
         sc.controller.scale_gains(scale);
         let dopri = sc.build().unwrap().run().unwrap();
-        let mut exact = sc.clone();
-        exact.simulation.reference_table = false;
-        exact.simulation.rtol = 1e-10;
-        exact.simulation.atol = 1e-12;
-        let reference = exact.build().unwrap().run().unwrap();
+        let reference = tight_run(&sc);
         sc.simulation.integrator = "bdf".into();
         sc.simulation.rtol = 3e-7;
         sc.simulation.atol = 3e-9;

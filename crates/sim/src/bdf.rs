@@ -92,6 +92,33 @@ pub struct Bdf {
     pub factorisations: usize,
 }
 
+/// The step-size history of a run: the backward differences `D` on the current step `h` at order `k`, and how many
+/// steps of this size and order have been taken.
+struct Grid<S> {
+    d: [S; MAX_ORDER + 3],
+    k: usize,
+    h: f64,
+    n_equal: usize,
+}
+
+impl<S: OdeState> Grid<S> {
+    /// A step `factor` times the current one, the differences re-interpolated on it.
+    fn scale(&mut self, factor: f64) {
+        rescale(&mut self.d, self.k, factor);
+        self.h *= factor;
+        self.n_equal = 0;
+    }
+
+    /// After a rejected attempt at `t`: [`Self::scale`], and an error once the step falls below `h_min`.
+    fn retry(&mut self, factor: f64, h_min: f64, t: f64) -> Result<(), OdeError> {
+        self.scale(factor);
+        if self.h < h_min {
+            return Err(OdeError::StepSizeUnderflow { t, h: self.h });
+        }
+        Ok(())
+    }
+}
+
 /// `(R U)` for a step-size change by `factor` at order `k` (only the leading `(k + 1) x (k + 1)` block is used).
 fn rescale_matrix(k: usize, factor: f64) -> [[f64; MAX_ORDER + 1]; MAX_ORDER + 1] {
     // R(f)[i][j] = prod_(m=1..i) (m - 1 - f j) / m for i >= 1, R[0][j] = 1; U = R(1).
@@ -301,7 +328,7 @@ impl Bdf {
         let f0 = sys.derivative(t, &y0);
         self.stats.rhs_evals += 1;
         let span = t1 - t0;
-        let mut h = initial_step(
+        let h = initial_step(
             sys,
             t,
             &y0,
@@ -313,11 +340,14 @@ impl Bdf {
         );
         self.jacobian(sys, t, &y0, &f0);
         let mut jac_current = true;
-        let mut d = [y0.scale(0.0); MAX_ORDER + 3];
-        d[0] = y0;
-        d[1] = f0.scale(h);
-        let mut k = 1usize;
-        let mut n_equal = 0usize;
+        let mut g = Grid {
+            d: [y0.scale(0.0); MAX_ORDER + 3],
+            k: 1,
+            h,
+            n_equal: 0,
+        };
+        g.d[0] = y0;
+        g.d[1] = f0.scale(h);
         let mut lu_for = f64::NAN;
         let mut steps = 0usize;
         while t < t1 {
@@ -331,33 +361,28 @@ impl Bdf {
             }
             // Land exactly on t1 (stretch the last step by up to 1 %).
             let remaining = t1 - t;
-            let mut h_try = h.min(self.opts.h_max);
+            let mut h_try = g.h.min(self.opts.h_max);
             if h_try >= remaining * 0.99 {
                 h_try = remaining;
             }
-            if h_try != h {
-                rescale(&mut d, k, h_try / h);
-                h = h_try;
-                n_equal = 0;
+            if h_try != g.h {
+                rescale(&mut g.d, g.k, h_try / g.h);
+                g.h = h_try;
+                g.n_equal = 0;
             }
-            let last = h == remaining;
-            let t_new = if last { t1 } else { t + h };
-            let c = h / alpha(k);
+            let last = g.h == remaining;
+            let t_new = if last { t1 } else { t + g.h };
+            let c = g.h / alpha(g.k);
             if c != lu_for {
                 if !self.factor(n, c) {
                     // `I - c J` is singular (`c` meets the inverse of an eigenvalue of J): another step size.
                     self.stats.rejected += 1;
-                    rescale(&mut d, k, 0.5);
-                    h *= 0.5;
-                    n_equal = 0;
-                    if h < self.opts.h_min {
-                        return Err(OdeError::StepSizeUnderflow { t, h }.into());
-                    }
+                    g.retry(0.5, self.opts.h_min, t)?;
                     continue;
                 }
                 lu_for = c;
             }
-            let (y_pred, psi) = predict(&d, k);
+            let (y_pred, psi) = predict(&g.d, g.k);
             let solved = self.newton(sys, t_new, &y_pred, &psi, c, newton_tol);
             let Some((y, corr, iters)) = solved.filter(|(y, ..)| y.is_finite()) else {
                 if !jac_current {
@@ -368,53 +393,42 @@ impl Bdf {
                     lu_for = f64::NAN;
                 } else {
                     self.stats.rejected += 1;
-                    rescale(&mut d, k, 0.5);
-                    h *= 0.5;
-                    n_equal = 0;
-                    if h < self.opts.h_min {
-                        return Err(OdeError::StepSizeUnderflow { t, h }.into());
-                    }
+                    g.retry(0.5, self.opts.h_min, t)?;
                 }
                 continue;
             };
             let safety =
                 0.9 * (2 * NEWTON_MAXITER + 1) as f64 / (2 * NEWTON_MAXITER + iters) as f64;
+            let k = g.k;
             let err_norm = S::error_norm(&corr.scale(error_const(k)), &y, &y, rtol, atol);
             if err_norm > 1.0 {
                 self.stats.rejected += 1;
                 let factor = (safety * err_norm.powf(-1.0 / (k as f64 + 1.0))).max(MIN_FACTOR);
-                rescale(&mut d, k, factor);
-                h *= factor;
-                n_equal = 0;
-                if h < self.opts.h_min {
-                    return Err(OdeError::StepSizeUnderflow { t, h }.into());
-                }
+                g.retry(factor, self.opts.h_min, t)?;
                 continue;
             }
             // Accept: update the differences.
             self.stats.accepted += 1;
-            n_equal += 1;
+            g.n_equal += 1;
+            let d = &mut g.d;
             d[k + 2] = corr.add_scaled(-1.0, &d[k + 1]);
             d[k + 1] = corr;
             for i in (0..=k).rev() {
                 d[i] = d[i].add_scaled(1.0, &d[i + 1]);
             }
             jac_current = false;
-            on_step(&dense(&d, k, t, t_new))?;
+            on_step(&dense(&g.d, k, t, t_new))?;
             t = t_new;
-            if n_equal < k + 1 {
+            if g.n_equal < k + 1 {
                 continue;
             }
             // Order and step for what follows.
-            let (best, order) = next_order(&d, k, err_norm, &y, (rtol, atol));
-            k = order;
+            let (best, order) = next_order(&g.d, k, err_norm, &y, (rtol, atol));
+            g.k = order;
             let factor = (safety * best).min(MAX_FACTOR);
-            let factor = factor.min(self.opts.h_max / h);
-            rescale(&mut d, k, factor);
-            h *= factor;
-            n_equal = 0;
+            g.scale(factor.min(self.opts.h_max / g.h));
         }
-        Ok(d[0])
+        Ok(g.d[0])
     }
 }
 
