@@ -150,14 +150,14 @@ pub struct Overrides {
     /// Horizon (s).
     #[arg(long, allow_hyphen_values = true)]
     pub t_end: Option<f64>,
-    /// Integrator: dopri5 (adaptive), bdf (adaptive implicit, for stiff loops under continuous control) or rk4
-    /// (fixed step).
+    /// Integrator: auto (default: dopri5 or bdf, chosen from the loop's fast mode; the choice is printed), dopri5
+    /// (adaptive), bdf (adaptive implicit, for stiff loops under continuous control) or rk4 (fixed step).
     #[arg(long)]
     pub integrator: Option<String>,
-    /// Dormand-Prince relative tolerance.
+    /// Relative tolerance of the adaptive integrators.
     #[arg(long, allow_hyphen_values = true)]
     pub rtol: Option<f64>,
-    /// Dormand-Prince absolute tolerance.
+    /// Absolute tolerance of the adaptive integrators.
     #[arg(long, allow_hyphen_values = true)]
     pub atol: Option<f64>,
     /// RK4 step (s).

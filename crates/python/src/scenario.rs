@@ -448,7 +448,7 @@ impl PyRun {
         MetricsFile {
             metrics: &self.out.metrics,
             run: &self.out.info,
-            solver: SolverInfo::new(&self.out.stats, self.wall),
+            solver: SolverInfo::new(&self.out.stats, &self.out.info.integrator, self.wall),
             health: run_health(&self.setup, &self.out),
         }
     }

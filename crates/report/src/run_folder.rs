@@ -27,11 +27,37 @@ pub struct SolverInfo {
     pub control_updates: usize,
     /// Wall time of the simulation alone (s).
     pub wall_time_s: f64,
+    /// The integrator that ran (with `auto`: the one it chose, with its tolerances).
+    pub integrator: String,
+    /// What `auto` chose and why (absent for the other integrators).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub auto: Option<AutoInfo>,
+}
+
+/// What `integrator = "auto"` did, as written to `metrics.json` (`armctl_sim::closed_loop::AutoChoice`).
+#[derive(Debug, Serialize)]
+pub struct AutoInfo {
+    /// The method that integrated the end of the run: `dopri5` or `bdf`.
+    pub final_method: &'static str,
+    /// When Dormand-Prince's stiffness test fired and the NDF method took over (s).
+    pub bdf_from_s: Option<f64>,
+    /// The fast mode estimated there (1/s).
+    pub fast_mode_per_s: Option<f64>,
+    /// Dormand-Prince's step there, at its stability limit (s).
+    pub explicit_step_s: Option<f64>,
+    /// When the NDF method's trial steps were too short and Dormand-Prince took over again (s).
+    pub dopri5_again_from_s: Option<f64>,
+    /// The NDF method's mean trial step (s).
+    pub bdf_trial_step_s: Option<f64>,
+    /// The NDF method's tolerances as a multiple of the given ones.
+    pub bdf_tolerance_factor: f64,
+    /// What happened, in one sentence.
+    pub reason: String,
 }
 
 impl SolverInfo {
-    /// From the run's counters and its measured time.
-    pub fn new(s: &SimStats, wall: f64) -> Self {
+    /// From the run's counters, the integrator as configured (`RunInfo::integrator`) and the measured time.
+    pub fn new(s: &SimStats, configured: &str, wall: f64) -> Self {
         Self {
             steps: s.ode.accepted,
             rejected_steps: s.ode.rejected,
@@ -39,6 +65,17 @@ impl SolverInfo {
             samples: s.samples,
             control_updates: s.control_updates,
             wall_time_s: wall,
+            integrator: configured.to_string(),
+            auto: s.auto.map(|a| AutoInfo {
+                final_method: a.final_method(),
+                bdf_from_s: a.to_bdf.map(|x| x.t),
+                fast_mode_per_s: a.to_bdf.map(|x| x.rho),
+                explicit_step_s: a.to_bdf.map(|x| x.h),
+                dopri5_again_from_s: a.back.map(|b| b.0),
+                bdf_trial_step_s: a.back.map(|b| b.1),
+                bdf_tolerance_factor: armctl_sim::closed_loop::AUTO_BDF_TOLERANCE,
+                reason: a.describe(),
+            }),
         }
     }
 }
@@ -142,7 +179,7 @@ pub fn write_outputs(
         &MetricsFile {
             metrics: &out.metrics,
             run: &out.info,
-            solver: SolverInfo::new(&out.stats, wall),
+            solver: SolverInfo::new(&out.stats, &out.info.integrator, wall),
             health: run_health(setup, out),
         },
     )?;

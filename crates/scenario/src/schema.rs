@@ -425,8 +425,9 @@ impl ModelErrorSection {
 pub struct SimulationSection {
     /// Horizon (s).
     pub t_end: f64,
-    /// `"dopri5"` (adaptive, default), `"bdf"` (adaptive implicit NDF for stiff loops under continuous control)
-    /// or `"rk4"` (fixed step).
+    /// `"auto"` (default: `dopri5` or `bdf`, chosen per run from the loop's fast mode, see
+    /// `armctl_sim::closed_loop::AUTO_STIFFNESS`), `"dopri5"` (adaptive explicit), `"bdf"` (adaptive implicit NDF
+    /// for stiff loops under continuous control) or `"rk4"` (fixed step).
     pub integrator: String,
     /// Relative tolerance of the adaptive integrators.
     pub rtol: f64,
@@ -462,7 +463,7 @@ impl Default for SimulationSection {
         let engine = armctl_sim::SimConfig::default();
         Self {
             t_end: engine.t_end,
-            integrator: "dopri5".into(),
+            integrator: "auto".into(),
             rtol: armctl_sim::closed_loop::DEFAULT_RTOL,
             atol: armctl_sim::closed_loop::DEFAULT_ATOL,
             h_max: None,

@@ -7,9 +7,7 @@ use armctl_control::{ControlError, Controller, Reference};
 use armctl_dynamics::planar2::Planar2;
 use armctl_dynamics::urdf_arm::UrdfArm;
 use armctl_dynamics::{Dynamics, MatN, VecN};
-use armctl_sim::closed_loop::{
-    ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
-};
+use armctl_sim::closed_loop::{ArmState, ClosedLoop, ControlTiming, SimConfig, SimStats};
 use armctl_sim::metrics::Metrics;
 use armctl_sim::trajectory::Trajectory;
 use armctl_sim::SimError;
@@ -377,23 +375,7 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
         law: s.controller.law.formula().to_string(),
         kp: rows(&s.controller.gains.kp),
         kd: rows(&s.controller.gains.kd),
-        integrator: match s.cfg.integrator {
-            Integrator::Dopri5 { rtol, atol, h_max } => {
-                if h_max.is_finite() {
-                    format!("dopri5 (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
-                } else {
-                    format!("dopri5 (rtol {rtol:e}, atol {atol:e})")
-                }
-            }
-            Integrator::Bdf { rtol, atol, h_max } => {
-                if h_max.is_finite() {
-                    format!("bdf (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
-                } else {
-                    format!("bdf (rtol {rtol:e}, atol {atol:e})")
-                }
-            }
-            Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
-        },
+        integrator: s.cfg.integrator.describe(),
         control: match s.cfg.timing {
             ControlTiming::Continuous => "continuous".into(),
             ControlTiming::Sampled { period } => {

@@ -169,9 +169,9 @@ fn scenario_defaults_are_the_engines() {
     assert_eq!(section.record_dt, engine.record_dt);
     assert_eq!(section.blowup_limit, engine.blowup_limit);
     assert_eq!(section.lyapunov_alpha, engine.lyapunov_alpha);
-    let armctl_sim::Integrator::Dopri5 { rtol, atol, .. } = engine.integrator else {
-        panic!("the engine's default integrator is Dormand-Prince");
+    let armctl_sim::Integrator::Auto { rtol, atol, .. } = engine.integrator else {
+        panic!("the engine's default integrator is `auto`");
     };
     assert_eq!((section.rtol, section.atol), (rtol, atol));
-    assert_eq!(section.integrator, "dopri5");
+    assert_eq!(section.integrator, "auto");
 }

@@ -58,6 +58,7 @@ fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains
     for scale in [1.0, 4.0] {
         let mut sc = Scenario::thesis();
         sc.controller.scale_gains(scale);
+        sc.simulation.integrator = "dopri5".into();
         let dopri = sc.build().unwrap().run().unwrap();
         let reference = tight_run(&sc);
         sc.simulation.integrator = "bdf".into();
@@ -83,6 +84,48 @@ fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains
             );
         }
     }
+}
+
+/// `integrator = "auto"` (the default): on the thesis gains Dormand-Prince's steps are not held at the stability
+/// limit, so the run is Dormand-Prince's to the last bit; at 4x the gains its stiffness test fires early and the NDF
+/// method finishes the run within 1e-6 rad of the tight solution on fewer than half the evaluations.
+#[test]
+fn auto_keeps_dormand_prince_unless_the_loop_is_stiff() {
+    use armctl_scenario::ReferenceSection;
+    let run = |sc: &Scenario, integrator: &str| {
+        let mut sc = sc.clone();
+        sc.simulation.integrator = integrator.into();
+        sc.build().unwrap().run().unwrap()
+    };
+    let sc = Scenario::thesis();
+    let (auto, dopri) = (run(&sc, "auto"), run(&sc, "dopri5"));
+    let choice = auto.stats.auto.expect("auto reports its choice");
+    assert_eq!((choice.to_bdf, choice.final_method()), (None, "dopri5"));
+    assert_eq!(auto.trajectory.q, dopri.trajectory.q);
+    assert_eq!(auto.stats.ode, dopri.stats.ode);
+
+    let mut stiff = Scenario::thesis();
+    stiff.controller.scale_gains(4.0);
+    let (auto, dopri) = (run(&stiff, "auto"), run(&stiff, "dopri5"));
+    let choice = auto.stats.auto.unwrap();
+    let switch = choice.to_bdf.expect("the 4x loop is stiff");
+    assert!(switch.t < 0.2 && choice.back.is_none(), "{choice:?}");
+    // Held at the stability limit: h rho near Dormand-Prince's 3.3.
+    assert!((3.0..4.0).contains(&(switch.h * switch.rho)), "{switch:?}");
+    let dev = max_dev(&auto.trajectory, &tight_run(&stiff).trajectory);
+    assert!(dev < DEFAULT_ACCURACY, "auto at 4x: {dev:e} rad");
+    let (na, nd) = (auto.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
+    assert!(2 * na < nd, "auto {na} evaluations, Dormand-Prince {nd}");
+
+    // A faster circle at 1.5x the gains: accuracy sets the explicit steps, and auto never leaves Dormand-Prince.
+    let mut fast = Scenario::thesis();
+    fast.controller.scale_gains(1.5);
+    if let ReferenceSection::Circle { frequency_hz, .. } = &mut fast.reference {
+        *frequency_hz = 4.0;
+    }
+    let (auto, dopri) = (run(&fast, "auto"), run(&fast, "dopri5"));
+    assert_eq!(auto.stats.auto.unwrap().to_bdf, None);
+    assert_eq!(auto.trajectory.q, dopri.trajectory.q);
 }
 
 #[test]

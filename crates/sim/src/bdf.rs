@@ -60,6 +60,9 @@ pub struct BdfOptions {
     pub h_min: f64,
     /// Largest number of attempted steps in one [`Bdf::integrate`] call.
     pub max_steps: usize,
+    /// `Some((n, h))`: stop early when the first `n` accepted steps of an [`Bdf::integrate`] call average less
+    /// than `h` s (see [`Bdf::gave_up_at`]); the caller then has a better method for the loop.
+    pub give_up: Option<(usize, f64)>,
 }
 
 impl Default for BdfOptions {
@@ -71,6 +74,7 @@ impl Default for BdfOptions {
             h_max: f64::INFINITY,
             h_min: 1e-12,
             max_steps: 10_000_000,
+            give_up: None,
         }
     }
 }
@@ -78,7 +82,7 @@ impl Default for BdfOptions {
 /// The variable-order NDF integrator (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct Bdf {
-    opts: BdfOptions,
+    pub(crate) opts: BdfOptions,
     /// The Jacobian `J` (row-major, `n x n`).
     jac: Vec<f64>,
     /// The LU factors of `I - c J` (row-major) and the row permutation.
@@ -90,6 +94,9 @@ pub struct Bdf {
     pub jacobians: usize,
     /// Factorisations since creation.
     pub factorisations: usize,
+    /// Set when an [`Bdf::integrate`] call stopped early under [`BdfOptions::give_up`]: the time reached (s) and
+    /// the mean step (s); the state returned is the one at that time.
+    pub gave_up_at: Option<(f64, f64)>,
 }
 
 /// The step-size history of a run: the backward differences `D` on the current step `h` at order `k`, and how many
@@ -170,6 +177,7 @@ impl Bdf {
             stats: OdeStats::default(),
             jacobians: 0,
             factorisations: 0,
+            gave_up_at: None,
         }
     }
 
@@ -350,6 +358,7 @@ impl Bdf {
         g.d[1] = f0.scale(h);
         let mut lu_for = f64::NAN;
         let mut steps = 0usize;
+        let accepted_before = self.stats.accepted;
         while t < t1 {
             steps += 1;
             if steps > self.opts.max_steps {
@@ -419,6 +428,13 @@ impl Bdf {
             jac_current = false;
             on_step(&dense(&g.d, k, t, t_new))?;
             t = t_new;
+            if let Some((n, h_least)) = self.opts.give_up {
+                let mean = (t - t0) / n as f64;
+                if self.stats.accepted - accepted_before == n && mean < h_least && t < t1 {
+                    self.gave_up_at = Some((t, mean));
+                    return Ok(g.d[0]);
+                }
+            }
             if g.n_equal < k + 1 {
                 continue;
             }
@@ -591,6 +607,82 @@ mod tests {
         assert!(worst < TOL, "worst interpolated error {worst:e}");
         // An explicit method needs at least 10 / (3.3 / 1000) = 3000 steps here.
         assert!(bdf.stats.accepted < 1000, "{:?}", bdf.stats);
+    }
+
+    /// `y' = -y` in both components: not stiff.
+    struct Mild;
+    impl OdeSystem<S2> for Mild {
+        fn derivative(&mut self, _t: f64, y: &S2) -> S2 {
+            y.scale(-1.0)
+        }
+    }
+
+    /// Dormand-Prince's stiffness test fires on the stiff system, with the fast mode (1000 1/s) and the step held
+    /// at the stability limit, and returns the state where it stopped; on the mild one it never fires.
+    #[test]
+    fn dormand_prince_detects_the_stiff_system_only() {
+        use crate::ode::{Dopri5, Dopri5Options, STIFF_H_RHO};
+        const RHO_TOL: f64 = 0.1;
+        const TOL: f64 = 1e-4;
+        let opts = Dopri5Options {
+            stiffness_exit: true,
+            ..Default::default()
+        };
+        let mut dp = Dopri5::new(opts);
+        let y = dp
+            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |_| Ok(()))
+            .unwrap();
+        let exit = dp.stiff_at.expect("the stiff system is detected");
+        assert!(exit.t < 2.0, "{exit:?}");
+        assert!((exit.rho / 1000.0 - 1.0).abs() < RHO_TOL, "{exit:?}");
+        assert!(
+            (STIFF_H_RHO..4.0).contains(&(exit.h * exit.rho)),
+            "{exit:?}"
+        );
+        assert!(
+            (y.0[0] - exit.t.cos()).abs() < TOL && (y.0[1] - (-exit.t).exp()).abs() < TOL,
+            "{y:?}"
+        );
+        let mut dp = Dopri5::new(opts);
+        let y = dp
+            .integrate::<_, _, OdeError>(&mut Mild, 0.0, S2([1.0, 1.0]), 10.0, |_| Ok(()))
+            .unwrap();
+        assert_eq!(dp.stiff_at, None);
+        assert!((y.0[0] - (-10f64).exp()).abs() < TOL, "{y:?}");
+    }
+
+    /// With `give_up`, the method stops after the trial steps when they average less than the given step, at the
+    /// time the steps reached and with the state there; with a small enough floor it runs to the end.
+    #[test]
+    fn give_up_stops_after_short_trial_steps_only() {
+        const TRIAL: usize = 20;
+        const TOL: f64 = 1e-5;
+        let run = |floor: f64| {
+            let mut bdf = Bdf::new(BdfOptions {
+                rtol: 1e-7,
+                atol: 1e-9,
+                give_up: Some((TRIAL, floor)),
+                ..Default::default()
+            });
+            let mut steps = 0usize;
+            let mut t_last = 0.0;
+            let y = bdf
+                .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |step| {
+                    steps += 1;
+                    t_last = step.t_end();
+                    Ok(())
+                })
+                .unwrap();
+            (bdf.gave_up_at, y, steps, t_last)
+        };
+        let (gave_up, y, steps, t_last) = run(1e3);
+        let (t, mean) = gave_up.expect("20 steps average less than 1000 s");
+        assert_eq!((steps, t), (TRIAL, t_last));
+        assert!((mean - t / TRIAL as f64).abs() < 1e-15, "{mean} vs {t}");
+        assert!((y.0[0] - t.cos()).abs() < TOL, "{y:?} at {t}");
+        let (gave_up, y, _, t_last) = run(1e-9);
+        assert_eq!((gave_up, t_last), (None, 10.0));
+        assert!((y.0[0] - 10f64.cos()).abs() < TOL, "{y:?}");
     }
 
     #[test]

@@ -121,6 +121,18 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
+    /// Dormand-Prince, switching to the NDF method where the loop's fast mode holds the explicit steps at their
+    /// stability limit, not accuracy (Hairer's stiffness test, [`crate::ode::STIFF_STEPS`]); back to Dormand-Prince
+    /// for good when the NDF trial steps are not [`AUTO_STEP_GAIN`] times longer. What happened is reported in
+    /// [`SimStats::auto`] ([`AutoChoice`]). Under sampled control: Dormand-Prince throughout.
+    Auto {
+        /// Relative tolerance (Dormand-Prince's; the NDF method runs at [`AUTO_BDF_TOLERANCE`] times it).
+        rtol: f64,
+        /// Absolute tolerance (likewise).
+        atol: f64,
+        /// Largest step (s).
+        h_max: f64,
+    },
 }
 
 /// The default relative tolerance of the adaptive integrator, the same for the library, scenario files and the CLI.
@@ -130,13 +142,96 @@ pub const DEFAULT_RTOL: f64 = 1e-5;
 pub const DEFAULT_ATOL: f64 = 1e-7;
 
 impl Integrator {
-    /// The default: Dormand-Prince 5(4) at [`DEFAULT_RTOL`] and [`DEFAULT_ATOL`], no largest step (the scenario
+    /// The default: [`Integrator::Auto`] at [`DEFAULT_RTOL`] and [`DEFAULT_ATOL`], no largest step (the scenario
     /// files' and the CLI's default too).
-    pub const DEFAULT: Integrator = Integrator::Dopri5 {
+    pub const DEFAULT: Integrator = Integrator::Auto {
         rtol: DEFAULT_RTOL,
         atol: DEFAULT_ATOL,
         h_max: f64::INFINITY,
     };
+
+    /// The method and its settings as text, e.g. `dopri5 (rtol 1e-5, atol 1e-7)`.
+    pub fn describe(&self) -> String {
+        let adaptive = |name: &str, rtol: f64, atol: f64, h_max: f64| {
+            if h_max.is_finite() {
+                format!("{name} (rtol {rtol:e}, atol {atol:e}, h_max {h_max:e} s)")
+            } else {
+                format!("{name} (rtol {rtol:e}, atol {atol:e})")
+            }
+        };
+        match *self {
+            Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
+            Integrator::Dopri5 { rtol, atol, h_max } => adaptive("dopri5", rtol, atol, h_max),
+            Integrator::Bdf { rtol, atol, h_max } => adaptive("bdf", rtol, atol, h_max),
+            Integrator::Auto { rtol, atol, h_max } => adaptive("auto", rtol, atol, h_max),
+        }
+    }
+}
+
+/// `auto` runs the NDF method at this many times the given tolerances, so that at the defaults (`1e-5`, `1e-7`)
+/// its error stays well within `1e-6` rad of a tight solution, as Dormand-Prince's does at the given ones (NDF at
+/// `1e-7`/`1e-9`: `2.0e-7` rad on the thesis circle at 4x the thesis gains, `3.4e-7` on `planar2-urdf`; at
+/// `3e-7`/`3e-9` already `9.7e-7` there).
+pub const AUTO_BDF_TOLERANCE: f64 = 0.01;
+
+/// `auto` keeps the NDF method only if its first [`AUTO_TRIAL_STEPS`] steps average at least this many times the
+/// explicit step it replaced (an NDF step costs about 1.3 Dormand-Prince steps on the thesis arm; the margin keeps
+/// the more accurate explicit method near the break-even).
+pub const AUTO_STEP_GAIN: f64 = 2.0;
+
+/// See [`AUTO_STEP_GAIN`].
+pub const AUTO_TRIAL_STEPS: usize = 100;
+
+/// What [`Integrator::Auto`] did in a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AutoChoice {
+    /// Dormand-Prince's stiffness test fired ([`crate::ode::STIFF_STEPS`] steps at its stability limit) and the run
+    /// went on with the NDF method: where.
+    pub to_bdf: Option<crate::ode::StiffExit>,
+    /// The NDF method's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`] times the explicit
+    /// step, and the run went back to Dormand-Prince for good: the time (s) and the NDF mean step (s).
+    pub back: Option<(f64, f64)>,
+    /// Control is sampled: Dormand-Prince throughout (every sample would restart an implicit method at order 1).
+    pub sampled: bool,
+}
+
+impl AutoChoice {
+    /// The method that integrated most of the run's end: `"bdf"` or `"dopri5"`.
+    pub fn final_method(&self) -> &'static str {
+        if self.to_bdf.is_some() && self.back.is_none() {
+            "bdf"
+        } else {
+            "dopri5"
+        }
+    }
+
+    /// One sentence for run summaries.
+    pub fn describe(&self) -> String {
+        let ms = |h: f64| format!("{:.3} ms", h * 1e3);
+        if self.sampled {
+            return "auto: dopri5 throughout (control is sampled; every sample would restart an implicit method)"
+                .into();
+        }
+        let Some(st) = self.to_bdf else {
+            return "auto: dopri5 throughout (its steps never stayed at the stability limit)"
+                .into();
+        };
+        let mut text = format!(
+            "auto: dopri5, then bdf from t = {:.4} s (stiff: fast mode {:.3e} 1/s held the explicit step at its \
+             stability limit, {})",
+            st.t,
+            st.rho,
+            ms(st.h)
+        );
+        if let Some((t, mean)) = self.back {
+            text.push_str(&format!(
+                ", then dopri5 again from t = {t:.4} s (the bdf steps averaged {}, less than {AUTO_STEP_GAIN} x {})",
+                ms(mean),
+                ms(st.h)
+            ));
+        }
+        text
+    }
 }
 
 /// When the controller acts.
@@ -221,7 +316,9 @@ impl SimConfig {
                     return bad("simulation.dt", "more than 1e9 steps".into());
                 }
             }
-            Integrator::Dopri5 { rtol, atol, h_max } | Integrator::Bdf { rtol, atol, h_max } => {
+            Integrator::Dopri5 { rtol, atol, h_max }
+            | Integrator::Bdf { rtol, atol, h_max }
+            | Integrator::Auto { rtol, atol, h_max } => {
                 if !(rtol > 0.0 && rtol < 1.0) {
                     return bad("simulation.rtol", format!("must be in (0, 1), got {rtol}"));
                 }
@@ -307,10 +404,12 @@ impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a
 }
 
 /// Counters of a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SimStats {
     /// Integrator counters.
     pub ode: OdeStats,
+    /// What [`Integrator::Auto`] chose (`None` for the other settings).
+    pub auto: Option<AutoChoice>,
     /// Recorded samples.
     pub samples: usize,
     /// Control updates (sample instants; 0 for continuous control).
@@ -762,6 +861,51 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     run_loop(sys, x0, cfg, out, None, None)
 }
 
+/// After an adaptive integrator returned: where `auto` switches methods ([`AutoChoice`]), replacing `ode` and
+/// adding the counters of the one it leaves to `done`; `None` when the integrator finished its segment.
+fn auto_switch(
+    ode: &mut Adaptive,
+    integrator: Integrator,
+    choice: Option<&mut AutoChoice>,
+    done: &mut OdeStats,
+) -> Option<f64> {
+    let (Integrator::Auto { rtol, atol, h_max }, Some(choice)) = (integrator, choice) else {
+        return None;
+    };
+    let mut retire = |stats: &OdeStats| {
+        done.accepted += stats.accepted;
+        done.rejected += stats.rejected;
+        done.rhs_evals += stats.rhs_evals;
+    };
+    match ode {
+        Adaptive::Dopri5(o) => {
+            let stiff = o.stiff_at.take()?;
+            retire(&o.stats);
+            choice.to_bdf = Some(stiff);
+            *ode = Adaptive::Bdf(Bdf::new(BdfOptions {
+                rtol: rtol * AUTO_BDF_TOLERANCE,
+                atol: atol * AUTO_BDF_TOLERANCE,
+                h_max,
+                give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
+                ..BdfOptions::default()
+            }));
+            Some(stiff.t)
+        }
+        Adaptive::Bdf(o) => {
+            let (t, mean) = o.gave_up_at.take()?;
+            retire(&o.stats);
+            choice.back = Some((t, mean));
+            *ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+                rtol,
+                atol,
+                h_max,
+                ..Dopri5Options::default()
+            }));
+            Some(t)
+        }
+    }
+}
+
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
 /// output or RK4 landing on the record grid, divergence checks, recording. `tip_ref`, when given, is `FK(q_d)` on
 /// the record grid (`tip_ref[k]` at sample `k`) from an earlier run with the same reference and plant, recorded
@@ -804,12 +948,26 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         looks: 0,
     };
     let mut stats = SimStats::default();
+    let sampled = matches!(cfg.timing, ControlTiming::Sampled { .. });
     let mut adaptive = match cfg.integrator {
         Integrator::Dopri5 { rtol, atol, h_max } => {
             Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
                 rtol,
                 atol,
                 h_max,
+                ..Dopri5Options::default()
+            })))
+        }
+        Integrator::Auto { rtol, atol, h_max } => {
+            stats.auto = Some(AutoChoice {
+                sampled,
+                ..AutoChoice::default()
+            });
+            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+                rtol,
+                atol,
+                h_max,
+                stiffness_exit: !sampled,
                 ..Dopri5Options::default()
             })))
         }
@@ -825,9 +983,10 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         ControlTiming::Continuous => cfg.t_end,
         ControlTiming::Sampled { period } => period,
     };
-    let sampled = matches!(cfg.timing, ControlTiming::Sampled { .. });
     let segments = (cfg.t_end / period - 1e-9).ceil().max(1.0) as usize;
     let mut x = x0;
+    // Counters of integrators `auto` has switched away from.
+    let mut done = OdeStats::default();
     for k in 0..segments {
         let t0 = k as f64 * period;
         let t1 = if k + 1 == segments {
@@ -851,18 +1010,18 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 let limit = cfg.blowup_limit;
                 // Dormand-Prince's last stage is the step's end point (FSAL), so the right-hand side's last torque is
                 // the end torque; the implicit method's last evaluation is a Newton iterate, not the end point.
-                let fsal = matches!(ode, Adaptive::Dopri5(_));
+                let fsal = std::cell::Cell::new(matches!(ode, Adaptive::Dopri5(_)));
                 let mut step_start = (
                     t0,
                     held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
                 );
                 torques.see(&step_start.1);
-                let on_step = |step: &DenseStep<L::X>| {
+                let mut on_step = |step: &DenseStep<L::X>| {
                     let t_end = step.t_end();
                     check_state(t_end, &step.eval(t_end), L::arm, limit)?;
                     if held.is_none() {
                         let ws = &mut rec.ws;
-                        let tau_end = if fsal {
+                        let tau_end = if fsal.get() {
                             last_tau.get()
                         } else {
                             sys.continuous_torque(ws, t_end, &step.eval(t_end))
@@ -874,10 +1033,20 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                     }
                     rec.record_until(t_end, false, held, |t| step.eval(t))
                 };
-                x = match ode {
-                    Adaptive::Dopri5(o) => o.integrate(&mut rhs, t0, x, t1, on_step)?,
-                    Adaptive::Bdf(o) => o.integrate(&mut rhs, t0, x, t1, on_step)?,
-                };
+                let mut t_from = t0;
+                loop {
+                    x = match ode {
+                        Adaptive::Dopri5(o) => {
+                            o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?
+                        }
+                        Adaptive::Bdf(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
+                    };
+                    match auto_switch(&mut *ode, cfg.integrator, stats.auto.as_mut(), &mut done) {
+                        Some(t) => t_from = t,
+                        None => break,
+                    }
+                    fsal.set(matches!(ode, Adaptive::Dopri5(_)));
+                }
             }
             (None, Integrator::Rk4 { dt }) => {
                 let mut t = t0;
@@ -916,7 +1085,10 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                     }
                 }
             }
-            (None, Integrator::Dopri5 { .. } | Integrator::Bdf { .. }) => {
+            (
+                None,
+                Integrator::Dopri5 { .. } | Integrator::Bdf { .. } | Integrator::Auto { .. },
+            ) => {
                 unreachable!("an adaptive run always has its integrator")
             }
         }
@@ -929,10 +1101,17 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     };
     let x_end = x;
     rec.record_until(cfg.t_end, true, held_end, |_| x_end)?;
-    match &adaptive {
-        Some(Adaptive::Dopri5(o)) => stats.ode = o.stats,
-        Some(Adaptive::Bdf(o)) => stats.ode = o.stats,
-        None => {}
+    let last = match &adaptive {
+        Some(Adaptive::Dopri5(o)) => o.stats,
+        Some(Adaptive::Bdf(o)) => o.stats,
+        None => OdeStats::default(),
+    };
+    if adaptive.is_some() {
+        stats.ode = OdeStats {
+            accepted: done.accepted + last.accepted,
+            rejected: done.rejected + last.rejected,
+            rhs_evals: done.rhs_evals + last.rhs_evals,
+        };
     }
     stats.samples = rec.out.len();
     if let Some(u) = held_end {
@@ -947,4 +1126,84 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         .time_saturated
         .copy_from_slice(torques.saturated.as_slice());
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ode::StiffExit;
+
+    const AUTO: Integrator = Integrator::Auto {
+        rtol: 1e-5,
+        atol: 1e-7,
+        h_max: 0.1,
+    };
+
+    /// `auto`'s two switches: Dormand-Prince that stopped as stiff hands over to the NDF method at tightened
+    /// tolerances with the trial floor from the explicit step; the NDF method that gave up hands back to
+    /// Dormand-Prince for good (no stiffness exit). The counters of each retired integrator are kept.
+    #[test]
+    fn auto_switches_to_bdf_and_back() {
+        let mut choice = AutoChoice::default();
+        let mut done = OdeStats::default();
+        let mut dp = Dopri5::new(Dopri5Options {
+            stiffness_exit: true,
+            ..Dopri5Options::default()
+        });
+        dp.stats.accepted = 7;
+        let stiff = StiffExit {
+            t: 0.25,
+            rho: 1e4,
+            h: 3.3e-4,
+        };
+        dp.stiff_at = Some(stiff);
+        let mut ode = Adaptive::Dopri5(dp);
+        assert_eq!(
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            Some(0.25)
+        );
+        let Adaptive::Bdf(bdf) = &mut ode else {
+            panic!("stiff: the NDF method next");
+        };
+        assert_eq!(bdf.opts.rtol, 1e-5 * AUTO_BDF_TOLERANCE);
+        assert_eq!(bdf.opts.atol, 1e-7 * AUTO_BDF_TOLERANCE);
+        assert_eq!(
+            bdf.opts.give_up,
+            Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * 3.3e-4))
+        );
+        assert_eq!((choice.to_bdf, choice.final_method()), (Some(stiff), "bdf"));
+        assert_eq!(done.accepted, 7);
+        bdf.stats.accepted = 100;
+        bdf.gave_up_at = Some((0.3, 5e-4));
+        assert_eq!(
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            Some(0.3)
+        );
+        let Adaptive::Dopri5(dp) = &ode else {
+            panic!("gave up: Dormand-Prince again");
+        };
+        assert!(!dp.options().stiffness_exit);
+        assert_eq!(
+            (choice.back, choice.final_method()),
+            (Some((0.3, 5e-4)), "dopri5")
+        );
+        assert_eq!(done.accepted, 107);
+        assert!(
+            choice
+                .describe()
+                .contains("then dopri5 again from t = 0.3000 s"),
+            "{}",
+            choice.describe()
+        );
+        // A finished segment, or another integrator setting: no switch.
+        assert_eq!(
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            None
+        );
+        let mut ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options::default()));
+        assert_eq!(
+            auto_switch(&mut ode, Integrator::DEFAULT, None, &mut done),
+            None
+        );
+    }
 }

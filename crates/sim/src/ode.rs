@@ -105,6 +105,8 @@ pub struct Dopri5Options {
     pub h_min: f64,
     /// Largest number of attempted steps in one [`Dopri5::integrate`] call.
     pub max_steps: usize,
+    /// Stop early when the loop is stiff (see [`Dopri5::stiff_at`]).
+    pub stiffness_exit: bool,
 }
 
 impl Default for Dopri5Options {
@@ -117,8 +119,29 @@ impl Default for Dopri5Options {
             h_max: f64::INFINITY,
             h_min: 1e-12,
             max_steps: 10_000_000,
+            stiffness_exit: false,
         }
     }
+}
+
+/// Hairer's stiffness test: an accepted step is at the stability limit when `h rho > STIFF_H_RHO`, with the fast mode
+/// estimated from the last two stages, `rho = |k7 - k6| / |y1 - y6|` (both evaluated at the step's end time).
+pub const STIFF_H_RHO: f64 = 3.25;
+/// ... and the loop counts as stiff after this many such steps with no run of [`STIFF_CALM`] steps below the
+/// limit between them.
+pub const STIFF_STEPS: usize = 15;
+/// See [`STIFF_STEPS`].
+pub const STIFF_CALM: usize = 6;
+
+/// Where Dormand-Prince found the loop stiff and stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StiffExit {
+    /// The time reached (s): the end of the last accepted step.
+    pub t: f64,
+    /// The fast mode estimated on that step (1/s).
+    pub rho: f64,
+    /// The step size there (s), held at the stability limit `STIFF_H_RHO / rho`.
+    pub h: f64,
 }
 
 /// An accepted Dormand-Prince step `[t, t + h]` with its continuous extension.
@@ -208,8 +231,13 @@ pub struct Dopri5 {
     opts: Dopri5Options,
     h: Option<f64>,
     facold: f64,
+    /// Steps at the stability limit, and steps below it since the last one ([`STIFF_STEPS`]).
+    stiff_count: (usize, usize),
     /// Counters since creation.
     pub stats: OdeStats,
+    /// Set when [`Dopri5Options::stiffness_exit`] is on and an [`Dopri5::integrate`] call returned early because
+    /// the loop is stiff ([`STIFF_STEPS`]): where, and the state returned is the one at `t`.
+    pub stiff_at: Option<StiffExit>,
 }
 
 // Butcher tableau.
@@ -264,7 +292,9 @@ impl Dopri5 {
             opts,
             h: None,
             facold: 1e-4,
+            stiff_count: (0, 0),
             stats: OdeStats::default(),
+            stiff_at: None,
         }
     }
 
@@ -344,14 +374,13 @@ impl Dopri5 {
                     .add_scaled(h * A54, &k4),
             );
             let t_new = if last { t1 } else { t + h };
-            let k6 = sys.derivative(
-                t_new,
-                &y.add_scaled(h * A61, &k1)
-                    .add_scaled(h * A62, &k2)
-                    .add_scaled(h * A63, &k3)
-                    .add_scaled(h * A64, &k4)
-                    .add_scaled(h * A65, &k5),
-            );
+            let y6 = y
+                .add_scaled(h * A61, &k1)
+                .add_scaled(h * A62, &k2)
+                .add_scaled(h * A63, &k3)
+                .add_scaled(h * A64, &k4)
+                .add_scaled(h * A65, &k5);
+            let k6 = sys.derivative(t_new, &y6);
             let y_new = y
                 .add_scaled(h * A71, &k1)
                 .add_scaled(h * A73, &k3)
@@ -391,6 +420,11 @@ impl Dopri5 {
                 };
                 self.stats.accepted += 1;
                 on_step(&step)?;
+                let stiff = if self.opts.stiffness_exit {
+                    self.stiffness_test(h, (&k6, &k7), (&y6, &y_new))
+                } else {
+                    None
+                };
                 let fac = (fac11 / approx_powf(self.facold, BETA) / SAFE)
                     .clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
                 let mut h_new = (h / fac).min(self.opts.h_max);
@@ -409,6 +443,10 @@ impl Dopri5 {
                     h_new
                 });
                 h = h_new;
+                if let Some(rho) = stiff {
+                    self.stiff_at = Some(StiffExit { t, rho, h: step.h });
+                    return Ok(y);
+                }
             } else {
                 self.stats.rejected += 1;
                 let shrink = if err.is_finite() {
@@ -424,6 +462,41 @@ impl Dopri5 {
             }
         }
         Ok(y)
+    }
+
+    /// Hairer's test on an accepted step of size `h` whose last two stages `k6`, `k7` were evaluated at `y6`,
+    /// `y7`: the fast mode `rho` when this step makes the loop count as stiff ([`STIFF_STEPS`]), else `None`.
+    fn stiffness_test<S: OdeState>(
+        &mut self,
+        h: f64,
+        (k6, k7): (&S, &S),
+        (y6, y7): (&S, &S),
+    ) -> Option<f64> {
+        let norm2 = |a: &S, b: &S| {
+            (0..a.dim())
+                .map(|i| (a.get(i) - b.get(i)).powi(2))
+                .sum::<f64>()
+        };
+        let den = norm2(y7, y6);
+        if den <= 0.0 {
+            return None;
+        }
+        let rho = (norm2(k7, k6) / den).sqrt();
+        let (at_limit, calm) = &mut self.stiff_count;
+        if h * rho > STIFF_H_RHO {
+            *calm = 0;
+            *at_limit += 1;
+            if *at_limit >= STIFF_STEPS {
+                *at_limit = 0;
+                return Some(rho);
+            }
+        } else {
+            *calm += 1;
+            if *calm >= STIFF_CALM {
+                *at_limit = 0;
+            }
+        }
+        None
     }
 }
 

@@ -350,8 +350,8 @@
     var f = fieldset('Simulation');
     if (!S.simulation) S.simulation = {};
     numberField(f, 'horizon (s)', ['simulation', 't_end'], 'simulation.t_end');
-    selectField(f, 'integrator', 'simulation.integrator', [['dopri5', 'Dormand-Prince 5(4)'], ['bdf', 'BDF/NDF (implicit, stiff)'], ['rk4', 'RK4 (fixed step)']],
-      S.simulation.integrator || 'dopri5', function (v) { S.simulation.integrator = v; });
+    selectField(f, 'integrator', 'simulation.integrator', [['auto', 'auto (Dormand-Prince, BDF when stiff)'], ['dopri5', 'Dormand-Prince 5(4)'], ['bdf', 'BDF/NDF (implicit, stiff)'], ['rk4', 'RK4 (fixed step)']],
+      S.simulation.integrator || 'auto', function (v) { S.simulation.integrator = v; });
     numberField(f, 'control rate (Hz)', ['simulation', 'control_rate_hz'], 'simulation.control_rate_hz', { optional: true });
     el('div', { 'class': 'hint' }, f, 'control rate empty: continuous control; a rate: zero-order hold');
   }
@@ -667,7 +667,7 @@
     API.lastToml = r.toml;
     markError(null, null);
     var sv = r.solver;
-    status('ran in ' + r.wall_ms.toFixed(1) + ' ms: ' + sv.steps + ' steps (' + sv.rejected + ' rejected), ' + sv.samples + ' samples; ' + r.info.controller + ', ' + r.info.control + (r.info.effects.length ? '; ' + r.info.effects.join('; ') : ''));
+    status('ran in ' + r.wall_ms.toFixed(1) + ' ms: ' + sv.steps + ' steps (' + sv.rejected + ' rejected), ' + sv.samples + ' samples' + (sv.auto ? ' (' + sv.auto + ')' : '') + '; ' + r.info.controller + ', ' + r.info.control + (r.info.effects.length ? '; ' + r.info.effects.join('; ') : ''));
     metricsTable(r);
   }
   function showCert(r) {

@@ -541,6 +541,7 @@ pub fn run_answer(
                 "rejected": stats.ode.rejected,
                 "rhs_evals": stats.ode.rhs_evals,
                 "samples": stats.samples,
+                "auto": stats.auto.map(|a| a.describe()),
             });
         }
         Err(SimError::Diverged { t, ref reason, .. }) => {

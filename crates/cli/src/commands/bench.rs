@@ -13,6 +13,9 @@ struct BenchSim {
     scenario: String,
     controller: String,
     integrator: String,
+    /// What `auto` chose and why (absent for the other integrators).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    auto: Option<String>,
     runs: usize,
     median_s_per_run: f64,
     min_s_per_run: f64,
@@ -68,6 +71,7 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
         scenario: sc.name.clone(),
         controller: info.controller.clone(),
         integrator: info.integrator.clone(),
+        auto: stats.auto.map(|c| c.describe()),
         runs: args.runs,
         median_s_per_run: median,
         min_s_per_run: times[0],
@@ -87,6 +91,9 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
             "{}: {} with {}, {} runs on one thread of {}",
             result.scenario, result.controller, result.integrator, result.runs, result.cpu
         );
+        if let Some(a) = &result.auto {
+            println!("{a}");
+        }
         println!(
             "median {:.3} ms per run (min {:.3} ms); {} steps, {} rhs evaluations, {} samples per run",
             median * 1e3,

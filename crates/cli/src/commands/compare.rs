@@ -78,7 +78,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
             controller: law.name().to_string(),
             metrics: out.metrics.clone(),
             run: out.info.clone(),
-            solver: SolverInfo::new(&out.stats, wall),
+            solver: SolverInfo::new(&out.stats, &out.info.integrator, wall),
         });
         trajectories.push((law.name().to_string(), setup, out));
     }

@@ -90,6 +90,9 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
             wall * 1e3
         ),
     );
+    if let Some(a) = &out.stats.auto {
+        field(&mut s, "", &a.describe());
+    }
     s.push('\n');
     let hold = format!("settling (then held >= {} s)", num(m.settling_hold_s));
     let mut t = Table::new(&["max_j |e_j| stays below", &hold, "last crossing"]);
