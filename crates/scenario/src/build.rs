@@ -384,31 +384,32 @@ impl Scenario {
 
     fn sim_config(&self) -> Result<SimConfig, ScenarioError> {
         let s = &self.simulation;
-        let integrator =
-            match s.integrator.as_str() {
-                "dopri5" => Integrator::Dopri5 {
-                    rtol: s.rtol,
-                    atol: s.atol,
-                    h_max: s.h_max.unwrap_or(f64::INFINITY),
-                },
-                "bdf" => Integrator::Bdf {
-                    rtol: s.rtol,
-                    atol: s.atol,
-                    h_max: s.h_max.unwrap_or(f64::INFINITY),
-                },
-                "auto" => Integrator::Auto {
-                    rtol: s.rtol,
-                    atol: s.atol,
-                    h_max: s.h_max.unwrap_or(f64::INFINITY),
-                },
-                "rk4" => Integrator::Rk4 { dt: s.dt },
-                other => return Err(invalid(
+        let integrator = match s.integrator.as_str() {
+            "dopri5" => Integrator::Dopri5 {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
+            "bdf" => Integrator::Bdf {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
+            "auto" => Integrator::Auto {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
+            "rk4" => Integrator::Rk4 { dt: s.dt },
+            other => {
+                return Err(invalid(
                     "simulation.integrator",
                     format!(
                         "unknown integrator `{other}`; expected `auto`, `dopri5`, `bdf` or `rk4`"
                     ),
-                )),
-            };
+                ))
+            }
+        };
         let timing = match s.control_rate_hz {
             None => ControlTiming::Continuous,
             Some(hz) if hz > 0.0 && hz.is_finite() => ControlTiming::Sampled { period: 1.0 / hz },
