@@ -103,11 +103,10 @@ pub struct Trig {
 }
 
 impl Trig {
-    /// Two `sin_cos` calls; `q1 + q2` by the addition formulas.
+    /// One two-lane `sin_cos2` call; `q1 + q2` by the addition formulas.
     #[inline]
     pub fn new(q: &Vector2<f64>) -> Self {
-        let (s1, c1) = crate::trig::sin_cos(q[0]);
-        let (s2, c2) = crate::trig::sin_cos(q[1]);
+        let [(s1, c1), (s2, c2)] = crate::trig::sin_cos2([q[0], q[1]]);
         Self {
             s1,
             c1,

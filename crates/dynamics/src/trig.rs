@@ -12,6 +12,8 @@ const PIO2_MID: f64 = 6.077_100_506_303_966e-11; // 33 bits
 const PIO2_LO: f64 = 2.022_266_248_795_950_6e-21;
 const TWO_OVER_PI: f64 = std::f64::consts::FRAC_2_PI;
 const LIMIT: f64 = 8.0e5;
+/// `1.5 * 2^52`: a double this large has no fraction bits, so adding it rounds to an integer.
+const SHIFT: f64 = 6_755_399_441_055_744.0;
 // Minimax coefficients of P (sine) and Q (cosine), see `sin_cos`.
 const S1: f64 = -0.1666666666666663;
 const S2: f64 = 0.008333333333322118;
@@ -32,14 +34,11 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.is_nan() || x.abs() >= LIMIT {
         return x.sin_cos();
     }
-    // Round to nearest without a libm call: |x * 2/pi| < 2^19.
-    let kf = x * TWO_OVER_PI;
-    let k = if kf >= 0.0 {
-        (kf + 0.5) as i64
-    } else {
-        (kf - 0.5) as i64
-    };
-    let kd = k as f64;
+    // k = round(x 2/pi) without a libm call: adding 1.5 * 2^52 leaves k (ties to even) in the low mantissa bits
+    // (|x 2/pi| < 2^19), and subtracting it again gives k exactly as a double.
+    let shifted = x * TWO_OVER_PI + SHIFT;
+    let kd = shifted - SHIFT;
+    let k = shifted.to_bits() as i64;
     let r = ((x - kd * PIO2_HI) - kd * PIO2_MID) - kd * PIO2_LO;
     // sin r = r + r^3 P(r^2) and cos r = 1 - r^2/2 + r^4 Q(r^2), P and Q of degree 5: minimax fits on
     // |r| <= pi/4 (Lawson's iteration in 40-digit arithmetic; relative error of the sine polynomial 3.6e-18,
@@ -60,9 +59,124 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     )
 }
 
+/// `[(sin x0, cos x0), (sin x1, cos x1)]`: [`sin_cos`] of two angles at once, bit for bit the same results.
+///
+/// On x86-64 the two angles share every instruction (SSE2, part of the baseline target: 128-bit lanes of two
+/// doubles): the reduction, both polynomials, and the quadrant's swap and signs from the bits of `k`, each the same
+/// operation as in [`sin_cos`], so the results are identical. Either argument beyond [`sin_cos`]'s range or not
+/// finite: two scalar calls.
+#[inline]
+pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if x[0].abs() < LIMIT && x[1].abs() < LIMIT {
+            // SAFETY: SSE2 is part of every x86-64 target; the intrinsics only read and write their operands.
+            return unsafe { sin_cos2_sse2(x) };
+        }
+    }
+    [sin_cos(x[0]), sin_cos(x[1])]
+}
+
+/// The two-lane body of [`sin_cos2`] (`|x_i| < LIMIT`, both finite).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+unsafe fn sin_cos2_sse2(x: [f64; 2]) -> [(f64, f64); 2] {
+    use std::arch::x86_64::*;
+    let splat = |v: f64| _mm_set1_pd(v);
+    let xv = _mm_set_pd(x[1], x[0]);
+    // k = round(x 2/pi) in the low bits of `shifted`, as in `sin_cos`.
+    let shifted = _mm_add_pd(_mm_mul_pd(xv, splat(TWO_OVER_PI)), splat(SHIFT));
+    let kd = _mm_sub_pd(shifted, splat(SHIFT));
+    let kbits = _mm_castpd_si128(shifted);
+    let r = _mm_sub_pd(
+        _mm_sub_pd(
+            _mm_sub_pd(xv, _mm_mul_pd(kd, splat(PIO2_HI))),
+            _mm_mul_pd(kd, splat(PIO2_MID)),
+        ),
+        _mm_mul_pd(kd, splat(PIO2_LO)),
+    );
+    let z = _mm_mul_pd(r, r);
+    let horner = |c: [f64; 6]| {
+        let mut acc = splat(c[5]);
+        for &ci in c[..5].iter().rev() {
+            acc = _mm_add_pd(splat(ci), _mm_mul_pd(z, acc));
+        }
+        acc
+    };
+    let p = horner([S1, S2, S3, S4, S5, S6]);
+    let sv = _mm_add_pd(r, _mm_mul_pd(_mm_mul_pd(r, z), p));
+    let q = horner([C1, C2, C3, C4, C5, C6]);
+    let cv = _mm_add_pd(
+        _mm_sub_pd(splat(1.0), _mm_mul_pd(splat(0.5), z)),
+        _mm_mul_pd(_mm_mul_pd(z, z), q),
+    );
+    // Quadrant k mod 4: swap (s, c) for odd k; negate the first of the pair when bit 1 of k is set, the second when
+    // bit 1 of k + 1 is set (the sign bit is bit 63: shift bit 1 there).
+    let one = _mm_set1_epi64x(1);
+    let swap = _mm_castsi128_pd(_mm_sub_epi64(
+        _mm_setzero_si128(),
+        _mm_and_si128(kbits, one),
+    ));
+    let first = _mm_or_pd(_mm_and_pd(swap, cv), _mm_andnot_pd(swap, sv));
+    let second = _mm_or_pd(_mm_and_pd(swap, sv), _mm_andnot_pd(swap, cv));
+    let sign = _mm_castsi128_pd(_mm_set1_epi64x(i64::MIN));
+    let flip_a = _mm_and_pd(_mm_castsi128_pd(_mm_slli_epi64(kbits, 62)), sign);
+    let flip_b = _mm_and_pd(
+        _mm_castsi128_pd(_mm_slli_epi64(_mm_add_epi64(kbits, one), 62)),
+        sign,
+    );
+    let a = _mm_xor_pd(first, flip_a);
+    let b = _mm_xor_pd(second, flip_b);
+    let mut sa = [0.0; 2];
+    let mut sb = [0.0; 2];
+    _mm_storeu_pd(sa.as_mut_ptr(), a);
+    _mm_storeu_pd(sb.as_mut_ptr(), b);
+    [(sa[0], sb[0]), (sa[1], sb[1])]
+}
+
 #[cfg(test)]
 mod tests {
-    use super::sin_cos;
+    use super::{sin_cos, sin_cos2};
+
+    /// The two-lane form equals the one-lane form bit for bit on a dense grid, at quadrant edges, at the range
+    /// limit and on the fallback (NaN, huge arguments).
+    #[test]
+    fn two_lanes_equal_one_lane_exactly() {
+        let mut x = -3000.0;
+        let mut other = 2.5;
+        while x < 3000.0 {
+            let [a, b] = sin_cos2([x, other]);
+            assert_eq!(a, sin_cos(x), "x = {x}");
+            assert_eq!(b, sin_cos(other), "x = {other}");
+            x += 0.000_731_3;
+            other = -0.37 * x + 1.1;
+        }
+        let pio4 = std::f64::consts::FRAC_PI_4;
+        for &v in &[
+            0.0,
+            -0.0,
+            1e-300,
+            pio4,
+            -pio4,
+            3.0 * pio4,
+            7.9e5,
+            -7.99e5,
+            1e9,
+            f64::INFINITY,
+        ] {
+            let [a, b] = sin_cos2([v, -v]);
+            let same = |p: (f64, f64), q: (f64, f64)| {
+                p.0.to_bits() == q.0.to_bits() && p.1.to_bits() == q.1.to_bits()
+                    || (p.0.is_nan() && q.0.is_nan() && p.1.is_nan() && q.1.is_nan())
+            };
+            assert!(
+                same(a, sin_cos(v)) && same(b, sin_cos(-v)),
+                "x = {v}: {a:?} {b:?}"
+            );
+        }
+        let [a, _] = sin_cos2([f64::NAN, 0.0]);
+        assert!(a.0.is_nan() && a.1.is_nan());
+    }
 
     /// Absolute error bound (a few ulp of 1).
     const TOL: f64 = 4.5e-16;
