@@ -23,7 +23,7 @@ pub struct Tabulated<const N: usize> {
     h: f64,
     intervals: usize,
     /// Per interval and joint: the six coefficients in the local variable `s = (t - t_k) / h`.
-    coeffs: Vec<[[f64; 6]; N]>,
+    coeffs: Vec<[VecN<N>; 6]>,
     period: Option<f64>,
     inv_period: f64,
     inv_h: f64,
@@ -133,12 +133,16 @@ impl<const N: usize> Tabulated<N> {
         let mut coeffs = Vec::with_capacity(intervals);
         for k in 0..intervals {
             let (a, b) = (&nodes[k], &nodes[k + 1]);
-            let mut c = [[0.0; 6]; N];
+            // Stored by coefficient, each a vector over the joints: the evaluation then works on all joints at once.
+            let mut c = [VecN::<N>::zeros(); 6];
             for j in 0..N {
-                c[j] = quintic_hermite(
+                let cj = quintic_hermite(
                     [a.q[j], a.v[j] * h, a.a[j] * h * h],
                     [b.q[j], b.v[j] * h, b.a[j] * h * h],
                 );
+                for (ci, x) in c.iter_mut().zip(cj) {
+                    ci[j] = x;
+                }
             }
             coeffs.push(c);
         }
@@ -218,22 +222,16 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
         let s = x - k as f64;
         let c = &self.coeffs[k];
         let (inv_h, inv_h2) = (self.inv_h, self.inv_h * self.inv_h);
-        let mut out = RefSample {
-            q: VecN::zeros(),
-            v: VecN::zeros(),
-            a: VecN::zeros(),
-        };
-        for j in 0..N {
-            let cj = &c[j];
-            let q = cj[0] + s * (cj[1] + s * (cj[2] + s * (cj[3] + s * (cj[4] + s * cj[5]))));
-            let dq =
-                cj[1] + s * (2.0 * cj[2] + s * (3.0 * cj[3] + s * (4.0 * cj[4] + s * 5.0 * cj[5])));
-            let ddq = 2.0 * cj[2] + s * (6.0 * cj[3] + s * (12.0 * cj[4] + s * 20.0 * cj[5]));
-            out.q[j] = q + shift * self.drift[j];
-            out.v[j] = dq * inv_h;
-            out.a[j] = ddq * inv_h2;
+        // Horner in s, on every joint at once (the same operations, in the same order, as joint by joint).
+        let [c0, c1, c2, c3, c4, c5] = c;
+        let q = c0 + (c1 + (c2 + (c3 + (c4 + c5 * s) * s) * s) * s) * s;
+        let dq = c1 + (c2 * 2.0 + (c3 * 3.0 + (c4 * 4.0 + c5 * (s * 5.0)) * s) * s) * s;
+        let ddq = c2 * 2.0 + (c3 * 6.0 + (c4 * 12.0 + c5 * (s * 20.0)) * s) * s;
+        RefSample {
+            q: q + self.drift * shift,
+            v: dq * inv_h,
+            a: ddq * inv_h2,
         }
-        out
     }
 
     fn is_set_point(&self) -> bool {
