@@ -12,7 +12,7 @@ use super::check_len;
 use super::crba::crba;
 use super::rnea::nonlinear_effects;
 use crate::model::spatial::Transform;
-use crate::model::{motion_subspace, parent_from_body, Data, Model};
+use crate::model::{motion_subspace, parent_from_body_sc, sin_cos_all, Data, Model};
 use crate::DynamicsError;
 use nalgebra::{Matrix6, Vector3, Vector6};
 
@@ -53,9 +53,10 @@ pub fn aba<'d>(
     if model.has_mimic() {
         return forward_dynamics_cholesky(model, data, q, v, tau);
     }
+    sin_cos_all(q, &mut data.sin_cos);
     for i in 0..n {
         let j = &model.joints[i];
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
         let pv = j
             .parent

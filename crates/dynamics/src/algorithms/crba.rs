@@ -19,7 +19,7 @@
 use super::check_len;
 use crate::model::factored::{Factored, MotionKind};
 use crate::model::spatial::Inertia;
-use crate::model::{Data, Model};
+use crate::model::{sin_cos_all, Data, Model};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
@@ -71,6 +71,7 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     if !model.topology().chain {
         data.mass.fill(0.0);
     }
+    sin_cos_all(&q[..n], &mut data.sin_cos);
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
     for i in (0..n).rev() {
         // A leaf (its subtree is itself) has its own inertia as composite; any other body's composite was started
@@ -89,7 +90,7 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
         }
         mass[i * n + i] = project(st.motion, &j.axis, |r| f[r]);
         if let Some(p) = j.parent {
-            let x = Factored::new(j, &st, q[i]);
+            let x = Factored::with_sin_cos(j, &st, q[i], data.sin_cos[i]);
             {
                 let (c0, rest) = cols.split_at_mut(n);
                 let (c1, rest) = rest.split_at_mut(n);

@@ -4,7 +4,7 @@
 
 use super::check_len;
 use crate::model::spatial::Transform;
-use crate::model::{parent_from_body, Data, Model};
+use crate::model::{parent_from_body_sc, sin_cos_all, Data, Model};
 use crate::DynamicsError;
 
 /// Updates the body transforms for `q` (nv).
@@ -28,8 +28,9 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
 
 /// Forward kinematics of the bodies (`q`: nbodies, unchecked).
 fn kinematics_bodies(model: &Model, data: &mut Data, q: &[f64]) {
+    sin_cos_all(&q[..model.nbodies()], &mut data.sin_cos);
     for (i, j) in model.joints.iter().enumerate() {
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
         data.world_from_body[i] = match j.parent {
             Some(p) => data.world_from_body[p].then(&x),

@@ -6,7 +6,7 @@
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
 use super::check_len;
-use crate::model::{motion_subspace, parent_from_body, project, Data, Model};
+use crate::model::{motion_subspace, parent_from_body_sc, project, sin_cos_all, Data, Model};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
@@ -44,9 +44,10 @@ pub fn rnea<'d>(
 pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], a: &[f64]) {
     let n = model.nbodies();
     let base_acc = (Vector3::zeros(), -model.gravity);
+    sin_cos_all(&q[..n], &mut data.sin_cos);
     for i in 0..n {
         let j = &model.joints[i];
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
         let (pv, pa) = match j.parent {
             Some(p) => (data.vel[p], data.acc[p]),
@@ -113,9 +114,10 @@ pub fn gravity<'d>(
 /// The gravity pass on the bodies (`q`: nbodies, unchecked) into `data.tau`.
 fn gravity_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     let n = model.nbodies();
+    sin_cos_all(&q[..n], &mut data.sin_cos);
     for i in 0..n {
         let j = &model.joints[i];
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         let up = match j.parent {
             Some(p) => data.acc[p].1,
             None => -model.gravity,

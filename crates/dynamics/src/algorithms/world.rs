@@ -8,14 +8,15 @@
 //! `I_i V_i` and the inertia rates `dI_i/dt` that the Coriolis matrix needs.
 
 use crate::model::spatial::Inertia;
-use crate::model::{parent_from_body, Data, JointType, Model};
+use crate::model::{parent_from_body_sc, sin_cos_all, Data, JointType, Model};
 use nalgebra::Vector3;
 
 /// Poses (`data.parent_from_body`, `data.world_from_body`), world motion subspaces (`data.subspace`) and world
 /// inertias (`data.composite`, to be accumulated by the caller) at `q`.
 pub(crate) fn world_inertias(model: &Model, data: &mut Data, q: &[f64]) {
+    sin_cos_all(&q[..model.nbodies()], &mut data.sin_cos);
     for (i, j) in model.joints.iter().enumerate() {
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         let w = match j.parent {
             Some(p) => data.world_from_body[p].then(&x),
             None => x,

@@ -283,6 +283,11 @@ impl Factored {
     /// The transform of joint `j` (structure `st`, from [`classify`]) at position `q`.
     #[inline(always)]
     pub fn new(j: &Joint, st: &JointStructure, q: f64) -> Self {
+        Self::with_sin_cos(j, st, q, crate::trig::sin_cos(q))
+    }
+
+    /// [`Factored::new`] with `(sin q, cos q)` given (used only by a revolute joint about a coordinate axis).
+    pub fn with_sin_cos(j: &Joint, st: &JointStructure, q: f64, sin_cos: (f64, f64)) -> Self {
         let o = &j.origin;
         let origin = match st.origin {
             OriginKind::Identity => Rot::None,
@@ -299,7 +304,7 @@ impl Factored {
                 pos: o.pos + o.rot * (j.axis * q),
             },
             MotionKind::RevoluteAxis { k, sign } if st.origin != OriginKind::General => {
-                let (s, c) = crate::trig::sin_cos(q);
+                let (s, c) = sin_cos;
                 Factored {
                     first: Rot::about(k, c, s * sign),
                     second: origin,

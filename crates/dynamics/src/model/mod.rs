@@ -391,6 +391,10 @@ pub struct Data {
     pub scratch: Vec<f64>,
     /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
     pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
+    /// `(sin q_i, cos q_i)` of every body's joint position at the last `q`, computed two at a time
+    /// ([`crate::trig::sin_cos2`]) before the forward pass of RNEA, gravity, ABA, CRBA, kinematics and the Coriolis
+    /// matrix.
+    pub sin_cos: Vec<(f64, f64)>,
     /// Coordinate-space buffers of a model with mimic joints (empty otherwise).
     pub mimic: MimicWork,
 }
@@ -450,8 +454,24 @@ impl Data {
             articulated: vec![nalgebra::Matrix6::zeros(); n],
             bias: vec![nalgebra::Vector6::zeros(); n],
             u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
+            sin_cos: vec![(0.0, 1.0); n],
             mimic,
         }
+    }
+}
+
+/// `(sin q_i, cos q_i)` of every entry of `q` into `out` (same length), two entries at a time
+/// ([`crate::trig::sin_cos2`]: the same values as one at a time, in fewer instructions).
+pub(crate) fn sin_cos_all(q: &[f64], out: &mut [(f64, f64)]) {
+    let mut pairs = q.chunks_exact(2);
+    let mut outs = out.chunks_exact_mut(2);
+    for (x, o) in (&mut pairs).zip(&mut outs) {
+        let [a, b] = crate::trig::sin_cos2([x[0], x[1]]);
+        o[0] = a;
+        o[1] = b;
+    }
+    if let ([x], [o]) = (pairs.remainder(), outs.into_remainder()) {
+        *o = crate::trig::sin_cos(*x);
     }
 }
 
@@ -462,6 +482,17 @@ impl Data {
 /// two columns of the origin's rotation; other axes use Rodrigues' formula. Both are exact up to rounding.
 #[inline(always)]
 pub(crate) fn parent_from_body(j: &Joint, q: f64) -> Transform {
+    parent_from_body_sc(j, q, || crate::trig::sin_cos(q))
+}
+
+/// [`parent_from_body`] with `(sin q, cos q)` from `sin_cos` (called only for a revolute joint about a coordinate
+/// axis, the one path that uses it), e.g. a value of [`Data::sin_cos`] filled by [`sin_cos_all`].
+#[inline(always)]
+pub(crate) fn parent_from_body_sc(
+    j: &Joint,
+    q: f64,
+    sin_cos: impl FnOnce() -> (f64, f64),
+) -> Transform {
     let o = &j.origin;
     match j.kind {
         JointType::Prismatic => Transform {
@@ -482,7 +513,7 @@ pub(crate) fn parent_from_body(j: &Joint, q: f64) -> Transform {
             };
             match plane {
                 Some((u, w, sign)) if sign.abs() == 1.0 => {
-                    let (s, c) = crate::trig::sin_cos(q);
+                    let (s, c) = sin_cos();
                     let s = s * sign;
                     let (cu, cw) = (o.rot.column(u).into_owned(), o.rot.column(w).into_owned());
                     let mut rot = o.rot;
