@@ -225,6 +225,31 @@ pub(crate) fn initial_step<S: OdeState, F: OdeSystem<S>>(
     (100.0 * h0).min(h1).min(h_max).min(span)
 }
 
+/// The continuous extension of an accepted Dormand-Prince step from `(t, y)` to `(t_new, y_new)` of size `h`, with
+/// the stages `k1, k3, k4, k5, k6, k7` (Hairer's `rcont`).
+#[inline]
+fn dense_step<S: OdeState>(
+    (t, t_new, h): (f64, f64, f64),
+    (y, y_new): (&S, &S),
+    [k1, k3, k4, k5, k6, k7]: [&S; 6],
+) -> DenseStep<S> {
+    let r2 = y_new.add_scaled(-1.0, y);
+    let r3 = k1.scale(h).add_scaled(-1.0, &r2);
+    let r4 = r2.add_scaled(-h, k7).add_scaled(-1.0, &r3);
+    let r5 = k1
+        .scale(h * D1)
+        .add_scaled(h * D3, k3)
+        .add_scaled(h * D4, k4)
+        .add_scaled(h * D5, k5)
+        .add_scaled(h * D6, k6)
+        .add_scaled(h * D7, k7);
+    DenseStep {
+        t,
+        h: t_new - t,
+        rcont: [*y, r2, r3, r4, r5],
+    }
+}
+
 /// Adaptive Dormand-Prince 5(4) integrator (Hairer, Norsett and Wanner, `DOPRI5`).
 #[derive(Debug, Clone)]
 pub struct Dopri5 {
@@ -403,21 +428,7 @@ impl Dopri5 {
             let fac11 = approx_powf(err, 0.2 - BETA * 0.75);
             if err <= 1.0 {
                 // Accept.
-                let r2 = y_new.add_scaled(-1.0, &y);
-                let r3 = k1.scale(h).add_scaled(-1.0, &r2);
-                let r4 = r2.add_scaled(-h, &k7).add_scaled(-1.0, &r3);
-                let r5 = k1
-                    .scale(h * D1)
-                    .add_scaled(h * D3, &k3)
-                    .add_scaled(h * D4, &k4)
-                    .add_scaled(h * D5, &k5)
-                    .add_scaled(h * D6, &k6)
-                    .add_scaled(h * D7, &k7);
-                let step = DenseStep {
-                    t,
-                    h: t_new - t,
-                    rcont: [y, r2, r3, r4, r5],
-                };
+                let step = dense_step((t, t_new, h), (&y, &y_new), [&k1, &k3, &k4, &k5, &k6, &k7]);
                 self.stats.accepted += 1;
                 on_step(&step)?;
                 let stiff = if self.opts.stiffness_exit {
