@@ -629,6 +629,16 @@ enum Adaptive {
     Bdf(Bdf),
 }
 
+impl Adaptive {
+    /// The integrator's counters since it was created.
+    fn stats(&self) -> OdeStats {
+        match self {
+            Adaptive::Dopri5(o) => o.stats,
+            Adaptive::Bdf(o) => o.stats,
+        }
+    }
+}
+
 /// The right-hand side handed to the integrators.
 struct Rhs<'s, L, W, const N: usize> {
     sys: &'s L,
@@ -872,15 +882,10 @@ fn auto_switch(
     let (Integrator::Auto { rtol, atol, h_max }, Some(choice)) = (integrator, choice) else {
         return None;
     };
-    let mut retire = |stats: &OdeStats| {
-        done.accepted += stats.accepted;
-        done.rejected += stats.rejected;
-        done.rhs_evals += stats.rhs_evals;
-    };
-    match ode {
+    let retired = ode.stats();
+    let t = match ode {
         Adaptive::Dopri5(o) => {
             let stiff = o.stiff_at.take()?;
-            retire(&o.stats);
             choice.to_bdf = Some(stiff);
             *ode = Adaptive::Bdf(Bdf::new(BdfOptions {
                 rtol: rtol * AUTO_BDF_TOLERANCE,
@@ -889,11 +894,10 @@ fn auto_switch(
                 give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
                 ..BdfOptions::default()
             }));
-            Some(stiff.t)
+            stiff.t
         }
         Adaptive::Bdf(o) => {
             let (t, mean) = o.gave_up_at.take()?;
-            retire(&o.stats);
             choice.back = Some((t, mean));
             *ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options {
                 rtol,
@@ -901,9 +905,11 @@ fn auto_switch(
                 h_max,
                 ..Dopri5Options::default()
             }));
-            Some(t)
+            t
         }
-    }
+    };
+    *done = *done + retired;
+    Some(t)
 }
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
@@ -1101,17 +1107,8 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     };
     let x_end = x;
     rec.record_until(cfg.t_end, true, held_end, |_| x_end)?;
-    let last = match &adaptive {
-        Some(Adaptive::Dopri5(o)) => o.stats,
-        Some(Adaptive::Bdf(o)) => o.stats,
-        None => OdeStats::default(),
-    };
-    if adaptive.is_some() {
-        stats.ode = OdeStats {
-            accepted: done.accepted + last.accepted,
-            rejected: done.rejected + last.rejected,
-            rhs_evals: done.rhs_evals + last.rhs_evals,
-        };
+    if let Some(ode) = &adaptive {
+        stats.ode = done + ode.stats();
     }
     stats.samples = rec.out.len();
     if let Some(u) = held_end {

@@ -190,6 +190,18 @@ pub struct OdeStats {
     pub rhs_evals: usize,
 }
 
+impl std::ops::Add for OdeStats {
+    type Output = Self;
+    /// The counters of two integrations together.
+    fn add(self, o: Self) -> Self {
+        Self {
+            accepted: self.accepted + o.accepted,
+            rejected: self.rejected + o.rejected,
+            rhs_evals: self.rhs_evals + o.rhs_evals,
+        }
+    }
+}
+
 /// The first step size (Hairer's heuristic): a step whose explicit Euler error estimate is about 1 % of the
 /// tolerance, for a method whose local error grows like `h^error_order`; at most `span` and `h_max`. One extra
 /// evaluation of `sys`, counted in `stats`.
