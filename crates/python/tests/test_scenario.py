@@ -32,6 +32,7 @@ def strip_wall(metrics):
         ("thesis", ["--kp", "900,700", "--controller", "pd-desired-gravity"], {"kp": [900, 700], "controller": "pd-desired-gravity"}),
         ("thesis", ["--control-rate", "1000", "--t-end", "2"], {"control_rate": 1000.0, "t_end": 2.0}),
         (str(SCENARIOS / "panda-sinusoid.toml"), ["--t-end", "1"], {"t_end": 1.0}),
+        (str(SCENARIOS / "dual-panda-sinusoid.toml"), ["--t-end", "0.5"], {"t_end": 0.5}),
     ],
 )
 def test_run_equals_the_command_line(armctl_bin, tmp_path, scenario, flags, edit):

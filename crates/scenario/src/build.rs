@@ -195,18 +195,32 @@ impl Scenario {
             5 => arm!(5, Urdf5),
             6 => arm!(6, Urdf6),
             7 => arm!(7, Urdf7),
+            8 => arm!(8, Urdf8),
+            9 => arm!(9, Urdf9),
+            10 => arm!(10, Urdf10),
+            11 => arm!(11, Urdf11),
+            12 => arm!(12, Urdf12),
+            13 => arm!(13, Urdf13),
+            14 => arm!(14, Urdf14),
+            15 => arm!(15, Urdf15),
+            16 => arm!(16, Urdf16),
+            17 => arm!(17, Urdf17),
+            18 => arm!(18, Urdf18),
+            19 => arm!(19, Urdf19),
+            20 => arm!(20, Urdf20),
             n => Err(invalid(
                 key,
                 format!(
                     "`{}` has {n} independent joints{}; simulation, control, certify and sweeps run arms with 1 to \
-                     7 (a dynamic-size path is not built yet); `armctl dynamics`, `inspect` and `bench dynamics` \
-                     take any number",
+                     {} (the joint counts compiled in; a dynamic-size path above them is not built yet); `armctl \
+                     dynamics`, `inspect` and `bench dynamics` take any number",
                     path.display(),
                     if model.has_mimic() {
                         format!(" ({} moving, mimic joints coupled)", model.nbodies())
                     } else {
                         String::new()
-                    }
+                    },
+                    crate::setup::MAX_JOINTS
                 ),
             )),
         }

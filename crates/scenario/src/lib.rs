@@ -29,7 +29,9 @@ pub use schema::{
     InitialSection, ModelErrorSection, PerJoint, ReferenceSection, RobotSection, SaturationSection,
     Scenario, SensorsSection, SimulationSection, BUILTIN, THESIS_TOML,
 };
-pub use setup::{ArmSetup, ArmVisitor, LoopReference, RunInfo, RunOutput, Setup, Skeleton};
+pub use setup::{
+    ArmSetup, ArmVisitor, LoopReference, RunInfo, RunOutput, Setup, Skeleton, MAX_JOINTS,
+};
 
 use armctl_control::ControlError;
 use armctl_dynamics::DynamicsError;

@@ -99,9 +99,28 @@ macro_rules! with_dof {
             Setup::Urdf5($s) => $body,
             Setup::Urdf6($s) => $body,
             Setup::Urdf7($s) => $body,
+            Setup::Urdf8($s) => $body,
+            Setup::Urdf9($s) => $body,
+            Setup::Urdf10($s) => $body,
+            Setup::Urdf11($s) => $body,
+            Setup::Urdf12($s) => $body,
+            Setup::Urdf13($s) => $body,
+            Setup::Urdf14($s) => $body,
+            Setup::Urdf15($s) => $body,
+            Setup::Urdf16($s) => $body,
+            Setup::Urdf17($s) => $body,
+            Setup::Urdf18($s) => $body,
+            Setup::Urdf19($s) => $body,
+            Setup::Urdf20($s) => $body,
         }
     };
 }
+
+/// The largest joint count of a general (URDF or DH) arm that simulation, control, `certify`, `tune`,
+/// `check-model` and sweeps run: each count from 1 to this one is its own [`Setup`] variant, compiled for that
+/// size (static `nalgebra` vectors and matrices, no allocation in the step loop). Larger trees load and run in
+/// the dynamics algorithms ([`armctl_dynamics::model`]), which take any size.
+pub const MAX_JOINTS: usize = 20;
 
 /// A runnable scenario, by robot type (the joint count is fixed at compile time inside).
 // Built once per run and never moved in a hot path: the size difference between variants costs nothing.
@@ -123,6 +142,32 @@ pub enum Setup {
     Urdf6(ArmSetup<6, UrdfArm<6>>),
     /// A URDF arm with 7 joints.
     Urdf7(ArmSetup<7, UrdfArm<7>>),
+    /// A URDF arm with 8 joints.
+    Urdf8(ArmSetup<8, UrdfArm<8>>),
+    /// A URDF arm with 9 joints.
+    Urdf9(ArmSetup<9, UrdfArm<9>>),
+    /// A URDF arm with 10 joints.
+    Urdf10(ArmSetup<10, UrdfArm<10>>),
+    /// A URDF arm with 11 joints.
+    Urdf11(ArmSetup<11, UrdfArm<11>>),
+    /// A URDF arm with 12 joints.
+    Urdf12(ArmSetup<12, UrdfArm<12>>),
+    /// A URDF arm with 13 joints.
+    Urdf13(ArmSetup<13, UrdfArm<13>>),
+    /// A URDF arm with 14 joints.
+    Urdf14(ArmSetup<14, UrdfArm<14>>),
+    /// A URDF arm with 15 joints.
+    Urdf15(ArmSetup<15, UrdfArm<15>>),
+    /// A URDF arm with 16 joints.
+    Urdf16(ArmSetup<16, UrdfArm<16>>),
+    /// A URDF arm with 17 joints.
+    Urdf17(ArmSetup<17, UrdfArm<17>>),
+    /// A URDF arm with 18 joints.
+    Urdf18(ArmSetup<18, UrdfArm<18>>),
+    /// A URDF arm with 19 joints.
+    Urdf19(ArmSetup<19, UrdfArm<19>>),
+    /// A URDF arm with 20 joints.
+    Urdf20(ArmSetup<20, UrdfArm<20>>),
 }
 
 /// Everything one run needs.

@@ -313,6 +313,8 @@ fn bundled_urdf_scenarios_run() {
         ("planar2-urdf-circle", 2),
         ("planar2-dh", 2),
         ("ur5-gripper-mimic", 7),
+        ("panda-fingers-mimic", 8),
+        ("dual-panda-sinusoid", 14),
     ] {
         let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
         let setup = sc.build().unwrap();
@@ -326,27 +328,100 @@ fn bundled_urdf_scenarios_run() {
     }
 }
 
-/// The gripper's mimic finger: coupled, the arm has 7 coordinates and its fingers stay symmetric; independent, it
-/// has 8 and the build says what runs instead.
+/// The gripper's mimic finger: coupled, the arm has 7 coordinates; independent, it has 8, and the scenario's
+/// 7-entry keys are refused naming the key.
 #[test]
-fn mimic_gripper_is_one_coordinate_and_independent_mode_is_refused_with_the_reason() {
+fn mimic_gripper_is_one_coordinate_and_independent_mode_has_its_own() {
     let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
     let path = format!("{dir}/ur5-gripper-mimic.toml");
     let mut sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
     assert_eq!(sc.build().unwrap().dof(), 7);
     sc.robot.mimic = Some("independent".into());
-    let e = sc
-        .build()
-        .err()
-        .expect("8 joints do not simulate yet")
-        .to_string();
-    assert!(
-        e.contains("8 independent joints") && e.contains("armctl dynamics"),
-        "{e}"
-    );
+    let e = sc.build().err().expect("7 gains for 8 joints").to_string();
+    assert!(e.contains("8"), "{e}");
     sc.robot.mimic = Some("sideways".into());
     let e = sc.build().err().expect("unknown mode").to_string();
     assert!(e.contains("robot.mimic") && e.contains("coupled"), "{e}");
+}
+
+/// The NDF method needs 225-509 steps on the chains of 1 to 20 joints below.
+const MAX_STIFF_CHAIN_STEPS: usize = 2000;
+
+/// A serial chain of `n` revolute joints about alternating axes, 0.5 kg and 0.1 m per link.
+fn chain_urdf(n: usize) -> String {
+    let mut s = String::from("<robot name=\"chain\">\n<link name=\"l0\"/>\n");
+    for k in 1..=n {
+        let axis = if k % 2 == 0 { "0 1 0" } else { "0 0 1" };
+        s += &format!(
+            "<link name=\"l{k}\"><inertial><origin xyz=\"0 0 0.05\"/><mass value=\"0.5\"/>\
+             <inertia ixx=\"0.002\" iyy=\"0.002\" izz=\"0.0005\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\n\
+             <joint name=\"j{k:02}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{k}\"/>\
+             <origin xyz=\"0 0 {}\"/><axis xyz=\"{axis}\"/><limit effort=\"1000\" lower=\"-3\" upper=\"3\" \
+             velocity=\"10\"/></joint>\n",
+            k - 1,
+            if k == 1 { 0.0 } else { 0.1 }
+        );
+    }
+    s + "</robot>\n"
+}
+
+/// Every joint count from 1 to `MAX_JOINTS` has its compiled path: a chain of that many joints builds, simulates
+/// a set point under PD + gravity compensation and settles; one joint more is refused with the reason and what
+/// runs instead.
+#[test]
+fn every_joint_count_up_to_max_joints_simulates_and_one_more_is_refused() {
+    let dir = std::env::temp_dir().join(format!("armctl-chains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let list = |n: usize, x: f64| {
+        let v: Vec<String> = (0..n).map(|_| format!("{x}")).collect();
+        v.join(", ")
+    };
+    for n in 1..=armctl_scenario::MAX_JOINTS + 1 {
+        let urdf = dir.join(format!("chain{n}.urdf"));
+        std::fs::write(&urdf, chain_urdf(n)).unwrap();
+        let text = format!(
+            "name = \"chain{n}\"\n[robot]\nurdf = \"{}\"\n[reference]\ntype = \"set-point\"\nq = [{}]\n\
+             [controller]\ntype = \"pd-gravity\"\nkp = [{}]\nkd = [{}]\n[simulation]\nt_end = 4.0\n",
+            urdf.display(),
+            list(n, 0.2),
+            list(n, 400.0),
+            list(n, 150.0)
+        );
+        let sc = Scenario::from_toml(&text, "chain").unwrap();
+        if n > armctl_scenario::MAX_JOINTS {
+            let e = sc
+                .build()
+                .err()
+                .expect("beyond the compiled sizes")
+                .to_string();
+            assert!(
+                e.contains(&format!("{n} independent joints"))
+                    && e.contains(&format!("1 to {}", armctl_scenario::MAX_JOINTS))
+                    && e.contains("armctl dynamics"),
+                "{e}"
+            );
+            continue;
+        }
+        let setup = sc.build().unwrap();
+        assert_eq!(setup.dof(), n);
+        let out = setup.run().unwrap();
+        // Every chain is stiff (its tip link is light against the gains): `auto` must keep the NDF method. Handed
+        // back to Dormand-Prince once by a trial judged on its order-1 start, 13 joints took 676,440 steps.
+        let auto = out.stats.auto.expect("auto is the default");
+        assert!(
+            auto.to_bdf.is_some()
+                && auto.back.is_none()
+                && out.stats.ode.accepted < MAX_STIFF_CHAIN_STEPS,
+            "{n} joints: {auto:?}, {} steps",
+            out.stats.ode.accepted
+        );
+        let last = out.trajectory.len() - 1;
+        for j in 0..n {
+            let e = (out.trajectory.q_at(last)[j] - 0.2).abs();
+            assert!(e < 1e-3, "{n} joints: joint {j} ends {e:e} rad off");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

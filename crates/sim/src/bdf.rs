@@ -60,8 +60,10 @@ pub struct BdfOptions {
     pub h_min: f64,
     /// Largest number of attempted steps in one [`Bdf::integrate`] call.
     pub max_steps: usize,
-    /// `Some((n, h))`: stop early when the first `n` accepted steps of an [`Bdf::integrate`] call average less
-    /// than `h` s (see [`Bdf::gave_up_at`]); the caller then has a better method for the loop.
+    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an
+    /// [`Bdf::integrate`] call average less than `h` s (see [`Bdf::gave_up_at`]); the caller then has a better
+    /// method for the loop. The first half is left out: the method starts at order 1 from a short step and needs
+    /// some steps to reach its pace.
     pub give_up: Option<(usize, f64)>,
 }
 
@@ -95,7 +97,7 @@ pub struct Bdf {
     /// Factorisations since creation.
     pub factorisations: usize,
     /// Set when an [`Bdf::integrate`] call stopped early under [`BdfOptions::give_up`]: the time reached (s) and
-    /// the mean step (s); the state returned is the one at that time.
+    /// the mean of the judged trial steps (s); the state returned is the one at that time.
     pub gave_up_at: Option<(f64, f64)>,
 }
 
@@ -359,6 +361,8 @@ impl Bdf {
         let mut lu_for = f64::NAN;
         let mut steps = 0usize;
         let accepted_before = self.stats.accepted;
+        // Start of the second half of the give-up trial: its steps are judged, not the first order-1 ones.
+        let mut t_half = t0;
         while t < t1 {
             steps += 1;
             if steps > self.opts.max_steps {
@@ -429,8 +433,12 @@ impl Bdf {
             on_step(&dense(&g.d, k, t, t_new))?;
             t = t_new;
             if let Some((n, h_least)) = self.opts.give_up {
-                let mean = (t - t0) / n as f64;
-                if self.stats.accepted - accepted_before == n && mean < h_least && t < t1 {
+                let done = self.stats.accepted - accepted_before;
+                if done == n / 2 {
+                    t_half = t;
+                }
+                let mean = (t - t_half) / (n - n / 2) as f64;
+                if done == n && mean < h_least && t < t1 {
                     self.gave_up_at = Some((t, mean));
                     return Ok(g.d[0]);
                 }
@@ -651,8 +659,9 @@ mod tests {
         assert!((y.0[0] - (-10f64).exp()).abs() < TOL, "{y:?}");
     }
 
-    /// With `give_up`, the method stops after the trial steps when they average less than the given step, at the
-    /// time the steps reached and with the state there; with a small enough floor it runs to the end.
+    /// With `give_up`, the method stops after the trial steps when the second half of them averages less than the
+    /// given step, at the time the steps reached and with the state there; with a small enough floor it runs to
+    /// the end.
     #[test]
     fn give_up_stops_after_short_trial_steps_only() {
         const TRIAL: usize = 20;
@@ -665,22 +674,30 @@ mod tests {
                 ..Default::default()
             });
             let mut steps = 0usize;
-            let mut t_last = 0.0;
+            let (mut t_half, mut t_last) = (0.0, 0.0);
             let y = bdf
                 .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |step| {
                     steps += 1;
                     t_last = step.t_end();
+                    if steps == TRIAL / 2 {
+                        t_half = t_last;
+                    }
                     Ok(())
                 })
                 .unwrap();
-            (bdf.gave_up_at, y, steps, t_last)
+            (bdf.gave_up_at, y, steps, t_half, t_last)
         };
-        let (gave_up, y, steps, t_last) = run(1e3);
+        let (gave_up, y, steps, t_half, t_last) = run(1e3);
         let (t, mean) = gave_up.expect("20 steps average less than 1000 s");
         assert_eq!((steps, t), (TRIAL, t_last));
-        assert!((mean - t / TRIAL as f64).abs() < 1e-15, "{mean} vs {t}");
+        // The judged steps are the second half of the trial (the first ones ramp up from order 1).
+        let judged = (t - t_half) / (TRIAL / 2) as f64;
+        assert!(
+            t_half > 0.0 && (mean - judged).abs() < 1e-15,
+            "{mean} vs {judged}"
+        );
         assert!((y.0[0] - t.cos()).abs() < TOL, "{y:?} at {t}");
-        let (gave_up, y, _, t_last) = run(1e-9);
+        let (gave_up, y, _, _, t_last) = run(1e-9);
         assert_eq!((gave_up, t_last), (None, 10.0));
         assert!((y.0[0] - 10f64.cos()).abs() < TOL, "{y:?}");
     }

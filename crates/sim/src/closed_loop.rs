@@ -174,7 +174,8 @@ impl Integrator {
 /// `3e-7`/`3e-9` already `9.7e-7` there).
 pub const AUTO_BDF_TOLERANCE: f64 = 0.01;
 
-/// `auto` keeps the NDF method only if its first [`AUTO_TRIAL_STEPS`] steps average at least this many times the
+/// `auto` keeps the NDF method only if the second half of its first [`AUTO_TRIAL_STEPS`] steps (the first half ramps
+/// up from order 1 and a short step) averages at least this many times the
 /// explicit step it replaced (an NDF step costs about 1.3 Dormand-Prince steps on the thesis arm; the margin keeps
 /// the more accurate explicit method near the break-even).
 pub const AUTO_STEP_GAIN: f64 = 2.0;
@@ -188,7 +189,8 @@ pub struct AutoChoice {
     /// Dormand-Prince's stiffness test fired ([`crate::ode::STIFF_STEPS`] steps at its stability limit) and the run
     /// went on with the NDF method: where.
     pub to_bdf: Option<crate::ode::StiffExit>,
-    /// The NDF method's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`] times the explicit
+    /// The second half of the NDF method's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`]
+    /// times the explicit
     /// step, and the run went back to Dormand-Prince for good: the time (s) and the NDF mean step (s).
     pub back: Option<(f64, f64)>,
     /// Control is sampled: Dormand-Prince throughout (every sample would restart an implicit method at order 1).
@@ -225,7 +227,7 @@ impl AutoChoice {
         );
         if let Some((t, mean)) = self.back {
             text.push_str(&format!(
-                ", then dopri5 again from t = {t:.4} s (the bdf steps averaged {}, less than {AUTO_STEP_GAIN} x {})",
+                ", then dopri5 again from t = {t:.4} s (the bdf trial steps averaged {}, less than {AUTO_STEP_GAIN} x {})",
                 ms(mean),
                 ms(st.h)
             ));
