@@ -19,6 +19,10 @@ use armctl_sim::closed_loop::{ArmState, ControlTiming, Integrator, SimConfig};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// The most frames a `cartesian-circle` reference moves at once (`frame` and `[[reference.also]]`): each adds three
+/// rows to every node's inverse-kinematics problem.
+pub const MAX_CIRCLE_FRAMES: usize = 8;
+
 impl Scenario {
     /// [`Scenario::build`], sharing the loop reference (for a Cartesian path: its inverse kinematics and table)
     /// with the last build through `cache` when everything it depends on ([`ReferenceKey`]) is the same, and
@@ -300,6 +304,7 @@ impl Scenario {
             frame,
             node_dt,
             seed,
+            also,
         } = &self.reference
         else {
             unreachable!("called for cartesian-circle references only");
@@ -330,10 +335,43 @@ impl Scenario {
             phase: *phase,
             axes: axes.unwrap_or([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
         };
-        let table = armctl_control::reference::circle_ik_table(
+        if also.len() >= MAX_CIRCLE_FRAMES {
+            return Err(invalid(
+                "reference.also",
+                format!(
+                    "{} frames on circles; at most {MAX_CIRCLE_FRAMES} (the one of `frame` included)",
+                    also.len() + 1
+                ),
+            ));
+        }
+        let mut tasks = vec![(frame.as_str(), spec)];
+        for (k, c) in also.iter().enumerate() {
+            if arm.model().frame(&c.frame).is_none() {
+                return Err(invalid(
+                    &format!("reference.also[{k}].frame"),
+                    format!("no frame `{}` in the robot", c.frame),
+                ));
+            }
+            if tasks.iter().any(|(f, _)| *f == c.frame) {
+                return Err(invalid(
+                    &format!("reference.also[{k}].frame"),
+                    format!("`{}` already follows a circle", c.frame),
+                ));
+            }
+            tasks.push((
+                c.frame.as_str(),
+                armctl_control::reference::CircleSpec {
+                    center: c.center,
+                    radius: c.radius,
+                    frequency_hz: c.frequency_hz,
+                    phase: c.phase,
+                    axes: c.axes.unwrap_or([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+                },
+            ));
+        }
+        let table = armctl_control::reference::circles_ik_table(
             arm.model(),
-            &frame,
-            &spec,
+            &tasks,
             self.simulation.t_end,
             dt,
             &seed,
@@ -497,6 +535,7 @@ impl Scenario {
             ReferenceSection::CartesianCircle {
                 frequency_hz,
                 node_dt,
+                also,
                 ..
             } => {
                 b.check(
@@ -505,6 +544,14 @@ impl Scenario {
                     frequency_hz.abs() * t_end,
                     budget::TURNS,
                 )?;
+                for (k, c) in also.iter().enumerate() {
+                    b.check(
+                        &format!("reference.also[{k}].frequency_hz"),
+                        "turns over the horizon",
+                        c.frequency_hz.abs() * t_end,
+                        budget::TURNS,
+                    )?;
+                }
                 let dt = node_dt.unwrap_or(1e-3);
                 if !(dt > 0.0 && dt.is_finite()) {
                     return Err(invalid(

@@ -25,7 +25,7 @@ pub mod sweep;
 
 pub use cache::BuildCache;
 pub use schema::{
-    ControllerSection, EffectsSection, ElasticitySection, FrictionSection, GainSpec,
+    ControllerSection, EffectsSection, ElasticitySection, FrameCircle, FrictionSection, GainSpec,
     InitialSection, ModelErrorSection, PerJoint, ReferenceSection, RobotSection, SaturationSection,
     Scenario, SensorsSection, SimulationSection, BUILTIN, THESIS_TOML,
 };

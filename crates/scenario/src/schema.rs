@@ -95,6 +95,27 @@ pub struct RobotSection {
     pub coulomb_smoothing: Option<f64>,
 }
 
+/// One more frame on a circle of its own, in `[[reference.also]]` of a `cartesian-circle` reference; the keys
+/// mean what they mean there.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameCircle {
+    /// The frame that follows this circle.
+    pub frame: String,
+    /// Centre (m, world).
+    pub center: [f64; 3],
+    /// Radius (m).
+    pub radius: f64,
+    /// Turns per second.
+    pub frequency_hz: f64,
+    /// Phase at t = 0 (rad).
+    #[serde(default)]
+    pub phase: f64,
+    /// Plane axes `[u, w]`; default `[[1, 0, 0], [0, 0, 1]]`.
+    #[serde(default)]
+    pub axes: Option<[[f64; 3]; 2]>,
+}
+
 /// `[reference]`, selected by `type`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
@@ -137,6 +158,10 @@ pub enum ReferenceSection {
         /// Joint angles the first IK solve starts from (picks the branch); default `initial.q`, else zeros.
         #[serde(default)]
         seed: Option<Vec<f64>>,
+        /// `[[reference.also]]`: further frames, each on a circle of its own, solved together with `frame` (one
+        /// stacked inverse-kinematics problem per node): the other hand of a dual-arm robot.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        also: Vec<FrameCircle>,
     },
     /// A constant joint target.
     SetPoint {

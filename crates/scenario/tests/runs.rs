@@ -315,6 +315,7 @@ fn bundled_urdf_scenarios_run() {
         ("ur5-gripper-mimic", 7),
         ("panda-fingers-mimic", 8),
         ("dual-panda-sinusoid", 14),
+        ("dual-panda-circles", 14),
     ] {
         let sc = Scenario::from_file(std::path::Path::new(&format!("{dir}/{file}.toml"))).unwrap();
         let setup = sc.build().unwrap();
@@ -484,6 +485,7 @@ fn numerical_ik_circle_on_the_urdf_arm_reproduces_the_thesis_run() {
         frame: None,
         node_dt: None,
         seed: Some(vec![0.5, 1.5]),
+        also: vec![],
     };
     let e = far.build().err().unwrap().to_string();
     assert!(
@@ -491,3 +493,61 @@ fn numerical_ik_circle_on_the_urdf_arm_reproduces_the_thesis_run() {
         "{e}"
     );
 }
+
+/// Both hands of the dual Panda on their own circles: in closed loop the right hand (not the run's tip) ends
+/// where its circle is at `t_end`; a frame the robot lacks, or one already on a circle, is refused naming the key.
+#[test]
+fn dual_panda_hands_track_two_circles_and_bad_frames_are_named() {
+    use armctl_dynamics::algorithms::kinematics::{forward_kinematics, frame_pose};
+    let dir = format!("{}/../../scenarios", env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{dir}/dual-panda-circles.toml");
+    let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let out = sc.build().unwrap().run().unwrap();
+    let urdf = format!(
+        "{}/../../assets/urdf/dual_panda.urdf",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let model = armctl_dynamics::model::urdf::parse(
+        &std::fs::read_to_string(urdf).unwrap(),
+        armctl_dynamics::GRAVITY_Z_UP,
+    )
+    .unwrap();
+    let mut data = armctl_dynamics::model::Data::new(&model);
+    let last = out.trajectory.len() - 1;
+    forward_kinematics(&model, &mut data, out.trajectory.q_at(last)).unwrap();
+    let p = frame_pose(&model, &data, "right_panda_hand_tcp")
+        .unwrap()
+        .pos;
+    let armctl_scenario::ReferenceSection::CartesianCircle { also, .. } = &sc.reference else {
+        panic!("a cartesian-circle scenario");
+    };
+    let c = &also[0];
+    let phi = std::f64::consts::TAU * c.frequency_hz * out.trajectory.t[last] + c.phase;
+    let u = nalgebra::Vector3::from(c.axes.unwrap()[0]);
+    let w = nalgebra::Vector3::from(c.axes.unwrap()[1]);
+    let want = nalgebra::Vector3::from(c.center) + (u * phi.sin() + w * phi.cos()) * c.radius;
+    assert!(
+        (p - want).norm() < DUAL_HAND_TOL,
+        "right hand {:e} m off",
+        (p - want).norm()
+    );
+    assert!(out.metrics.steady.max_cartesian_error_m < DUAL_HAND_TOL);
+    for (frame, says) in [
+        ("nosuch", "no frame `nosuch`"),
+        ("left_panda_hand_tcp", "already follows"),
+    ] {
+        let mut bad = sc.clone();
+        if let armctl_scenario::ReferenceSection::CartesianCircle { also, .. } = &mut bad.reference
+        {
+            also[0].frame = frame.into();
+        }
+        let e = bad.build().err().expect("refused").to_string();
+        assert!(
+            e.contains("reference.also[0].frame") && e.contains(says),
+            "{e}"
+        );
+    }
+}
+
+/// How far the dual Panda's hands may be from their circles in closed-loop tracking (1.4e-5 m measured).
+const DUAL_HAND_TOL: f64 = 1e-4;

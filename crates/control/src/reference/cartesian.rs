@@ -9,7 +9,7 @@
 
 use super::{RefSample, Tabulated};
 use crate::ControlError;
-use armctl_dynamics::algorithms::ik::{solve_position, solve_rates, IkFailure, IkOptions};
+use armctl_dynamics::algorithms::ik::{solve_positions, solve_rates_frames, IkFailure, IkOptions};
 use armctl_dynamics::model::{Data, Model};
 use armctl_dynamics::VecN;
 use nalgebra::Vector3;
@@ -77,11 +77,38 @@ pub fn circle_ik_table<const N: usize>(
     dt: f64,
     seed: &VecN<N>,
 ) -> Result<Tabulated<N>, ControlError> {
-    if !(spec.radius > 0.0 && spec.radius.is_finite()) {
+    circles_ik_table(model, &[(frame, spec.clone())], t_end, dt, seed)
+}
+
+/// Solves the joint path that moves every frame of `tasks` along its own circle at once (the hands of a dual-arm
+/// robot, say) on `[0, t_end]` every `dt` (at most), starting the position solver from `seed`: one stacked
+/// inverse-kinematics problem per node (`armctl_dynamics::algorithms::ik::solve_positions`).
+///
+/// # Errors
+/// [`ControlError::Parameter`] for invalid circle parameters or no task, [`ControlError::Ik`] naming the first
+/// time and target (the first frame's, or the frame the solver fails on) where the solver fails.
+pub fn circles_ik_table<const N: usize>(
+    model: &Model,
+    tasks: &[(&str, CircleSpec)],
+    t_end: f64,
+    dt: f64,
+    seed: &VecN<N>,
+) -> Result<Tabulated<N>, ControlError> {
+    if tasks.is_empty() {
         return Err(ControlError::Parameter {
-            name: "radius".into(),
-            reason: format!("must be positive, got {}", spec.radius),
+            name: "frame".into(),
+            reason: "no frame to move along a circle".into(),
         });
+    }
+    let mut planes = Vec::with_capacity(tasks.len());
+    for (_, spec) in tasks {
+        if !(spec.radius > 0.0 && spec.radius.is_finite()) {
+            return Err(ControlError::Parameter {
+                name: "radius".into(),
+                reason: format!("must be positive, got {}", spec.radius),
+            });
+        }
+        planes.push(spec.frame()?);
     }
     if model.nv() != N {
         return Err(ControlError::Parameter {
@@ -89,7 +116,6 @@ pub fn circle_ik_table<const N: usize>(
             reason: format!("the model has {} joints, expected {N}", model.nv()),
         });
     }
-    let (u, w) = spec.frame()?;
     let opts = IkOptions::default();
     let mut data = Data::new(model);
     let intervals = (t_end / dt).ceil().max(1.0);
@@ -106,16 +132,25 @@ pub fn circle_ik_table<const N: usize>(
     let h = t_end / intervals as f64;
     let mut q: Vec<f64> = seed.iter().copied().collect();
     let mut nodes = Vec::with_capacity(intervals + 1);
+    let mut targets = Vec::with_capacity(tasks.len());
+    let mut motions = Vec::with_capacity(tasks.len());
     for k in 0..=intervals {
         let t = k as f64 * h;
-        let (p, dp, ddp) = spec.sample(t, &u, &w);
+        targets.clear();
+        motions.clear();
+        for ((frame, spec), (u, w)) in tasks.iter().zip(&planes) {
+            let (p, dp, ddp) = spec.sample(t, u, w);
+            targets.push((*frame, p));
+            motions.push((*frame, dp, ddp));
+        }
+        let p = targets[0].1;
         let fail = |reason: String| ControlError::Ik {
             t,
             target: [p[0], p[1], p[2]],
             reason,
         };
         let dynamics = |e: armctl_dynamics::DynamicsError| fail(e.to_string());
-        match solve_position(model, &mut data, frame, &p, &mut q, &opts).map_err(dynamics)? {
+        match solve_positions(model, &mut data, &targets, &mut q, &opts).map_err(dynamics)? {
             Ok(()) => {}
             Err(IkFailure::NoConvergence(r)) => {
                 return Err(fail(format!("no convergence (residual {r:.3e} m)")))
@@ -128,7 +163,7 @@ pub fn circle_ik_table<const N: usize>(
             }
         }
         let (v, a) =
-            match solve_rates(model, &mut data, frame, &q, &dp, &ddp, &opts).map_err(dynamics)? {
+            match solve_rates_frames(model, &mut data, &motions, &q, &opts).map_err(dynamics)? {
                 Ok(x) => x,
                 Err(IkFailure::Singular(s)) => {
                     return Err(fail(format!(
@@ -156,9 +191,15 @@ pub fn circle_ik_table<const N: usize>(
             q[j] += h * v[j] + 0.5 * h * h * a[j];
         }
     }
-    let description = format!(
-        "Cartesian circle of `{frame}`: centre ({}, {}, {}) m, radius {} m, {} turns/s (numerical IK every {h:.3e} s)",
-        spec.center[0], spec.center[1], spec.center[2], spec.radius, spec.frequency_hz
-    );
+    let circles: Vec<String> = tasks
+        .iter()
+        .map(|(frame, spec)| {
+            format!(
+                "Cartesian circle of `{frame}`: centre ({}, {}, {}) m, radius {} m, {} turns/s",
+                spec.center[0], spec.center[1], spec.center[2], spec.radius, spec.frequency_hz
+            )
+        })
+        .collect();
+    let description = format!("{} (numerical IK every {h:.3e} s)", circles.join("; "));
     Tabulated::from_nodes(description, 0.0, h, &nodes)
 }

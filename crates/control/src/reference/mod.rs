@@ -5,7 +5,7 @@ mod circle;
 mod joint;
 mod table;
 
-pub use cartesian::{circle_ik_table, CircleSpec};
+pub use cartesian::{circle_ik_table, circles_ik_table, CircleSpec};
 pub use circle::{CircleParams, PlanarCircle};
 pub use joint::{JointSetPoint, JointSinusoid, Quintic};
 pub use table::Tabulated;
