@@ -212,21 +212,7 @@ impl Scenario {
             18 => arm!(18, Urdf18),
             19 => arm!(19, Urdf19),
             20 => arm!(20, Urdf20),
-            n => Err(invalid(
-                key,
-                format!(
-                    "`{}` has {n} independent joints{}; simulation, control, certify and sweeps run arms with 1 to \
-                     {} (the joint counts compiled in; a dynamic-size path above them is not built yet); `armctl \
-                     dynamics`, `inspect` and `bench dynamics` take any number",
-                    path.display(),
-                    if model.has_mimic() {
-                        format!(" ({} moving, mimic joints coupled)", model.nbodies())
-                    } else {
-                        String::new()
-                    },
-                    crate::setup::MAX_JOINTS
-                ),
-            )),
+            _ => Err(too_many_joints(key, &path, &model)),
         }
     }
 
@@ -830,6 +816,26 @@ impl Scenario {
             effects,
         })
     }
+}
+
+/// The error for a robot with more independent joints than [`crate::setup::MAX_JOINTS`]: what it has, what runs.
+fn too_many_joints(key: &str, path: &Path, model: &armctl_dynamics::model::Model) -> ScenarioError {
+    invalid(
+        key,
+        format!(
+            "`{}` has {} independent joints{}; simulation, control, certify and sweeps run arms with 1 to {} (the \
+             joint counts compiled in; a dynamic-size path above them is not built yet); `armctl dynamics`, \
+             `inspect` and `bench dynamics` take any number",
+            path.display(),
+            model.nv(),
+            if model.has_mimic() {
+                format!(" ({} moving, mimic joints coupled)", model.nbodies())
+            } else {
+                String::new()
+            },
+            crate::setup::MAX_JOINTS
+        ),
+    )
 }
 
 fn vec_n<const N: usize>(key: &str, v: &[f64]) -> Result<VecN<N>, ScenarioError> {
