@@ -15,17 +15,22 @@ const VEL_TOL: f64 = 1e-7;
 /// A joint the solve never moves stays at its seed up to the table's interpolation rounding.
 const STILL_TOL: f64 = 1e-14;
 
-#[test]
-fn panda_tool_point_follows_the_circle() {
+/// `assets/urdf/<name>.urdf`, gravity along -z.
+fn bundled_model(name: &str) -> armctl_dynamics::model::Model {
     let path = format!(
-        "{}/../../assets/urdf/panda.urdf",
+        "{}/../../assets/urdf/{name}.urdf",
         env!("CARGO_MANIFEST_DIR")
     );
-    let model = urdf::parse(
+    urdf::parse(
         &std::fs::read_to_string(path).unwrap(),
         Vector3::new(0.0, 0.0, -9.81),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn panda_tool_point_follows_the_circle() {
+    let model = bundled_model("panda");
     let spec = CircleSpec {
         center: [0.45, 0.0, 0.45],
         radius: 0.1,
@@ -75,15 +80,7 @@ fn panda_tool_point_follows_the_circle() {
 /// velocity, and a solve for the left hand alone leaves the right arm where the seed put it.
 #[test]
 fn dual_panda_hands_follow_their_own_circles() {
-    let path = format!(
-        "{}/../../assets/urdf/dual_panda.urdf",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let model = urdf::parse(
-        &std::fs::read_to_string(path).unwrap(),
-        Vector3::new(0.0, 0.0, -9.81),
-    )
-    .unwrap();
+    let model = bundled_model("dual_panda");
     let left = CircleSpec {
         center: [0.4634815, 0.65279331, 0.4],
         radius: 0.1,
