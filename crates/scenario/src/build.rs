@@ -23,6 +23,9 @@ use std::sync::Arc;
 /// rows to every node's inverse-kinematics problem.
 pub const MAX_CIRCLE_FRAMES: usize = 8;
 
+/// The plane of a `cartesian-circle` (and of each `[[reference.also]]` circle) when `axes` is not given: x-z.
+const DEFAULT_CIRCLE_AXES: [[f64; 3]; 2] = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+
 impl Scenario {
     /// [`Scenario::build`], sharing the loop reference (for a Cartesian path: its inverse kinematics and table)
     /// with the last build through `cache` when everything it depends on ([`ReferenceKey`]) is the same, and
@@ -319,7 +322,7 @@ impl Scenario {
             radius: *radius,
             frequency_hz: *frequency_hz,
             phase: *phase,
-            axes: axes.unwrap_or([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+            axes: axes.unwrap_or(DEFAULT_CIRCLE_AXES),
         };
         if also.len() >= MAX_CIRCLE_FRAMES {
             return Err(invalid(
@@ -351,7 +354,7 @@ impl Scenario {
                     radius: c.radius,
                     frequency_hz: c.frequency_hz,
                     phase: c.phase,
-                    axes: c.axes.unwrap_or([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+                    axes: c.axes.unwrap_or(DEFAULT_CIRCLE_AXES),
                 },
             ));
         }
