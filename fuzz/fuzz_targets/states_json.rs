@@ -2,7 +2,13 @@
 //! on the bundled UR5 (6 joints) and the mimic-coupled UR5 with gripper; what is accepted is finite.
 #![no_main]
 
-use armctl_cli::states::{evaluate_samples, gravity_of, joint_order};
+// The command's own module, compiled in directly: depending on the whole CLI would build its web server, figures
+// and analyses with fuzzing instrumentation for the sake of these three functions.
+#[allow(dead_code)]
+#[path = "../../crates/cli/src/states.rs"]
+mod states;
+
+use states::{evaluate_samples, gravity_of, joint_order};
 use armctl_dynamics::model::urdf::{parse_with, UrdfOptions};
 use armctl_dynamics::model::Model;
 use libfuzzer_sys::fuzz_target;
