@@ -8,10 +8,10 @@
 #[path = "../../crates/cli/src/states.rs"]
 mod states;
 
-use states::{evaluate_samples, gravity_of, joint_order};
 use armctl_dynamics::model::urdf::{parse_with, UrdfOptions};
 use armctl_dynamics::model::Model;
 use libfuzzer_sys::fuzz_target;
+use states::{evaluate_samples, gravity_of, joint_order};
 use std::sync::OnceLock;
 
 fn models() -> &'static [Model] {
