@@ -7,7 +7,7 @@
 //! reproduce. The page exposes `window.armctlReport` (current frame, play state, figure count) for browser tests.
 
 use crate::plots::{
-    compare_charts, plotted, run_charts, tick_text, ticks, Chart, Dash, Marker, PALETTE,
+    compare_charts, plotted, run_charts, series_color, tick_text, ticks, Chart, Dash, Marker,
 };
 use crate::sweep_plots::{
     colormap, ecdf_chart, Cell, Heatmap, FAILED_GREY, HATCH_GREY, NEVER_GREY,
@@ -108,7 +108,7 @@ fn jnum(x: f64) -> Value {
 }
 
 fn hex(c: usize) -> String {
-    let p = PALETTE[c % PALETTE.len()];
+    let p = series_color(c);
     format!("#{:02x}{:02x}{:02x}", p.0, p.1, p.2)
 }
 

@@ -22,7 +22,7 @@ fn register_font() {
     });
 }
 
-/// Line colours, cycled.
+/// The first line colours, in order; [`series_color`] continues past them without repeating.
 pub const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -33,6 +33,37 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(227, 119, 194),
     RGBColor(90, 90, 90),
 ];
+
+/// The colour of line `i`: [`PALETTE`] for the first 8, then fully saturated hues stepped by the golden angle
+/// (137.5 degrees, from red) at three alternating lightnesses, so that a 20- or 100-joint
+/// arm's lines never repeat a colour (the sequence of hues never returns to a previous one).
+pub fn series_color(i: usize) -> RGBColor {
+    if let Some(&c) = PALETTE.get(i) {
+        return c;
+    }
+    let k = (i - PALETTE.len()) as f64;
+    let hue = (137.507_764 * k).rem_euclid(360.0);
+    let lightness = [0.25, 0.45, 0.65][(i - PALETTE.len()) % 3];
+    hsl_to_rgb(hue, 1.0, lightness)
+}
+
+/// HSL (hue in degrees, saturation and lightness in [0, 1]) to 8-bit RGB.
+fn hsl_to_rgb(h: f64, s: f64, l: f64) -> RGBColor {
+    let c = (1.0 - (2.0 * l - 1.0).abs()) * s;
+    let hp = h / 60.0;
+    let x = c * (1.0 - (hp.rem_euclid(2.0) - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = l - c / 2.0;
+    let byte = |v: f64| ((v + m) * 255.0).round().clamp(0.0, 255.0) as u8;
+    RGBColor(byte(r), byte(g), byte(b))
+}
 
 /// The pattern of a line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -102,7 +133,7 @@ pub struct Series {
     pub x: Vec<f64>,
     /// Ordinates (same length).
     pub y: Vec<f64>,
-    /// Index into [`PALETTE`].
+    /// Colour index ([`series_color`]).
     pub color: usize,
     /// Line pattern.
     pub dash: Dash,
@@ -638,7 +669,7 @@ fn draw_chart<DB: DrawingBackend>(
         }
     }
     for s in &chart.series {
-        let color = PALETTE[s.color % PALETTE.len()];
+        let color = series_color(s.color);
         let style = ShapeStyle::from(&color).stroke_width(px(2.0));
         let pts: Vec<(f64, f64)> =
             s.x.iter()

@@ -187,3 +187,43 @@ fn pngs_are_anti_aliased() {
     assert!(blends > 200, "{blends} blended pixels");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Smallest RGB distance (0-441) between any two of the first 21 line colours (a 20-joint arm and its tip):
+/// every line is told apart by colour alone.
+const MIN_COLOR_DISTANCE_21: f64 = 40.0;
+
+/// Line colours do not repeat: the first 8 are the palette, the next ones stay apart from every earlier one
+/// (21 lines, a 20-joint arm), and none of the first 128 equals another (a 101-joint tree).
+#[test]
+fn series_colors_never_repeat() {
+    use armctl_report::plots::{series_color, PALETTE};
+    for (i, c) in PALETTE.iter().enumerate() {
+        assert_eq!(series_color(i), *c);
+    }
+    let rgb = |i: usize| {
+        let c = series_color(i);
+        [f64::from(c.0), f64::from(c.1), f64::from(c.2)]
+    };
+    let dist = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let mut worst = f64::INFINITY;
+    for i in 0..21 {
+        for j in 0..i {
+            worst = worst.min(dist(rgb(i), rgb(j)));
+        }
+    }
+    assert!(
+        worst >= MIN_COLOR_DISTANCE_21,
+        "two of the first 21 colours are {worst:.1} apart"
+    );
+    for i in 0..128 {
+        for j in 0..i {
+            assert_ne!(
+                series_color(i),
+                series_color(j),
+                "colours {i} and {j} are the same"
+            );
+        }
+    }
+}

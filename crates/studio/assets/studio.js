@@ -4,7 +4,17 @@
   var TOKEN = new URLSearchParams(location.search).get('token') || '';
   var CLIENT = 'p' + Math.random().toString(36).slice(2, 12) + Date.now().toString(36);
   var N = INIT.dof;
-  var COLORS = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e', '#17becf', '#8c564b'];
+  // The report's line colours (armctl_report::plots::series_color): its 8-colour palette, then fully saturated
+  // hues stepped by the golden angle at three lightnesses, so that no joint of a large tree repeats a colour.
+  var PALETTE = ['#1f77b4', '#d62728', '#2ca02c', '#ff7f0e', '#9467bd', '#8c564b', '#e377c2', '#5a5a5a'];
+  var seriesColor = function (i) {
+    if (i < PALETTE.length) return PALETTE[i];
+    var k = i - PALETTE.length;
+    var h = ((137.507764 * k) % 360) / 60, l = [0.25, 0.45, 0.65][k % 3];
+    var c = 1 - Math.abs(2 * l - 1), x = c * (1 - Math.abs((h % 2) - 1)), m = l - c / 2;
+    var rgb = [[c, x, 0], [x, c, 0], [0, c, x], [0, x, c], [x, 0, c], [c, 0, x]][Math.min(Math.floor(h), 5)];
+    return '#' + rgb.map(function (v) { return ('0' + Math.round((v + m) * 255).toString(16)).slice(-2); }).join('');
+  };
   var API = {
     ready: false, runs: 0, certs: 0, latencies: [], timings: [], errors: [], lastRun: null, lastCert: null,
     pins: [], seq: 0
@@ -554,7 +564,7 @@
     g.strokeStyle = '#333'; g.lineWidth = 2; g.beginPath(); g.moveTo(14, s.h - 12); g.lineTo(14 + bar * sc, s.h - 12); g.stroke();
     g.fillStyle = '#333'; g.font = '11px system-ui, sans-serif'; g.textAlign = 'left'; g.fillText((+bar.toPrecision(3)) + ' m', 14, s.h - 18);
     frame = Math.max(0, Math.min(nf - 1, frame | 0));
-    var color = COLORS[0];
+    var color = seriesColor(0);
     g.strokeStyle = color; g.globalAlpha = 0.7; g.lineWidth = 1.4; g.beginPath();
     for (var t = 0; t <= frame; t++) {
       var Pt = A.points[t], e = px(project(Pt[3 * (np - 1)], Pt[3 * (np - 1) + 1], Pt[3 * (np - 1) + 2]));
@@ -599,7 +609,7 @@
   function runSeries(r, faint) {
     var sr = r.series, out = { enorm: [], e: [], tau: [], tip: [], v: [] };
     var alpha = faint ? 0.28 : 1, width = faint ? 1 : 1.3;
-    var colorOf = function (j) { return faint ? '#777' : COLORS[j % COLORS.length]; };
+    var colorOf = function (j) { return faint ? '#777' : seriesColor(j); };
     out.enorm.push({ x: sr.t, y: sr.e_norm, color: faint ? '#777' : '#222', alpha: alpha, width: width });
     for (var j = 0; j < sr.e.length; j++) {
       out.e.push({ x: sr.t, y: sr.e[j], color: colorOf(j), alpha: alpha, width: width });
@@ -611,7 +621,7 @@
       tx.push(p[0]); ty.push(p[1]); rx.push(q[0]); ry.push(q[1]);
     }
     if (!faint) out.tip.push({ x: rx, y: ry, color: '#999', dash: [5, 4] });
-    out.tip.push({ x: tx, y: ty, color: faint ? '#777' : COLORS[0], alpha: alpha, width: width });
+    out.tip.push({ x: tx, y: ty, color: faint ? '#777' : seriesColor(0), alpha: alpha, width: width });
     out.v.push({ x: sr.t, y: sr.lyapunov, color: faint ? '#777' : '#6a3d9a', alpha: alpha, width: width });
     out.planar = planar;
     return out;
@@ -623,7 +633,7 @@
     var merge = function (k) { var s = []; pins.forEach(function (p) { s = s.concat(p[k]); }); return s.concat(cur[k]); };
     var hl = lastCertR1 !== null ? [{ y: lastCertR1, color: '#1b7a33', label: 'certified r1* = ' + fmt(lastCertR1) + ' rad' }] : [];
     var unit = INIT.units.every(function (u) { return u === 'rad'; }) ? ' (rad)' : '';
-    var legend = function (what) { var l = []; for (var j = 0; j < N; j++) l.push({ color: COLORS[j % COLORS.length], label: what + (j + 1) }); return l; };
+    var legend = function (what) { var l = []; for (var j = 0; j < N; j++) l.push({ color: seriesColor(j), label: what + (j + 1) }); return l; };
     chart('c-enorm', { series: merge('enorm'), log: true, hlines: hl, xlabel: 't (s)', ylabel: '|e|' + unit });
     chart('c-e', { series: merge('e'), xlabel: 't (s)', ylabel: 'e_j' + unit, legend: N <= 7 ? legend('e') : [] });
     chart('c-tau', { series: merge('tau'), xlabel: 't (s)', ylabel: 'tau_j', legend: N <= 7 ? legend('tau') : [] });
