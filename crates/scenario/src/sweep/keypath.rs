@@ -95,7 +95,11 @@ impl KeyPath {
     }
 
     /// Sets the value at this path in `root`, creating tables and extending lists (with zeros) as needed.
-    pub(crate) fn set(&self, root: &mut toml::Table, value: toml::Value) -> Result<(), String> {
+    ///
+    /// # Errors
+    /// The path does not start with a key, or a step of it meets a value that is not a table or a list (the
+    /// message names the path).
+    pub fn set(&self, root: &mut toml::Table, value: toml::Value) -> Result<(), String> {
         let (first, rest) = match self.segs.split_first() {
             Some((Seg::Key(k), rest)) => (k, rest),
             _ => return Err(format!("`{}` must start with a key", self.text)),
