@@ -379,15 +379,19 @@ pub fn planar2_tube_constants(
             (a.min(s.q[1]), b.max(s.q[1]))
         });
     let (lo, hi) = (lo - e_max, hi + e_max);
-    // Extremes of cos and |sin| over [lo, hi]: endpoints and interior multiples of pi/2.
-    let mut c_range = (lo.cos().min(hi.cos()), lo.cos().max(hi.cos()));
-    let mut s_max = lo.sin().abs().max(hi.sin().abs());
-    let mut k = (lo / std::f64::consts::FRAC_PI_2).ceil();
-    while k * std::f64::consts::FRAC_PI_2 <= hi {
-        let x = k * std::f64::consts::FRAC_PI_2;
-        c_range = (c_range.0.min(x.cos()), c_range.1.max(x.cos()));
-        s_max = s_max.max(x.sin().abs());
-        k += 1.0;
+    // Extremes of cos and |sin| over [lo, hi]: endpoints and interior multiples of pi/2 (at most five of them
+    // below a full turn; a wider interval, or one too large to step through, holds every value).
+    let (mut c_range, mut s_max) = ((-1.0, 1.0), 1.0);
+    if hi - lo < std::f64::consts::TAU {
+        c_range = (lo.cos().min(hi.cos()), lo.cos().max(hi.cos()));
+        s_max = lo.sin().abs().max(hi.sin().abs());
+        let mut k = (lo / std::f64::consts::FRAC_PI_2).ceil();
+        while k * std::f64::consts::FRAC_PI_2 <= hi {
+            let x = k * std::f64::consts::FRAC_PI_2;
+            c_range = (c_range.0.min(x.cos()), c_range.1.max(x.cos()));
+            s_max = s_max.max(x.sin().abs());
+            k += 1.0;
+        }
     }
     let (a_lo, a_hi) = sym2_eigen(&arm.mass_from_cos(c_range.0));
     let (b_lo, b_hi) = sym2_eigen(&arm.mass_from_cos(c_range.1));

@@ -394,3 +394,23 @@ fn tube_localisation_with_level_sets_is_tighter() {
     // Still far above the simulated band of 0.0216 rad: a bound, not an estimate.
     assert!(tight < plain && tight > 0.0216, "{tight} vs {plain}");
 }
+
+/// A tube wider than a full turn holds every `q2`: its constants are those of the whole circle, whatever its
+/// width, and a huge width (as a bound from gains near overflow gives) is not stepped through a quarter turn at a
+/// time (that took minutes for `kp = 1e300`).
+#[test]
+fn tube_constants_of_a_tube_wider_than_a_turn_are_the_global_ones() {
+    use armctl_analysis::constants::planar2_tube_constants;
+    let (rc, tc) = setup();
+    let (arm, c) = (Planar2::thesis(), circle());
+    let of = |e: f64| planar2_tube_constants(&arm, &c, &rc, &tc, e, 40, 4).0;
+    let (turn, huge, endless) = (of(4.0), of(1e12), of(f64::INFINITY));
+    for t in [&huge, &endless] {
+        assert_eq!(t.lambda_m.value, turn.lambda_m.value);
+        assert_eq!(t.lambda_big_m.value, turn.lambda_big_m.value);
+        assert_eq!(t.k_c.value, turn.k_c.value);
+    }
+    // The whole circle: cos q2 takes -1 and 1, |sin q2| reaches 1.
+    let p2 = arm.inertia_parameters().1;
+    assert!((turn.k_c.value - p2 * armctl_analysis::constants::planar2_kappa(20_000).1).abs() < 1e-12);
+}
