@@ -55,10 +55,15 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
             / (2.0 * H);
         let c = model.coriolis_matrix(&mut ws, &q, &v);
         let n = mdot - c * 2.0;
-        skew = skew.max((n + n.transpose()).norm() / (mdot.norm() + c.norm()).max(1e-12));
+        // Relative to `|Mdot| + |C| + |M| |v|`: the last term is the size a wrong `C` or `Mdot` shows at, and it
+        // keeps the central differences' rounding (about eps |M| / H, 2e-10 |M|) far below the tolerance when
+        // `M` hardly varies (a heavy first link, a feather-light second one).
+        let skew_scale = mdot.norm() + c.norm() + scale * v.norm();
+        skew = skew.max((n + n.transpose()).norm() / skew_scale.max(f64::MIN_POSITIVE));
         let cxy = model.coriolis_matrix(&mut ws, &q, &v) * w;
         let cyx = model.coriolis_matrix(&mut ws, &q, &w) * v;
-        sym_c = sym_c.max((cxy - cyx).norm() / (cxy.norm() + cyx.norm()).max(1e-12));
+        let c_scale = cxy.norm() + cyx.norm() + scale * v.norm() * w.norm();
+        sym_c = sym_c.max((cxy - cyx).norm() / c_scale.max(f64::MIN_POSITIVE));
         let g = model.gravity(&mut ws, &q);
         let mut fd = VecN::<N>::zeros();
         for j in 0..N {
@@ -68,7 +73,10 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
                 - model.potential_energy(&mut ws, &(q - dq)))
                 / (2.0 * H);
         }
-        grad = grad.max((fd - g).norm() / g.norm().max(1.0));
+        // Relative to `|G| + 1e-3 |U|`: central differences of `U` round to about eps |U| / H (2e-10 |U|), which
+        // an offset of the potential (a base high above the origin, heavy links) can make larger than 1e-6 |G|.
+        let u = model.potential_energy(&mut ws, &q).abs();
+        grad = grad.max((fd - g).norm() / (g.norm() + 1e-3 * u).max(f64::MIN_POSITIVE));
     }
     // Passivity: RK4 at 0.1 ms for 2 s from a random state, zero torque (friction excluded by using the
     // frictionless equations M a = -C v - G).

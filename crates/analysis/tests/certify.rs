@@ -219,6 +219,71 @@ fn thesis_model_passes_every_property_check() {
     }
 }
 
+/// The checks are relative: a 2-link arm with a first link of 1e6 kg or a second one of 1e-12 kg is as exact as the
+/// thesis arm and passes (the central differences of `M` once failed both, at 2.8e-3 and 2.0 against 1e-6), while a
+/// Coriolis matrix off by 1 % fails.
+#[test]
+fn property_checks_hold_at_any_mass_scale_and_catch_a_wrong_coriolis_matrix() {
+    use armctl_dynamics::planar2::Planar2Params;
+    for (m1, m2) in [(1e6, 5.0), (9.5, 1e-12), (1e-9, 1e-9), (1e6, 1e6)] {
+        let arm = Planar2::new(Planar2Params {
+            m1,
+            m2,
+            ..Planar2Params::default()
+        })
+        .unwrap();
+        for c in check_model(&arm, 300, 11) {
+            assert!(
+                c.pass,
+                "m1 = {m1}, m2 = {m2}: {}: {} > {}",
+                c.property, c.worst_residual, c.tolerance
+            );
+        }
+    }
+    let wrong = ScaledCoriolis(Planar2::thesis(), 1.01);
+    let skew = &check_model(&wrong, 300, 11)[2];
+    assert!(skew.property.contains("skew") && !skew.pass, "{skew:?}");
+}
+
+/// The thesis arm with its Coriolis matrix scaled by a factor: a model that breaks the skew-symmetry property.
+struct ScaledCoriolis(Planar2, f64);
+
+impl Dynamics<2> for ScaledCoriolis {
+    type Workspace = <Planar2 as Dynamics<2>>::Workspace;
+    fn workspace(&self) -> Self::Workspace {
+        self.0.workspace()
+    }
+    fn name(&self) -> &str {
+        "scaled Coriolis"
+    }
+    fn joint_kinds(&self) -> [armctl_dynamics::JointType; 2] {
+        self.0.joint_kinds()
+    }
+    fn mass_matrix(&self, ws: &mut Self::Workspace, q: &Vector2<f64>) -> nalgebra::Matrix2<f64> {
+        self.0.mass_matrix(ws, q)
+    }
+    fn coriolis_matrix(
+        &self,
+        ws: &mut Self::Workspace,
+        q: &Vector2<f64>,
+        v: &Vector2<f64>,
+    ) -> nalgebra::Matrix2<f64> {
+        self.0.coriolis_matrix(ws, q, v) * self.1
+    }
+    fn gravity(&self, ws: &mut Self::Workspace, q: &Vector2<f64>) -> Vector2<f64> {
+        self.0.gravity(ws, q)
+    }
+    fn joint_friction(&self) -> armctl_dynamics::JointFriction<2> {
+        self.0.joint_friction()
+    }
+    fn potential_energy(&self, ws: &mut Self::Workspace, q: &Vector2<f64>) -> f64 {
+        self.0.potential_energy(ws, q)
+    }
+    fn tip_position(&self, ws: &mut Self::Workspace, q: &Vector2<f64>) -> nalgebra::Vector3<f64> {
+        self.0.tip_position(ws, q)
+    }
+}
+
 #[test]
 fn uncovered_controllers_and_broken_assumptions_are_not_applicable() {
     let mut sc = Scenario::thesis();

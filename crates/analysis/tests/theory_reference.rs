@@ -412,5 +412,7 @@ fn tube_constants_of_a_tube_wider_than_a_turn_are_the_global_ones() {
     }
     // The whole circle: cos q2 takes -1 and 1, |sin q2| reaches 1.
     let p2 = arm.inertia_parameters().1;
-    assert!((turn.k_c.value - p2 * armctl_analysis::constants::planar2_kappa(20_000).1).abs() < 1e-12);
+    assert!(
+        (turn.k_c.value - p2 * armctl_analysis::constants::planar2_kappa(20_000).1).abs() < 1e-12
+    );
 }
