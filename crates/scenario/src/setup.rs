@@ -230,7 +230,8 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             out,
             cached,
             self.watch.as_deref(),
-        )?;
+        )
+        .map_err(|e| self.explain_chatter(e))?;
         if let Some(c) = &self.tip_ref {
             if c.get().is_none() {
                 // The first complete run fills the cache (one allocation per reference, never per run).
@@ -238,6 +239,53 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             }
         }
         Ok(stats)
+    }
+}
+
+impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
+    /// An integrator failure on a plant with exact-sign Coulomb friction (the robot's or the `[effects]` one)
+    /// becomes [`SimError::CoulombChatter`], naming the joints and the smoothing key; any other error is returned
+    /// as it is.
+    fn explain_chatter(&self, e: SimError) -> SimError {
+        let SimError::Ode(source) = e else {
+            return e;
+        };
+        let names = self.plant.joint_names();
+        let listed = |coulomb: &VecN<N>| {
+            let joints: Vec<String> = (0..N)
+                .filter(|&j| coulomb[j] != 0.0)
+                .map(|j| {
+                    names
+                        .get(j)
+                        .cloned()
+                        .unwrap_or_else(|| format!("{}", j + 1))
+                })
+                .collect();
+            (!joints.is_empty()).then(|| joints.join(", "))
+        };
+        let robot = self.plant.joint_friction();
+        let from_robot = (robot.smoothing == 0.0)
+            .then(|| listed(&robot.coulomb))
+            .flatten();
+        let from_effects = self
+            .effects
+            .friction
+            .as_ref()
+            .filter(|f| f.smoothing == 0.0)
+            .and_then(|f| listed(&(f.coulomb + f.stiction)));
+        match (from_robot, from_effects) {
+            (Some(joints), _) => SimError::CoulombChatter {
+                source,
+                joints,
+                key: "robot.coulomb_smoothing".into(),
+            },
+            (None, Some(joints)) => SimError::CoulombChatter {
+                source,
+                joints,
+                key: "effects.friction.smoothing".into(),
+            },
+            (None, None) => SimError::Ode(source),
+        }
     }
 }
 

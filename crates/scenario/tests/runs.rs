@@ -551,3 +551,29 @@ fn dual_panda_hands_track_two_circles_and_bad_frames_are_named() {
 
 /// How far the dual Panda's hands may be from their circles in closed-loop tracking (1.4e-5 m measured).
 const DUAL_HAND_TOL: f64 = 1e-4;
+
+/// A joint that comes to rest under exact-sign Coulomb friction makes the integrator fail (the sign flips at every
+/// step); the error then names the joints and the smoothing key, and with a smoothing velocity the same run holds
+/// the joint still.
+#[test]
+fn exact_sign_coulomb_friction_failures_name_the_joints_and_the_smoothing_key() {
+    let text = |smoothing: &str| {
+        format!(
+            "name = \"stick\"\n[robot]\nmodel = \"planar2\"\ncoulomb = [5.0, 0.0]\n{smoothing}\n\
+             [reference]\ntype = \"set-point\"\nq = [0.3, 0.5]\n\
+             [controller]\ntype = \"pd-gravity\"\nkp = [800.0, 600.0]\nkd = [140.0, 120.0]\n\
+             [initial]\nq = [0.302, 0.5]\n[simulation]\nt_end = 0.5\n"
+        )
+    };
+    let exact = Scenario::from_toml(&text(""), "stick").unwrap();
+    let e = exact.build().unwrap().run().unwrap_err().to_string();
+    assert!(
+        e.contains("joint 1") && !e.contains("joint 2") && e.contains("robot.coulomb_smoothing"),
+        "{e}"
+    );
+    let smooth = Scenario::from_toml(&text("coulomb_smoothing = 1e-3"), "stick").unwrap();
+    let out = smooth.build().unwrap().run().unwrap();
+    // Kp e = 1.6 N m is below the Coulomb level: the first joint stays about where it starts.
+    let last = out.trajectory.len() - 1;
+    assert!((out.trajectory.q[last * 2] - 0.302).abs() < 1e-3);
+}

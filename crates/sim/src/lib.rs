@@ -54,6 +54,21 @@ pub enum SimError {
     /// The integrator failed.
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
+    /// The integrator failed on a plant with exact-sign Coulomb friction: a joint that comes to rest makes the
+    /// sign flip at every step (the ODE has no sticking state), so the steps shrink until they fail.
+    #[error(
+        "{source}: the joints {joints} have Coulomb friction with the exact sign (`{key}` = 0), which an ODE \
+         solver cannot hold at rest (as a joint sticks, the friction flips sign at every step); set `{key}` to a \
+         smoothing velocity (e.g. 1e-3 rad/s, friction = Fc tanh(v / eps)) to simulate sticking joints"
+    )]
+    CoulombChatter {
+        /// The integrator's error.
+        source: ode::OdeError,
+        /// The joints with Coulomb friction, comma-separated.
+        joints: String,
+        /// The scenario key of the smoothing velocity.
+        key: String,
+    },
     /// The reference is not defined over the horizon.
     #[error(transparent)]
     Reference(#[from] armctl_control::ControlError),
