@@ -227,7 +227,8 @@ fn strip_nulls(v: &mut Value) {
 fn scenario_error(e: &ScenarioError, toml: Option<&str>) -> Value {
     let key = match e {
         ScenarioError::Invalid { key, .. } => Some(key.clone()),
-        ScenarioError::Sim(SimError::InvalidConfig { key, .. }) => Some(key.clone()),
+        ScenarioError::Sim(SimError::InvalidConfig { key, .. })
+        | ScenarioError::Sim(SimError::CoulombChatter { key, .. }) => Some(key.clone()),
         ScenarioError::Robot(_) => Some("robot".to_string()),
         _ => None,
     };
@@ -553,7 +554,8 @@ pub fn run_answer(
                 json!({"t": t, "deadline": reason == armctl_sim::watch::StopReason::Deadline});
             v["error"] = json!(result.unwrap_err().to_string());
         }
-        Err(SimError::InvalidConfig { ref key, .. }) => {
+        Err(SimError::InvalidConfig { ref key, .. })
+        | Err(SimError::CoulombChatter { ref key, .. }) => {
             v["key"] = json!(key);
             v["error"] = json!(result.unwrap_err().to_string());
         }
