@@ -571,6 +571,20 @@ fn exact_sign_coulomb_friction_failures_name_the_joints_and_the_smoothing_key() 
         e.contains("joint 1") && !e.contains("joint 2") && e.contains("robot.coulomb_smoothing"),
         "{e}"
     );
+    // The same joint with the friction as an effect instead: the error names the effect's key.
+    let as_effect = text("").replace("coulomb = [5.0, 0.0]\n", "")
+        + "[effects]\nfriction = { coulomb = [5.0, 0.0] }\n";
+    let e = Scenario::from_toml(&as_effect, "stick")
+        .unwrap()
+        .build()
+        .unwrap()
+        .run()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("joint 1") && e.contains("effects.friction.smoothing"),
+        "{e}"
+    );
     let smooth = Scenario::from_toml(&text("coulomb_smoothing = 1e-3"), "stick").unwrap();
     let out = smooth.build().unwrap().run().unwrap();
     // Kp e = 1.6 N m is below the Coulomb level: the first joint stays about where it starts.

@@ -54,12 +54,12 @@ pub enum SimError {
     /// The integrator failed.
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
-    /// The integrator failed on a plant with exact-sign Coulomb friction: a joint that comes to rest makes the
-    /// sign flip at every step (the ODE has no sticking state), so the steps shrink until they fail.
+    /// The integrator failed on a plant with exact-sign Coulomb friction, its likely cause: a joint that comes to
+    /// rest makes the sign flip at every step (the ODE has no sticking state), so the steps shrink until they fail.
     #[error(
-        "{source}: the joints {joints} have Coulomb friction with the exact sign (`{key}` = 0), which an ODE \
-         solver cannot hold at rest (as a joint sticks, the friction flips sign at every step); set `{key}` to a \
-         smoothing velocity (e.g. 1e-3 rad/s, friction = Fc tanh(v / eps)) to simulate sticking joints"
+        "{source}; the likely cause: the joints {joints} have Coulomb friction with the exact sign (`{key}` = 0), \
+         which an ODE solver cannot hold at rest (as a joint sticks, the friction flips sign at every step); set \
+         `{key}` to a smoothing velocity (e.g. 1e-3 rad/s, friction = Fc tanh(v / eps)) to simulate sticking joints"
     )]
     CoulombChatter {
         /// The integrator's error.
