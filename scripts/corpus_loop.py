@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Closed loops on every URDF of example-robot-data: run, check-model and certify a set point on each robot armctl loads.
+"""Closed loops on every example-robot-data URDF: run, check-model and certify a set point on each one armctl loads.
 
 `urdf_corpus.py` compares the dynamics with Pinocchio; this script drives the rest of armctl on the same files, as a
 user with a new robot would. For each file it writes a scenario (a set point halfway between each joint's limits,
@@ -30,8 +30,7 @@ import subprocess
 import sys
 import tempfile
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from urdf_corpus import robots_dir  # noqa: E402 - the same corpus as the Pinocchio comparison
+from robot_data import robots_dir  # the same corpus as the Pinocchio comparison (urdf_corpus.py)
 
 STATUSES = {"CERTIFIED", "CERTIFIED (numerical constants)", "NOT CERTIFIED", "NOT APPLICABLE"}
 KP, KD = 100.0, 10.0
@@ -192,7 +191,7 @@ def main():
         print(f"{r['file']:{w}}  {r['nv']:>3}  {r['run']:20}  {r['check']:5}  {r['certify']:16}  {r['note']}")
     ran = sum(1 for r in rows if r["run"] not in ("-", "refused", "FAIL"))
     refused = sum(1 for r in rows if r["run"] == "refused")
-    print(f"{len(rows)} files: {ran} closed loops run, checked and certified; {refused} refused for their joint "
+    print(f"{len(rows)} files: {ran} closed loops run and checked, certify answered; {refused} refused for their joint "
           f"count; {len(problems)} failures")
     for p in problems:
         print("FAIL", p)

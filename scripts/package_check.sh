@@ -5,7 +5,8 @@
 # `cargo package` would verify by building each tarball in debug mode (about 5 min of CI on 2 cores, most of it the
 # code generation of the engine at every compiled joint count). This script packages without that build, unpacks
 # every tarball into a workspace of its own that patches the crates to each other's unpacked copies, and runs
-# `cargo check` there (the libraries and binaries, as `cargo package` builds: a tarball has no path-only dev-dependencies, so no tests) starting from the repository's Cargo.lock (offline: the versions it pins).
+# `cargo check` there (the libraries and binaries, as `cargo package` builds: a tarball has no path-only
+# dev-dependencies, so no tests), starting from the repository's Cargo.lock (offline: the versions it pins).
 # Usage: scripts/package_check.sh [work-dir]   (default target/package-check)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -33,23 +33,15 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
 
+from robot_data import robots_dir
+
 KEYS = ["M", "G", "nle", "C", "Mdot", "rnea", "aba", "ee_pos", "ee_rot", "J_ee"]
-
-
-def robots_dir():
-    """The robots folder of the installed example-robot-data (a cmeel wheel)."""
-    for base in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]} | set(sys.path):
-        d = os.path.join(base, "cmeel.prefix", "share", "example-robot-data", "robots")
-        if os.path.isdir(d):
-            return d
-    sys.exit("example-robot-data is not installed (python3 -m pip install example-robot-data)")
 
 
 def mimic_tags(path):
