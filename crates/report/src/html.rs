@@ -7,7 +7,7 @@
 //! reproduce. The page exposes `window.armctlReport` (current frame, play state, figure count) for browser tests.
 
 use crate::plots::{
-    compare_charts, plotted, run_charts, series_color, tick_text, ticks, Chart, Dash, Marker,
+    compare_charts, plotted, run_charts, series_hex, tick_text, ticks, Chart, Dash, Marker,
 };
 use crate::sweep_plots::{
     colormap, ecdf_chart, Cell, Heatmap, FAILED_GREY, HATCH_GREY, NEVER_GREY,
@@ -105,11 +105,6 @@ fn jnum(x: f64) -> Value {
     } else {
         Value::Null
     }
-}
-
-fn hex(c: usize) -> String {
-    let p = series_color(c);
-    format!("#{:02x}{:02x}{:02x}", p.0, p.1, p.2)
 }
 
 fn fmt_num(v: f64) -> String {
@@ -324,7 +319,7 @@ fn push_series(s: &mut String, c: &Chart, a: &Area) -> Vec<HoverSeries> {
                 let _ = write!(pts, "{:.1},{:.1} ", a.px(u), a.py(v));
             }
         }
-        let color = hex(se.color);
+        let color = series_hex(se.color);
         let dash = se.dash.pattern().map_or(String::new(), |(d, g)| {
             format!(r#" stroke-dasharray="{d} {g}""#)
         });
@@ -388,7 +383,7 @@ fn push_legend(s: &mut String, c: &Chart, a: &Area, f: &crate::plots::Frame) {
     };
     for se in &c.series {
         if !se.label.is_empty() {
-            entry(s, ly, &hex(se.color), se.dash, se.marker, &se.label);
+            entry(s, ly, &series_hex(se.color), se.dash, se.marker, &se.label);
             ly += LEGEND_ROW;
         }
     }
@@ -650,7 +645,7 @@ fn push_summary(body: &mut String, kind: Kind, runs: &[RunView], cert: Option<&C
                 body,
                 "<tr><td>{}</td><td><span class=\"sw\" style=\"background:{}\"></span>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
                 k + 1,
-                hex(i),
+                series_hex(i),
                 esc(runs[i].label),
                 fmt_num(m.steady.rms_error_norm_rad),
                 fmt_num(m.steady.max_error_norm_rad),
@@ -750,7 +745,7 @@ fn report_charts(
 /// desired tip path, thinned to at most 800 frames.
 fn animation_data(runs: &[RunView], planar: bool) -> Value {
     let first = &runs[0];
-    let colors: Vec<String> = (0..runs.len()).map(hex).collect();
+    let colors: Vec<String> = (0..runs.len()).map(series_hex).collect();
     let anim_runs: Vec<Value> = runs
         .iter()
         .map(|r| {

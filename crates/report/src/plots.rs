@@ -47,6 +47,12 @@ pub fn series_color(i: usize) -> RGBColor {
     hsl_to_rgb(hue, 1.0, lightness)
 }
 
+/// [`series_color`] as `#rrggbb`, for pages that draw the same lines (the HTML report, the studio).
+pub fn series_hex(i: usize) -> String {
+    let c = series_color(i);
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
 /// HSL (hue in degrees, saturation and lightness in [0, 1]) to 8-bit RGB.
 fn hsl_to_rgb(h: f64, s: f64, l: f64) -> RGBColor {
     let c = (1.0 - (2.0 * l - 1.0).abs()) * s;

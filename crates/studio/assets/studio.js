@@ -4,17 +4,8 @@
   var TOKEN = new URLSearchParams(location.search).get('token') || '';
   var CLIENT = 'p' + Math.random().toString(36).slice(2, 12) + Date.now().toString(36);
   var N = INIT.dof;
-  // The report's line colours (armctl_report::plots::series_color): its 8-colour palette, then fully saturated
-  // hues stepped by the golden angle at three lightnesses, so that no joint of a large tree repeats a colour.
-  var PALETTE = ['#1f77b4', '#d62728', '#2ca02c', '#ff7f0e', '#9467bd', '#8c564b', '#e377c2', '#5a5a5a'];
-  var seriesColor = function (i) {
-    if (i < PALETTE.length) return PALETTE[i];
-    var k = i - PALETTE.length;
-    var h = ((137.507764 * k) % 360) / 60, l = [0.25, 0.45, 0.65][k % 3];
-    var c = 1 - Math.abs(2 * l - 1), x = c * (1 - Math.abs((h % 2) - 1)), m = l - c / 2;
-    var rgb = [[c, x, 0], [x, c, 0], [0, c, x], [0, x, c], [x, 0, c], [c, 0, x]][Math.min(Math.floor(h), 5)];
-    return '#' + rgb.map(function (v) { return ('0' + Math.round((v + m) * 255).toString(16)).slice(-2); }).join('');
-  };
+  // The report's line colours (armctl_report::plots::series_color), one per joint, from the server.
+  var seriesColor = function (i) { return INIT.colors[i % INIT.colors.length]; };
   var API = {
     ready: false, runs: 0, certs: 0, latencies: [], timings: [], errors: [], lastRun: null, lastCert: null,
     pins: [], seq: 0

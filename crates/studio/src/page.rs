@@ -22,6 +22,10 @@ pub(crate) fn html(initial: &Scenario, setup: &Setup) -> String {
         "planar2": setup.planar2().is_some(),
         "robot": info.robot,
         "units": info.joint_units,
+        // The report's line colours, one per joint (at least as many as the largest compiled joint count).
+        "colors": (0..setup.dof().max(armctl_scenario::MAX_JOINTS))
+            .map(armctl_report::plots::series_hex)
+            .collect::<Vec<_>>(),
         "laws": laws,
         "version": env!("CARGO_PKG_VERSION"),
     });
