@@ -2,7 +2,8 @@
 //   node scripts/studio/check.mjs --armctl target/release/armctl --out target/ci-studio
 // Loads the page, moves the Kp slider and checks that the plots and the certificate change and equal what
 // `armctl run` / `armctl certify` give for the saved scenario; pin and compare; undo/redo; the URL state; a bad value
-// shows its error next to its control; export; a URDF scenario; no console errors and no request beyond the server.
+// shows its error next to its control; export; a URDF scenario; a dual-arm scenario's second circle; no console errors
+// and no request beyond the server.
 // Screenshots go to the output folder.
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -214,6 +215,42 @@ try {
   check(problems.length === 0, 'UR5 page: no console errors' + (problems.length ? ': ' + problems.join('; ') : ''));
 } finally {
   ur5.proc.kill();
+}
+
+// A dual-arm robot: the second hand's circle (`[[reference.also]]`) has controls of its own, a change runs, and a bad
+// value shows its error at that circle's control.
+const dual = await startStudio(armctl, ['scenarios/dual-panda-circles.toml', '--out', path.join(out, 'export')]);
+try {
+  const { page, problems } = await openPage(browser, dual);
+  const current = () => page.waitForFunction(() => window.studio.lastRun && window.studio.lastRun.seq === window.studio.seq,
+    null, { timeout: 120000 });
+  await page.goto(dual.url);
+  await waitRuns(page, 1, 'runs', 120000);
+  await current();
+  const fields = await page.evaluate(() => [...document.querySelectorAll('input[type=text][data-path^="reference.also.0."]')]
+    .map((i) => i.dataset.path));
+  check(fields.length === 6, `the second hand's circle has its own controls: ${fields.join(', ')}`);
+  const radius = 'input[type=text][data-path="reference.also.0.radius"]';
+  await page.fill(radius, '0.05');
+  await page.press(radius, 'Enter');
+  await current();
+  const moved = await page.evaluate(() => ({ run: window.studio.lastRun, state: window.studio.state() }));
+  const alsoToml = (moved.run.toml || '').split('[[reference.also]]')[1] || '';
+  check(moved.run.ok && moved.state.reference.also[0].radius === 0.05 && /\nradius = 0\.05\n/.test(alsoToml),
+    `a new radius for the second circle runs and is in the scenario's [[reference.also]] (ok: ${moved.run.ok})`);
+  await page.fill(radius, '-1');
+  await page.press(radius, 'Enter');
+  await current();
+  const bad = await page.evaluate(() => ({
+    row: !!document.querySelector('.row.bad[data-key="reference.also[0].radius"]'),
+    msgs: [...document.querySelectorAll('.msg')].filter((m) => !m.hidden && m.textContent).map((m) => m.textContent),
+  }));
+  check(bad.row && bad.msgs.some((m) => m.includes('reference.also[0].radius')),
+    `a bad radius of the second circle shows its error at its control: ${bad.msgs[0] || '(none)'}`);
+  await page.screenshot({ path: path.join(out, 'dual-panda.png'), fullPage: true });
+  check(problems.length === 0, 'dual-arm page: no console errors' + (problems.length ? ': ' + problems.join('; ') : ''));
+} finally {
+  dual.proc.kill();
   await browser.close();
 }
 console.log(`${passes} passed, ${failures} failed`);

@@ -335,6 +335,20 @@ impl Scenario {
         }
         let mut tasks = vec![(frame.as_str(), spec)];
         for (k, c) in also.iter().enumerate() {
+            let c_spec = armctl_control::reference::CircleSpec {
+                center: c.center,
+                radius: c.radius,
+                frequency_hz: c.frequency_hz,
+                phase: c.phase,
+                axes: c.axes.unwrap_or(DEFAULT_CIRCLE_AXES),
+            };
+            // Checked here so that the error names this circle's key, not the first circle's.
+            c_spec.check().map_err(|e| match e {
+                armctl_control::ControlError::Parameter { name, reason } => {
+                    invalid(&format!("reference.also[{k}].{name}"), reason)
+                }
+                other => other.into(),
+            })?;
             if arm.model().frame(&c.frame).is_none() {
                 return Err(invalid(
                     &format!("reference.also[{k}].frame"),
@@ -347,16 +361,7 @@ impl Scenario {
                     format!("`{}` already follows a circle", c.frame),
                 ));
             }
-            tasks.push((
-                c.frame.as_str(),
-                armctl_control::reference::CircleSpec {
-                    center: c.center,
-                    radius: c.radius,
-                    frequency_hz: c.frequency_hz,
-                    phase: c.phase,
-                    axes: c.axes.unwrap_or(DEFAULT_CIRCLE_AXES),
-                },
-            ));
+            tasks.push((c.frame.as_str(), c_spec));
         }
         let table = armctl_control::reference::circles_ik_table(
             arm.model(),

@@ -547,6 +547,25 @@ fn dual_panda_hands_track_two_circles_and_bad_frames_are_named() {
             "{e}"
         );
     }
+    // A bad parameter of the second circle names that circle's key, not the first one's.
+    type Edit = fn(&mut armctl_scenario::FrameCircle);
+    let edits: [(&str, Edit); 4] = [
+        ("reference.also[0].radius", |c| c.radius = -0.1),
+        ("reference.also[0].center", |c| c.center[1] = f64::NAN),
+        ("reference.also[0].phase", |c| c.phase = f64::INFINITY),
+        ("reference.also[0].axes", |c| {
+            c.axes = Some([[1.0, 0.0, 0.0]; 2])
+        }),
+    ];
+    for (key, edit) in edits {
+        let mut bad = sc.clone();
+        if let armctl_scenario::ReferenceSection::CartesianCircle { also, .. } = &mut bad.reference
+        {
+            edit(&mut also[0]);
+        }
+        let e = bad.build().err().expect("refused").to_string();
+        assert!(e.contains(key), "{key}: {e}");
+    }
 }
 
 /// How far the dual Panda's hands may be from their circles in closed-loop tracking (1.4e-5 m measured).

@@ -313,6 +313,8 @@
       if (t === 'circle') {
         selectField(f, 'branch', 'reference.branch', [['elbow-down', 'elbow-down'], ['elbow-up', 'elbow-up']], r.branch || 'elbow-down',
           function (v) { S.reference.branch = v; });
+      } else {
+        alsoCircles(f, r);
       }
     } else if (t === 'set-point') {
       for (var j = 0; j < N; j++) numberField(f, 'q_d ' + (j + 1), ['reference', 'q', j], 'reference.q');
@@ -327,6 +329,23 @@
       numberField(f, 'start time (s)', ['reference', 't_start'], 'reference.t_start', { optional: true });
       numberField(f, 'duration (s)', ['reference', 'duration'], 'reference.duration');
     }
+  }
+
+  // The frames of `[[reference.also]]` (the other hand of a dual-arm robot): each with its own circle, edited like
+  // the first one; the frame names stay as the scenario gives them.
+  function alsoCircles(f, r) {
+    el('div', { 'class': 'hint' }, f, 'frame ' + (r.frame || S.robot.tip || 'the default tip') + ' (above)' +
+      ((r.also || []).length ? ', and ' + r.also.length + ' more on circles of their own:' : ''));
+    (r.also || []).forEach(function (c, i) {
+      var key = 'reference.also[' + i + ']', at = ['reference', 'also', i];
+      el('div', { 'class': 'hint', 'data-key': key + '.frame' }, f, 'frame ' + c.frame);
+      ['x', 'y', 'z'].forEach(function (a, k) {
+        numberField(f, c.frame + ' centre ' + a + ' (m)', at.concat(['center', k]), key + '.center');
+      });
+      numberField(f, c.frame + ' radius (m)', at.concat(['radius']), key + '.radius');
+      numberField(f, c.frame + ' frequency (Hz)', at.concat(['frequency_hz']), key + '.frequency_hz');
+      numberField(f, c.frame + ' phase (rad)', at.concat(['phase']), key + '.phase', { optional: true });
+    });
   }
 
   function initialSection() {

@@ -31,6 +31,36 @@ pub struct CircleSpec {
 }
 
 impl CircleSpec {
+    /// Checks the circle: a positive finite radius, finite centre, frequency and phase, and two non-zero,
+    /// non-parallel plane axes.
+    ///
+    /// # Errors
+    /// [`ControlError::Parameter`] named after the field (`radius`, `center`, `frequency_hz`, `phase`, `axes`).
+    pub fn check(&self) -> Result<(), ControlError> {
+        let bad = |name: &str, reason: String| {
+            Err(ControlError::Parameter {
+                name: name.into(),
+                reason,
+            })
+        };
+        if !(self.radius > 0.0 && self.radius.is_finite()) {
+            return bad("radius", format!("must be positive, got {}", self.radius));
+        }
+        if !self.center.iter().all(|c| c.is_finite()) {
+            return bad("center", format!("must be finite, got {:?}", self.center));
+        }
+        if !self.frequency_hz.is_finite() {
+            return bad(
+                "frequency_hz",
+                format!("must be finite, got {}", self.frequency_hz),
+            );
+        }
+        if !self.phase.is_finite() {
+            return bad("phase", format!("must be finite, got {}", self.phase));
+        }
+        self.frame().map(|_| ())
+    }
+
     fn frame(&self) -> Result<(Vector3<f64>, Vector3<f64>), ControlError> {
         let u = Vector3::from(self.axes[0]);
         let w = Vector3::from(self.axes[1]);
@@ -102,12 +132,7 @@ pub fn circles_ik_table<const N: usize>(
     }
     let mut planes = Vec::with_capacity(tasks.len());
     for (_, spec) in tasks {
-        if !(spec.radius > 0.0 && spec.radius.is_finite()) {
-            return Err(ControlError::Parameter {
-                name: "radius".into(),
-                reason: format!("must be positive, got {}", spec.radius),
-            });
-        }
+        spec.check()?;
         planes.push(spec.frame()?);
     }
     if model.nv() != N {
