@@ -334,17 +334,19 @@
   // The frames of `[[reference.also]]` (the other hand of a dual-arm robot): each with its own circle, edited like
   // the first one; the frame names stay as the scenario gives them.
   function alsoCircles(f, r) {
-    el('div', { 'class': 'hint' }, f, 'frame ' + (r.frame || S.robot.tip || 'the default tip') + ' (above)' +
-      ((r.also || []).length ? ', and ' + r.also.length + ' more on circles of their own:' : ''));
+    var more = (r.also || []).length;
+    el('div', { 'class': 'hint' }, f, (more ? '1: ' : '') + 'frame ' + (r.frame || S.robot.tip || 'the default tip') +
+      (more ? ' (the rows above); ' + more + ' more on circles of their own ([[reference.also]]):' : ''));
     (r.also || []).forEach(function (c, i) {
       var key = 'reference.also[' + i + ']', at = ['reference', 'also', i];
-      el('div', { 'class': 'hint', 'data-key': key + '.frame' }, f, 'frame ' + c.frame);
+      // The frame heads its rows (a frame name is too long for a label); the labels' titles give the keys.
+      el('div', { 'class': 'hint', 'data-key': key + '.frame' }, f, (i + 2) + ': frame ' + c.frame);
       ['x', 'y', 'z'].forEach(function (a, k) {
-        numberField(f, c.frame + ' centre ' + a + ' (m)', at.concat(['center', k]), key + '.center');
+        numberField(f, 'centre ' + a + ' (m)', at.concat(['center', k]), key + '.center');
       });
-      numberField(f, c.frame + ' radius (m)', at.concat(['radius']), key + '.radius');
-      numberField(f, c.frame + ' frequency (Hz)', at.concat(['frequency_hz']), key + '.frequency_hz');
-      numberField(f, c.frame + ' phase (rad)', at.concat(['phase']), key + '.phase', { optional: true });
+      numberField(f, 'radius (m)', at.concat(['radius']), key + '.radius');
+      numberField(f, 'frequency (Hz)', at.concat(['frequency_hz']), key + '.frequency_hz');
+      numberField(f, 'phase (rad)', at.concat(['phase']), key + '.phase', { optional: true });
     });
   }
 
