@@ -99,6 +99,13 @@ done
 if squeue -h -j "${JOB}_1" -o '%T' | grep -q RUNNING; then
   scontrol requeue "${JOB}_1"
   echo "requeued ${JOB}_1 midway"
+  # slurmctld holds a requeued job before it is eligible again (its BeginTime moves about two minutes ahead: three
+  # of the last run's 4.6 min waited on it). Once the task is back in the queue, make it eligible now.
+  for _ in $(seq 100); do
+    if squeue -h -j "${JOB}_1" -o '%T' | grep -q PENDING; then break; fi
+    sleep 0.1
+  done
+  scontrol update JobId="${JOB}_1" StartTime=now || true
   REQUEUED=1
 else
   echo "task 1 finished before it could be requeued (raise LIMIT)"; exit 1

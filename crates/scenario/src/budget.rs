@@ -2,7 +2,8 @@
 //! allocated or looped over, so that a typo (`reference_table_dt = 1e-12`, `control_rate_hz = 1e12`) is a clear
 //! error naming its key instead of an abort, a hang or a machine out of memory. `simulation.budget_scale` (and
 //! `--budget-scale` on the command line) multiplies every limit, for runs that mean it. (The adaptive integrator
-//! has its own fixed limit of 10 million steps per run, `armctl_sim::ode::Dopri5Options::max_steps`.)
+//! has its own fixed limit of 10 million steps per run, every control sample together,
+//! `armctl_sim::ode::Dopri5Options::max_steps`, and stops earlier when its pace cannot finish within it.)
 
 use crate::{invalid, ScenarioError};
 

@@ -590,6 +590,16 @@ fn exact_sign_coulomb_friction_failures_name_the_joints_and_the_smoothing_key() 
         e.contains("joint 1") && !e.contains("joint 2") && e.contains("robot.coulomb_smoothing"),
         "{e}"
     );
+    // Stopped by the integrator's pace check (here late in the budget: the chatter's steps are about 3e-8 s); also
+    // when the control is sampled, where the integrator is called once per sample: its budget and pace are the
+    // run's (a budget per call would allow 10 million steps in every sample).
+    assert!(e.contains("more than ten times the"), "{e}");
+    let sampled = Scenario::from_toml(&(text("") + "control_rate_hz = 1000.0\n"), "stick").unwrap();
+    let e = sampled.build().unwrap().run().unwrap_err().to_string();
+    assert!(
+        e.contains("robot.coulomb_smoothing") && e.contains("more than ten times the"),
+        "{e}"
+    );
     // The same joint with the friction as an effect instead: the error names the effect's key.
     let as_effect = text("").replace("coulomb = [5.0, 0.0]\n", "")
         + "[effects]\nfriction = { coulomb = [5.0, 0.0] }\n";

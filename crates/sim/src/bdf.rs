@@ -58,8 +58,10 @@ pub struct BdfOptions {
     pub h_max: f64,
     /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
     pub h_min: f64,
-    /// Largest number of attempted steps in one [`Bdf::integrate`] call.
+    /// Largest number of attempted steps over every [`Bdf::integrate`] call of one integrator (one run).
     pub max_steps: usize,
+    /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call.
+    pub run_end: Option<f64>,
     /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an
     /// [`Bdf::integrate`] call average less than `h` s (see [`Bdf::gave_up_at`]); the caller then has a better
     /// method for the loop. The first half is left out: the method starts at order 1 from a short step and needs
@@ -76,6 +78,7 @@ impl Default for BdfOptions {
             h_max: f64::INFINITY,
             h_min: 1e-12,
             max_steps: 10_000_000,
+            run_end: None,
             give_up: None,
         }
     }
@@ -92,6 +95,7 @@ pub struct Bdf {
     perm: Vec<usize>,
     /// Counters since creation.
     pub stats: OdeStats,
+    budget: crate::ode::StepBudget,
     /// Jacobian evaluations since creation.
     pub jacobians: usize,
     /// Factorisations since creation.
@@ -177,6 +181,7 @@ impl Bdf {
             lu: Vec::new(),
             perm: Vec::new(),
             stats: OdeStats::default(),
+            budget: crate::ode::StepBudget::default(),
             jacobians: 0,
             factorisations: 0,
             gave_up_at: None,
@@ -359,19 +364,12 @@ impl Bdf {
         g.d[0] = y0;
         g.d[1] = f0.scale(h);
         let mut lu_for = f64::NAN;
-        let mut steps = 0usize;
         let accepted_before = self.stats.accepted;
         // Start of the second half of the give-up trial: its steps are judged, not the first order-1 ones.
         let mut t_half = t0;
         while t < t1 {
-            steps += 1;
-            if steps > self.opts.max_steps {
-                return Err(OdeError::TooManySteps {
-                    t,
-                    max_steps: self.opts.max_steps,
-                }
-                .into());
-            }
+            let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
+            self.budget.attempt(t, end, self.opts.max_steps)?;
             // Land exactly on t1 (stretch the last step by up to 1 %).
             let remaining = t1 - t;
             let mut h_try = g.h.min(self.opts.h_max);

@@ -874,12 +874,14 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
 }
 
 /// After an adaptive integrator returned: where `auto` switches methods ([`AutoChoice`]), replacing `ode` and
-/// adding the counters of the one it leaves to `done`; `None` when the integrator finished its segment.
+/// adding the counters of the one it leaves to `done`; `None` when the integrator finished its segment. The new
+/// integrator's pace check looks at the run up to `run_end` (s).
 fn auto_switch(
     ode: &mut Adaptive,
     integrator: Integrator,
     choice: Option<&mut AutoChoice>,
     done: &mut OdeStats,
+    run_end: f64,
 ) -> Option<f64> {
     let (Integrator::Auto { rtol, atol, h_max }, Some(choice)) = (integrator, choice) else {
         return None;
@@ -894,6 +896,7 @@ fn auto_switch(
                 atol: atol * AUTO_BDF_TOLERANCE,
                 h_max,
                 give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
+                run_end: Some(run_end),
                 ..BdfOptions::default()
             }));
             stiff.t
@@ -905,6 +908,7 @@ fn auto_switch(
                 rtol,
                 atol,
                 h_max,
+                run_end: Some(run_end),
                 ..Dopri5Options::default()
             }));
             t
@@ -963,6 +967,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 rtol,
                 atol,
                 h_max,
+                run_end: Some(cfg.t_end),
                 ..Dopri5Options::default()
             })))
         }
@@ -976,6 +981,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 atol,
                 h_max,
                 stiffness_exit: !sampled,
+                run_end: Some(cfg.t_end),
                 ..Dopri5Options::default()
             })))
         }
@@ -983,6 +989,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
             rtol,
             atol,
             h_max,
+            run_end: Some(cfg.t_end),
             ..BdfOptions::default()
         }))),
         Integrator::Rk4 { .. } => None,
@@ -1049,7 +1056,13 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                         }
                         Adaptive::Bdf(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
                     };
-                    match auto_switch(&mut *ode, cfg.integrator, stats.auto.as_mut(), &mut done) {
+                    match auto_switch(
+                        &mut *ode,
+                        cfg.integrator,
+                        stats.auto.as_mut(),
+                        &mut done,
+                        cfg.t_end,
+                    ) {
                         Some(t) => t_from = t,
                         None => break,
                     }
@@ -1158,7 +1171,7 @@ mod tests {
         dp.stiff_at = Some(stiff);
         let mut ode = Adaptive::Dopri5(dp);
         assert_eq!(
-            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             Some(0.25)
         );
         let Adaptive::Bdf(bdf) = &mut ode else {
@@ -1175,7 +1188,7 @@ mod tests {
         bdf.stats.accepted = 100;
         bdf.gave_up_at = Some((0.3, 5e-4));
         assert_eq!(
-            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             Some(0.3)
         );
         let Adaptive::Dopri5(dp) = &ode else {
@@ -1196,12 +1209,12 @@ mod tests {
         );
         // A finished segment, or another integrator setting: no switch.
         assert_eq!(
-            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done),
+            auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             None
         );
         let mut ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options::default()));
         assert_eq!(
-            auto_switch(&mut ode, Integrator::DEFAULT, None, &mut done),
+            auto_switch(&mut ode, Integrator::DEFAULT, None, &mut done, 1.0),
             None
         );
     }

@@ -42,7 +42,7 @@ pub enum OdeError {
         /// The rejected step size.
         h: f64,
     },
-    /// Too many steps in one call.
+    /// Too many steps: the integrator's budget over all its calls (one run) is spent.
     #[error("more than {max_steps} steps needed before t = {t:.9} s")]
     TooManySteps {
         /// Time reached.
@@ -50,6 +50,90 @@ pub enum OdeError {
         /// The limit.
         max_steps: usize,
     },
+    /// The steps stay so short that the run cannot end within the budget: at the pace of the last
+    /// [`STALL_WINDOW`] steps, what is left of the run (or of the call, without a `run_end` option) needs more
+    /// than [`STALL_FACTOR`] times the steps left.
+    #[error(
+        "the last {window} steps before t = {t:.9} s advanced {advanced:.3e} s: at that pace the remaining \
+         {remaining:.6} s need about {projected:.1e} steps, more than ten times the {left} left of the run's limit \
+         of {max_steps}"
+    )]
+    Stalled {
+        /// Time reached.
+        t: f64,
+        /// Steps in the window judged ([`STALL_WINDOW`]).
+        window: usize,
+        /// Time the window advanced (s).
+        advanced: f64,
+        /// Time left in the run (s).
+        remaining: f64,
+        /// Steps that time needs at the window's pace.
+        projected: f64,
+        /// Steps left of the limit.
+        left: usize,
+        /// The limit.
+        max_steps: usize,
+    },
+}
+
+/// Steps in one progress window of [`StepBudget`].
+pub const STALL_WINDOW: usize = 100_000;
+/// How far beyond the steps left a projection must reach before [`StepBudget`] stops a call early. A run that
+/// would need ten times its remaining budget at its recent pace is stuck (a discontinuous right-hand side
+/// chattering at a switching surface, steps near the floor); stopping it after one window instead of after the
+/// whole budget turns minutes into a fraction of a second when the steps collapse to the floor. A smooth stiff loop
+/// does not come close: the explicit step is held at the fast mode's stability limit, about `3.3 / rho`, so even
+/// `rho = 1e6` 1/s takes a 5 s run in about 1.5e6 steps.
+/// ([`OdeError::Stalled`]'s message says "ten times".)
+pub const STALL_FACTOR: f64 = 10.0;
+
+/// The step budget of one integrator over every call it makes (one run: a sampled loop calls once per sample, so a
+/// per-call limit would multiply by the number of samples), with the early stop of [`OdeError::Stalled`].
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct StepBudget {
+    /// Steps attempted since creation.
+    attempts: usize,
+    /// Time at the start of the current window.
+    window_t: f64,
+}
+
+impl StepBudget {
+    /// Counts one attempted step at `t` of a run that ends at `t1`.
+    ///
+    /// # Errors
+    /// [`OdeError::TooManySteps`] once more than `max_steps` were attempted; [`OdeError::Stalled`] at the end of a
+    /// window whose pace leaves the run short of its end by more than [`STALL_FACTOR`] times the steps left.
+    pub(crate) fn attempt(&mut self, t: f64, t1: f64, max_steps: usize) -> Result<(), OdeError> {
+        if self.attempts.is_multiple_of(STALL_WINDOW) {
+            if self.attempts > 0 {
+                let advanced = t - self.window_t;
+                let remaining = t1 - t;
+                let left = max_steps.saturating_sub(self.attempts);
+                let projected = if advanced > 0.0 {
+                    remaining / advanced * STALL_WINDOW as f64
+                } else {
+                    f64::INFINITY
+                };
+                if projected > STALL_FACTOR * left as f64 {
+                    return Err(OdeError::Stalled {
+                        t,
+                        window: STALL_WINDOW,
+                        advanced,
+                        remaining,
+                        projected,
+                        left,
+                        max_steps,
+                    });
+                }
+            }
+            self.window_t = t;
+        }
+        self.attempts += 1;
+        if self.attempts > max_steps {
+            return Err(OdeError::TooManySteps { t, max_steps });
+        }
+        Ok(())
+    }
 }
 
 /// `x^p` for `x > 0` to about 1e-4 relative, without libm: used only to choose step sizes, where the accuracy of
@@ -103,8 +187,11 @@ pub struct Dopri5Options {
     pub h_max: f64,
     /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
     pub h_min: f64,
-    /// Largest number of attempted steps in one [`Dopri5::integrate`] call.
+    /// Largest number of attempted steps over every [`Dopri5::integrate`] call of one integrator (one run).
     pub max_steps: usize,
+    /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call
+    /// (a loop that calls once per control sample should give its horizon).
+    pub run_end: Option<f64>,
     /// Stop early when the loop is stiff (see [`Dopri5::stiff_at`]).
     pub stiffness_exit: bool,
 }
@@ -119,6 +206,7 @@ impl Default for Dopri5Options {
             h_max: f64::INFINITY,
             h_min: 1e-12,
             max_steps: 10_000_000,
+            run_end: None,
             stiffness_exit: false,
         }
     }
@@ -272,6 +360,7 @@ pub struct Dopri5 {
     stiff_count: (usize, usize),
     /// Counters since creation.
     pub stats: OdeStats,
+    budget: StepBudget,
     /// Set when [`Dopri5Options::stiffness_exit`] is on and an [`Dopri5::integrate`] call returned early because
     /// the loop is stiff ([`STIFF_STEPS`]): where, and the state returned is the one at `t`.
     pub stiff_at: Option<StiffExit>,
@@ -331,6 +420,7 @@ impl Dopri5 {
             facold: 1e-4,
             stiff_count: (0, 0),
             stats: OdeStats::default(),
+            budget: StepBudget::default(),
             stiff_at: None,
         }
     }
@@ -375,16 +465,9 @@ impl Dopri5 {
             }
         };
         let mut last_rejected = false;
-        let mut steps = 0usize;
         while t < t1 {
-            steps += 1;
-            if steps > self.opts.max_steps {
-                return Err(OdeError::TooManySteps {
-                    t,
-                    max_steps: self.opts.max_steps,
-                }
-                .into());
-            }
+            let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
+            self.budget.attempt(t, end, self.opts.max_steps)?;
             // Land exactly on t1 (stretch the last step by up to 1 % to avoid a sliver).
             let remaining = t1 - t;
             let h_full = h;
@@ -525,7 +608,125 @@ impl Dopri5 {
 
 #[cfg(test)]
 mod tests {
-    use super::approx_powf;
+    use super::*;
+
+    /// A scalar state for the tests.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct S1(f64);
+
+    impl OdeState for S1 {
+        fn add_scaled(&self, h: f64, k: &Self) -> Self {
+            S1(self.0 + h * k.0)
+        }
+        fn scale(&self, s: f64) -> Self {
+            S1(self.0 * s)
+        }
+        fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
+            (err.0 / (atol + rtol * y0.0.abs().max(y1.0.abs()))).abs()
+        }
+        fn is_finite(&self) -> bool {
+            self.0.is_finite()
+        }
+        fn max_abs(&self) -> f64 {
+            self.0.abs()
+        }
+        fn dim(&self) -> usize {
+            1
+        }
+        fn get(&self, _: usize) -> f64 {
+            self.0
+        }
+        fn set(&mut self, _: usize, x: f64) {
+            self.0 = x;
+        }
+    }
+
+    /// `y' = -y`.
+    struct Decay;
+    impl OdeSystem<S1> for Decay {
+        fn derivative(&mut self, _: f64, y: &S1) -> S1 {
+            S1(-y.0)
+        }
+    }
+
+    #[test]
+    fn a_run_whose_pace_cannot_reach_its_end_stalls_after_one_window() {
+        const MAX: usize = 10_000_000;
+        // Steps of 1e-12 s from t = 1 on a run that ends at t = 5: 4e12 steps to go, so the second window stops.
+        let mut b = StepBudget::default();
+        let mut t = 1.0;
+        let mut n = 0;
+        let e = loop {
+            if let Err(e) = b.attempt(t, 5.0, MAX) {
+                break e;
+            }
+            t += 1e-12;
+            n += 1;
+        };
+        let OdeError::Stalled {
+            window, projected, ..
+        } = e
+        else {
+            panic!("{e}");
+        };
+        assert_eq!((n, window), (STALL_WINDOW, STALL_WINDOW));
+        assert!((projected / 4e12 - 1.0).abs() < 1e-3, "{projected:e}");
+        // The same pace with 1e-6 s to go is 1e6 steps, inside the budget: no stop.
+        let mut b = StepBudget::default();
+        let mut t = 1.0;
+        for _ in 0..3 * STALL_WINDOW {
+            b.attempt(t, t + 1e-6, MAX).unwrap();
+            t += 1e-12;
+        }
+    }
+
+    #[test]
+    fn the_step_budget_spans_every_call_of_an_integrator() {
+        // 100 calls of 0.01 s at h_max = 1e-4 s: 100 steps each, 10,000 in all, against a budget of 1000.
+        let mut dp = Dopri5::new(Dopri5Options {
+            h_max: 1e-4,
+            max_steps: 1000,
+            ..Dopri5Options::default()
+        });
+        let mut y = S1(1.0);
+        let mut failed = None;
+        for k in 0..100 {
+            let (t0, t1) = (k as f64 * 0.01, (k + 1) as f64 * 0.01);
+            match dp.integrate::<_, _, OdeError>(&mut Decay, t0, y, t1, |_| Ok(())) {
+                Ok(next) => y = next,
+                Err(e) => {
+                    failed = Some((k, e));
+                    break;
+                }
+            }
+        }
+        let (k, e) = failed.expect("the budget is for all calls together");
+        assert!(
+            matches!(
+                e,
+                OdeError::TooManySteps {
+                    max_steps: 1000,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!((9..=10).contains(&k), "failed in call {k}");
+    }
+
+    #[test]
+    fn many_windows_of_steady_progress_never_stall() {
+        // 1e6 steps over 10 s: ten windows, each a tenth of the run.
+        let mut dp = Dopri5::new(Dopri5Options {
+            h_max: 1e-5,
+            ..Dopri5Options::default()
+        });
+        let y = dp
+            .integrate::<_, _, OdeError>(&mut Decay, 0.0, S1(1.0), 10.0, |_| Ok(()))
+            .unwrap();
+        assert!(dp.stats.accepted >= 10 * STALL_WINDOW);
+        assert!((y.0 - (-10.0f64).exp()).abs() < 1e-9);
+    }
 
     #[test]
     fn approx_powf_is_accurate_to_1e_minus_4() {
