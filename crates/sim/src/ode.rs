@@ -76,9 +76,9 @@ pub enum OdeError {
     },
 }
 
-/// Steps in one progress window of [`StepBudget`].
+/// Steps in one progress window of the pace check ([`OdeError::Stalled`]).
 pub const STALL_WINDOW: usize = 100_000;
-/// How far beyond the steps left a projection must reach before [`StepBudget`] stops a call early. A run that
+/// How far beyond the steps left a projection must reach before the pace check stops a run early. A run that
 /// would need ten times its remaining budget at its recent pace is stuck (a discontinuous right-hand side
 /// chattering at a switching surface, steps near the floor); stopping it after one window instead of after the
 /// whole budget turns minutes into a fraction of a second when the steps collapse to the floor. A smooth stiff loop
