@@ -93,6 +93,8 @@ pub const STALL_FACTOR: f64 = 10.0;
 pub(crate) struct StepBudget {
     /// Steps attempted since creation.
     attempts: usize,
+    /// Attempts at the end of the current window (a comparison per step, not a division).
+    window_end: usize,
     /// Time at the start of the current window.
     window_t: f64,
 }
@@ -104,7 +106,8 @@ impl StepBudget {
     /// [`OdeError::TooManySteps`] once more than `max_steps` were attempted; [`OdeError::Stalled`] at the end of a
     /// window whose pace leaves the run short of its end by more than [`STALL_FACTOR`] times the steps left.
     pub(crate) fn attempt(&mut self, t: f64, t1: f64, max_steps: usize) -> Result<(), OdeError> {
-        if self.attempts.is_multiple_of(STALL_WINDOW) {
+        if self.attempts == self.window_end {
+            self.window_end += STALL_WINDOW;
             if self.attempts > 0 {
                 let advanced = t - self.window_t;
                 let remaining = t1 - t;
