@@ -918,6 +918,44 @@ fn auto_switch(
     Some(t)
 }
 
+/// The adaptive integrator a run starts with (`None` for RK4), its step budget and pace check over the whole
+/// horizon; under `auto` also the record of the choice (`auto`).
+fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -> Option<Adaptive> {
+    match cfg.integrator {
+        Integrator::Dopri5 { rtol, atol, h_max } => {
+            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+                rtol,
+                atol,
+                h_max,
+                run_end: Some(cfg.t_end),
+                ..Dopri5Options::default()
+            })))
+        }
+        Integrator::Auto { rtol, atol, h_max } => {
+            *auto = Some(AutoChoice {
+                sampled,
+                ..AutoChoice::default()
+            });
+            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+                rtol,
+                atol,
+                h_max,
+                stiffness_exit: !sampled,
+                run_end: Some(cfg.t_end),
+                ..Dopri5Options::default()
+            })))
+        }
+        Integrator::Bdf { rtol, atol, h_max } => Some(Adaptive::Bdf(Bdf::new(BdfOptions {
+            rtol,
+            atol,
+            h_max,
+            run_end: Some(cfg.t_end),
+            ..BdfOptions::default()
+        }))),
+        Integrator::Rk4 { .. } => None,
+    }
+}
+
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
 /// output or RK4 landing on the record grid, divergence checks, recording. `tip_ref`, when given, is `FK(q_d)` on
 /// the record grid (`tip_ref[k]` at sample `k`) from an earlier run with the same reference and plant, recorded
@@ -961,39 +999,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     };
     let mut stats = SimStats::default();
     let sampled = matches!(cfg.timing, ControlTiming::Sampled { .. });
-    let mut adaptive = match cfg.integrator {
-        Integrator::Dopri5 { rtol, atol, h_max } => {
-            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
-                rtol,
-                atol,
-                h_max,
-                run_end: Some(cfg.t_end),
-                ..Dopri5Options::default()
-            })))
-        }
-        Integrator::Auto { rtol, atol, h_max } => {
-            stats.auto = Some(AutoChoice {
-                sampled,
-                ..AutoChoice::default()
-            });
-            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
-                rtol,
-                atol,
-                h_max,
-                stiffness_exit: !sampled,
-                run_end: Some(cfg.t_end),
-                ..Dopri5Options::default()
-            })))
-        }
-        Integrator::Bdf { rtol, atol, h_max } => Some(Adaptive::Bdf(Bdf::new(BdfOptions {
-            rtol,
-            atol,
-            h_max,
-            run_end: Some(cfg.t_end),
-            ..BdfOptions::default()
-        }))),
-        Integrator::Rk4 { .. } => None,
-    };
+    let mut adaptive = new_adaptive(cfg, sampled, &mut stats.auto);
     let period = match cfg.timing {
         ControlTiming::Continuous => cfg.t_end,
         ControlTiming::Sampled { period } => period,
