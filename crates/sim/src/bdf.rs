@@ -367,8 +367,8 @@ impl Bdf {
         let accepted_before = self.stats.accepted;
         // Start of the second half of the give-up trial: its steps are judged, not the first order-1 ones.
         let mut t_half = t0;
+        let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
         while t < t1 {
-            let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
             self.budget.attempt(t, end, self.opts.max_steps)?;
             // Land exactly on t1 (stretch the last step by up to 1 %).
             let remaining = t1 - t;

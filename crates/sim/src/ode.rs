@@ -105,36 +105,45 @@ impl StepBudget {
     /// # Errors
     /// [`OdeError::TooManySteps`] once more than `max_steps` were attempted; [`OdeError::Stalled`] at the end of a
     /// window whose pace leaves the run short of its end by more than [`STALL_FACTOR`] times the steps left.
+    #[inline]
     pub(crate) fn attempt(&mut self, t: f64, t1: f64, max_steps: usize) -> Result<(), OdeError> {
         if self.attempts == self.window_end {
-            self.window_end += STALL_WINDOW;
-            if self.attempts > 0 {
-                let advanced = t - self.window_t;
-                let remaining = t1 - t;
-                let left = max_steps.saturating_sub(self.attempts);
-                let projected = if advanced > 0.0 {
-                    remaining / advanced * STALL_WINDOW as f64
-                } else {
-                    f64::INFINITY
-                };
-                if projected > STALL_FACTOR * left as f64 {
-                    return Err(OdeError::Stalled {
-                        t,
-                        window: STALL_WINDOW,
-                        advanced,
-                        remaining,
-                        projected,
-                        left,
-                        max_steps,
-                    });
-                }
-            }
-            self.window_t = t;
+            self.window(t, t1, max_steps)?;
         }
         self.attempts += 1;
         if self.attempts > max_steps {
             return Err(OdeError::TooManySteps { t, max_steps });
         }
+        Ok(())
+    }
+
+    /// The pace check at the end of a window (once every [`STALL_WINDOW`] steps), and the start of the next.
+    #[cold]
+    #[inline(never)]
+    fn window(&mut self, t: f64, t1: f64, max_steps: usize) -> Result<(), OdeError> {
+        self.window_end += STALL_WINDOW;
+        if self.attempts > 0 {
+            let advanced = t - self.window_t;
+            let remaining = t1 - t;
+            let left = max_steps.saturating_sub(self.attempts);
+            let projected = if advanced > 0.0 {
+                remaining / advanced * STALL_WINDOW as f64
+            } else {
+                f64::INFINITY
+            };
+            if projected > STALL_FACTOR * left as f64 {
+                return Err(OdeError::Stalled {
+                    t,
+                    window: STALL_WINDOW,
+                    advanced,
+                    remaining,
+                    projected,
+                    left,
+                    max_steps,
+                });
+            }
+        }
+        self.window_t = t;
         Ok(())
     }
 }
@@ -468,8 +477,8 @@ impl Dopri5 {
             }
         };
         let mut last_rejected = false;
+        let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
         while t < t1 {
-            let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
             self.budget.attempt(t, end, self.opts.max_steps)?;
             // Land exactly on t1 (stretch the last step by up to 1 % to avoid a sliver).
             let remaining = t1 - t;
