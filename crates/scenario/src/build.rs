@@ -466,6 +466,12 @@ impl Scenario {
                 ))
             }
         };
+        if !(s.stick_velocity >= 0.0 && s.stick_velocity.is_finite()) {
+            return Err(invalid(
+                "simulation.stick_velocity",
+                format!("must be finite and >= 0, got {}", s.stick_velocity),
+            ));
+        }
         if !(s.steady_fraction > 0.0 && s.steady_fraction <= 1.0) {
             return Err(invalid(
                 "simulation.steady_fraction",
@@ -821,6 +827,7 @@ impl Scenario {
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,
+            stick_velocity: self.simulation.stick_velocity,
             effects,
         })
     }

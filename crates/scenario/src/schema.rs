@@ -477,6 +477,9 @@ pub struct SimulationSection {
     pub lyapunov_alpha: f64,
     /// Divergence threshold on |q|, |q'|.
     pub blowup_limit: f64,
+    /// The sticking band (rad/s) of exact-sign Coulomb friction: a joint slower than this sticks while the torque
+    /// that holds it is within its friction level (`armctl_sim::stick`); 0 turns sticking off.
+    pub stick_velocity: f64,
     /// Multiplies every budget of `crate::budget` (recorded samples, steps, control updates, table and IK nodes).
     pub budget_scale: f64,
 }
@@ -500,6 +503,7 @@ impl Default for SimulationSection {
             steady_fraction: DEFAULT_STEADY_FRACTION,
             lyapunov_alpha: engine.lyapunov_alpha,
             blowup_limit: engine.blowup_limit,
+            stick_velocity: armctl_sim::stick::DEFAULT_STICK_VELOCITY,
             budget_scale: 1.0,
         }
     }

@@ -192,6 +192,8 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub cfg: SimConfig,
     /// Steady window fraction for the metrics.
     pub steady_fraction: f64,
+    /// The sticking band of exact-sign Coulomb friction (rad/s; 0: off), see [`armctl_sim::stick`].
+    pub stick_velocity: f64,
     /// Real-world effects (none by default).
     pub effects: armctl_sim::effects::Effects<N>,
     /// `FK(q_d)` on the record grid, filled by the first complete run and shared by the setups built from one
@@ -214,7 +216,8 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             self.model.as_ref().unwrap_or(&self.plant),
             self.controller,
             &*self.reference,
-        );
+        )
+        .with_stick_velocity(self.stick_velocity);
         let key = self.cfg.record_dt.to_bits();
         let cached = self
             .tip_ref
@@ -243,13 +246,17 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
 }
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
-    /// An integrator failure on a plant with exact-sign Coulomb friction (the robot's or the `[effects]` one)
-    /// becomes [`SimError::CoulombChatter`], naming the joints and the smoothing key; any other error is returned
+    /// An integrator failure on a plant with exact-sign Coulomb friction (the robot's or the `[effects]` one) and
+    /// the sticking band off becomes [`SimError::CoulombChatter`], naming the joints and the smoothing key; any other error is returned
     /// as it is.
     fn explain_chatter(&self, e: SimError) -> SimError {
         let SimError::Ode(source) = e else {
             return e;
         };
+        if self.stick_velocity > 0.0 {
+            // With the band on, a joint at rest sticks: the failure has another cause.
+            return SimError::Ode(source);
+        }
         let names = self.plant.joint_names();
         let listed = |coulomb: &VecN<N>| {
             let joints: Vec<String> = (0..N)

@@ -571,52 +571,98 @@ fn dual_panda_hands_track_two_circles_and_bad_frames_are_named() {
 /// How far the dual Panda's hands may be from their circles in closed-loop tracking (1.4e-5 m measured).
 const DUAL_HAND_TOL: f64 = 1e-4;
 
-/// A joint that comes to rest under exact-sign Coulomb friction makes the integrator fail (the sign flips at every
-/// step); the error then names the joints and the smoothing key, and with a smoothing velocity the same run holds
-/// the joint still.
+/// How close a stuck joint stays to where it stuck (rad), and a joint that broke away to its rest point.
+const STICK_TOL: f64 = 1e-6;
+
+/// Exact-sign Coulomb friction: by default a joint in the sticking band stays at rest while the torque that holds it
+/// is within its level (continuous and sampled control, the robot's friction and the effect's), and a joint that
+/// breaks away comes to rest where the torque equals the level. With the band off (`simulation.stick_velocity = 0`)
+/// a joint that comes to rest makes the integrator fail (the sign flips at every step); the error then names the
+/// joints, the band's key and the smoothing key, and with a smoothing velocity the same run holds the joint still.
 #[test]
-fn exact_sign_coulomb_friction_failures_name_the_joints_and_the_smoothing_key() {
-    let text = |smoothing: &str| {
+fn exact_sign_coulomb_friction_sticks_in_the_band_and_fails_without_it() {
+    let text = |extra: &str, q0: f64, t_end: f64| {
         format!(
-            "name = \"stick\"\n[robot]\nmodel = \"planar2\"\ncoulomb = [5.0, 0.0]\n{smoothing}\n\
+            "name = \"stick\"\n[robot]\nmodel = \"planar2\"\ncoulomb = [5.0, 0.0]\n{extra}\n\
              [reference]\ntype = \"set-point\"\nq = [0.3, 0.5]\n\
              [controller]\ntype = \"pd-gravity\"\nkp = [800.0, 600.0]\nkd = [140.0, 120.0]\n\
-             [initial]\nq = [0.302, 0.5]\n[simulation]\nt_end = 0.5\n"
+             [initial]\nq = [{q0}, 0.5]\n[simulation]\nt_end = {t_end}\n"
         )
     };
-    let exact = Scenario::from_toml(&text(""), "stick").unwrap();
-    let e = exact.build().unwrap().run().unwrap_err().to_string();
+    let run = |text: &str| {
+        Scenario::from_toml(text, "stick")
+            .unwrap()
+            .build()
+            .unwrap()
+            .run()
+    };
+    let final_q1 = |out: &armctl_scenario::RunOutput| {
+        let last = out.trajectory.len() - 1;
+        (out.trajectory.q[last * 2], out.trajectory.v[last * 2])
+    };
+    // Kp e = 1.6 N m is below the level of 5 N m: the joint sticks where it starts.
+    let held = run(&text("", 0.302, 0.5)).unwrap();
     assert!(
-        e.contains("joint 1") && !e.contains("joint 2") && e.contains("robot.coulomb_smoothing"),
+        (final_q1(&held).0 - 0.302).abs() < STICK_TOL,
+        "{:?}",
+        final_q1(&held)
+    );
+    assert!(
+        held.stats.ode.accepted < 1000,
+        "{} steps",
+        held.stats.ode.accepted
+    );
+    let sampled = run(&(text("", 0.302, 0.5) + "control_rate_hz = 1000.0\n")).unwrap();
+    assert!((final_q1(&sampled).0 - 0.302).abs() < STICK_TOL);
+    let as_effect = text("", 0.302, 0.5).replace("coulomb = [5.0, 0.0]\n", "")
+        + "[effects]\nfriction = { coulomb = [5.0, 0.0] }\n";
+    assert!((final_q1(&run(&as_effect).unwrap()).0 - 0.302).abs() < STICK_TOL);
+    // From 0.02 rad off, Kp e = 16 N m breaks it away; it stops where Kp e equals the level: e = 5 / 800 rad.
+    let broke = run(&text("", 0.32, 3.0)).unwrap();
+    let (q1, v1) = final_q1(&broke);
+    assert!(
+        (q1 - (0.3 + 5.0 / 800.0)).abs() < STICK_TOL && v1.abs() < STICK_TOL,
+        "q1 = {q1}, v1 = {v1}"
+    );
+
+    let off = "[simulation]\nstick_velocity = 0.0\n";
+    let no_band = |t: String| t.replace("[simulation]\n", off);
+    let e = run(&no_band(text("", 0.302, 0.5))).unwrap_err().to_string();
+    assert!(
+        e.contains("joint 1")
+            && !e.contains("joint 2")
+            && e.contains("robot.coulomb_smoothing")
+            && e.contains("simulation.stick_velocity"),
         "{e}"
     );
     // Stopped by the integrator's pace check (here late in the budget: the chatter's steps are about 3e-8 s); also
     // when the control is sampled, where the integrator is called once per sample: its budget and pace are the
     // run's (a budget per call would allow 10 million steps in every sample).
     assert!(e.contains("more than ten times the"), "{e}");
-    let sampled = Scenario::from_toml(&(text("") + "control_rate_hz = 1000.0\n"), "stick").unwrap();
-    let e = sampled.build().unwrap().run().unwrap_err().to_string();
+    let e = run(&(no_band(text("", 0.302, 0.5)) + "control_rate_hz = 1000.0\n"))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("robot.coulomb_smoothing") && e.contains("more than ten times the"),
         "{e}"
     );
     // The same joint with the friction as an effect instead: the error names the effect's key.
-    let as_effect = text("").replace("coulomb = [5.0, 0.0]\n", "")
-        + "[effects]\nfriction = { coulomb = [5.0, 0.0] }\n";
-    let e = Scenario::from_toml(&as_effect, "stick")
-        .unwrap()
-        .build()
-        .unwrap()
-        .run()
-        .unwrap_err()
-        .to_string();
+    let e = run(&no_band(as_effect)).unwrap_err().to_string();
     assert!(
         e.contains("joint 1") && e.contains("effects.friction.smoothing"),
         "{e}"
     );
-    let smooth = Scenario::from_toml(&text("coulomb_smoothing = 1e-3"), "stick").unwrap();
-    let out = smooth.build().unwrap().run().unwrap();
-    // Kp e = 1.6 N m is below the Coulomb level: the first joint stays about where it starts.
-    let last = out.trajectory.len() - 1;
-    assert!((out.trajectory.q[last * 2] - 0.302).abs() < 1e-3);
+    let smooth = run(&no_band(text("coulomb_smoothing = 1e-3", 0.302, 0.5))).unwrap();
+    // The smoothed sign holds the joint about where it starts.
+    assert!((final_q1(&smooth).0 - 0.302).abs() < 1e-3);
+    let bad = Scenario::from_toml(
+        &text("", 0.302, 0.5).replace("t_end", "stick_velocity = -1.0\nt_end"),
+        "stick",
+    )
+    .unwrap()
+    .build()
+    .err()
+    .map(|e| e.to_string())
+    .unwrap_or_default();
+    assert!(bad.contains("simulation.stick_velocity"), "{bad}");
 }

@@ -8,6 +8,7 @@
 
 use crate::bdf::{Bdf, BdfOptions};
 use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
+use crate::stick::Stick;
 use crate::trajectory::Trajectory;
 use crate::watch::Watch;
 use crate::SimError;
@@ -376,17 +377,26 @@ pub struct ClosedLoop<
     pub controller: Controller<N>,
     /// The desired trajectory.
     pub reference: &'a R,
+    /// The sticking band of exact-sign Coulomb friction ([`crate::stick`]).
+    stick: Stick<N>,
 }
 
 impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a, N, D, R> {
     /// The loop with an exact model: the controller's model is the plant itself.
     pub fn exact(plant: &'a D, controller: Controller<N>, reference: &'a R) -> Self {
-        Self {
-            plant,
-            model: plant,
-            controller,
-            reference,
-        }
+        Self::with_model(plant, plant, controller, reference)
+    }
+
+    /// The loop with sticking band `v_b` (rad/s, `>= 0`; 0: the exact sign everywhere) for exact-sign Coulomb
+    /// friction; the constructors set [`crate::stick::DEFAULT_STICK_VELOCITY`].
+    pub fn with_stick_velocity(mut self, band: f64) -> Self {
+        self.stick = Stick::of(self.plant, band);
+        self
+    }
+
+    /// The sticking model of the loop.
+    pub fn stick(&self) -> &Stick<N> {
+        &self.stick
     }
 
     /// The loop whose controller uses `model` (model error: another arm than the plant `plant`).
@@ -401,6 +411,7 @@ impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a
             model,
             controller,
             reference,
+            stick: Stick::of(plant, crate::stick::DEFAULT_STICK_VELOCITY),
         }
     }
 }
@@ -587,9 +598,15 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
             Some(u) => *u,
             None => self.law_torque(ws, t, &x.q, &x.v),
         };
-        let a = self
+        let mut a = self
             .plant
             .forward_dynamics(&mut ws.plant_ws, &x.q, &x.v, &tau);
+        if self.stick.can_stick(false) {
+            let levels = self.stick.plant_levels;
+            a = self
+                .stick
+                .correct(self.plant, &mut ws.plant_ws, &x.q, &x.v, a, &levels);
+        }
         (ArmState { q: x.v, v: a }, tau)
     }
 

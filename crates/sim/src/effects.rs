@@ -111,14 +111,25 @@ impl<const N: usize> Friction<N> {
     pub fn torque(&self, v: &VecN<N>) -> VecN<N> {
         VecN::from_fn(|j, _| {
             let s = armctl_dynamics::smooth_sign(v[j], self.smoothing);
-            let band = if self.stiction[j] != self.coulomb[j] {
-                (self.stiction[j] - self.coulomb[j])
-                    * (-(v[j] / self.stribeck_velocity).powi(2)).exp()
-            } else {
-                0.0
-            };
-            self.viscous[j] * v[j] + (self.coulomb[j] + band) * s
+            self.viscous[j] * v[j] + self.level(j, v[j]) * s
         })
+    }
+
+    /// The level `Fc + (Fs - Fc) exp(-(v / v_s)^2)` that multiplies `sgn(v)` for joint `j` at velocity `v`.
+    #[inline]
+    pub fn level(&self, j: usize, v: f64) -> f64 {
+        let band = if self.stiction[j] != self.coulomb[j] {
+            (self.stiction[j] - self.coulomb[j]) * (-(v / self.stribeck_velocity).powi(2)).exp()
+        } else {
+            0.0
+        };
+        self.coulomb[j] + band
+    }
+
+    /// Whether the sign is exact (`eps = 0`) and some joint has a positive level: what can stick
+    /// ([`crate::stick`]).
+    pub fn exact_sign(&self) -> bool {
+        self.smoothing == 0.0 && (0..N).any(|j| self.coulomb[j] > 0.0 || self.stiction[j] > 0.0)
     }
 }
 
@@ -512,6 +523,8 @@ struct EffectLoop<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Siz
     filter_decay: f64,
     /// `1 - (1 - e^{-w_c T}) / (w_c T)`: the weight of the input's ramp over one sample.
     filter_ramp: f64,
+    /// The friction effect has exact-sign levels that can stick ([`Friction::exact_sign`]).
+    exact_friction: bool,
 }
 
 /// What is carried between samples.
@@ -653,6 +666,17 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
             .base
             .plant
             .forward_dynamics(Self::plant_workspace(ws), &x.q, &x.v, &link);
+        let stick = self.base.stick();
+        if stick.can_stick(self.exact_friction) {
+            let mut levels = stick.plant_levels;
+            if let Some(f) = self.fx.friction.as_ref().filter(|_| self.exact_friction) {
+                for j in 0..N {
+                    levels[j] += f.level(j, x.v[j]);
+                }
+            }
+            let plant = self.base.plant;
+            dx.v = stick.correct(plant, Self::plant_workspace(ws), &x.q, &x.v, dx.v, &levels);
+        }
         if held.is_none() {
             if let VelocitySource::DirtyDerivative { cutoff_rad_s } = self.fx.sensors.velocity {
                 let (y, _) = self.sources(x);
@@ -813,6 +837,7 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
         period,
         filter_decay,
         filter_ramp,
+        exact_friction: fx.friction.as_ref().is_some_and(Friction::exact_sign),
     };
     let x = lp.initial(&x0);
     run_loop(&lp, x, cfg, out, tip_ref, watch)

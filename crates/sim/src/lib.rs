@@ -8,6 +8,7 @@
 //! * [`format`](mod@format): numbers for people ([`format::sig`]) and for files ([`format::round_trip`]).
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
+//! * [`stick`]: the sticking band of exact-sign Coulomb friction.
 //! * [`watch`]: progress of a run and a way to stop it from another thread (a stop request, a deadline).
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
@@ -19,6 +20,7 @@ pub mod effects;
 pub mod format;
 pub mod metrics;
 pub mod ode;
+pub mod stick;
 pub mod trajectory;
 pub mod watch;
 
@@ -58,8 +60,10 @@ pub enum SimError {
     /// rest makes the sign flip at every step (the ODE has no sticking state), so the steps shrink until they fail.
     #[error(
         "{source}; the likely cause: the joints {joints} have Coulomb friction with the exact sign (`{key}` = 0), \
-         which an ODE solver cannot hold at rest (as a joint sticks, the friction flips sign at every step); set \
-         `{key}` to a smoothing velocity (e.g. 1e-3 rad/s, friction = Fc tanh(v / eps)) to simulate sticking joints"
+         with the sticking band off (`simulation.stick_velocity` = 0), which an ODE solver cannot hold at rest (as a \
+         joint sticks, the friction flips sign at every step); set `simulation.stick_velocity` to a band (default \
+         1e-3 rad/s) to let joints stick, or `{key}` to a smoothing velocity (e.g. 1e-3 rad/s, friction = \
+         Fc tanh(v / eps))"
     )]
     CoulombChatter {
         /// The integrator's error.
