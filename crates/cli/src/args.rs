@@ -172,6 +172,9 @@ pub struct Overrides {
     /// Evaluate the reference exactly at every integrator stage instead of the (interpolated) table.
     #[arg(long)]
     pub exact_reference: bool,
+    /// Sticking band of exact-sign Coulomb friction (rad/s; 0: the exact sign everywhere), `simulation.stick_velocity`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub stick_velocity: Option<f64>,
     /// Multiply every budget (recorded samples, steps, control updates, table and IK nodes) by F, for runs that
     /// are meant to be that large.
     #[arg(long, value_name = "F")]

@@ -75,6 +75,7 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
         record_dt,
         control_rate,
         exact_reference,
+        stick_velocity,
         budget_scale,
         mimic,
         strict_inertia,
@@ -143,6 +144,10 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
     if *exact_reference {
         s.reference_table = false;
     }
+    if let Some(x) = stick_velocity {
+        s.stick_velocity = *x;
+        set_by("--stick-velocity", "simulation.stick_velocity");
+    }
     if let Some(x) = budget_scale {
         s.budget_scale = *x;
         set_by("--budget-scale", "simulation.budget_scale");
@@ -187,6 +192,7 @@ pub fn refuse(o: &Overrides, flags: &[&str], why: &str) -> Result<()> {
         "record-dt" => o.record_dt.is_some(),
         "control-rate" => o.control_rate.is_some(),
         "exact-reference" => o.exact_reference,
+        "stick-velocity" => o.stick_velocity.is_some(),
         "budget-scale" => o.budget_scale.is_some(),
         other => unreachable!("no override `--{other}`"),
     };

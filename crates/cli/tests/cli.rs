@@ -251,6 +251,14 @@ fn bad_input_gets_a_clear_error_naming_the_culprit() {
             &["`--t-end` (scenario key `simulation.t_end`)"],
         ),
         (
+            vec!["run".into(), "--stick-velocity".into(), "-1e-3".into()],
+            &["`--stick-velocity` (scenario key `simulation.stick_velocity`)"],
+        ),
+        (
+            vec!["certify".into(), "--stick-velocity".into(), "0".into()],
+            &["`--stick-velocity` does nothing here", "--simulate"],
+        ),
+        (
             vec!["run".into(), "--integrator".into(), "euler".into()],
             &[
                 "`--integrator` (scenario key `simulation.integrator`)",

@@ -378,8 +378,8 @@ pub fn certify(args: CertifyArgs) -> Result<ExitCode> {
     if !args.simulate {
         settings::refuse(
             &args.overrides,
-            &["record-dt"],
-            "it sets the samples of the simulation, which needs --simulate",
+            &["record-dt", "stick-velocity"],
+            "it sets the simulation, which needs --simulate",
         )?;
     }
     let mut sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;

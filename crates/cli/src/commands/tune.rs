@@ -58,6 +58,7 @@ pub fn tune(args: TuneArgs) -> Result<ExitCode> {
             "dt",
             "record-dt",
             "exact-reference",
+            "stick-velocity",
         ],
         "tune computes gains and certificates without simulating",
     )?;
