@@ -51,11 +51,12 @@ def last_line(text):
 
 
 def set_point(joints, rng):
-    """Halfway between the limits of each independent coordinate (0 for unbounded ones), plus a seeded nudge."""
+    """Halfway between the limits of each independent coordinate, plus a seeded nudge; near 0 for unbounded ones and
+    for ranges wider than a turn (vendor files write continuous joints as `lower="-1e+16" upper="1e+16"`)."""
     q = []
     for j in sorted((j for j in joints if j.get("coordinate") is not None), key=lambda j: j["coordinate"]):
         lo, hi = j.get("lower"), j.get("upper")
-        if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+        if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi) and 0 < hi - lo <= 2 * math.pi:
             mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
             q.append(mid + 0.2 * half * rng.uniform(-1.0, 1.0))
         else:

@@ -4,11 +4,21 @@
 //! * `Mdot - 2C` skew-symmetric (`Mdot` by central differences of `M` along `v`);
 //! * `C(q, x) y = C(q, y) x`;
 //! * `G = dU/dq` (central differences of the potential energy);
-//! * passivity: with zero torque and no friction the energy is constant along a simulated motion.
+//! * passivity: with zero torque and no friction the energy is constant along a simulated motion (RK4, its step
+//!   halved while the drift is above the tolerance, so that the integrator's own error is not taken for the model's).
 
 use armctl_dynamics::sampling::SplitMix64;
 use armctl_dynamics::{Dynamics, MatN, VecN};
 use serde::Serialize;
+
+/// The horizon of the passivity check (s).
+pub const PASSIVITY_HORIZON: f64 = 2.0;
+/// The first RK4 step of the passivity check (s).
+pub const PASSIVITY_STEP: f64 = 1e-4;
+/// The smallest RK4 step it halves to (s): 1/8 of the first, 160,000 steps.
+pub const PASSIVITY_MIN_STEP: f64 = 1.25e-5;
+/// The largest energy drift it passes, relative to the initial energy (or kinetic energy, if larger).
+pub const PASSIVITY_TOL: f64 = 1e-8;
 
 /// One property, its worst residual and the verdict.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -78,8 +88,10 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
         let u = model.potential_energy(&mut ws, &q).abs();
         grad = grad.max((fd - g).norm() / (g.norm() + 1e-3 * u).max(f64::MIN_POSITIVE));
     }
-    // Passivity: RK4 at 0.1 ms for 2 s from a random state, zero torque (friction excluded by using the
-    // frictionless equations M a = -C v - G).
+    // Passivity: RK4 for 2 s from a random state, zero torque (friction excluded by using the frictionless
+    // equations M a = -C v - G), at 0.1 ms and, while the drift is above the tolerance, at half the step, down to
+    // PASSIVITY_MIN_STEP: RK4's own energy error falls 16-fold per halving, a model that is not passive does not
+    // (a robot with light links moving fast, e.g. anymal-kinova's, needs 0.05 ms).
     let q0 = random_vec::<N>(&mut rng, 1.0);
     let v0 = random_vec::<N>(&mut rng, 2.0);
     let energy = |ws: &mut D::Workspace, q: &VecN<N>, v: &VecN<N>| {
@@ -92,27 +104,41 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
             .map(|ch| ch.solve(&rhs))
             .unwrap_or_else(|| VecN::from_element(f64::NAN))
     };
-    let (mut q, mut v) = (q0, v0);
-    let e0 = energy(&mut ws, &q, &v);
-    let mut drift = 0.0f64;
-    let h = 1e-4;
-    for _ in 0..20_000 {
-        let k1v = accel(&mut ws, &q, &v);
-        let k1q = v;
-        let k2v = accel(&mut ws, &(q + k1q * (h / 2.0)), &(v + k1v * (h / 2.0)));
-        let k2q = v + k1v * (h / 2.0);
-        let k3v = accel(&mut ws, &(q + k2q * (h / 2.0)), &(v + k2v * (h / 2.0)));
-        let k3q = v + k2v * (h / 2.0);
-        let k4v = accel(&mut ws, &(q + k3q * h), &(v + k3v * h));
-        let k4q = v + k3v * h;
-        q += (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
-        v += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
-        drift = drift.max((energy(&mut ws, &q, &v) - e0).abs());
-    }
+    let e0 = energy(&mut ws, &q0, &v0);
     let escale = e0
         .abs()
         .max(model.kinetic_energy(&mut ws, &q0, &v0))
         .max(1e-12);
+    let mut drift_at = |h: f64| {
+        let (mut q, mut v) = (q0, v0);
+        let mut drift = 0.0f64;
+        for _ in 0..(PASSIVITY_HORIZON / h).round() as usize {
+            let k1v = accel(&mut ws, &q, &v);
+            let k1q = v;
+            let k2v = accel(&mut ws, &(q + k1q * (h / 2.0)), &(v + k1v * (h / 2.0)));
+            let k2q = v + k1v * (h / 2.0);
+            let k3v = accel(&mut ws, &(q + k2q * (h / 2.0)), &(v + k2v * (h / 2.0)));
+            let k3q = v + k2v * (h / 2.0);
+            let k4v = accel(&mut ws, &(q + k3q * h), &(v + k3v * h));
+            let k4q = v + k3v * h;
+            q += (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
+            v += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+            // NaN-safe: a non-finite energy is an infinite drift.
+            let d = (energy(&mut ws, &q, &v) - e0).abs();
+            drift = if d.is_nan() {
+                f64::INFINITY
+            } else {
+                drift.max(d)
+            };
+        }
+        drift / escale
+    };
+    let mut h = PASSIVITY_STEP;
+    let mut drift = drift_at(h);
+    while drift > PASSIVITY_TOL && h / 2.0 >= PASSIVITY_MIN_STEP {
+        h /= 2.0;
+        drift = drift_at(h);
+    }
     let check = |property: &str, worst: f64, tol: f64, detail: String| PropertyCheck {
         property: property.into(),
         worst_residual: worst,
@@ -144,9 +170,9 @@ pub fn check_model<const N: usize, D: Dynamics<N>>(
         check("G = dU/dq (central differences)", grad, 1e-6, String::new()),
         check(
             "passivity: energy constant with zero torque (RK4, 2 s)",
-            drift / escale,
-            1e-8,
-            format!("initial energy {e0:.6} J"),
+            drift,
+            PASSIVITY_TOL,
+            format!("initial energy {e0:.6} J, RK4 step {:.3} ms", h * 1e3),
         ),
     ]
 }

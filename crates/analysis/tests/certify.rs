@@ -655,3 +655,30 @@ fn the_bundled_double_pendulum_set_point_is_certified_despite_its_urdf_damping()
     let a3 = r.applicability.iter().find(|a| a.name == "A3").unwrap();
     assert!(a3.detail.contains("<dynamics damping>"), "{a3:?}");
 }
+
+/// The passivity check halves its RK4 step while the drift is above the tolerance, so that the integrator's error is
+/// not taken for the model's (anymal-kinova of example-robot-data drifts 1.8e-8 at 0.1 ms and 1.2e-9 at 0.05 ms), but
+/// a model that is not passive still fails at the smallest step: its drift does not fall with the step.
+#[test]
+fn the_passivity_check_refines_its_step_but_still_fails_a_model_that_is_not_passive() {
+    let passivity = |checks: Vec<armctl_analysis::check_model::PropertyCheck>| {
+        checks
+            .into_iter()
+            .find(|c| c.property.starts_with("passivity"))
+            .unwrap()
+    };
+    let good = passivity(check_model(&Planar2::thesis(), 50, 11));
+    assert!(
+        good.pass && good.detail.ends_with("RK4 step 0.100 ms"),
+        "{good:?}"
+    );
+    let wrong = passivity(check_model(
+        &ScaledCoriolis(Planar2::thesis(), 1.01),
+        50,
+        11,
+    ));
+    assert!(
+        !wrong.pass && wrong.detail.ends_with("RK4 step 0.013 ms") && wrong.worst_residual > 1e-4,
+        "{wrong:?}"
+    );
+}
