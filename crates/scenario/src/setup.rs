@@ -494,6 +494,28 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
         t_end: s.cfg.t_end,
         q0: s.x0.q.iter().copied().collect(),
         v0: s.x0.v.iter().copied().collect(),
-        effects: s.effects.describe(s.model.is_some()),
+        effects: {
+            let mut e = s.effects.describe(s.model.is_some());
+            let stick = armctl_sim::stick::Stick::of(&s.plant, s.stick_velocity);
+            let effect_exact = s
+                .effects
+                .friction
+                .as_ref()
+                .is_some_and(armctl_sim::effects::Friction::exact_sign);
+            if stick.can_stick(effect_exact) {
+                e.push(format!(
+                    "exact-sign Coulomb friction: joints slower than {} rad/s stick (simulation.stick_velocity)",
+                    s.stick_velocity
+                ));
+            } else if s.stick_velocity == 0.0
+                && (effect_exact || armctl_sim::stick::Stick::of(&s.plant, 1.0).can_stick(false))
+            {
+                e.push(
+                    "exact-sign Coulomb friction without sticking (simulation.stick_velocity = 0)"
+                        .into(),
+                );
+            }
+            e
+        },
     }
 }

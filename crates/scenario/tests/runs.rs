@@ -612,6 +612,15 @@ fn exact_sign_coulomb_friction_sticks_in_the_band_and_fails_without_it() {
         "{} steps",
         held.stats.ode.accepted
     );
+    // The run says so (summary, metrics.json, report), and says when sticking is off.
+    assert!(
+        held.info
+            .effects
+            .iter()
+            .any(|e| e.contains("0.001 rad/s stick")),
+        "{:?}",
+        held.info.effects
+    );
     let sampled = run(&(text("", 0.302, 0.5) + "control_rate_hz = 1000.0\n")).unwrap();
     assert!((final_q1(&sampled).0 - 0.302).abs() < STICK_TOL);
     let as_effect = text("", 0.302, 0.5).replace("coulomb = [5.0, 0.0]\n", "")
@@ -651,6 +660,13 @@ fn exact_sign_coulomb_friction_sticks_in_the_band_and_fails_without_it() {
     assert!(
         e.contains("joint 1") && e.contains("effects.friction.smoothing"),
         "{e}"
+    );
+    let sc = Scenario::from_toml(&no_band(text("", 0.302, 0.1)), "stick").unwrap();
+    let info = sc.build().unwrap().info();
+    assert!(
+        info.effects.iter().any(|e| e.contains("without sticking")),
+        "{:?}",
+        info.effects
     );
     let smooth = run(&no_band(text("coulomb_smoothing = 1e-3", 0.302, 0.5))).unwrap();
     // The smoothed sign holds the joint about where it starts.
