@@ -247,8 +247,8 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     /// An integrator failure on a plant with exact-sign Coulomb friction (the robot's or the `[effects]` one) and
-    /// the sticking band off becomes [`SimError::CoulombChatter`], naming the joints and the smoothing key; any other error is returned
-    /// as it is.
+    /// the sticking band off becomes [`SimError::CoulombChatter`], naming the joints and the smoothing key; any
+    /// other error is returned as it is.
     fn explain_chatter(&self, e: SimError) -> SimError {
         let SimError::Ode(source) = e else {
             return e;
@@ -507,9 +507,7 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
                     "exact-sign Coulomb friction: joints slower than {} rad/s stick (simulation.stick_velocity)",
                     s.stick_velocity
                 ));
-            } else if s.stick_velocity == 0.0
-                && (effect_exact || armctl_sim::stick::Stick::of(&s.plant, 1.0).can_stick(false))
-            {
+            } else if effect_exact || stick.plant_exact() {
                 e.push(
                     "exact-sign Coulomb friction without sticking (simulation.stick_velocity = 0)"
                         .into(),

@@ -66,6 +66,11 @@ impl<const N: usize> Stick<N> {
         }
     }
 
+    /// Whether the plant itself has an exact-sign Coulomb level (whatever the band).
+    pub fn plant_exact(&self) -> bool {
+        self.plant_any
+    }
+
     /// Whether a joint can stick, given whether an effect adds exact-sign levels (`extra`): the band is on and some
     /// level is positive.
     #[inline]
