@@ -27,10 +27,11 @@ use armctl_dynamics::{Dynamics, MatN, VecN};
 /// The default sticking band `v_b` (rad/s): a joint with exact-sign Coulomb friction slower than this can stick.
 pub const DEFAULT_STICK_VELOCITY: f64 = 1e-3;
 
-/// The time constant `T_s` (s) with which a sticking joint's velocity is brought to 0 (`a = -v / T_s`): short
-/// beside any tracking time scale, and no stiffer than the closed loops' own fast modes (an explicit step of
-/// about `3.3 T_s` stays stable).
-pub const STICK_TIME: f64 = 1e-3;
+/// The time constant `T_s` (s) with which a sticking joint's velocity is brought to 0 (`a = -v / T_s`): a stuck
+/// joint moves at most `v_b T_s` (1e-5 rad at the default band), and the mode it adds (`1 / T_s` = 100 1/s) is far
+/// below the closed loops' own fast modes, so it never sets the explicit step (1 ms made the planar2 breakaway
+/// case of `crates/scenario/tests/runs.rs` take 297 steps with 114 rejected; 10 ms: 222 with 2).
+pub const STICK_TIME: f64 = 1e-2;
 
 /// Sweeps of projected Gauss-Seidel at most (each costs `|S| N` operations).
 const PGS_SWEEPS: usize = 200;
