@@ -48,6 +48,8 @@ pub struct Stick<const N: usize> {
     pub plant_levels: VecN<N>,
     /// Whether some plant level is positive.
     plant_any: bool,
+    /// `band > 0` and `plant_any`: the one test the plain loop makes per evaluation.
+    plant_on: bool,
 }
 
 impl<const N: usize> Stick<N> {
@@ -60,9 +62,11 @@ impl<const N: usize> Stick<N> {
         } else {
             VecN::zeros()
         };
+        let plant_any = plant_levels.iter().any(|&l| l > 0.0);
         Self {
             band,
-            plant_any: plant_levels.iter().any(|&l| l > 0.0),
+            plant_any,
+            plant_on: band > 0.0 && plant_any,
             plant_levels,
         }
     }
@@ -76,7 +80,7 @@ impl<const N: usize> Stick<N> {
     /// level is positive.
     #[inline]
     pub fn can_stick(&self, extra: bool) -> bool {
-        self.band > 0.0 && (extra || self.plant_any)
+        self.plant_on || (extra && self.band > 0.0)
     }
 
     /// The accelerations with sticking: `a0` computed at `(q, v)` with the exact-sign Coulomb torques
