@@ -56,8 +56,9 @@ pub enum SimError {
     /// The integrator failed.
     #[error(transparent)]
     Ode(#[from] ode::OdeError),
-    /// The integrator failed on a plant with exact-sign Coulomb friction, its likely cause: a joint that comes to
-    /// rest makes the sign flip at every step (the ODE has no sticking state), so the steps shrink until they fail.
+    /// The integrator failed on a plant with exact-sign Coulomb friction and the sticking band off
+    /// ([`stick`]), its likely cause: a joint that comes to rest makes the sign flip at every step (without the band
+    /// the ODE has no sticking state), so the steps shrink until they fail.
     #[error(
         "{source}; the likely cause: the joints {joints} have Coulomb friction with the exact sign (`{key}` = 0), \
          with the sticking band off (`simulation.stick_velocity` = 0), which an ODE solver cannot hold at rest (as a \
