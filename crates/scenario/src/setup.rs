@@ -497,11 +497,7 @@ fn info_of<const N: usize, D: armctl_dynamics::Dynamics<N>>(s: &ArmSetup<N, D>) 
         effects: {
             let mut e = s.effects.describe(s.model.is_some());
             let stick = armctl_sim::stick::Stick::of(&s.plant, s.stick_velocity);
-            let effect_exact = s
-                .effects
-                .friction
-                .as_ref()
-                .is_some_and(armctl_sim::effects::Friction::exact_sign);
+            let effect_exact = s.effects.exact_friction();
             if stick.can_stick(effect_exact) {
                 e.push(format!(
                     "exact-sign Coulomb friction: joints slower than {} rad/s stick (simulation.stick_velocity)",

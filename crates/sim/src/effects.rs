@@ -228,6 +228,11 @@ impl<const N: usize> Effects<N> {
             }
     }
 
+    /// Whether the friction effect has exact-sign levels that can stick ([`Friction::exact_sign`]).
+    pub fn exact_friction(&self) -> bool {
+        self.friction.as_ref().is_some_and(Friction::exact_sign)
+    }
+
     /// The effects that are on, one line each; `model_error` adds the line for an estimated controller model.
     pub fn describe(&self, model_error: bool) -> Vec<String> {
         let list = |v: &VecN<N>| {
@@ -837,7 +842,7 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
         period,
         filter_decay,
         filter_ramp,
-        exact_friction: fx.friction.as_ref().is_some_and(Friction::exact_sign),
+        exact_friction: fx.exact_friction(),
     };
     let x = lp.initial(&x0);
     run_loop(&lp, x, cfg, out, tip_ref, watch)
