@@ -939,25 +939,20 @@ fn auto_switch(
 /// horizon; under `auto` also the record of the choice (`auto`).
 fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -> Option<Adaptive> {
     match cfg.integrator {
-        Integrator::Dopri5 { rtol, atol, h_max } => {
+        Integrator::Dopri5 { rtol, atol, h_max } | Integrator::Auto { rtol, atol, h_max } => {
+            let is_auto = matches!(cfg.integrator, Integrator::Auto { .. });
+            if is_auto {
+                *auto = Some(AutoChoice {
+                    sampled,
+                    ..AutoChoice::default()
+                });
+            }
             Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
                 rtol,
                 atol,
                 h_max,
-                run_end: Some(cfg.t_end),
-                ..Dopri5Options::default()
-            })))
-        }
-        Integrator::Auto { rtol, atol, h_max } => {
-            *auto = Some(AutoChoice {
-                sampled,
-                ..AutoChoice::default()
-            });
-            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
-                rtol,
-                atol,
-                h_max,
-                stiffness_exit: !sampled,
+                // `auto` watches for stiffness under continuous control only.
+                stiffness_exit: is_auto && !sampled,
                 run_end: Some(cfg.t_end),
                 ..Dopri5Options::default()
             })))
