@@ -47,7 +47,11 @@ KEYS = ["M", "G", "nle", "C", "Mdot", "rnea", "aba", "ee_pos", "ee_rot", "J_ee"]
 def mimic_tags(path):
     """{joint name: (source, multiplier, offset)} of the URDF's moving joints with a <mimic> tag."""
     tags = {}
-    for j in ET.parse(path).getroot().iter("joint"):
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError:  # not XML that Python reads: both loaders decide on the file itself
+        return tags
+    for j in root.iter("joint"):
         m = j.find("mimic")
         if m is None or j.get("type") == "fixed":
             continue
@@ -99,7 +103,9 @@ def pin_keys(model, q, v, a, tau, frame, with_c=True, with_aba=True):
     pin.updateFramePlacements(model, d)
     out["ee_pos"] = d.oMf[fid].translation.copy()
     out["ee_rot"] = d.oMf[fid].rotation.copy()
-    out["J_ee"] = pin.computeFrameJacobian(model, d, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).copy()
+    # eigenpy hands a one-column matrix back as a vector: the Jacobian is 6 x nv whatever nv is.
+    J = pin.computeFrameJacobian(model, d, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    out["J_ee"] = np.reshape(J, (6, model.nv)).copy()
     return out
 
 
@@ -289,7 +295,11 @@ def main():
                 continue
             pin_ok = mode == "independent" or not tags or coupled_pin is not None
             pin_loads[mode] += pin_ok
-            res = run_file(args.armctl, path, rel, mode, full, args.samples, 1000 + seed, work, tags)
+            try:
+                res = run_file(args.armctl, path, rel, mode, full, args.samples, 1000 + seed, work, tags)
+            except Exception as e:  # noqa: BLE001 - a file this script cannot compare is a failure row, not a crash
+                res = {"file": rel, "mode": mode, "nv": full.nv, "loaded": "yes", "worst": float("inf"),
+                       "key": "script error", "warnings": 0, "note": f"{type(e).__name__}: {str(e)[:80]}"}
             row = res
             if row["loaded"] == "yes":
                 arm_loads[mode] += 1

@@ -100,7 +100,8 @@ impl<const N: usize> UrdfArm<N> {
                 .map_or("", |j| j.name.as_str());
             return Err(DynamicsError::Urdf {
                 reason: format!(
-                    "joint `{name}` moves no mass or inertia (every link below it is massless): M(q) is singular, \
+                    "joint `{name}` moves no mass or inertia (the links below it are massless, or its own link's mass \
+                     lies on its axis): M(q) is singular, \
                      so the robot cannot be simulated; give its links mass or make the joint fixed"
                 ),
             });

@@ -238,6 +238,16 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
         let e = urdf::parse(text, Vector3::zeros()).unwrap_err().to_string();
         assert!(e.contains(needle), "`{needle}` not in `{e}`");
     }
+    // Blank lines before the XML declaration (read by urdfdom) are read; errors keep their line numbers.
+    let lead = "\n\n<?xml version='1.0'?>\n<robot name='x'><link name='a'/><link name='b'><inertial><mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/></inertial></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>";
+    assert_eq!(urdf::parse(lead, Vector3::zeros()).unwrap().nv(), 1);
+    let e = urdf::parse(
+        "\n\n<?xml version='1.0'?>\n<robot name='x'>\n<link name=a/></robot>",
+        Vector3::zeros(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("malformed XML") && e.contains("at 5:"), "{e}");
     // A joint that moves no mass: loaded with a warning (inverse dynamics is defined), ABA and simulation refused.
     let massless = "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>";
     let m = urdf::parse(massless, Vector3::zeros()).unwrap();
@@ -256,6 +266,37 @@ fn bad_urdf_input_is_rejected_with_a_reason() {
         .expect_err("a massless joint cannot be simulated")
         .to_string();
     assert!(e.contains("joint `j` moves no mass"), "{e}");
+    // A link whose mass lies on its joint's axis with no moment about it (a point mass at the origin) moves no
+    // inertia either: only the joint whose axis it is, and not when the mass is off the axis or the axis turns it.
+    let point = |xyz: &str, axis: &str| {
+        format!(
+            "<robot name='x'><link name='a'/><link name='b'><inertial><mass value='1'/><inertia ixx='0.1' iyy='0.1' izz='0.1' ixy='0' ixz='0' iyz='0'/></inertial></link>\
+             <link name='c'><inertial><origin xyz='{xyz}'/><mass value='0.08'/><inertia ixx='0.01' iyy='0.01' izz='0' ixy='0' ixz='0' iyz='0'/></inertial></link>\
+             <joint name='j1' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/></joint>\
+             <joint name='j2' type='revolute'><parent link='b'/><child link='c'/><origin xyz='0.3 0 0'/><axis xyz='{axis}'/></joint></robot>"
+        )
+    };
+    for (xyz, axis, singular) in [
+        ("0 0 0", "0 0 1", vec![1]),
+        ("0 0 0.2", "0 0 1", vec![1]),
+        ("0.05 0 0", "0 0 1", vec![]),
+        ("0 0 0", "1 0 0", vec![]),
+    ] {
+        let m = urdf::parse(&point(xyz, axis), Vector3::zeros()).unwrap();
+        assert_eq!(m.massless_coordinates(), singular, "{xyz} about {axis}");
+        assert_eq!(m.warnings.len(), singular.len(), "{:?}", m.warnings);
+    }
+    // lower > upper (Bullet's "no limit"): no limits, with a warning naming the joint.
+    let inverted = "<robot name='x'><link name='a'/><link name='b'><inertial><mass value='1'/><inertia ixx='1' iyy='1' izz='1' ixy='0' ixz='0' iyz='0'/></inertial></link><joint name='slide' type='prismatic'><parent link='a'/><child link='b'/><limit lower='1' upper='-1' effort='10' velocity='1'/></joint></robot>";
+    let m = urdf::parse(inverted, Vector3::zeros()).unwrap();
+    assert_eq!(m.joints[0].limits, None);
+    assert!(
+        m.warnings.len() == 1
+            && m.warnings[0].contains("`slide`")
+            && m.warnings[0].contains("no position limits"),
+        "{:?}",
+        m.warnings
+    );
     // Inconsistent inertias: a warning naming the link by default, an error with strict checking.
     let strict = urdf::UrdfOptions {
         strict_inertia: true,

@@ -289,19 +289,29 @@ impl Model {
         }
     }
 
-    /// The coordinates (indices into `q`) whose bodies, with everything below them, carry no mass and no inertia:
-    /// each makes `M(q)` singular for every `q` (a zero row and column), so forward dynamics is undefined.
+    /// The coordinates (indices into `q`) that move no inertia: `M_kk(q) = 0` for every `q` (a zero row and
+    /// column), so that forward dynamics is undefined. A joint moves no inertia when the bodies below its own carry
+    /// no mass and no inertia and its own body has none along the joint's motion: no mass for a prismatic joint,
+    /// no moment about the axis (`a . I_o a = 0`, `I_o` about the body origin, which is on the axis) for a
+    /// revolute one, e.g. a point mass on the axis. A coordinate shared by mimic joints moves inertia when one of
+    /// its joints does.
     pub fn massless_coordinates(&self) -> Vec<usize> {
         let n = self.nbodies();
-        let mut carried: Vec<f64> = self.inertias.iter().map(|i| i.m + i.i.trace()).collect();
+        let mut below = vec![0.0; n];
         for b in (0..n).rev() {
             if let Some(p) = self.joints[b].parent {
-                carried[p] += carried[b];
+                let own = &self.inertias[b];
+                below[p] += below[b] + own.m + own.i.trace();
             }
         }
         let mut moves = vec![false; self.nv()];
         for (b, c) in self.topology.coordinates.iter().enumerate() {
-            if carried[b] > 0.0 && c.multiplier != 0.0 {
+            let (j, own) = (&self.joints[b], &self.inertias[b]);
+            let along = match j.kind {
+                JointType::Revolute => j.axis.dot(&(own.i * j.axis)),
+                JointType::Prismatic => own.m,
+            };
+            if (below[b] > 0.0 || along > 0.0) && c.multiplier != 0.0 {
                 moves[c.index] = true;
             }
         }

@@ -12,11 +12,13 @@
 //! Refused, with an error naming the element: malformed XML, a root element other than `<robot>`, an unexpanded
 //! xacro file, no `<link>`, duplicate link or joint names, `floating` and `planar` joints, unknown joint types, a
 //! joint whose parent and child are one link, a link with two parents, several roots, links the tree from the root
-//! does not reach, non-finite numbers, a zero axis on a moving joint, `lower > upper`, negative effort, velocity,
+//! does not reach, non-finite numbers, a zero axis on a moving joint, negative effort, velocity,
 //! damping or friction, negative mass, a mimic joint that follows an unknown or fixed joint or a cycle of mimic
 //! joints, and magnitudes beyond [`MAX_LENGTH`], [`MAX_MASS`], [`MAX_INERTIA`] and [`MAX_MIMIC`] (composed along
 //! chains of mimic joints). A coordinate that moves neither mass nor inertia (M singular) is loaded with a warning: inverse
 //! dynamics is defined, ABA and simulation refuse it.
+//! A `<limit>` with `lower > upper` (Bullet's way of saying "no limit") is read as no position limits, with a
+//! warning. Blank lines before the XML declaration are read as urdfdom reads them.
 //! Physically inconsistent inertias (not positive semi-definite, or principal moments breaking the triangle
 //! inequality, both with tolerances relative to the tensor's size) are accepted with a warning in
 //! [`Model::warnings`], or refused with [`UrdfOptions::strict_inertia`].
@@ -254,6 +256,17 @@ pub fn parse_with(
     gravity: Vector3<f64>,
     opts: &UrdfOptions,
 ) -> Result<Model, DynamicsError> {
+    // Blank lines before the XML declaration are an error for an XML parser but common in robot files (and read
+    // by urdfdom): they are parsed as spaces after the declaration instead, so that positions keep their lines.
+    let lead = text.len() - text.trim_start().len();
+    let moved;
+    let text = if lead > 0 && text[lead..].starts_with("<?xml") {
+        let end = lead + text[lead..].find("?>").map_or(0, |k| k + 2);
+        moved = format!("{}{}{}", &text[lead..end], &text[..lead], &text[end..]);
+        moved.as_str()
+    } else {
+        text
+    };
     let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("malformed XML: {e}")))?;
     let robot = doc.root_element();
     if !robot.has_tag_name("robot") {
@@ -527,9 +540,11 @@ fn read_joints(
             .flatten();
         if let (Some(a), Some(b)) = (lower, upper) {
             if a > b && !continuous {
-                return Err(err(format!(
-                    "{what}: <limit lower=\"{a}\" upper=\"{b}\">: lower is above upper"
-                )));
+                // Bullet's idiom for an unlimited joint; urdfdom keeps the numbers without a word.
+                warnings.push(format!(
+                    "{what}: <limit lower=\"{a}\" upper=\"{b}\">: lower is above upper, so the joint is read as \
+                     having no position limits"
+                ));
             }
         }
         let dynamics = child(j, "dynamics").filter(|_| kind.is_some());
@@ -723,7 +738,8 @@ fn warn_massless(model: &Model, warnings: &mut Vec<String>) {
             .nth(k)
             .map_or("", |j| j.name.as_str());
         warnings.push(format!(
-            "joint `{j}` moves no mass or inertia (every link below it is massless): the inertia matrix is singular, \
+            "joint `{j}` moves no mass or inertia (the links below it are massless, or its own link's mass lies on its \
+             axis): the inertia matrix is singular, \
              so forward dynamics (ABA) and simulation of this model are refused; M, C, G, RNEA and Jacobians are fine"
         ));
     }
