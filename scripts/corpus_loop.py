@@ -11,7 +11,8 @@ runs
 * `armctl check-model`: exit 0, every property PASS;
 * `armctl certify` (no simulation): exit 0 and one of the statuses it documents.
 
-A robot with more joints than the compiled sizes must be refused with an error that names its joint count. Every
+A robot with more joints than the compiled sizes must be refused with an error that names its joint count, and one
+whose links carry no inertia (M singular, which armctl warns about at load) with that reason. Every
 command has a time limit. One table; exit status 1 on any failure.
 
 Usage: scripts/corpus_loop.py [--armctl target/release/armctl] [--t-end 1.0] [--samples 200] [URDF ...]
@@ -118,11 +119,15 @@ def check_file(exe, path, rel, work, seed, t_end, samples):
         fh.write(f"[simulation]\nt_end = {t_end}\n")
     out_dir = os.path.join(work, name)
     rc, out, err = call(exe, ["run", scen, "--out", out_dir, "-q", "--no-figures"])
+    # A file whose links carry no inertia (a kinematics-only description) has a singular M: armctl warns at load
+    # and must refuse to simulate it with that reason.
+    singular = any("moves no mass or inertia" in w for w in info["warnings"])
     if rc != 0:
-        big = rc == 1 and "joint" in err and str(nv) in err
-        row["run"] = "refused" if big else "FAIL"
+        big = rc == 1 and f"has {nv} independent joints" in err
+        refused = big or (singular and rc == 1 and "cannot be simulated" in err)
+        row["run"] = ("refused" if big else "singular") if refused else "FAIL"
         row["note"] = last_line(err)
-        if not big:
+        if not refused:
             problems.append(f"{rel}: run exit {rc}: {last_line(err)}")
         return row, problems
     bad = finite_files(out_dir)
@@ -190,10 +195,11 @@ def main():
     print(f"{'file':{w}}  {'nv':>3}  {'run: |e| start->end':20}  {'check':5}  {'certify':16}  note")
     for r in rows:
         print(f"{r['file']:{w}}  {r['nv']:>3}  {r['run']:20}  {r['check']:5}  {r['certify']:16}  {r['note']}")
-    ran = sum(1 for r in rows if r["run"] not in ("-", "refused", "FAIL"))
+    ran = sum(1 for r in rows if r["run"] not in ("-", "refused", "singular", "FAIL"))
     refused = sum(1 for r in rows if r["run"] == "refused")
+    singular = sum(1 for r in rows if r["run"] == "singular")
     print(f"{len(rows)} files: {ran} closed loops run and checked, certify answered; {refused} refused for their joint "
-          f"count; {len(problems)} failures")
+          f"count; {singular} refused as M is singular (links without inertia); {len(problems)} failures")
     for p in problems:
         print("FAIL", p)
     return 1 if problems else 0
