@@ -6,6 +6,7 @@
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
 use super::check_len;
+use crate::model::factored::MotionKind;
 use crate::model::{motion_subspace, parent_from_body_sc, project, sin_cos_all, Data, Model};
 use crate::DynamicsError;
 use nalgebra::Vector3;
@@ -45,39 +46,92 @@ pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], 
     let n = model.nbodies();
     let base_acc = (Vector3::zeros(), -model.gravity);
     sin_cos_all(&q[..n], &mut data.sin_cos);
+    // The previous body's motion, kept in registers: in a chain the parent is the body just done, and reading its
+    // motion back from `data` right after writing it stalls on store forwarding.
+    let zero = (Vector3::zeros(), Vector3::zeros());
+    let mut last = (zero, zero);
     for i in 0..n {
         let j = &model.joints[i];
         let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
         let (pv, pa) = match j.parent {
+            Some(p) if p + 1 == i => last,
             Some(p) => (data.vel[p], data.acc[p]),
-            None => ((Vector3::zeros(), Vector3::zeros()), base_acc),
+            None => (zero, base_acc),
         };
-        let (sw, sv) = motion_subspace(j);
         let (w0, v0) = x.motion_to_child(&pv.0, &pv.1);
-        let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
         let (aw0, av0) = x.motion_to_child(&pa.0, &pa.1);
-        // a_i = X a_p + S qdd + v_i x (S qd)
-        let (cw, cv) = (sw * v[i], sv * v[i]);
-        let aw = aw0 + sw * a[i] + w.cross(&cw);
-        let av = av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw);
+        // v_i = X v_p + S qd, a_i = X a_p + S qdd + v_i x (S qd).
+        let (w, vl, aw, av) = match model.topology().structure[i].motion {
+            // S = (sign e_k, 0): one coordinate each, and x x (qd e_k) from two entries of x.
+            MotionKind::RevoluteAxis { k, sign } => {
+                let (qd, qdd) = (sign * v[i], sign * a[i]);
+                // Whole vectors, not `w[k] += qd`: an entry written at an index known only at run time and read
+                // back with its neighbours is a store-forwarding stall.
+                let w = w0 + along_axis(k, qd);
+                let aw = aw0 + along_axis(k, qdd) + cross_axis(k, &w, qd);
+                (w, v0, aw, av0 + cross_axis(k, &v0, qd))
+            }
+            _ => {
+                let (sw, sv) = motion_subspace(j);
+                let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
+                let (cw, cv) = (sw * v[i], sv * v[i]);
+                let aw = aw0 + sw * a[i] + w.cross(&cw);
+                let av = av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw);
+                (w, vl, aw, av)
+            }
+        };
         data.vel[i] = (w, vl);
         data.acc[i] = (aw, av);
+        last = ((w, vl), (aw, av));
         let inertia = &model.inertias[i];
         let (hn, hf) = inertia.apply(&w, &vl);
         let (fn_, ff) = inertia.apply(&aw, &av);
         // f_i = I a_i + v_i x* (I v_i)
         data.force[i] = (fn_ + w.cross(&hn) + vl.cross(&hf), ff + w.cross(&hf));
     }
+    // The force the body just done sends to the next one when that is its parent (the first child of every body
+    // comes right after it), kept in registers for the same reason; other children add theirs in `data`.
+    let mut sent = zero;
     for i in (0..n).rev() {
         let j = &model.joints[i];
         let (fnn, ff) = data.force[i];
-        data.tau[i] = project(j, &fnn, &ff);
+        let (fnn, ff) = (fnn + sent.0, ff + sent.1);
+        data.force[i] = (fnn, ff);
+        sent = zero;
+        data.tau[i] = match model.topology().structure[i].motion {
+            MotionKind::RevoluteAxis { k, sign } => sign * fnn[k],
+            _ => project(j, &fnn, &ff),
+        };
         if let Some(p) = j.parent {
-            let (pn, pf) = data.parent_from_body[i].force_to_parent(&fnn, &ff);
-            data.force[p].0 += pn;
-            data.force[p].1 += pf;
+            let moved = data.parent_from_body[i].force_to_parent(&fnn, &ff);
+            if p + 1 == i {
+                sent = moved;
+            } else {
+                data.force[p].0 += moved.0;
+                data.force[p].1 += moved.1;
+            }
         }
+    }
+}
+
+/// `s e_k`.
+#[inline(always)]
+fn along_axis(k: usize, s: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(s, 0.0, 0.0),
+        1 => Vector3::new(0.0, s, 0.0),
+        _ => Vector3::new(0.0, 0.0, s),
+    }
+}
+
+/// `x x (s e_k)`: with `e_x`, `(0, s x_z, -s x_y)`; `e_y`, `(-s x_z, 0, s x_x)`; `e_z`, `(s x_y, -s x_x, 0)`.
+#[inline(always)]
+fn cross_axis(k: usize, x: &Vector3<f64>, s: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(0.0, s * x.z, -s * x.y),
+        1 => Vector3::new(-s * x.z, 0.0, s * x.x),
+        _ => Vector3::new(s * x.y, -s * x.x, 0.0),
     }
 }
 
@@ -115,27 +169,42 @@ pub fn gravity<'d>(
 fn gravity_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     let n = model.nbodies();
     sin_cos_all(&q[..n], &mut data.sin_cos);
+    // As in `rnea_bodies`: what goes from a body to the next one in its chain stays in registers.
+    let mut last = Vector3::zeros();
     for i in 0..n {
         let j = &model.joints[i];
         let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         let up = match j.parent {
+            Some(p) if p + 1 == i => last,
             Some(p) => data.acc[p].1,
             None => -model.gravity,
         };
-        data.acc[i].1 = x.rot.tr_mul(&up);
+        last = x.rot.tr_mul(&up);
+        data.acc[i].1 = last;
         data.parent_from_body[i] = x;
         data.composite[i].m = model.inertias[i].m;
         data.composite[i].h = model.inertias[i].h;
     }
+    let mut sent = (0.0, Vector3::zeros());
     for i in (0..n).rev() {
         let j = &model.joints[i];
-        let (m, h) = (data.composite[i].m, data.composite[i].h);
+        let (m, h) = (data.composite[i].m + sent.0, data.composite[i].h + sent.1);
+        (data.composite[i].m, data.composite[i].h) = (m, h);
+        sent = (0.0, Vector3::zeros());
         let up = data.acc[i].1;
-        data.tau[i] = project(j, &h.cross(&up), &(up * m));
+        data.tau[i] = match model.topology().structure[i].motion {
+            MotionKind::RevoluteAxis { k, sign } => sign * h.cross(&up)[k],
+            _ => project(j, &h.cross(&up), &(up * m)),
+        };
         if let Some(p) = j.parent {
             let x = &data.parent_from_body[i];
-            data.composite[p].m += m;
-            data.composite[p].h += x.rot * h + x.pos * m;
+            let moved = (m, x.rot * h + x.pos * m);
+            if p + 1 == i {
+                sent = moved;
+            } else {
+                data.composite[p].m += moved.0;
+                data.composite[p].h += moved.1;
+            }
         }
     }
 }

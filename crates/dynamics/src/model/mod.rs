@@ -15,7 +15,7 @@ pub mod factored;
 pub mod spatial;
 pub mod urdf;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use spatial::{Inertia, Transform};
 
 /// Largest length an imported model may hold (m): every `<origin xyz>` component, centre-of-mass position and DH
@@ -525,10 +525,13 @@ pub(crate) fn parent_from_body_sc(
                 Some((u, w, sign)) if sign.abs() == 1.0 => {
                     let (s, c) = sin_cos();
                     let s = s * sign;
-                    let (cu, cw) = (o.rot.column(u).into_owned(), o.rot.column(w).into_owned());
-                    let mut rot = o.rot;
-                    rot.set_column(u, &(cu * c + cw * s));
-                    rot.set_column(w, &(cw * c - cu * s));
+                    // Constant column indices: with indices known only at run time the columns were written to
+                    // memory at variable offsets and read back whole, a store-forwarding stall on every joint.
+                    let rot = match (u, w) {
+                        (0, 1) => mix_columns::<0, 1>(&o.rot, c, s),
+                        (1, 2) => mix_columns::<1, 2>(&o.rot, c, s),
+                        _ => mix_columns::<2, 0>(&o.rot, c, s),
+                    };
                     Transform { rot, pos: o.pos }
                 }
                 _ => Transform {
@@ -538,6 +541,18 @@ pub(crate) fn parent_from_body_sc(
             }
         }
     }
+}
+
+/// `r` with columns `U` and `W` turned into each other: `col_U c + col_W s` and `col_W c - col_U s`.
+#[inline(always)]
+fn mix_columns<const U: usize, const W: usize>(r: &Matrix3<f64>, c: f64, s: f64) -> Matrix3<f64> {
+    let mut rot = *r;
+    for k in 0..3 {
+        let (a, b) = (r[(k, U)], r[(k, W)]);
+        rot[(k, U)] = a * c + b * s;
+        rot[(k, W)] = b * c - a * s;
+    }
+    rot
 }
 
 /// Motion subspace `S` of the joint in the body frame: `(axis, 0)` or `(0, axis)`.
