@@ -541,8 +541,8 @@ const TREE_URDF: &str = r#"<robot name="tree">
 
 /// The Coriolis matrix and gravity of the world-frame algorithms against their defining identities, on the Panda,
 /// the UR5 and a branching tree: `C v = nle - G`, `Mdot = C + C^T` (central differences of CRBA along `v`),
-/// `C(q, x) y = C(q, y) x` (Christoffel symmetry, which with the first identity makes `C` unique), and the
-/// dedicated gravity pass equal to `rnea(q, 0, 0)`.
+/// `C(q, x) y = C(q, y) x` (Christoffel symmetry, which with the first identity makes `C` unique), the
+/// dedicated gravity pass equal to `rnea(q, 0, 0)`, and ABA equal to the Cholesky solve and inverted by RNEA.
 #[test]
 fn coriolis_and_gravity_satisfy_their_identities() {
     // Central differences of CRBA with step H: truncation O(H^2) plus rounding O(eps / H).
@@ -585,6 +585,17 @@ fn coriolis_and_gravity_satisfy_their_identities() {
                 .map(|r| (0..n).map(|k| cx[r * n + k] * v[k]).sum())
                 .collect();
             close(&format!("{what} symmetry"), &c_v_x, &c_x_v);
+            // ABA (recursive, per joint kind) against the Cholesky solve of CRBA and RNEA, and RNEA(ABA) = tau.
+            let acc = aba(model, &mut data, &q, &v, &x).unwrap().to_vec();
+            let chol = forward_dynamics_cholesky(model, &mut data, &q, &v, &x)
+                .unwrap()
+                .to_vec();
+            close(&format!("{what} aba"), &acc, &chol);
+            close(
+                &format!("{what} rnea(aba)"),
+                rnea(model, &mut data, &q, &v, &acc).unwrap(),
+                &x,
+            );
             let plus: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a + H * b).collect();
             let minus: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a - H * b).collect();
             let mp = crba(model, &mut data, &plus).unwrap().to_vec();

@@ -4,32 +4,20 @@
 //! Pass 1 (base to tip): velocities, velocity-product accelerations `c_i = v_i x S_i qd_i`, bias forces
 //! `p_i = v_i x* I_i v_i`. Pass 2 (tip to base): articulated inertias `IA_i` and bias forces `pA_i`, projected
 //! through each joint and added to the parent. Pass 3 (base to tip): accelerations, gravity as base acceleration.
-//! Reads `Model`; writes `data.parent_from_body`, `data.vel`, `data.acc`, `data.tau` (the result), and the 6 x 6
-//! workspaces `data.articulated`, `data.bias`, `data.u`.
+//! Reads `Model`; writes `data.parent_from_body`, `data.vel`, `data.acc`, `data.tau` (the result), and the
+//! workspaces `data.articulated` (6 x 6 inertias as 3 x 3 blocks, [`Articulated`]), `data.bias`, `data.u`. A joint
+//! about a coordinate axis takes `U` as a column of blocks and `D` as a diagonal entry, with no products by `S`.
 //! Cross-checked against RNEA (round trip) and Pinocchio's `aba` vectors.
 
 use super::check_len;
 use super::crba::crba;
 use super::rnea::nonlinear_effects;
-use crate::model::spatial::Transform;
+use super::rnea::{along_axis, cross_axis};
+use crate::model::factored::MotionKind;
+use crate::model::spatial::{Articulated, Pair};
 use crate::model::{motion_subspace, parent_from_body_sc, sin_cos_all, Data, Model};
 use crate::DynamicsError;
-use nalgebra::{Matrix6, Vector3, Vector6};
-
-/// The 6 x 6 motion transform parent -> child, `[[E, 0], [-E [r]x, E]]` with `E = rot^T`, `r = pos`.
-fn motion_matrix(x: &Transform) -> Matrix6<f64> {
-    let e = x.rot.transpose();
-    let mut m = Matrix6::zeros();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&e);
-    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&e);
-    m.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(-e * x.pos.cross_matrix()));
-    m
-}
-
-fn six(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector6<f64> {
-    Vector6::new(a[0], a[1], a[2], b[0], b[1], b[2])
-}
+use nalgebra::Vector3;
 
 /// Forward dynamics by the articulated-body algorithm; the result (nv) is `data.tau`'s storage reused as output.
 /// A model with mimic joints (a closed kinematic coupling that the recursion does not handle) is solved by
@@ -54,37 +42,72 @@ pub fn aba<'d>(
         return forward_dynamics_cholesky(model, data, q, v, tau);
     }
     sin_cos_all(q, &mut data.sin_cos);
+    let zero = (Vector3::zeros(), Vector3::zeros());
+    // As in RNEA, what goes from one body to the next one in its chain stays in registers (read back from `data`
+    // right after being written, it stalls on store forwarding).
+    let mut last = zero;
     for i in 0..n {
         let j = &model.joints[i];
         let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
-        let pv = j
-            .parent
-            .map_or((Vector3::zeros(), Vector3::zeros()), |p| data.vel[p]);
-        let (sw, sv) = motion_subspace(j);
+        let pv = match j.parent {
+            Some(p) if p + 1 == i => last,
+            Some(p) => data.vel[p],
+            None => zero,
+        };
         let (w0, v0) = x.motion_to_child(&pv.0, &pv.1);
-        let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
+        // v_i = X v_p + S qd, c_i = v_i x (S qd).
+        let (w, vl, c) = match model.topology().structure[i].motion {
+            MotionKind::RevoluteAxis { k, sign } => {
+                let qd = sign * v[i];
+                let w = w0 + along_axis(k, qd);
+                (w, v0, (cross_axis(k, &w, qd), cross_axis(k, &v0, qd)))
+            }
+            _ => {
+                let (sw, sv) = motion_subspace(j);
+                let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
+                let (cw, cv) = (sw * v[i], sv * v[i]);
+                (w, vl, (w.cross(&cw), w.cross(&cv) + vl.cross(&cw)))
+            }
+        };
         data.vel[i] = (w, vl);
-        let (cw, cv) = (sw * v[i], sv * v[i]);
-        data.acc[i] = (w.cross(&cw), w.cross(&cv) + vl.cross(&cw)); // c_i
+        last = (w, vl);
+        data.acc[i] = c;
         let inertia = &model.inertias[i];
         let (hn, hf) = inertia.apply(&w, &vl);
-        data.bias[i] = six(&(w.cross(&hn) + vl.cross(&hf)), &w.cross(&hf));
-        let mut ia = Matrix6::zeros();
-        ia.fixed_view_mut::<3, 3>(0, 0).copy_from(&inertia.i);
-        let hx = inertia.h.cross_matrix();
-        ia.fixed_view_mut::<3, 3>(0, 3).copy_from(&hx);
-        ia.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-hx));
-        ia.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(nalgebra::Matrix3::identity() * inertia.m));
-        data.articulated[i] = ia;
+        data.bias[i] = (w.cross(&hn) + vl.cross(&hf), w.cross(&hf));
+        data.articulated[i] = Articulated::of(inertia);
     }
+    // Tip to base: U = IA S, D = S^T U, u = tau - S^T pA; the parent gets X^T (IA - U U^T / D) X and
+    // X^T (pA + Ia c + U u / D).
+    let mut sent: Option<(Articulated, Pair)> = None;
     for i in (0..n).rev() {
         let j = &model.joints[i];
-        let (sw, sv) = motion_subspace(j);
-        let s = six(&sw, &sv);
-        let u = data.articulated[i] * s;
-        let d = s.dot(&u);
+        let (ia, pa) = match sent.take() {
+            Some((ia, pa)) => (
+                data.articulated[i].add(&ia),
+                (data.bias[i].0 + pa.0, data.bias[i].1 + pa.1),
+            ),
+            None => (data.articulated[i], data.bias[i]),
+        };
+        let motion = model.topology().structure[i].motion;
+        let (u, d, ui) = match motion {
+            // S = sign (e_k, 0): U = sign (a e_k, b^T e_k), D = a_kk.
+            MotionKind::RevoluteAxis { k, sign } => {
+                let un = ia.a.column(k) * sign;
+                let uf = ia.b.row(k).transpose() * sign;
+                ((un, uf), ia.a[(k, k)], tau[i] - sign * along(k, &pa.0))
+            }
+            _ => {
+                let (sw, sv) = motion_subspace(j);
+                let u = ia.apply(&sw, &sv);
+                (
+                    u,
+                    sw.dot(&u.0) + sv.dot(&u.1),
+                    tau[i] - sw.dot(&pa.0) - sv.dot(&pa.1),
+                )
+            }
+        };
         if !(d > 0.0) {
             return Err(DynamicsError::InvalidParameter {
                 name: format!("articulated inertia of joint `{}`", j.name),
@@ -92,38 +115,61 @@ pub fn aba<'d>(
                 reason: "is not positive: the joint moves no mass or inertia, M(q) is singular and forward dynamics is undefined".into(),
             });
         }
-        let ui = tau[i] - s.dot(&data.bias[i]);
         data.u[i] = (u, d, ui);
         if let Some(p) = j.parent {
-            let ia = data.articulated[i] - u * u.transpose() / d;
-            let c = six(&data.acc[i].0, &data.acc[i].1);
-            let pa = data.bias[i] + ia * c + u * (ui / d);
-            let xm = motion_matrix(&data.parent_from_body[i]);
-            data.articulated[p] += xm.transpose() * ia * xm;
-            data.bias[p] += xm.transpose() * pa;
+            let reduced = ia.minus_outer(&u.0, &u.1, d);
+            let c = data.acc[i];
+            let (rn, rf) = reduced.apply(&c.0, &c.1);
+            let s = ui / d;
+            let (fn_, ff) = (pa.0 + rn + u.0 * s, pa.1 + rf + u.1 * s);
+            let x = &data.parent_from_body[i];
+            let moved = (reduced.to_parent(x), x.force_to_parent(&fn_, &ff));
+            if p + 1 == i {
+                sent = Some(moved);
+            } else {
+                data.articulated[p] = data.articulated[p].add(&moved.0);
+                data.bias[p].0 += moved.1 .0;
+                data.bias[p].1 += moved.1 .1;
+            }
         }
     }
-    let base = six(&Vector3::zeros(), &(-model.gravity));
+    // Base to tip: a' = X a_p + c, qdd = (u - U . a') / D, a = a' + S qdd.
+    let base = (Vector3::zeros(), -model.gravity);
+    let mut last = base;
     for i in 0..n {
         let j = &model.joints[i];
-        let xm = motion_matrix(&data.parent_from_body[i]);
         let ap = match j.parent {
-            Some(p) => six(&data.acc[p].0, &data.acc[p].1),
+            Some(p) if p + 1 == i => last,
+            Some(p) => data.acc[p],
             None => base,
         };
-        let c = six(&data.acc[i].0, &data.acc[i].1);
-        let a_pre = xm * ap + c;
-        let (u, d, ui) = data.u[i];
-        let qdd = (ui - u.dot(&a_pre)) / d;
-        let (sw, sv) = motion_subspace(j);
-        let a = a_pre + six(&sw, &sv) * qdd;
-        data.acc[i] = (
-            Vector3::new(a[0], a[1], a[2]),
-            Vector3::new(a[3], a[4], a[5]),
-        );
+        let (aw0, av0) = data.parent_from_body[i].motion_to_child(&ap.0, &ap.1);
+        let c = data.acc[i];
+        let (aw, av) = (aw0 + c.0, av0 + c.1);
+        let ((un, uf), d, ui) = data.u[i];
+        let qdd = (ui - un.dot(&aw) - uf.dot(&av)) / d;
+        let a = match model.topology().structure[i].motion {
+            MotionKind::RevoluteAxis { k, sign } => (aw + along_axis(k, sign * qdd), av),
+            _ => {
+                let (sw, sv) = motion_subspace(j);
+                (aw + sw * qdd, av + sv * qdd)
+            }
+        };
+        data.acc[i] = a;
+        last = a;
         data.tau[i] = qdd;
     }
     Ok(&data.tau)
+}
+
+/// `x_k` without indexing by a run-time `k` (which would send `x` through memory).
+#[inline(always)]
+fn along(k: usize, x: &Vector3<f64>) -> f64 {
+    match k {
+        0 => x.x,
+        1 => x.y,
+        _ => x.z,
+    }
 }
 
 /// Forward dynamics by Cholesky: `M(q)` from CRBA, `nle` from RNEA, then `M a = tau - nle` solved in place in

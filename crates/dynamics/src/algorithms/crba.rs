@@ -73,14 +73,18 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     }
     sin_cos_all(&q[..n], &mut data.sin_cos);
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
+    // The composite of the body that comes next (the parent of the body just done, when that is the one before
+    // it), kept in registers: read back from `data.composite` right after being written, it stalls on store
+    // forwarding.
+    let mut next: Option<Inertia> = None;
     for i in (0..n).rev() {
         // A leaf (its subtree is itself) has its own inertia as composite; any other body's composite was started
         // by its last child, the one reached first.
         let end = model.topology().subtree_end[i];
-        let ic = if end == i + 1 {
-            model.inertias[i]
-        } else {
-            data.composite[i]
+        let ic = match next.take() {
+            Some(ic) => ic,
+            None if end == i + 1 => model.inertias[i],
+            None => data.composite[i],
         };
         let j = &model.joints[i];
         let st = model.topology().structure[i];
@@ -88,7 +92,11 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
         for (r, fr) in f.iter().enumerate() {
             cols[r * n + i] = *fr;
         }
-        mass[i * n + i] = project(st.motion, &j.axis, |r| f[r]);
+        // About a coordinate axis, S^T Ic S is a diagonal entry of Ic (the sign squared), read where it is.
+        mass[i * n + i] = match st.motion {
+            MotionKind::RevoluteAxis { k, .. } => ic.i[(k, k)],
+            _ => project(st.motion, &j.axis, |r| f[r]),
+        };
         if let Some(p) = j.parent {
             let x = Factored::with_sin_cos(j, &st, q[i], data.sin_cos[i]);
             {
@@ -119,7 +127,11 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
             } else {
                 &data.composite[p]
             };
-            data.composite[p] = base.add(&moved);
+            let composite = base.add(&moved);
+            data.composite[p] = composite;
+            if p + 1 == i {
+                next = Some(composite);
+            }
         }
     }
 }

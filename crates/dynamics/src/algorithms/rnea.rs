@@ -117,7 +117,7 @@ pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], 
 
 /// `s e_k`.
 #[inline(always)]
-fn along_axis(k: usize, s: f64) -> Vector3<f64> {
+pub(crate) fn along_axis(k: usize, s: f64) -> Vector3<f64> {
     match k {
         0 => Vector3::new(s, 0.0, 0.0),
         1 => Vector3::new(0.0, s, 0.0),
@@ -127,7 +127,7 @@ fn along_axis(k: usize, s: f64) -> Vector3<f64> {
 
 /// `x x (s e_k)`: with `e_x`, `(0, s x_z, -s x_y)`; `e_y`, `(-s x_z, 0, s x_x)`; `e_z`, `(s x_y, -s x_x, 0)`.
 #[inline(always)]
-fn cross_axis(k: usize, x: &Vector3<f64>, s: f64) -> Vector3<f64> {
+pub(crate) fn cross_axis(k: usize, x: &Vector3<f64>, s: f64) -> Vector3<f64> {
     match k {
         0 => Vector3::new(0.0, s * x.z, -s * x.y),
         1 => Vector3::new(-s * x.z, 0.0, s * x.x),

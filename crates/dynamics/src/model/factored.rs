@@ -287,6 +287,9 @@ impl Factored {
     }
 
     /// [`Factored::new`] with `(sin q, cos q)` given (used only by a revolute joint about a coordinate axis).
+    /// Inlined: returned through memory, its steps were written in pieces and read back whole (a store-forwarding
+    /// stall in CRBA's loop).
+    #[inline(always)]
     pub fn with_sin_cos(j: &Joint, st: &JointStructure, q: f64, sin_cos: (f64, f64)) -> Self {
         let o = &j.origin;
         let origin = match st.origin {

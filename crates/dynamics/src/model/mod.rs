@@ -388,9 +388,9 @@ pub struct Data {
     /// `forward_dynamics_cholesky`).
     pub mass: Vec<f64>,
     /// Articulated inertias (ABA).
-    pub articulated: Vec<nalgebra::Matrix6<f64>>,
-    /// Articulated bias forces (ABA).
-    pub bias: Vec<nalgebra::Vector6<f64>>,
+    pub articulated: Vec<spatial::Articulated>,
+    /// Articulated bias forces `(n, f)` (ABA).
+    pub bias: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Coriolis matrix of the bodies, row-major nbodies x nbodies (`coriolis_matrix`).
     pub coriolis: Vec<f64>,
     /// `dM/dt` of the bodies, row-major nbodies x nbodies (`mass_matrix_dot`).
@@ -399,8 +399,8 @@ pub struct Data {
     pub jacobian: Vec<f64>,
     /// Scratch space (6 nbodies) for algorithms that need temporary joint-space vectors.
     pub scratch: Vec<f64>,
-    /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA).
-    pub u: Vec<(nalgebra::Vector6<f64>, f64, f64)>,
+    /// Per joint `(U = IA S, D = S^T U, u = tau - S^T pA)` (ABA), `U` as `(n, f)`.
+    pub u: Vec<(spatial::Pair, f64, f64)>,
     /// `(sin q_i, cos q_i)` of every body's joint position at the last `q`, computed two at a time
     /// ([`crate::trig::sin_cos2`]) before the forward pass of RNEA, gravity, ABA, CRBA, kinematics and the Coriolis
     /// matrix.
@@ -461,9 +461,9 @@ impl Data {
             mass_dot: vec![0.0; n * n],
             jacobian: vec![0.0; 6 * n],
             scratch: vec![0.0; 6 * n],
-            articulated: vec![nalgebra::Matrix6::zeros(); n],
-            bias: vec![nalgebra::Vector6::zeros(); n],
-            u: vec![(nalgebra::Vector6::zeros(), 0.0, 0.0); n],
+            articulated: vec![spatial::Articulated::zero(); n],
+            bias: vec![(Vector3::zeros(), Vector3::zeros()); n],
+            u: vec![((Vector3::zeros(), Vector3::zeros()), 0.0, 0.0); n],
             sin_cos: vec![(0.0, 1.0); n],
             mimic,
         }

@@ -6,6 +6,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+/// A motion `(w, v)` or force `(n, f)` vector as its two halves.
+pub type Pair = (Vector3<f64>, Vector3<f64>);
+
 /// A rigid transform: child axes `rot` and child origin `pos`, both expressed in the parent frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transform {
@@ -170,5 +173,85 @@ impl Inertia {
     #[inline]
     pub fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
         (self.i * w + self.h.cross(v), v * self.m - self.h.cross(w))
+    }
+}
+
+/// A symmetric 6 x 6 spatial inertia kept as its 3 x 3 blocks, `[[a, b], [b^T, c]]` (`a`, `c` symmetric), acting
+/// on a motion `(w, v)` as the force `(a w + b v, b^T w + c v)`: the articulated inertias of ABA. A rigid body's
+/// inertia is `a = i`, `b = [h]x`, `c = m 1`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Articulated {
+    /// Angular-angular block (symmetric).
+    pub a: Matrix3<f64>,
+    /// Angular-linear block.
+    pub b: Matrix3<f64>,
+    /// Linear-linear block (symmetric).
+    pub c: Matrix3<f64>,
+}
+
+impl Articulated {
+    /// Zero inertia.
+    pub fn zero() -> Self {
+        Self {
+            a: Matrix3::zeros(),
+            b: Matrix3::zeros(),
+            c: Matrix3::zeros(),
+        }
+    }
+
+    /// The rigid body's inertia in block form.
+    #[inline]
+    pub fn of(i: &Inertia) -> Self {
+        Self {
+            a: i.i,
+            b: i.h.cross_matrix(),
+            c: Matrix3::from_diagonal_element(i.m),
+        }
+    }
+
+    /// The force `(a w + b v, b^T w + c v)`.
+    #[inline(always)]
+    pub fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (self.a * w + self.b * v, self.b.tr_mul(w) + self.c * v)
+    }
+
+    /// `self - (un, uf) (un, uf)^T / d` (a rank-one update, kept symmetric).
+    #[inline(always)]
+    pub fn minus_outer(&self, un: &Vector3<f64>, uf: &Vector3<f64>, d: f64) -> Self {
+        let (sn, sf) = (un / d, uf / d);
+        Self {
+            a: self.a - sn * un.transpose(),
+            b: self.b - sn * uf.transpose(),
+            c: self.c - sf * uf.transpose(),
+        }
+    }
+
+    /// `X^T self X` for the motion transform `X` from parent to child of `x` (`[[E, 0], [-E [r]x, E]]`,
+    /// `E = rot^T`, `r = pos`): the same inertia seen from the parent. Rotated, `a1 = R a R^T` and alike with
+    /// `R = rot`; then moved by `r`: `a2 = a1 + [r]x b1^T - b1 [r]x - [r]x c1 [r]x`, `b2 = b1 + [r]x c1`, `c2 = c1`.
+    #[inline(always)]
+    pub fn to_parent(&self, x: &Transform) -> Self {
+        let r = &x.rot;
+        let a1 = rotate_symmetric(r, &self.a);
+        let b1 = r * self.b * r.transpose();
+        let c1 = rotate_symmetric(r, &self.c);
+        let rx = x.pos.cross_matrix();
+        let rc = rx * c1;
+        let t = rx * b1.transpose();
+        Self {
+            a: a1 + t + t.transpose() - rc * rx,
+            b: b1 + rc,
+            c: c1,
+        }
+    }
+
+    /// The sum of two inertias in the same frame.
+    #[inline(always)]
+    pub fn add(&self, o: &Self) -> Self {
+        Self {
+            a: self.a + o.a,
+            b: self.b + o.b,
+            c: self.c + o.c,
+        }
     }
 }
