@@ -8,7 +8,7 @@
 //! `data.jacobian` (row-major 6 x nv).
 
 use super::check_len;
-use crate::model::{parent_from_body, Data, JointType, Model};
+use crate::model::{parent_from_body_sc, Data, JointType, Model};
 use crate::DynamicsError;
 
 /// The Jacobian of the frame `name` into `data.jacobian` (6 x nv); for a model with mimic joints, `J_b G` (the
@@ -66,12 +66,25 @@ pub fn frame_jacobian_at<'d>(
 /// `i <= body < subtree_end[i]` (bodies are numbered depth-first, parents first).
 fn support_kinematics(model: &Model, data: &mut Data, q: &[f64], body: usize) {
     let end = &model.topology().subtree_end;
+    // Sines and cosines of the support's joints two at a time (`sin_cos2`: fewer instructions than one by one).
+    let mut pending = None;
+    for i in (0..=body).filter(|&i| body < end[i]) {
+        match pending.take() {
+            None => pending = Some(i),
+            Some(a) => {
+                [data.sin_cos[a], data.sin_cos[i]] = crate::trig::sin_cos2([q[a], q[i]]);
+            }
+        }
+    }
+    if let Some(a) = pending {
+        data.sin_cos[a] = crate::trig::sin_cos(q[a]);
+    }
     for i in 0..=body {
         if body >= end[i] {
             continue;
         }
         let j = &model.joints[i];
-        let x = parent_from_body(j, q[i]);
+        let x = parent_from_body_sc(j, q[i], || data.sin_cos[i]);
         data.parent_from_body[i] = x;
         data.world_from_body[i] = match j.parent {
             Some(p) => data.world_from_body[p].then(&x),

@@ -403,7 +403,7 @@ pub struct Data {
     pub u: Vec<(spatial::Pair, f64, f64)>,
     /// `(sin q_i, cos q_i)` of every body's joint position at the last `q`, computed two at a time
     /// ([`crate::trig::sin_cos2`]) before the forward pass of RNEA, gravity, ABA, CRBA, kinematics and the Coriolis
-    /// matrix.
+    /// matrix; [`crate::algorithms::jacobian::frame_jacobian_at`] fills the entries of the frame's support only.
     pub sin_cos: Vec<(f64, f64)>,
     /// Coordinate-space buffers of a model with mimic joints (empty otherwise).
     pub mimic: MimicWork,
