@@ -12,10 +12,12 @@
 use super::check_len;
 use super::crba::crba;
 use super::rnea::nonlinear_effects;
-use super::rnea::{along_axis, cross_axis};
 use crate::model::factored::MotionKind;
 use crate::model::spatial::{Articulated, Pair};
-use crate::model::{motion_subspace, parent_from_body_sc, sin_cos_all, Data, Model};
+use crate::model::{
+    joint_velocity, motion_subspace, parent_from_body_sc, project_at, sin_cos_all, subspace_times,
+    Data, Model,
+};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
@@ -57,19 +59,7 @@ pub fn aba<'d>(
         };
         let (w0, v0) = x.motion_to_child(&pv.0, &pv.1);
         // v_i = X v_p + S qd, c_i = v_i x (S qd).
-        let (w, vl, c) = match model.topology().structure[i].motion {
-            MotionKind::RevoluteAxis { k, sign } => {
-                let qd = sign * v[i];
-                let w = w0 + along_axis(k, qd);
-                (w, v0, (cross_axis(k, &w, qd), cross_axis(k, &v0, qd)))
-            }
-            _ => {
-                let (sw, sv) = motion_subspace(j);
-                let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
-                let (cw, cv) = (sw * v[i], sv * v[i]);
-                (w, vl, (w.cross(&cw), w.cross(&cv) + vl.cross(&cw)))
-            }
-        };
+        let ((w, vl), c) = joint_velocity(model, i, &w0, &v0, v[i]);
         data.vel[i] = (w, vl);
         last = (w, vl);
         data.acc[i] = c;
@@ -90,22 +80,19 @@ pub fn aba<'d>(
             ),
             None => (data.articulated[i], data.bias[i]),
         };
-        let motion = model.topology().structure[i].motion;
-        let (u, d, ui) = match motion {
+        (data.articulated[i], data.bias[i]) = (ia, pa);
+        let ui = tau[i] - project_at(model, i, &pa.0, &pa.1);
+        let (u, d) = match model.topology().structure[i].motion {
             // S = sign (e_k, 0): U = sign (a e_k, b^T e_k), D = a_kk.
             MotionKind::RevoluteAxis { k, sign } => {
                 let un = ia.a.column(k) * sign;
                 let uf = ia.b.row(k).transpose() * sign;
-                ((un, uf), ia.a[(k, k)], tau[i] - sign * along(k, &pa.0))
+                ((un, uf), ia.a[(k, k)])
             }
             _ => {
                 let (sw, sv) = motion_subspace(j);
                 let u = ia.apply(&sw, &sv);
-                (
-                    u,
-                    sw.dot(&u.0) + sv.dot(&u.1),
-                    tau[i] - sw.dot(&pa.0) - sv.dot(&pa.1),
-                )
+                (u, sw.dot(&u.0) + sv.dot(&u.1))
             }
         };
         if !(d > 0.0) {
@@ -148,28 +135,13 @@ pub fn aba<'d>(
         let (aw, av) = (aw0 + c.0, av0 + c.1);
         let ((un, uf), d, ui) = data.u[i];
         let qdd = (ui - un.dot(&aw) - uf.dot(&av)) / d;
-        let a = match model.topology().structure[i].motion {
-            MotionKind::RevoluteAxis { k, sign } => (aw + along_axis(k, sign * qdd), av),
-            _ => {
-                let (sw, sv) = motion_subspace(j);
-                (aw + sw * qdd, av + sv * qdd)
-            }
-        };
+        let sa = subspace_times(model, i, qdd);
+        let a = (aw + sa.0, av + sa.1);
         data.acc[i] = a;
         last = a;
         data.tau[i] = qdd;
     }
     Ok(&data.tau)
-}
-
-/// `x_k` without indexing by a run-time `k` (which would send `x` through memory).
-#[inline(always)]
-fn along(k: usize, x: &Vector3<f64>) -> f64 {
-    match k {
-        0 => x.x,
-        1 => x.y,
-        _ => x.z,
-    }
 }
 
 /// Forward dynamics by Cholesky: `M(q)` from CRBA, `nle` from RNEA, then `M a = tau - nle` solved in place in

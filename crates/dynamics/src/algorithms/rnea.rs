@@ -6,8 +6,9 @@
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
 use super::check_len;
-use crate::model::factored::MotionKind;
-use crate::model::{motion_subspace, parent_from_body_sc, project, sin_cos_all, Data, Model};
+use crate::model::{
+    joint_velocity, parent_from_body_sc, project_at, sin_cos_all, subspace_times, Data, Model,
+};
 use crate::DynamicsError;
 use nalgebra::Vector3;
 
@@ -62,25 +63,9 @@ pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], 
         let (w0, v0) = x.motion_to_child(&pv.0, &pv.1);
         let (aw0, av0) = x.motion_to_child(&pa.0, &pa.1);
         // v_i = X v_p + S qd, a_i = X a_p + S qdd + v_i x (S qd).
-        let (w, vl, aw, av) = match model.topology().structure[i].motion {
-            // S = (sign e_k, 0): one coordinate each, and x x (qd e_k) from two entries of x.
-            MotionKind::RevoluteAxis { k, sign } => {
-                let (qd, qdd) = (sign * v[i], sign * a[i]);
-                // Whole vectors, not `w[k] += qd`: an entry written at an index known only at run time and read
-                // back with its neighbours is a store-forwarding stall.
-                let w = w0 + along_axis(k, qd);
-                let aw = aw0 + along_axis(k, qdd) + cross_axis(k, &w, qd);
-                (w, v0, aw, av0 + cross_axis(k, &v0, qd))
-            }
-            _ => {
-                let (sw, sv) = motion_subspace(j);
-                let (w, vl) = (w0 + sw * v[i], v0 + sv * v[i]);
-                let (cw, cv) = (sw * v[i], sv * v[i]);
-                let aw = aw0 + sw * a[i] + w.cross(&cw);
-                let av = av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw);
-                (w, vl, aw, av)
-            }
-        };
+        let ((w, vl), c) = joint_velocity(model, i, &w0, &v0, v[i]);
+        let sa = subspace_times(model, i, a[i]);
+        let (aw, av) = (aw0 + sa.0 + c.0, av0 + sa.1 + c.1);
         data.vel[i] = (w, vl);
         data.acc[i] = (aw, av);
         last = ((w, vl), (aw, av));
@@ -99,10 +84,7 @@ pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], 
         let (fnn, ff) = (fnn + sent.0, ff + sent.1);
         data.force[i] = (fnn, ff);
         sent = zero;
-        data.tau[i] = match model.topology().structure[i].motion {
-            MotionKind::RevoluteAxis { k, sign } => sign * fnn[k],
-            _ => project(j, &fnn, &ff),
-        };
+        data.tau[i] = project_at(model, i, &fnn, &ff);
         if let Some(p) = j.parent {
             let moved = data.parent_from_body[i].force_to_parent(&fnn, &ff);
             if p + 1 == i {
@@ -112,26 +94,6 @@ pub(crate) fn rnea_bodies(model: &Model, data: &mut Data, q: &[f64], v: &[f64], 
                 data.force[p].1 += moved.1;
             }
         }
-    }
-}
-
-/// `s e_k`.
-#[inline(always)]
-pub(crate) fn along_axis(k: usize, s: f64) -> Vector3<f64> {
-    match k {
-        0 => Vector3::new(s, 0.0, 0.0),
-        1 => Vector3::new(0.0, s, 0.0),
-        _ => Vector3::new(0.0, 0.0, s),
-    }
-}
-
-/// `x x (s e_k)`: with `e_x`, `(0, s x_z, -s x_y)`; `e_y`, `(-s x_z, 0, s x_x)`; `e_z`, `(s x_y, -s x_x, 0)`.
-#[inline(always)]
-pub(crate) fn cross_axis(k: usize, x: &Vector3<f64>, s: f64) -> Vector3<f64> {
-    match k {
-        0 => Vector3::new(0.0, s * x.z, -s * x.y),
-        1 => Vector3::new(-s * x.z, 0.0, s * x.x),
-        _ => Vector3::new(s * x.y, -s * x.x, 0.0),
     }
 }
 
@@ -192,10 +154,7 @@ fn gravity_bodies(model: &Model, data: &mut Data, q: &[f64]) {
         (data.composite[i].m, data.composite[i].h) = (m, h);
         sent = (0.0, Vector3::zeros());
         let up = data.acc[i].1;
-        data.tau[i] = match model.topology().structure[i].motion {
-            MotionKind::RevoluteAxis { k, sign } => sign * h.cross(&up)[k],
-            _ => project(j, &h.cross(&up), &(up * m)),
-        };
+        data.tau[i] = project_at(model, i, &h.cross(&up), &(up * m));
         if let Some(p) = j.parent {
             let x = &data.parent_from_body[i];
             let moved = (m, x.rot * h + x.pos * m);

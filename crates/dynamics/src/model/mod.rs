@@ -564,6 +564,83 @@ pub(crate) fn motion_subspace(j: &Joint) -> (Vector3<f64>, Vector3<f64>) {
     }
 }
 
+/// `S x` for the joint of body `i`: its motion subspace times the rate `x`. For a revolute joint about a coordinate
+/// axis (`S = (sign e_k, 0)`, [`factored::MotionKind::RevoluteAxis`]) one entry, built as a whole vector: an entry
+/// written at an index known only at run time and read back with its neighbours stalls on store forwarding.
+#[inline(always)]
+pub(crate) fn subspace_times(model: &Model, i: usize, x: f64) -> spatial::Pair {
+    match model.topology.structure[i].motion {
+        factored::MotionKind::RevoluteAxis { k, sign } => {
+            (along_axis(k, sign * x), Vector3::zeros())
+        }
+        _ => {
+            let (sw, sv) = motion_subspace(&model.joints[i]);
+            (sw * x, sv * x)
+        }
+    }
+}
+
+/// The body velocity `v_i = (w, u) = X v_p + S qd` from the parent's velocity in body coordinates `(w0, u0)`,
+/// and the velocity product `c_i = v_i x (S qd)` of RNEA and ABA (for a joint about a coordinate axis, from two
+/// entries of each vector).
+#[inline(always)]
+pub(crate) fn joint_velocity(
+    model: &Model,
+    i: usize,
+    w0: &Vector3<f64>,
+    u0: &Vector3<f64>,
+    qd: f64,
+) -> (spatial::Pair, spatial::Pair) {
+    match model.topology.structure[i].motion {
+        factored::MotionKind::RevoluteAxis { k, sign } => {
+            let qd = sign * qd;
+            let w = w0 + along_axis(k, qd);
+            ((w, *u0), (cross_axis(k, &w, qd), cross_axis(k, u0, qd)))
+        }
+        _ => {
+            let (sw, sv) = motion_subspace(&model.joints[i]);
+            let (cw, cv) = (sw * qd, sv * qd);
+            let (w, u) = (w0 + cw, u0 + cv);
+            ((w, u), (w.cross(&cw), w.cross(&cv) + u.cross(&cw)))
+        }
+    }
+}
+
+/// `s e_k`.
+#[inline(always)]
+fn along_axis(k: usize, s: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(s, 0.0, 0.0),
+        1 => Vector3::new(0.0, s, 0.0),
+        _ => Vector3::new(0.0, 0.0, s),
+    }
+}
+
+/// `x x (s e_k)`: with `e_x`, `(0, s x_z, -s x_y)`; `e_y`, `(-s x_z, 0, s x_x)`; `e_z`, `(s x_y, -s x_x, 0)`.
+#[inline(always)]
+fn cross_axis(k: usize, x: &Vector3<f64>, s: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(0.0, s * x.z, -s * x.y),
+        1 => Vector3::new(-s * x.z, 0.0, s * x.x),
+        _ => Vector3::new(s * x.y, -s * x.x, 0.0),
+    }
+}
+
+/// `S^T f` for the joint of body `i` (a coordinate axis: one entry, read without indexing by a run-time `k`).
+#[inline(always)]
+pub(crate) fn project_at(model: &Model, i: usize, n: &Vector3<f64>, f: &Vector3<f64>) -> f64 {
+    match model.topology.structure[i].motion {
+        factored::MotionKind::RevoluteAxis { k, sign } => {
+            sign * match k {
+                0 => n.x,
+                1 => n.y,
+                _ => n.z,
+            }
+        }
+        _ => project(&model.joints[i], n, f),
+    }
+}
+
 /// `S^T f`: the component of the force `(n, f)` (body frame) along the joint's motion subspace.
 #[inline(always)]
 pub(crate) fn project(j: &Joint, n: &Vector3<f64>, f: &Vector3<f64>) -> f64 {
