@@ -137,11 +137,17 @@ impl Default for Planar2Workspace {
 
 impl Planar2Workspace {
     /// The trigonometry of `q`, computed only when `q` differs from the last call's.
-    #[inline]
+    ///
+    /// Inlined, and a new value is returned as computed rather than read back from the workspace: stored field by
+    /// field and read straight back in wider pieces, it stalled on store forwarding (`bench sim` of the thesis run,
+    /// dev profile: 3.14 -> 2.97 ms).
+    #[inline(always)]
     pub fn trig(&mut self, q: &Vector2<f64>) -> Trig {
         if self.key[0] != q[0] || self.key[1] != q[1] {
+            let t = Trig::new(q);
             self.key = [q[0], q[1]];
-            self.trig = Trig::new(q);
+            self.trig = t;
+            return t;
         }
         self.trig
     }
