@@ -766,6 +766,38 @@ fn inspect_and_bench_dynamics() {
     ] {
         assert!(b["ns_per_call"][k].as_f64().unwrap() > 0.0, "{k}");
     }
+    // A joint that moves no inertia (a point mass on its axis): every algorithm but ABA is timed, and a note says why.
+    std::fs::write(
+        dir.join("point.urdf"),
+        "<robot name='p'><link name='a'/><link name='b'><inertial><mass value='1'/><inertia ixx='0.1' iyy='0.1' izz='0.1' ixy='0' ixz='0' iyz='0'/></inertial></link>\
+         <link name='c'><inertial><mass value='0.1'/><inertia ixx='0' iyy='0' izz='0' ixy='0' ixz='0' iyz='0'/></inertial></link>\
+         <joint name='j1' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 1 0'/></joint>\
+         <joint name='j2' type='revolute'><parent link='b'/><child link='c'/><origin xyz='0.3 0 0'/><axis xyz='0 0 1'/></joint></robot>",
+    )
+    .unwrap();
+    let o = armctl(
+        &[
+            "bench",
+            "dynamics",
+            "--urdf",
+            "point.urdf",
+            "--states",
+            "20",
+            "--batches",
+            "3",
+            "--json",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("`aba` is left out") && stderr(&o).contains("`j2`"),
+        "{}",
+        stderr(&o)
+    );
+    let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(b["ns_per_call"]["aba"].is_null() && b["ns_per_call"]["rnea"].as_f64().unwrap() > 0.0);
+    assert_eq!(b["massless_joints"], serde_json::json!(["j2"]));
     let o = armctl(&["inspect", "--urdf", "nosuch.urdf"], &dir);
     assert!(!o.status.success() && stderr(&o).contains("nosuch.urdf"));
 }

@@ -118,24 +118,7 @@ pub fn dynamics(args: DynamicsArgs) -> Result<ExitCode> {
         .get("samples")
         .and_then(Value::as_array)
         .with_context(|| format!("`{}` has no `samples` list", args.states.display()))?;
-    // A coordinate that moves no mass makes M singular: forward dynamics is undefined, `aba` is left out.
-    let singular: Vec<String> = model
-        .massless_coordinates()
-        .iter()
-        .filter_map(|&k| model.coordinate_joints().nth(k).map(|j| j.name.clone()))
-        .collect();
-    if !singular.is_empty() {
-        eprintln!(
-            "note: `aba` is left out: M(q) is singular (joint{} {} move{} no mass or inertia)",
-            if singular.len() > 1 { "s" } else { "" },
-            singular
-                .iter()
-                .map(|j| format!("`{j}`"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            if singular.len() > 1 { "" } else { "s" }
-        );
-    }
+    let singular = singular_joints(&model);
     let out_samples = evaluate_samples(samples, &model, &perm, &tip, singular.is_empty())?;
     let mimic_joints: Vec<Value> = model
         .joints
@@ -350,6 +333,29 @@ fn joints_table(model: &Model) -> Table {
     t
 }
 
+/// The joints that move no mass or inertia ([`Model::massless_coordinates`]): with any, M is singular, forward
+/// dynamics is undefined and `aba` is left out, which a note on stderr says.
+fn singular_joints(model: &Model) -> Vec<String> {
+    let singular: Vec<String> = model
+        .massless_coordinates()
+        .iter()
+        .filter_map(|&k| model.coordinate_joints().nth(k).map(|j| j.name.clone()))
+        .collect();
+    if !singular.is_empty() {
+        eprintln!(
+            "note: `aba` is left out: M(q) is singular (joint{} {} move{} no mass or inertia)",
+            if singular.len() > 1 { "s" } else { "" },
+            singular
+                .iter()
+                .map(|j| format!("`{j}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if singular.len() > 1 { "" } else { "s" }
+        );
+    }
+    singular
+}
+
 /// `armctl bench dynamics`.
 pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
     if args.states == 0 || args.batches == 0 {
@@ -367,6 +373,7 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
         .map(|_| [draw(std::f64::consts::PI), draw(2.0), draw(2.0), draw(10.0)])
         .collect();
     let tip = default_tip(&model);
+    let singular = singular_joints(&model);
     let mut data = Data::new(&model);
     let mut sink = 0.0;
     let mut results = Map::new();
@@ -415,6 +422,9 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
         ),
     ];
     for (name, mut f) in algos {
+        if name == "aba" && !singular.is_empty() {
+            continue;
+        }
         // One checked call on every state first: a failing algorithm is an error, never a timing.
         for (k, s) in states.iter().enumerate() {
             let x = f(&mut data, s).with_context(|| format!("`{name}` on seeded state {k}"))?;
@@ -439,7 +449,7 @@ pub fn bench(args: BenchDynamicsArgs) -> Result<ExitCode> {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &json!({"robot": model.name, "nv": n, "nbodies": model.nbodies(), "ns_per_call": results, "cpu": cpu})
+                &json!({"robot": model.name, "nv": n, "nbodies": model.nbodies(), "ns_per_call": results, "cpu": cpu, "massless_joints": singular})
             )?
         );
     } else {
