@@ -9,7 +9,7 @@
 //! together with the joint's turn, exactly as `parent_from_body` forms it.
 //!
 //! The structure (which axis, which kind of origin) depends only on the joint's axis and origin rotation, so
-//! [`super::Data::new`] classifies every joint once ([`JointStructure`]); the angles are read from `q` and from the
+//! the model's [`super::Topology`] classifies every joint once ([`JointStructure`]); the angles are read from `q` and from the
 //! origin matrix at every call. The steps reproduce `parent_from_body` up to rounding (tested).
 
 use super::spatial::{axis_angle, rotate_symmetric, Inertia};

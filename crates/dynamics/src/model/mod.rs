@@ -133,7 +133,8 @@ pub struct Topology {
     /// One past the last body of each body's subtree (depth-first numbering makes subtrees contiguous).
     pub subtree_end: Vec<usize>,
     /// Structure of each joint's transform (axis along a coordinate direction, kind of origin rotation), found by
-    /// [`factored::classify`] and used by CRBA.
+    /// [`factored::classify`]: CRBA applies the transforms as elementary steps, and RNEA, gravity and ABA take the
+    /// motion subspace of a joint about a coordinate axis as one entry.
     pub structure: Vec<factored::JointStructure>,
     /// `true` when every joint's parent is the joint before it (a serial chain): CRBA then writes every entry.
     pub chain: bool,
@@ -390,7 +391,7 @@ pub struct Data {
     /// Articulated inertias (ABA).
     pub articulated: Vec<spatial::Articulated>,
     /// Articulated bias forces `(n, f)` (ABA).
-    pub bias: Vec<(Vector3<f64>, Vector3<f64>)>,
+    pub bias: Vec<spatial::Pair>,
     /// Coriolis matrix of the bodies, row-major nbodies x nbodies (`coriolis_matrix`).
     pub coriolis: Vec<f64>,
     /// `dM/dt` of the bodies, row-major nbodies x nbodies (`mass_matrix_dot`).
