@@ -28,6 +28,16 @@ const C4: f64 = -2.755731435518904e-07;
 const C5: f64 = 2.0875723677878e-09;
 const C6: f64 = -1.1359669554439624e-11;
 
+/// `c0 + c1 z + ... + c5 z^5` by Estrin's scheme: `((c0 + c1 z) + z^2 (c2 + c3 z)) + z^4 (c4 + c5 z)`. The three
+/// pairs and the powers of `z` are independent, so the dependency chain is about half of Horner's (five dependent
+/// multiply-adds), which is what the closed-form models wait on at every new configuration.
+#[inline(always)]
+fn estrin(z: f64, c: [f64; 6]) -> f64 {
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    ((c[0] + z * c[1]) + z2 * (c[2] + z * c[3])) + z4 * (c[4] + z * c[5])
+}
+
 /// `(sin x, cos x)`.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
@@ -44,9 +54,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     // |r| <= pi/4 (Lawson's iteration in 40-digit arithmetic; relative error of the sine polynomial 3.6e-18,
     // absolute error of the cosine polynomial 4.7e-20), so that rounding, not truncation, bounds the result.
     let z = r * r;
-    let p = S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6))));
+    let p = estrin(z, [S1, S2, S3, S4, S5, S6]);
     let s = r + (r * z) * p;
-    let q = C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))));
+    let q = estrin(z, [C1, C2, C3, C4, C5, C6]);
     let c = (1.0 - 0.5 * z) + (z * z) * q;
     // Quadrant k mod 4: (s, c), (c, -s), (-s, -c), (-c, s); selected without branches (k alternates
     // unpredictably for angles near multiples of pi/4).
@@ -96,16 +106,17 @@ unsafe fn sin_cos2_sse2(x: [f64; 2]) -> [(f64, f64); 2] {
         _mm_mul_pd(kd, splat(PIO2_LO)),
     );
     let z = _mm_mul_pd(r, r);
-    let horner = |c: [f64; 6]| {
-        let mut acc = splat(c[5]);
-        for &ci in c[..5].iter().rev() {
-            acc = _mm_add_pd(splat(ci), _mm_mul_pd(z, acc));
-        }
-        acc
+    // `estrin`, operation for operation.
+    let z2 = _mm_mul_pd(z, z);
+    let z4 = _mm_mul_pd(z2, z2);
+    let estrin2 = |c: [f64; 6]| {
+        let pair = |a: f64, b: f64| _mm_add_pd(splat(a), _mm_mul_pd(z, splat(b)));
+        let low = _mm_add_pd(pair(c[0], c[1]), _mm_mul_pd(z2, pair(c[2], c[3])));
+        _mm_add_pd(low, _mm_mul_pd(z4, pair(c[4], c[5])))
     };
-    let p = horner([S1, S2, S3, S4, S5, S6]);
+    let p = estrin2([S1, S2, S3, S4, S5, S6]);
     let sv = _mm_add_pd(r, _mm_mul_pd(_mm_mul_pd(r, z), p));
-    let q = horner([C1, C2, C3, C4, C5, C6]);
+    let q = estrin2([C1, C2, C3, C4, C5, C6]);
     let cv = _mm_add_pd(
         _mm_sub_pd(splat(1.0), _mm_mul_pd(splat(0.5), z)),
         _mm_mul_pd(_mm_mul_pd(z, z), q),
