@@ -13,8 +13,8 @@
 //! Cross-checked against Pinocchio's reference vectors, `C v = nle - G`, `Mdot = C + C^T` by finite differences of
 //! CRBA, and the symmetry `C(q, x) y = C(q, y) x`.
 
-use super::check_len;
 use super::world::{pair, world_velocities};
+use super::{check_len, on_bodies};
 use crate::model::{Data, Model};
 use crate::DynamicsError;
 
@@ -32,16 +32,13 @@ pub fn coriolis_matrix<'d>(
     let n = model.nv();
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
+    on_bodies(model, data, q, [v], |data, q, [v]| {
+        coriolis_bodies(model, data, q, v)
+    });
     if !model.has_mimic() {
-        coriolis_bodies(model, data, q, v);
         return Ok(&data.coriolis);
     }
-    let mut w = std::mem::take(&mut data.mimic);
-    model.expand_positions(q, &mut w.q);
-    model.expand_rates(v, &mut w.v);
-    coriolis_bodies(model, data, &w.q, &w.v);
-    model.project_matrix(&data.coriolis, &mut w.mat);
-    data.mimic = w;
+    model.project_matrix(&data.coriolis, &mut data.mimic.mat);
     Ok(&data.mimic.mat)
 }
 
@@ -93,28 +90,18 @@ pub fn mass_matrix_dot<'d>(
     let n = model.nv();
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
-    let mut w = std::mem::take(&mut data.mimic);
-    let (q, v) = if model.has_mimic() {
-        model.expand_positions(q, &mut w.q);
-        model.expand_rates(v, &mut w.v);
-        (&w.q[..], &w.v[..])
-    } else {
-        (q, v)
-    };
-    coriolis_bodies(model, data, q, v);
+    on_bodies(model, data, q, [v], |data, q, [v]| {
+        coriolis_bodies(model, data, q, v)
+    });
     let nb = model.nbodies();
     for r in 0..nb {
         for c in 0..nb {
             data.mass_dot[r * nb + c] = data.coriolis[r * nb + c] + data.coriolis[c * nb + r];
         }
     }
-    if model.has_mimic() {
-        model.project_matrix(&data.mass_dot, &mut w.mat);
+    if !model.has_mimic() {
+        return Ok(&data.mass_dot);
     }
-    data.mimic = w;
-    Ok(if model.has_mimic() {
-        &data.mimic.mat
-    } else {
-        &data.mass_dot
-    })
+    model.project_matrix(&data.mass_dot, &mut data.mimic.mat);
+    Ok(&data.mimic.mat)
 }

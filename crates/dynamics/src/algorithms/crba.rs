@@ -16,7 +16,7 @@
 //! (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
 
-use super::check_len;
+use super::{check_len, on_bodies};
 use crate::model::factored::{Factored, MotionKind};
 use crate::model::spatial::Inertia;
 use crate::model::{sin_cos_all, Data, Model};
@@ -53,15 +53,13 @@ fn column_force(kind: MotionKind, axis: &Vector3<f64>, ic: &Inertia) -> [f64; 6]
 /// [`DynamicsError::Dimension`] when `q` has the wrong length.
 pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64], DynamicsError> {
     check_len("q", q.len(), model.nv())?;
+    on_bodies(model, data, q, [], |data, q, []| {
+        crba_bodies(model, data, q)
+    });
     if !model.has_mimic() {
-        crba_bodies(model, data, q);
         return Ok(&data.mass);
     }
-    let mut w = std::mem::take(&mut data.mimic);
-    model.expand_positions(q, &mut w.q);
-    crba_bodies(model, data, &w.q);
-    model.project_matrix(&data.mass, &mut w.mat);
-    data.mimic = w;
+    model.project_matrix(&data.mass, &mut data.mimic.mat);
     Ok(&data.mimic.mat)
 }
 

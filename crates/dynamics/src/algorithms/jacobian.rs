@@ -7,7 +7,7 @@
 //! first); [`frame_jacobian_at`] takes `q` and computes the poses of the frame's support itself. Both write
 //! `data.jacobian` (row-major 6 x nv).
 
-use super::check_len;
+use super::{check_len, on_bodies};
 use crate::model::{parent_from_body_sc, Data, JointType, Model};
 use crate::DynamicsError;
 
@@ -45,14 +45,9 @@ pub fn frame_jacobian_at<'d>(
     check_len("q", q.len(), model.nv())?;
     let frame = model.frame_or_err(name)?;
     if let Some(body) = frame.body {
-        if model.has_mimic() {
-            let mut w = std::mem::take(&mut data.mimic);
-            model.expand_positions(q, &mut w.q);
-            support_kinematics(model, data, &w.q, body);
-            data.mimic = w;
-        } else {
-            support_kinematics(model, data, q, body);
-        }
+        on_bodies(model, data, q, [], |data, q, []| {
+            support_kinematics(model, data, q, body)
+        });
     }
     jacobian_bodies(model, data, frame);
     if !model.has_mimic() {

@@ -2,7 +2,7 @@
 //!
 //! Reads `Model`; writes `data.parent_from_body`, `data.world_from_body`.
 
-use super::check_len;
+use super::{check_len, on_bodies};
 use crate::model::spatial::Transform;
 use crate::model::{parent_from_body_sc, sin_cos_all, Data, Model};
 use crate::DynamicsError;
@@ -15,14 +15,9 @@ use crate::DynamicsError;
 /// A model with mimic joints places each body at `q_b = G q + o`.
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(), DynamicsError> {
     check_len("q", q.len(), model.nv())?;
-    if !model.has_mimic() {
-        kinematics_bodies(model, data, q);
-        return Ok(());
-    }
-    let mut w = std::mem::take(&mut data.mimic);
-    model.expand_positions(q, &mut w.q);
-    kinematics_bodies(model, data, &w.q);
-    data.mimic = w;
+    on_bodies(model, data, q, [], |data, q, []| {
+        kinematics_bodies(model, data, q)
+    });
     Ok(())
 }
 
@@ -70,15 +65,24 @@ pub fn frame_classical_acceleration(
     check_len("v", v.len(), n)?;
     check_len("a", a.len(), n)?;
     let frame = model.frame_or_err(name)?;
-    forward_kinematics(model, data, q)?;
-    let mut work = std::mem::take(&mut data.mimic);
-    let (v, a) = if model.has_mimic() {
-        model.expand_rates(v, &mut work.v);
-        model.expand_rates(a, &mut work.a);
-        (&work.v[..], &work.a[..])
-    } else {
-        (v, a)
+    let zero = nalgebra::Vector3::zeros();
+    on_bodies(model, data, q, [v, a], |data, q, [v, a]| {
+        kinematics_bodies(model, data, q);
+        classical_rates(model, data, v, a)
+    });
+    let Some(b) = frame.body else {
+        return Ok(zero);
     };
+    let r = frame.offset.pos;
+    let (w, vl) = data.vel[b];
+    let (alpha, ap) = data.acc[b];
+    let acc_body = ap + alpha.cross(&r) + w.cross(&(vl + w.cross(&r)));
+    Ok(data.world_from_body[b].rot * acc_body)
+}
+
+/// The forward pass of [`frame_classical_acceleration`] on the bodies (`v`, `a`: nbodies, unchecked), after
+/// [`kinematics_bodies`]: `data.vel`, `data.acc`.
+fn classical_rates(model: &Model, data: &mut Data, v: &[f64], a: &[f64]) {
     let zero = nalgebra::Vector3::zeros();
     for i in 0..model.nbodies() {
         let j = &model.joints[i];
@@ -98,13 +102,4 @@ pub fn frame_classical_acceleration(
             av0 + sv * a[i] + w.cross(&cv) + vl.cross(&cw),
         );
     }
-    data.mimic = work;
-    let Some(b) = frame.body else {
-        return Ok(zero);
-    };
-    let r = frame.offset.pos;
-    let (w, vl) = data.vel[b];
-    let (alpha, ap) = data.acc[b];
-    let acc_body = ap + alpha.cross(&r) + w.cross(&(vl + w.cross(&r)));
-    Ok(data.world_from_body[b].rot * acc_body)
 }

@@ -9,6 +9,7 @@ pub mod kinematics;
 pub mod rnea;
 mod world;
 
+use crate::model::{Data, MimicWork, Model};
 use crate::DynamicsError;
 
 /// Checks that a joint-space vector has the model's length.
@@ -22,4 +23,32 @@ pub(crate) fn check_len(name: &str, got: usize, expected: usize) -> Result<(), D
             got,
         })
     }
+}
+
+/// Runs `bodies(data, q_b, [v_b, a_b])`, an algorithm on the bodies, for the coordinate-space `q` and `rates` (nv
+/// each, checked by the caller): the inputs themselves for a model without mimic joints, else `q_b = G q + o` and
+/// `G v`, `G a` (nbodies each), expanded into `data.mimic` (taken out for the call, put back after it). Projecting
+/// the result back (`G^T tau_b`, `G^T A G`) is the caller's, as results differ in kind. Allocates nothing.
+pub(crate) fn on_bodies<const K: usize, R>(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    rates: [&[f64]; K],
+    bodies: impl FnOnce(&mut Data, &[f64], [&[f64]; K]) -> R,
+) -> R {
+    const { assert!(K <= 2, "at most two rates: v and a") };
+    if !model.has_mimic() {
+        return bodies(data, q, rates);
+    }
+    let mut w = std::mem::take(&mut data.mimic);
+    model.expand_positions(q, &mut w.q);
+    let MimicWork { q: wq, v, a, .. } = &mut w;
+    let mut buffers = [v, a];
+    for (rate, out) in rates.iter().zip(buffers.iter_mut()) {
+        model.expand_rates(rate, out);
+    }
+    let expanded: [&[f64]; K] = std::array::from_fn(|k| &buffers[k][..]);
+    let out = bodies(data, wq, expanded);
+    data.mimic = w;
+    out
 }

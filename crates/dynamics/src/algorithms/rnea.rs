@@ -5,7 +5,7 @@
 //! Reads `Model`; writes `data.parent_from_body`, `data.vel`, `data.acc`, `data.force`, `data.tau`.
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
-use super::check_len;
+use super::{check_len, on_bodies};
 use crate::model::{
     joint_velocity, parent_from_body_sc, project_at, sin_cos_all, subspace_times, Data, Model,
 };
@@ -28,18 +28,10 @@ pub fn rnea<'d>(
     check_len("q", q.len(), n)?;
     check_len("v", v.len(), n)?;
     check_len("a", a.len(), n)?;
-    if !model.has_mimic() {
-        rnea_bodies(model, data, q, v, a);
-        return Ok(&data.tau);
-    }
-    let mut w = std::mem::take(&mut data.mimic);
-    model.expand_positions(q, &mut w.q);
-    model.expand_rates(v, &mut w.v);
-    model.expand_rates(a, &mut w.a);
-    rnea_bodies(model, data, &w.q, &w.v, &w.a);
-    model.project_forces(&data.tau, &mut w.tau);
-    data.mimic = w;
-    Ok(&data.mimic.tau)
+    on_bodies(model, data, q, [v, a], |data, q, [v, a]| {
+        rnea_bodies(model, data, q, v, a)
+    });
+    Ok(projected_forces(model, data))
 }
 
 /// RNEA on the bodies (`q`, `v`, `a`: nbodies each, unchecked) into `data.tau`.
@@ -115,16 +107,20 @@ pub fn gravity<'d>(
     q: &[f64],
 ) -> Result<&'d [f64], DynamicsError> {
     check_len("q", q.len(), model.nv())?;
+    on_bodies(model, data, q, [], |data, q, []| {
+        gravity_bodies(model, data, q)
+    });
+    Ok(projected_forces(model, data))
+}
+
+/// The bodies' torques `data.tau` as the result: themselves, or for a model with mimic joints `G^T tau_b` in
+/// `data.mimic.tau`.
+fn projected_forces<'d>(model: &Model, data: &'d mut Data) -> &'d [f64] {
     if !model.has_mimic() {
-        gravity_bodies(model, data, q);
-        return Ok(&data.tau);
+        return &data.tau;
     }
-    let mut w = std::mem::take(&mut data.mimic);
-    model.expand_positions(q, &mut w.q);
-    gravity_bodies(model, data, &w.q);
-    model.project_forces(&data.tau, &mut w.tau);
-    data.mimic = w;
-    Ok(&data.mimic.tau)
+    model.project_forces(&data.tau, &mut data.mimic.tau);
+    &data.mimic.tau
 }
 
 /// The gravity pass on the bodies (`q`: nbodies, unchecked) into `data.tau`.
