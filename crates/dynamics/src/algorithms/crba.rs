@@ -72,21 +72,26 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
     sin_cos_all(&q[..n], &mut data.sin_cos);
     let (cols, mass) = (&mut data.scratch[..6 * n], &mut data.mass[..n * n]);
     // The composite of the body that comes next (the parent of the body just done, when that is the one before
-    // it), kept in registers: read back from `data.composite` right after being written, it stalls on store
-    // forwarding.
-    let mut next: Option<Inertia> = None;
+    // it) and its column force, kept in registers: read back from memory right after being written, in other
+    // pieces than the stores wrote, they stall on store forwarding.
+    let mut next: Option<(Inertia, [f64; 6])> = None;
     for i in (0..n).rev() {
         // A leaf (its subtree is itself) has its own inertia as composite; any other body's composite was started
         // by its last child, the one reached first.
         let end = model.topology().subtree_end[i];
-        let ic = match next.take() {
-            Some(ic) => ic,
-            None if end == i + 1 => model.inertias[i],
-            None => data.composite[i],
-        };
         let j = &model.joints[i];
         let st = model.topology().structure[i];
-        let f = column_force(st.motion, &j.axis, &ic);
+        let (ic, f) = match next.take() {
+            Some(carried) => carried,
+            None => {
+                let ic = if end == i + 1 {
+                    model.inertias[i]
+                } else {
+                    data.composite[i]
+                };
+                (ic, column_force(st.motion, &j.axis, &ic))
+            }
+        };
         for (r, fr) in f.iter().enumerate() {
             cols[r * n + i] = *fr;
         }
@@ -128,7 +133,7 @@ fn crba_bodies(model: &Model, data: &mut Data, q: &[f64]) {
             let composite = base.add(&moved);
             data.composite[p] = composite;
             if p + 1 == i {
-                next = Some(composite);
+                next = Some((composite, column_force(sp, &jp.axis, &composite)));
             }
         }
     }
