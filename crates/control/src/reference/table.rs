@@ -222,11 +222,13 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
         let s = x - k as f64;
         let c = &self.coeffs[k];
         let (inv_h, inv_h2) = (self.inv_h, self.inv_h * self.inv_h);
-        // Horner in s, on every joint at once (the same operations, in the same order, as joint by joint).
+        // Estrin's scheme in s (pairs `a + b s` combined with s^2 and s^4, about half the dependency chain of
+        // Horner's), on every joint at once (the same operations, in the same order, as joint by joint).
         let [c0, c1, c2, c3, c4, c5] = c;
-        let q = c0 + (c1 + (c2 + (c3 + (c4 + c5 * s) * s) * s) * s) * s;
-        let dq = c1 + (c2 * 2.0 + (c3 * 3.0 + (c4 * 4.0 + c5 * (s * 5.0)) * s) * s) * s;
-        let ddq = c2 * 2.0 + (c3 * 6.0 + (c4 * 12.0 + c5 * (s * 20.0)) * s) * s;
+        let (s2, s4) = (s * s, (s * s) * (s * s));
+        let q = (c0 + c1 * s + (c2 + c3 * s) * s2) + (c4 + c5 * s) * s4;
+        let dq = (c1 + c2 * (2.0 * s) + (c3 * 3.0 + c4 * (4.0 * s)) * s2) + c5 * (5.0 * s4);
+        let ddq = (c2 * 2.0 + c3 * (6.0 * s)) + (c4 * 12.0 + c5 * (20.0 * s)) * s2;
         RefSample {
             q: q + self.drift * shift,
             v: dq * inv_h,
