@@ -104,7 +104,7 @@ pub struct Trig {
 
 impl Trig {
     /// One two-lane `sin_cos2` call; `q1 + q2` by the addition formulas.
-    #[inline]
+    #[inline(always)]
     pub fn new(q: &Vector2<f64>) -> Self {
         let [(s1, c1), (s2, c2)] = crate::trig::sin_cos2([q[0], q[1]]);
         Self {
