@@ -217,9 +217,11 @@ impl<const N: usize> Reference<N> for Tabulated<N> {
             }
         }
         let x = local * self.inv_h;
-        // `as usize` saturates negative values at 0.
-        let k = (x as usize).min(self.intervals - 1);
-        let s = x - k as f64;
+        // Through i64, not usize: the signed conversions are one instruction each way on the baseline x86-64
+        // target, the unsigned ones a sequence of several (`as` saturates, NaN gives 0; the clamp as before).
+        let ki = (x as i64).clamp(0, self.intervals as i64 - 1);
+        let s = x - ki as f64;
+        let k = ki as usize;
         let c = &self.coeffs[k];
         let (inv_h, inv_h2) = (self.inv_h, self.inv_h * self.inv_h);
         // Estrin's scheme in s (pairs `a + b s` combined with s^2 and s^4, about half the dependency chain of
