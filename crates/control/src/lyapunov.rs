@@ -18,9 +18,9 @@ pub fn thesis_v<const N: usize>(
     de: &VecN<N>,
     alpha: f64,
 ) -> f64 {
-    let f = e / (alpha + e.norm());
+    // The cross term `(M e')^T e / (alpha + |e|)`: one division, not one per joint.
     let m_de = mass * de;
-    0.5 * e.dot(&(kp * e)) + 0.5 * de.dot(&m_de) + m_de.dot(&f)
+    0.5 * e.dot(&(kp * e)) + 0.5 * de.dot(&m_de) + m_de.dot(e) / (alpha + e.norm())
 }
 
 /// `V1 = e^T Kp e / 2 + q'^T M(q) q' / 2`, the Takegaki-Arimoto function for set points (docs/theory.md §9.1).
