@@ -29,13 +29,13 @@ pub(crate) fn check_len(name: &str, got: usize, expected: usize) -> Result<(), D
 /// each, checked by the caller): the inputs themselves for a model without mimic joints, else `q_b = G q + o` and
 /// `G v`, `G a` (nbodies each), expanded into `data.mimic` (taken out for the call, put back after it). Projecting
 /// the result back (`G^T tau_b`, `G^T A G`) is the caller's, as results differ in kind. Allocates nothing.
-pub(crate) fn on_bodies<const K: usize, R>(
+pub(crate) fn on_bodies<const K: usize>(
     model: &Model,
     data: &mut Data,
     q: &[f64],
     rates: [&[f64]; K],
-    bodies: impl FnOnce(&mut Data, &[f64], [&[f64]; K]) -> R,
-) -> R {
+    bodies: impl FnOnce(&mut Data, &[f64], [&[f64]; K]),
+) {
     const { assert!(K <= 2, "at most two rates: v and a") };
     if !model.has_mimic() {
         return bodies(data, q, rates);
@@ -48,7 +48,6 @@ pub(crate) fn on_bodies<const K: usize, R>(
         model.expand_rates(rate, out);
     }
     let expanded: [&[f64]; K] = std::array::from_fn(|k| &buffers[k][..]);
-    let out = bodies(data, wq, expanded);
+    bodies(data, wq, expanded);
     data.mimic = w;
-    out
 }
