@@ -868,11 +868,12 @@ fn run_health_warnings() {
     assert!(h.is_empty(), "{h:?}");
     let quiet = std::fs::read_to_string(dir.join("h/report.html")).unwrap();
     assert!(!quiet.contains("<h2>Warnings</h2>"));
-    let (h, e) = health(&["--control-rate", "1000"]);
+    // 850 Hz: the start from the straight arm ends 3.5 rad off at every tolerance (at 1 kHz rounding decides).
+    let (h, e) = health(&["--control-rate", "850"]);
     assert!(
         h.len() == 1
             && h[0].contains("does not track")
-            && h[0].contains("check-model --control-rate 1000"),
+            && h[0].contains("check-model --control-rate 850"),
         "{h:?}"
     );
     assert!(e.contains("warning: the arm does not track"), "{e}");

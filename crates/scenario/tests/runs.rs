@@ -248,14 +248,17 @@ fn sampled_control_converges_to_continuous_control_as_the_rate_grows() {
 }
 
 #[test]
-fn at_1_khz_the_orbit_is_stable_but_the_start_from_the_straight_arm_is_not() {
-    // `armctl check-model` computes it (docs/theory.md 14): at 1 kHz the tracking orbit's Floquet multipliers are
-    // inside the unit circle, so a run started on the reference keeps the continuous band; the start from the
-    // straight arm at rest has a fast mode |lambda| ~ 3500 1/s (Kd / M at q2 = 0) that a 1 ms hold cannot damp
-    // (it needs about |lambda| / 2 = 1.77 kHz), and its transient is thrown onto another attractor.
-    let at = |hz: f64, on_reference: bool| {
+fn at_850_hz_the_orbit_is_stable_but_the_start_from_the_straight_arm_is_not() {
+    // `armctl check-model` computes it (docs/theory.md 14): down to 840 Hz the tracking orbit's Floquet multipliers
+    // are inside the unit circle, so a run started on the reference keeps the continuous band; the start from the
+    // straight arm at rest has a fast mode |lambda| ~ 3500 1/s (Kd / M at q2 = 0) that a hold of a millisecond or
+    // more cannot damp (it needs about |lambda| / 2 = 1.77 kHz), and at 850 Hz its transient is thrown onto another
+    // attractor at every tolerance. (At 1 kHz where it lands depends on rounding, so no test asserts either.)
+    let at = |hz: f64, on_reference: bool, rtol: f64| {
         let mut s = Scenario::thesis();
         s.simulation.control_rate_hz = Some(hz);
+        s.simulation.rtol = rtol;
+        s.simulation.atol = rtol * 1e-2;
         if on_reference {
             s.initial = armctl_scenario::InitialSection {
                 q: None,
@@ -271,9 +274,15 @@ fn at_1_khz_the_orbit_is_stable_but_the_start_from_the_straight_arm_is_not() {
             .steady
             .max_error_norm_rad
     };
-    assert!((at(1_000.0, true) - 0.0216).abs() < 2e-3);
-    assert!(at(1_000.0, false) > 1.0);
-    assert!((at(2_000.0, false) - 0.02164).abs() < 1e-3);
+    for rtol in [1e-5, 1e-7] {
+        for hz in [850.0, 1_000.0] {
+            let band = at(hz, true, rtol);
+            assert!((band - 0.0216).abs() < 2e-3, "{hz} Hz, rtol {rtol}: {band}");
+        }
+        let off = at(850.0, false, rtol);
+        assert!(off > 1.0, "rtol {rtol}: {off}");
+    }
+    assert!((at(2_000.0, false, 1e-5) - 0.02164).abs() < 1e-3);
 }
 
 #[test]
