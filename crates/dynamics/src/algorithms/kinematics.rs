@@ -65,13 +65,12 @@ pub fn frame_classical_acceleration(
     check_len("v", v.len(), n)?;
     check_len("a", a.len(), n)?;
     let frame = model.frame_or_err(name)?;
-    let zero = nalgebra::Vector3::zeros();
     on_bodies(model, data, q, [v, a], |data, q, [v, a]| {
         kinematics_bodies(model, data, q);
         classical_rates(model, data, v, a)
     });
     let Some(b) = frame.body else {
-        return Ok(zero);
+        return Ok(nalgebra::Vector3::zeros());
     };
     let r = frame.offset.pos;
     let (w, vl) = data.vel[b];
