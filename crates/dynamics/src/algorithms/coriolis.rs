@@ -14,7 +14,7 @@
 //! CRBA, and the symmetry `C(q, x) y = C(q, y) x`.
 
 use super::world::{pair, world_velocities};
-use super::{check_len, on_bodies};
+use super::{check_len, on_bodies, projected_matrix};
 use crate::model::{Data, Model};
 use crate::DynamicsError;
 
@@ -35,11 +35,7 @@ pub fn coriolis_matrix<'d>(
     on_bodies(model, data, q, [v], |data, q, [v]| {
         coriolis_bodies(model, data, q, v)
     });
-    if !model.has_mimic() {
-        return Ok(&data.coriolis);
-    }
-    model.project_matrix(&data.coriolis, &mut data.mimic.mat);
-    Ok(&data.mimic.mat)
+    Ok(projected_matrix(model, data, |d| &d.coriolis))
 }
 
 /// The Coriolis matrix of the bodies (`q`, `v`: nbodies, unchecked) into `data.coriolis`.
@@ -99,9 +95,5 @@ pub fn mass_matrix_dot<'d>(
             data.mass_dot[r * nb + c] = data.coriolis[r * nb + c] + data.coriolis[c * nb + r];
         }
     }
-    if !model.has_mimic() {
-        return Ok(&data.mass_dot);
-    }
-    model.project_matrix(&data.mass_dot, &mut data.mimic.mat);
-    Ok(&data.mimic.mat)
+    Ok(projected_matrix(model, data, |d| &d.mass_dot))
 }

@@ -16,7 +16,7 @@
 //! (row-major, full symmetric).
 //! Cross-checked against RNEA with unit accelerations and Pinocchio's reference vectors.
 
-use super::{check_len, on_bodies};
+use super::{check_len, on_bodies, projected_matrix};
 use crate::model::factored::{Factored, MotionKind};
 use crate::model::spatial::Inertia;
 use crate::model::{sin_cos_all, Data, Model};
@@ -56,11 +56,7 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64
     on_bodies(model, data, q, [], |data, q, []| {
         crba_bodies(model, data, q)
     });
-    if !model.has_mimic() {
-        return Ok(&data.mass);
-    }
-    model.project_matrix(&data.mass, &mut data.mimic.mat);
-    Ok(&data.mimic.mat)
+    Ok(projected_matrix(model, data, |d| &d.mass))
 }
 
 /// CRBA on the bodies (`q`: nbodies, unchecked) into `data.mass` (nbodies x nbodies).

@@ -51,3 +51,30 @@ pub(crate) fn on_bodies<const K: usize>(
     bodies(data, wq, expanded);
     data.mimic = w;
 }
+
+/// The bodies' torques `data.tau` as the result: themselves, or for a model with mimic joints `G^T tau_b` in
+/// `data.mimic.tau` (nv). Allocates nothing.
+pub(crate) fn projected_forces<'d>(model: &Model, data: &'d mut Data) -> &'d [f64] {
+    if !model.has_mimic() {
+        return &data.tau;
+    }
+    model.project_forces(&data.tau, &mut data.mimic.tau);
+    &data.mimic.tau
+}
+
+/// The bodies' matrix `pick(data)` (nbodies x nbodies, row-major) as the result: itself, or for a model with mimic
+/// joints `G^T A_b G` in `data.mimic.mat` (nv x nv). Allocates nothing (the output buffer is taken out for the
+/// projection and put back).
+pub(crate) fn projected_matrix<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    pick: fn(&Data) -> &[f64],
+) -> &'d [f64] {
+    if !model.has_mimic() {
+        return pick(data);
+    }
+    let mut out = std::mem::take(&mut data.mimic.mat);
+    model.project_matrix(pick(data), &mut out);
+    data.mimic.mat = out;
+    &data.mimic.mat
+}

@@ -5,7 +5,7 @@
 //! Reads `Model`; writes `data.parent_from_body`, `data.vel`, `data.acc`, `data.force`, `data.tau`.
 //! Cross-checked against the closed-form 2-link arm and Pinocchio's reference vectors.
 
-use super::{check_len, on_bodies};
+use super::{check_len, on_bodies, projected_forces};
 use crate::model::{
     joint_velocity, parent_from_body_sc, project_at, sin_cos_all, subspace_times, Data, Model,
 };
@@ -111,16 +111,6 @@ pub fn gravity<'d>(
         gravity_bodies(model, data, q)
     });
     Ok(projected_forces(model, data))
-}
-
-/// The bodies' torques `data.tau` as the result: themselves, or for a model with mimic joints `G^T tau_b` in
-/// `data.mimic.tau`.
-fn projected_forces<'d>(model: &Model, data: &'d mut Data) -> &'d [f64] {
-    if !model.has_mimic() {
-        return &data.tau;
-    }
-    model.project_forces(&data.tau, &mut data.mimic.tau);
-    &data.mimic.tau
 }
 
 /// The gravity pass on the bodies (`q`: nbodies, unchecked) into `data.tau`.
