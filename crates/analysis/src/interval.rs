@@ -1,12 +1,14 @@
-//! Outward-rounded interval arithmetic and forward-mode derivatives, for rigorous bounds on model quantities over
-//! boxes of joint angles (docs/theory.md §8.1, "RIGOROUS by interval arithmetic").
+//! Outward-rounded interval arithmetic, forward-mode derivatives and degree-2 Taylor models, for rigorous bounds on
+//! model quantities over boxes of joint angles (docs/theory.md §8.1, "RIGOROUS by interval arithmetic").
 //!
 //! [`Interval`] encloses every real result of an operation on its operands: each bound of a sum or product is
 //! rounded to nearest and then moved outwards by at least one ulp, which covers the half-ulp error of IEEE-754
 //! rounding. `sin`
 //! and `cos` take the library's values at the end points, widened by [`TRIG_MARGIN`] (far more than the library's
 //! error), and the extrema that fall inside the interval. [`Jet`] carries a value and `D` partial derivatives in any
-//! [`Num`], so `Jet<Interval, D>` encloses a function and its gradient over a box at once.
+//! [`Num`], so `Jet<Interval, D>` encloses a function and its gradient over a box at once. [`Taylor2`] keeps a
+//! function's value, linear and quadratic dependence on the box coordinates as floating-point coefficients and
+//! encloses the rest (higher orders and every rounding error) in a remainder.
 
 use std::ops::{Add, Mul, Neg, Sub};
 
@@ -294,5 +296,211 @@ impl<T: Num, const D: usize> Num for Jet<T, D> {
             v: self.v.scale(x),
             d: self.d.map(|y| y.scale(x)),
         }
+    }
+}
+
+/// Inflates a sum or product of non-negative terms (a remainder bound) past the rounding of its computation: a
+/// relative `64 eps` covers the round-to-nearest error of up to 64 operations (`gamma_k = k u / (1 - k u)`,
+/// `u = eps / 2`), and `f64::MIN_POSITIVE` the absolute error of any underflow.
+#[inline(always)]
+fn up_bound(x: f64) -> f64 {
+    x * (1.0 + 64.0 * f64::EPSILON) + f64::MIN_POSITIVE
+}
+
+/// `sum |x|` of a slice.
+#[inline(always)]
+fn abs_sum(x: &[f64]) -> f64 {
+    x.iter().map(|v| v.abs()).sum()
+}
+
+/// A degree-2 Taylor model `c + sum_l a_l e_l + sum_{l <= k} b_lk e_l e_k + [-r, r]` over `D` noise symbols
+/// `e_l in [-1, 1]`: the value, linear and quadratic dependence of a result on the box coordinates are kept exactly
+/// (in floating point), so that what depends on a coordinate in several places cancels to second order, and
+/// everything of third order and above goes into the remainder `r`. Rigorous: each operation adds to `r` bounds of
+/// the terms it drops (with `|e_l| <= 1`, `|e_l e_k e_m| <= 1`) and of the rounding errors of its coefficients (at
+/// most `k eps` relative for an expression of `k` roundings); remainders are rounded up. A box coordinate
+/// `q_l in [c_l - w_l, c_l + w_l]` is [`Taylor2::var`]`(c_l, w_l, l)`. Only `b[l][k]` with `l <= k` are used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Taylor2<const D: usize> {
+    /// The centre value.
+    pub c: f64,
+    /// The linear coefficients.
+    pub a: [f64; D],
+    /// The quadratic coefficients (`b[l][k]`, `l <= k`; the rest is zero).
+    pub b: [[f64; D]; D],
+    /// The radius of the remainder (non-negative).
+    pub r: f64,
+}
+
+impl<const D: usize> Taylor2<D> {
+    /// The box coordinate `centre + half_width e_k` (exact).
+    pub fn var(centre: f64, half_width: f64, k: usize) -> Self {
+        let mut t = Self::cst(centre);
+        t.a[k] = half_width;
+        t
+    }
+
+    /// `(sum |a_l|, sum |b_lk|)`: bounds of the linear and the quadratic part over the box (rounded up).
+    fn parts(&self) -> (f64, f64) {
+        (
+            up_bound(abs_sum(&self.a)),
+            up_bound(self.b.iter().map(|row| abs_sum(row)).sum::<f64>()),
+        )
+    }
+
+    /// The sum of the magnitudes of every coefficient (for rounding-error bounds).
+    fn coef_mass(&self) -> f64 {
+        let (l, q) = self.parts();
+        self.c.abs() + l + q
+    }
+
+    /// An interval containing every value of the model over the box.
+    pub fn range(&self) -> Interval {
+        let (l, q) = self.parts();
+        let rad = up_bound(l + q + self.r);
+        Interval::new(self.c - rad, self.c + rad)
+    }
+
+    /// Elementwise `f(self, o)` of the coefficients (a sum or difference), with one rounding each.
+    fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        let mut t = Self {
+            c: f(self.c, o.c),
+            a: std::array::from_fn(|l| f(self.a[l], o.a[l])),
+            b: std::array::from_fn(|l| std::array::from_fn(|k| f(self.b[l][k], o.b[l][k]))),
+            r: 0.0,
+        };
+        t.r = up_bound(self.r + o.r + f64::EPSILON * t.coef_mass());
+        t
+    }
+}
+
+impl<const D: usize> Add for Taylor2<D> {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        self.zip(o, |x, y| x + y)
+    }
+}
+
+impl<const D: usize> Sub for Taylor2<D> {
+    type Output = Self;
+    fn sub(self, o: Self) -> Self {
+        self.zip(o, |x, y| x - y)
+    }
+}
+
+impl<const D: usize> Neg for Taylor2<D> {
+    type Output = Self;
+    fn neg(self) -> Self {
+        Self {
+            c: -self.c,
+            a: self.a.map(|x| -x),
+            b: self.b.map(|row| row.map(|x| -x)),
+            r: self.r,
+        }
+    }
+}
+
+impl<const D: usize> Mul for Taylor2<D> {
+    type Output = Self;
+    // (c1 + L1 + Q1 + R1)(c2 + L2 + Q2 + R2): c1 c2, c1 L2 + c2 L1 and c1 Q2 + c2 Q1 + L1 L2 are kept; the third-
+    // and fourth-order L1 Q2 + Q1 L2 + Q1 Q2 and the remainder products go into r.
+    #[allow(clippy::suspicious_arithmetic_impl)]
+    fn mul(self, o: Self) -> Self {
+        let (l1, q1) = self.parts();
+        let (l2, q2) = o.parts();
+        let (c1, c2) = (self.c, o.c);
+        let mut t = Self {
+            c: c1 * c2,
+            a: std::array::from_fn(|l| c1 * o.a[l] + c2 * self.a[l]),
+            b: [[0.0; D]; D],
+            r: 0.0,
+        };
+        // Rounding: one for c, three for each a_l, five for each b_lk, of the magnitudes of their terms.
+        let mut err = (c1 * c2).abs();
+        for l in 0..D {
+            err += 3.0 * ((c1 * o.a[l]).abs() + (c2 * self.a[l]).abs());
+            for k in l..D {
+                let cross = if l == k {
+                    self.a[l] * o.a[l]
+                } else {
+                    self.a[l] * o.a[k] + self.a[k] * o.a[l]
+                };
+                t.b[l][k] = c1 * o.b[l][k] + c2 * self.b[l][k] + cross;
+                err += 5.0
+                    * ((c1 * o.b[l][k]).abs()
+                        + (c2 * self.b[l][k]).abs()
+                        + (self.a[l] * o.a[k]).abs()
+                        + (self.a[k] * o.a[l]).abs());
+            }
+        }
+        let dropped = l1 * q2 + q1 * l2 + q1 * q2;
+        let rem = (c1.abs() + l1 + q1 + self.r) * o.r + (c2.abs() + l2 + q2) * self.r;
+        t.r = up_bound(dropped + rem + f64::EPSILON * err);
+        t
+    }
+}
+
+impl<const D: usize> Num for Taylor2<D> {
+    fn cst(x: f64) -> Self {
+        Self {
+            c: x,
+            a: [0.0; D],
+            b: [[0.0; D]; D],
+            r: 0.0,
+        }
+    }
+
+    /// With `t = L + Q + R` the deviation from the centre (`|t| <= rho`):
+    /// `sin(c + t) = sin c + cos c t - sin c t^2 / 2 + R3`, `|R3| <= rho^3 / 6`, and `t^2 = L L + [...]` with
+    /// `|t^2 - L L| <= (|Q| + r)(2 |L| + |Q| + r)`; likewise `cos(c + t) = cos c - sin c t - cos c t^2 / 2 + R3`. The
+    /// library's `sin c`, `cos c` are off by at most [`TRIG_MARGIN`], times `1 + rho + rho^2` through the
+    /// coefficients. A wide argument (`rho >= 1`) gives the unit interval.
+    fn sin_cos(self) -> (Self, Self) {
+        let (l, q) = self.parts();
+        let rho = up_bound(l + q + self.r);
+        if !(rho < 1.0 && self.c.is_finite()) {
+            let mut unit = Self::cst(0.0);
+            unit.r = 1.0;
+            return (unit, unit);
+        }
+        let (s, co) = self.c.sin_cos();
+        let square_rest = up_bound((q + self.r) * (2.0 * l + q + self.r));
+        let third = up_bound(rho * rho * rho / 6.0);
+        let lib = TRIG_MARGIN * (1.0 + rho + rho * rho);
+        // value + slope t - (value / 2) t^2, for (sin, cos) = (s, co) with slopes (co, -s).
+        let part = |value: f64, slope: f64| {
+            let half = -0.5 * value;
+            let mut t = Self {
+                c: value,
+                a: self.a.map(|x| slope * x),
+                b: [[0.0; D]; D],
+                r: 0.0,
+            };
+            for i in 0..D {
+                for k in i..D {
+                    let sq = if i == k {
+                        self.a[i] * self.a[i]
+                    } else {
+                        2.0 * self.a[i] * self.a[k]
+                    };
+                    t.b[i][k] = slope * self.b[i][k] + half * sq;
+                }
+            }
+            let rem = slope.abs() * self.r + half.abs() * square_rest + third + lib;
+            t.r = up_bound(rem + 4.0 * f64::EPSILON * t.coef_mass());
+            t
+        };
+        (part(s, co), part(co, -s))
+    }
+
+    fn scale(self, x: f64) -> Self {
+        let mut t = Self {
+            c: self.c * x,
+            a: self.a.map(|y| y * x),
+            b: self.b.map(|row| row.map(|y| y * x)),
+            r: 0.0,
+        };
+        t.r = up_bound(self.r * x.abs() + f64::EPSILON * t.coef_mass());
+        t
     }
 }

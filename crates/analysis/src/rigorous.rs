@@ -12,6 +12,12 @@
 //! * `G(Q)` by the mean-value form, `|G| <= sqrt(sum_i max|G_i|^2)`, and `dG/dq` (the symmetric Hessian of the
 //!   potential) as for `Gamma_k`, which bounds `k_g`.
 //!
+//! * For up to [`TAYLOR_DIMS`] searched coordinates, the composite rigid body algorithm also runs on degree-2
+//!   Taylor models ([`Taylor2`]: value, linear and quadratic dependence on the box coordinates kept, the rest in a
+//!   rigorous remainder), and the eigenvalue bounds of the congruent `L^-1 M L^-T` take the linear part at the
+//!   box's vertices; per box the tighter of the two enclosures counts. On the UR5 it proves
+//!   `lambda_min > 0` on boxes three times as wide as the interval enclosure does (half-width 0.3 rad against 0.1).
+//!
 //! The symmetric eigenvalues of the midpoint matrices are computed in floating point and moved outwards by
 //! [`EIG_MARGIN`] times the matrix's Frobenius norm (a backward-stable solver is off by a few `n eps |A|`).
 //! `M` and `C` do not depend on the angles of joints attached to the base, so those coordinates are fixed at 0.
@@ -20,7 +26,7 @@
 //! the tolerance of the samples (so the bound is within the tolerance of the true extremum) or at the box budget.
 //! The result is the bound over all remaining boxes: valid whatever the budget, only looser when it runs out.
 
-use crate::interval::{Interval, Jet, Num};
+use crate::interval::{Interval, Jet, Num, Taylor2};
 use armctl_dynamics::model::{JointType, Model};
 use nalgebra::DMatrix;
 use std::collections::BinaryHeap;
@@ -497,6 +503,97 @@ fn eig_bounds(m: &[Interval], n: usize) -> (f64, f64) {
     (rel.0.max(weyl.0), rel.1.min(weyl.1))
 }
 
+/// The most searched coordinates for which [`inertia_bounds`] also runs the degree-2 Taylor models
+/// ([`Taylor2`], one noise symbol per coordinate: `1 + d + d^2` coefficients per number) and their eigenvalue
+/// bound, whose vertex step takes `2^d` eigenvalue problems. The UR5 has 5, the Panda 6; above, the search uses
+/// the interval enclosures alone.
+pub const TAYLOR_DIMS: usize = 6;
+
+/// The widest box (largest half-width, rad) on which the Taylor models run: on wider ones their remainders swamp the
+/// bound (on the UR5 it proves nothing from a half-width of 0.4), so the search skips the cost there.
+pub const TAYLOR_MAX_HALF_WIDTH: f64 = 0.5;
+
+/// Eigenvalue bounds of every `M` in a matrix of degree-2 Taylor models (`m`: n x n, row-major), that is
+/// `M = A + sum_l A_l e_l + sum_{l <= k} B_lk e_l e_k + E` with `e in [-1, 1]^D` and `|E| <= R` entrywise.
+/// Congruence with `X = L^-1` (`A = L L^T` in floating point; any nonsingular `X` is valid): `G = X M X^T` has
+/// the point coefficients `G_0 = X A X^T`, `P_l = X A_l X^T`, `Q_lk = X B_lk X^T`, so the model's cancellations
+/// survive and the large (shoulder) entries' dependence on the angles does not swamp the small (wrist)
+/// eigenvalues. The squares `e_l^2 in [0, 1]` put `Q_ll / 2` into the centre and `|Q_ll|_2 / 2` into the spread;
+/// the products `e_l e_k` add `|Q_lk|_2`. `lambda_min` of the affine part `G_0' + sum_l P_l e_l` is concave
+/// (`lambda_max` convex), so its extremes over the box are at the `2^k` vertices (`k` the noise symbols in use).
+/// Weyl's inequality moves them by the spread and by `|X E X^T|_2 <= | |X| R |X|^T |_F`, plus the rounding of the
+/// products (a relative `4 n eps` of `|X| (|A| + sum |A_l| + sum |B_lk|) |X|^T`, and `n eps` of the coefficient
+/// sums); the floating-point eigenvalues by the solver margin. Finally `lambda_min(M) >= lambda_min(G) / |X|_2^2`
+/// and `lambda_max(M) <= lambda_max(G) / sigma_min(X)^2` (both from `X X^T` with the margin). `None` when `A` is
+/// not positive definite or the lower bound is not positive.
+fn eig_bounds_taylor<const D: usize>(m: &[Taylor2<D>], n: usize) -> Option<(f64, f64)> {
+    let a = DMatrix::from_fn(n, n, |i, j| m[i * n + j].c);
+    let x = a.clone().cholesky()?.l().try_inverse()?;
+    let xt = x.transpose();
+    let abs_x = x.abs();
+    let g = 4.0 * n as f64 * f64::EPSILON;
+    let congruent = |f: &dyn Fn(&Taylor2<D>) -> f64| {
+        let b = DMatrix::from_fn(n, n, |i, j| f(&m[i * n + j]));
+        &x * b * &xt
+    };
+    let used = |f: &dyn Fn(&Taylor2<D>) -> f64| m.iter().any(|e| f(e) != 0.0);
+    let mut centre = &x * &a * &xt;
+    let mut coef_abs = DMatrix::<f64>::zeros(n, n);
+    let mut linear = Vec::new();
+    for l in 0..D {
+        if used(&|e| e.a[l]) {
+            let p = congruent(&|e| e.a[l]);
+            coef_abs += p.abs();
+            linear.push(p);
+        }
+    }
+    let mut spread = 0.0;
+    for l in 0..D {
+        for k in l..D {
+            if !used(&|e| e.b[l][k]) {
+                continue;
+            }
+            let q = congruent(&|e| e.b[l][k]);
+            coef_abs += q.abs();
+            if l == k {
+                spread += 0.5 * sym_norm(&q);
+                centre += q * 0.5;
+            } else {
+                spread += sym_norm(&q);
+            }
+        }
+    }
+    let inner = DMatrix::from_fn(n, n, |i, j| {
+        let e = &m[i * n + j];
+        let quad: f64 =
+            e.b.iter()
+                .map(|row| row.iter().map(|v| v.abs()).sum::<f64>())
+                .sum();
+        e.r + g * (e.c.abs() + e.a.iter().map(|v| v.abs()).sum::<f64>() + quad)
+    });
+    let rad = (&abs_x * inner * abs_x.transpose() + coef_abs * (n as f64 * f64::EPSILON)).norm()
+        * (1.0 + 1e-10)
+        + spread * (1.0 + 1e-10);
+    let (mut gmin, mut gmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut gv = centre.clone();
+    for v in 0..1usize << linear.len() {
+        gv.copy_from(&centre);
+        for (k, p) in linear.iter().enumerate() {
+            if v >> k & 1 == 1 {
+                gv += p;
+            } else {
+                gv -= p;
+            }
+        }
+        let (lo, hi) = eig_range(&gv);
+        gmin = gmin.min(lo);
+        gmax = gmax.max(hi);
+    }
+    let (gmin, gmax) = (gmin - rad, gmax + rad);
+    let (smin, smax) = eig_range(&(&x * &xt));
+    (gmin > 0.0 && smin > 0.0).then(|| (gmin / smax, gmax / smin))
+}
+
 /// The spectral norm of a symmetric matrix, rounded up by the solver margin.
 fn sym_norm(a: &DMatrix<f64>) -> f64 {
     let (lo, hi) = eig_range(a);
@@ -564,6 +661,21 @@ pub fn inertia_bounds<const N: usize>(
     let mut jet_ws = Ws::<Jet<Interval, N>>::new(model);
     let mut iv_ws = Ws::<Interval>::new(model);
     let mut pt_ws = Ws::<Jet<f64, N>>::new(model);
+    // The searched coordinates' noise symbols of the degree-2 Taylor models (at most TAYLOR_DIMS of them).
+    let symbols: Vec<Option<usize>> = {
+        let mut next = 0;
+        moves_inner
+            .iter()
+            .map(|&m| {
+                m.then(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect()
+    };
+    let mut tm_ws = (dims <= TAYLOR_DIMS).then(|| Ws::<Taylor2<TAYLOR_DIMS>>::new(model));
+    let mut tq = vec![Taylor2::<TAYLOR_DIMS>::cst(0.0); n];
     let mut menc = vec![Interval::point(0.0); n * n];
     let mut dm = vec![Interval::point(0.0); n * n * n];
     let mut dm_pt = vec![0.0; n * n * n];
@@ -584,7 +696,20 @@ pub fn inertia_bounds<const N: usize>(
             }
             menc[e] = jet.v.meet(mv);
         }
-        let (emin, emax) = eig_bounds(&menc, n);
+        let (mut emin, mut emax) = eig_bounds(&menc, n);
+        let narrow = r.iter().all(|x| x.hi <= TAYLOR_MAX_HALF_WIDTH);
+        if let (Some(ws), true) = (tm_ws.as_mut(), narrow) {
+            for (l, t) in tq.iter_mut().enumerate() {
+                *t = match symbols[l] {
+                    Some(k) => Taylor2::var(qc[l], r[l].hi, k),
+                    None => Taylor2::cst(qc[l]),
+                };
+            }
+            ws.crba(model, &tq);
+            if let Some((lo, hi)) = eig_bounds_taylor(&ws.out[..n * n], n) {
+                (emin, emax) = (emin.max(lo), emax.min(hi));
+            }
+        }
         let mut kc2 = 0.0;
         let mut gam = vec![Interval::point(0.0); n * n];
         for k in 0..n {
@@ -927,6 +1052,124 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The polynomial part of a Taylor model at the noise values `e`.
+    fn poly_at<const D: usize>(t: &Taylor2<D>, e: &[f64]) -> f64 {
+        let mut v = t.c;
+        for l in 0..D {
+            v += t.a[l] * e[l];
+            for k in l..D {
+                v += t.b[l][k] * e[l] * e[k];
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn taylor_models_of_sin_and_cos_enclose_the_functions() {
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(17);
+        for _ in 0..2000 {
+            let c = rng.symmetric(10.0);
+            let w = 0.45 * (rng.symmetric(1.0) + 1.0) + 1e-9;
+            // y = x + 0.3 x^2: a model with linear and quadratic parts (and a product's remainder).
+            let x = Taylor2::<2>::var(c, w, 0) + Taylor2::var(0.0, 0.01, 1);
+            let y = x + (x * x).scale(0.3);
+            let (s, co) = y.sin_cos();
+            for _ in 0..20 {
+                let e = [rng.symmetric(1.0), rng.symmetric(1.0)];
+                let xv = c + w * e[0] + 0.01 * e[1];
+                let yv = xv + 0.3 * xv * xv;
+                assert!(
+                    (yv - poly_at(&y, &e)).abs() <= y.r,
+                    "y at {e:?}: {yv} vs {} +- {}",
+                    poly_at(&y, &e),
+                    y.r
+                );
+                for (f, t) in [(yv.sin(), &s), (yv.cos(), &co)] {
+                    assert!(
+                        (f - poly_at(t, &e)).abs() <= t.r,
+                        "sin/cos at c {c}, w {w}, e {e:?}: {f} vs {} +- {}",
+                        poly_at(t, &e),
+                        t.r
+                    );
+                }
+            }
+        }
+    }
+
+    /// `M` of the Taylor-model CRBA encloses the engine's `M` at every sampled point of random boxes.
+    fn taylor_crba_encloses<const N: usize>(name: &str) {
+        let m = model(name);
+        let mut d = Data::new(&m);
+        let mut ws = Ws::<Taylor2<N>>::new(&m);
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(23);
+        for _ in 0..20 {
+            let c: Vec<f64> = (0..N).map(|_| rng.symmetric(3.0)).collect();
+            let w: Vec<f64> = (0..N).map(|_| 0.25 * (rng.symmetric(1.0) + 1.0)).collect();
+            let q: Vec<Taylor2<N>> = (0..N).map(|i| Taylor2::var(c[i], w[i], i)).collect();
+            ws.crba(&m, &q);
+            for _ in 0..20 {
+                let e: Vec<f64> = (0..N).map(|_| rng.symmetric(1.0)).collect();
+                let x: Vec<f64> = (0..N).map(|i| c[i] + w[i] * e[i]).collect();
+                let mx = crba(&m, &mut d, &x).unwrap();
+                for (k, &v) in mx.iter().enumerate() {
+                    let t = &ws.out[k];
+                    assert!(
+                        (v - poly_at(t, &e)).abs() <= t.r,
+                        "{name} M[{k}] = {v} outside {} +- {}",
+                        poly_at(t, &e),
+                        t.r
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn taylor_model_crba_encloses_the_engine() {
+        taylor_crba_encloses::<6>("ur5");
+        taylor_crba_encloses::<7>("panda");
+    }
+
+    #[test]
+    fn taylor_eigenvalue_bounds_contain_the_sampled_eigenvalues() {
+        const N: usize = 6;
+        let m = model("ur5");
+        let mut d = Data::new(&m);
+        let mut ws = Ws::<Taylor2<N>>::new(&m);
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(29);
+        let mut proved = 0;
+        for h in [0.02, 0.05, 0.1, 0.2, 0.3] {
+            for _ in 0..10 {
+                let c: Vec<f64> = (0..N).map(|_| rng.symmetric(3.0)).collect();
+                let q: Vec<Taylor2<N>> = (0..N).map(|i| Taylor2::var(c[i], h, i)).collect();
+                ws.crba(&m, &q);
+                let Some((lo, hi)) = eig_bounds_taylor(&ws.out, N) else {
+                    continue;
+                };
+                proved += 1;
+                // Random points, and vertices (where the extremes of the affine part are).
+                for p in 0..200 {
+                    let x: Vec<f64> = (0..N)
+                        .map(|i| {
+                            let e = rng.symmetric(1.0);
+                            c[i] + h * if p % 2 == 0 { e } else { e.signum() }
+                        })
+                        .collect();
+                    let mx = crba(&m, &mut d, &x).unwrap().to_vec();
+                    let ev = DMatrix::from_row_slice(N, N, &mx).symmetric_eigenvalues();
+                    assert!(
+                        lo <= ev.min() && ev.max() <= hi,
+                        "h {h}: {ev} outside [{lo}, {hi}]"
+                    );
+                }
+            }
+        }
+        assert!(
+            proved >= 20,
+            "the bound proved lambda_min > 0 in only {proved} of 40 boxes"
+        );
     }
 
     #[test]
