@@ -340,6 +340,22 @@ impl<T: Num> Ws<T> {
 /// The default box budget of the interval branch-and-bound (`--rigor-boxes`).
 pub const DEFAULT_MAX_BOXES: usize = 1000;
 
+/// The largest box budget accepted (`--rigor-boxes`): the search keeps about half its boxes as leaves, each with
+/// its box and bounds (2.7 GB of memory at 3 million boxes on the UR5), so this keeps it below about 5 GB.
+pub const MAX_BOXES: usize = 5_000_000;
+
+/// Checks a box budget given by a user: 1 to [`MAX_BOXES`].
+///
+/// # Errors
+/// [`RigorError::Budget`] outside that range.
+pub fn check_budget(max_boxes: usize) -> Result<(), RigorError> {
+    if (1..=MAX_BOXES).contains(&max_boxes) {
+        Ok(())
+    } else {
+        Err(RigorError::Budget(max_boxes))
+    }
+}
+
 /// Budget and tolerance of the branch-and-bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigorOptions {
@@ -413,6 +429,9 @@ pub enum RigorError {
     /// Interval evaluation produced no finite bound (a degenerate model).
     #[error("the interval evaluation did not give a finite bound")]
     NotFinite,
+    /// A box budget outside 1 to [`MAX_BOXES`].
+    #[error("the box budget must be 1 to {MAX_BOXES} (about 0.9 KB of memory per box), got {0}")]
+    Budget(usize),
 }
 
 /// The coordinate range searched for joint `j`.
@@ -634,7 +653,8 @@ impl<const N: usize> BoxVars<N> {
 /// Rigorous `lambda_m`, `lambda_M` and `k_C` of `model` (`N = model.nv()`).
 ///
 /// # Errors
-/// [`RigorError`] for a prismatic joint without limits or a non-finite evaluation.
+/// [`RigorError`] for a prismatic joint without limits, a non-finite evaluation or a budget above
+/// [`MAX_BOXES`].
 ///
 /// # Panics
 /// When `N != model.nv()` (a caller error).
@@ -643,6 +663,7 @@ pub fn inertia_bounds<const N: usize>(
     opts: &RigorOptions,
 ) -> Result<InertiaBounds, RigorError> {
     assert_eq!(model.nv(), N, "inertia_bounds::<N> with N = nv");
+    check_budget(opts.max_boxes)?;
     let n = N;
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
@@ -774,6 +795,7 @@ pub fn gravity_bounds<const N: usize>(
     opts: &RigorOptions,
 ) -> Result<GravityBounds, RigorError> {
     assert_eq!(model.nv(), N, "gravity_bounds::<N> with N = nv");
+    check_budget(opts.max_boxes)?;
     let n = N;
     let mut lo = vec![0.0; n];
     let mut hi = vec![0.0; n];
@@ -1139,8 +1161,8 @@ mod tests {
         let mut d = Data::new(&m);
         let mut ws = Ws::<Taylor2<N>>::new(&m);
         let mut rng = armctl_dynamics::sampling::SplitMix64::new(29);
-        let mut proved = 0;
-        for h in [0.02, 0.05, 0.1, 0.2, 0.3] {
+        let mut proved = [0; 5];
+        for (hk, h) in [0.02, 0.05, 0.1, 0.2, 0.3].into_iter().enumerate() {
             for _ in 0..10 {
                 let c: Vec<f64> = (0..N).map(|_| rng.symmetric(3.0)).collect();
                 let q: Vec<Taylor2<N>> = (0..N).map(|i| Taylor2::var(c[i], h, i)).collect();
@@ -1148,7 +1170,7 @@ mod tests {
                 let Some((lo, hi)) = eig_bounds_taylor(&ws.out, N) else {
                     continue;
                 };
-                proved += 1;
+                proved[hk] += 1;
                 // Random points, and vertices (where the extremes of the affine part are).
                 for p in 0..200 {
                     let x: Vec<f64> = (0..N)
@@ -1166,9 +1188,10 @@ mod tests {
                 }
             }
         }
+        // Seeded: [10, 10, 10, 8, 2] boxes proved per half-width.
         assert!(
-            proved >= 20,
-            "the bound proved lambda_min > 0 in only {proved} of 40 boxes"
+            proved[..3] == [10, 10, 10] && proved[3] >= 6,
+            "the bound proved lambda_min > 0 in only {proved:?} of 10 boxes per half-width"
         );
     }
 

@@ -378,7 +378,7 @@ pub struct CertifyArgs {
     pub velocity_limit: Option<f64>,
     /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms (RIGOROUS when the
     /// search gives a usable bound; more boxes, tighter bounds, longer runs).
-    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES)]
+    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES, value_parser = rigor_boxes)]
     pub rigor_boxes: usize,
     /// Print certificate.json to stdout instead of the report.
     #[arg(long)]
@@ -403,7 +403,7 @@ pub struct CheckModelArgs {
     #[arg(long, default_value_t = armctl_analysis::studies::DEFAULT_SEED)]
     pub seed: u64,
     /// Box budget of the interval branch-and-bound for the robot constants of URDF/DH arms.
-    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES)]
+    #[arg(long, default_value_t = armctl_analysis::rigorous::DEFAULT_MAX_BOXES, value_parser = rigor_boxes)]
     pub rigor_boxes: usize,
     /// Analyse the loop sampled at this rate (Hz) with a zero-order hold: the orbit's Floquet multipliers, the
     /// smallest stable rate, the frozen fast mode, the largest stable delay (docs/theory.md 14). Default: the
@@ -445,4 +445,13 @@ pub struct TuneArgs {
     /// Scenario overrides.
     #[command(flatten)]
     pub overrides: Overrides,
+}
+
+/// `--rigor-boxes`: a count from 1 to [`armctl_analysis::rigorous::MAX_BOXES`].
+fn rigor_boxes(text: &str) -> Result<usize, String> {
+    let n: usize = text
+        .parse()
+        .map_err(|e| format!("`{text}` is not a box count: {e}"))?;
+    armctl_analysis::rigorous::check_budget(n).map_err(|e| e.to_string())?;
+    Ok(n)
 }

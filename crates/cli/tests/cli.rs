@@ -363,6 +363,24 @@ fn unknown_flags_are_rejected() {
 }
 
 #[test]
+fn box_budgets_beyond_the_memory_bound_are_refused() {
+    let dir = temp_dir("boxes");
+    let too_many = (armctl_analysis::rigorous::MAX_BOXES + 1).to_string();
+    for cmd in ["certify", "check-model"] {
+        for n in ["0", too_many.as_str()] {
+            let o = armctl(&[cmd, "--rigor-boxes", n], &dir);
+            assert_eq!(o.status.code(), Some(2), "{cmd} --rigor-boxes {n}");
+            assert!(
+                stderr(&o).contains("--rigor-boxes")
+                    && stderr(&o).contains("box budget must be 1 to"),
+                "{}",
+                stderr(&o)
+            );
+        }
+    }
+}
+
+#[test]
 fn scenario_prints_the_embedded_thesis_toml() {
     let dir = temp_dir("scenario");
     let o = armctl(&["scenario"], &dir);

@@ -395,6 +395,10 @@ pub fn certify(
         let knobs =
             Knobs::checked(alpha, theta, mu, c).map_err(|e| errors::err(py, "CertifyError", e))?;
         let defaults = CertifyOptions::default();
+        if let Some(n) = rigor_boxes {
+            armctl_analysis::rigorous::check_budget(n)
+                .map_err(|e| errors::err(py, "CertifyError", format!("`rigor_boxes`: {e}")))?;
+        }
         let opts = CertifyOptions {
             knobs,
             optimize,
@@ -746,6 +750,8 @@ pub fn check_model(
 ) -> PyResult<Py<PyAny>> {
     use armctl_analysis::studies::{check_setup, CheckModelOptions};
     guarded(py, || {
+        armctl_analysis::rigorous::check_budget(rigor_boxes)
+            .map_err(|e| errors::err(py, "ScenarioError", format!("`rigor_boxes`: {e}")))?;
         if samples == 0 || samples > 10_000_000 {
             return Err(errors::err(
                 py,

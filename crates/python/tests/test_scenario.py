@@ -159,3 +159,7 @@ def test_check_model_and_tune_equal_the_command_line(armctl_bin):
         armctl.tune(sc, poles=[(-1, -2), (-1, -2)], bandwidth=3.0)
     with pytest.raises(armctl.ScenarioError, match="control_rate_hz"):
         armctl.check_model(sc, control_rate=-5.0)
+    with pytest.raises(armctl.ScenarioError, match="`rigor_boxes`: the box budget must be 1 to"):
+        armctl.check_model(sc, rigor_boxes=0)
+    with pytest.raises(armctl.CertifyError, match="`rigor_boxes`: the box budget must be 1 to"):
+        sc.certify(rigor_boxes=10**9)
