@@ -348,17 +348,10 @@ impl<const D: usize> Taylor2<D> {
         )
     }
 
-    /// The sum of the magnitudes of every coefficient (for rounding-error bounds).
-    fn coef_mass(&self) -> f64 {
+    /// The sum of the magnitudes of every coefficient, rounded up (for rounding-error bounds).
+    pub(crate) fn coef_mass(&self) -> f64 {
         let (l, q) = self.parts();
         self.c.abs() + l + q
-    }
-
-    /// An interval containing every value of the model over the box.
-    pub fn range(&self) -> Interval {
-        let (l, q) = self.parts();
-        let rad = up_bound(l + q + self.r);
-        Interval::new(self.c - rad, self.c + rad)
     }
 
     /// Elementwise `f(self, o)` of the coefficients (a sum or difference), with one rounding each.

@@ -584,11 +584,7 @@ fn eig_bounds_taylor<const D: usize>(m: &[Taylor2<D>], n: usize) -> Option<(f64,
     }
     let inner = DMatrix::from_fn(n, n, |i, j| {
         let e = &m[i * n + j];
-        let quad: f64 =
-            e.b.iter()
-                .map(|row| row.iter().map(|v| v.abs()).sum::<f64>())
-                .sum();
-        e.r + g * (e.c.abs() + e.a.iter().map(|v| v.abs()).sum::<f64>() + quad)
+        e.r + g * e.coef_mass()
     });
     let rad = (&abs_x * inner * abs_x.transpose() + coef_abs * (n as f64 * f64::EPSILON)).norm()
         * (1.0 + 1e-10)
