@@ -202,7 +202,8 @@ impl ArmVisitor for CertifyVisit<'_> {
     fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Self::Output {
         let (sc, opts) = (self.sc, self.opts);
         let tc = trajectory_constants(s.reference.exact(), 0.0, s.cfg.t_end, opts.trajectory_dt);
-        let rc = crate::constants::model_constants(&s.plant, &opts.rigor);
+        let (rc, estimates) =
+            crate::constants::model_constants_and_estimates(&s.plant, &opts.rigor);
         let cartesian = matches!(
             sc.reference,
             armctl_scenario::ReferenceSection::Circle { .. }
@@ -244,6 +245,7 @@ impl ArmVisitor for CertifyVisit<'_> {
                 )
             })),
             rc,
+            estimates,
             closed_form: false,
         };
         certify_arm(sc, s, tc, extras, opts)
@@ -276,6 +278,7 @@ impl ArmVisitor for CertifyVisit<'_> {
                 )
             })),
             rc,
+            estimates: None,
             closed_form: true,
         };
         certify_arm(sc, s, tc, extras, opts)
@@ -291,6 +294,9 @@ type K1Tight<'a> = Box<dyn Fn() -> (f64, String) + 'a>;
 /// What the closed-form arm adds to a certificate (exact constants and the planar tightenings).
 struct Extras<'a> {
     rc: RobotConstants,
+    /// The sampled ESTIMATEs the certificate falls back to when `rc`'s RIGOROUS bounds (a search that reached its
+    /// budget) do not certify the gains.
+    estimates: Option<RobotConstants>,
     delta_g_bar: Option<Labeled>,
     k1_tight: Option<K1Tight<'a>>,
     min_det_j: Option<f64>,
@@ -743,6 +749,15 @@ fn certify_set_point<const N: usize, D: Dynamics<N>>(
     Ok(report)
 }
 
+/// The conditions `cert` fails, each with its margin.
+fn failed_conditions(cert: &Certificate) -> Vec<String> {
+    cert.conditions
+        .iter()
+        .filter(|c| !c.holds())
+        .map(|c| format!("{} (margin {:.6})", c.name, c.margin))
+        .collect()
+}
+
 /// The tracking certificate of `variant` (docs/theory.md 6, 9.3): conditions, bounds, the statements for the
 /// scenario's initial state, the tightenings of §7, and the simulation checks when asked.
 #[allow(clippy::too_many_arguments)]
@@ -756,7 +771,6 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
     opts: &CertifyOptions,
     mut report: CertifyReport,
 ) -> Result<CertifyReport, armctl_scenario::ScenarioError> {
-    let rc = &extras.rc;
     report.result = match variant {
         Variant::GravityTracking => {
             "PD + gravity compensation tracking, Theorem 4.1 corrected (docs/theory.md 6)".into()
@@ -765,25 +779,67 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
             "PD + desired gravity compensation tracking (docs/theory.md 9.3)".into()
         }
     };
-    let mut inp = Inputs {
-        robot: rc,
-        trajectory: tc,
-        k1_override: None,
-        velocity_limit: opts.velocity_limit,
-        error_range: std::f64::consts::PI,
-        delta_g_bar: None,
+    let inputs = |robot| {
+        let mut inp = Inputs {
+            robot,
+            trajectory: tc,
+            k1_override: None,
+            velocity_limit: opts.velocity_limit,
+            error_range: std::f64::consts::PI,
+            delta_g_bar: None,
+        };
+        if variant == Variant::DesiredGravityTracking {
+            inp.delta_g_bar = extras.delta_g_bar.clone();
+        }
+        inp
     };
-    if variant == Variant::DesiredGravityTracking {
-        inp.delta_g_bar = extras.delta_g_bar.clone();
+    let certificate = |inp: &Inputs| {
+        if opts.optimize {
+            optimize_knobs(inp, g, variant)
+                .unwrap_or_else(|| certify_tracking(inp, g, &opts.knobs, variant))
+        } else if let Some(dg) = inp.delta_g_bar.clone() {
+            certify_desired_gravity(inp, g, &opts.knobs, dg)
+        } else {
+            certify_tracking(inp, g, &opts.knobs, variant)
+        }
+    };
+    let (mut rc, mut inp) = (&extras.rc, inputs(&extras.rc));
+    let mut cert = certificate(&inp);
+    let mut fallback = None;
+    let useless = cert.status == Status::NotCertified || cert.vacuous;
+    if let (true, Some(est)) = (useless, extras.estimates.as_ref()) {
+        // The RIGOROUS bounds of a search that reached its budget may be far from the true extremes: with the
+        // sampled estimates the gains may still pass (non-vacuously), as numerical constants.
+        let inp_e = inputs(est);
+        let cert_e = certificate(&inp_e);
+        let rigorous = format!(
+            "with the RIGOROUS lambda_m >= {}, lambda_M <= {}, k_C <= {} (a search that reached its budget)",
+            crate::constants::fmt_sig(rc.lambda_m.value),
+            crate::constants::fmt_sig(rc.lambda_big_m.value),
+            crate::constants::fmt_sig(rc.k_c.value),
+        );
+        let outcome = |c: &Certificate| match &c.bounds {
+            Some(b) if c.vacuous => format!("the certificate is vacuous (r1* = {:.4} rad)", b.r1),
+            Some(_) => "the gains pass".to_string(),
+            None => format!(
+                "{} fails (smallest uniform scale that passes: {})",
+                failed_conditions(c).join(", "),
+                c.min_scale.map_or("none".into(), |s| format!("{s:.5}"))
+            ),
+        };
+        if cert_e.status == Status::CertifiedNumerical && !cert_e.vacuous {
+            fallback = Some(format!(
+                "{rigorous} {}; the certificate below uses the sampled estimates",
+                outcome(&cert)
+            ));
+            (rc, inp, cert) = (est, inp_e, cert_e);
+        } else {
+            fallback = Some(format!(
+                "with the sampled estimates instead of the RIGOROUS bounds (a search that reached its budget) {}",
+                outcome(&cert_e)
+            ));
+        }
     }
-    let cert = if opts.optimize {
-        optimize_knobs(&inp, g, variant)
-            .unwrap_or_else(|| certify_tracking(&inp, g, &opts.knobs, variant))
-    } else if let Some(dg) = inp.delta_g_bar.clone() {
-        certify_desired_gravity(&inp, g, &opts.knobs, dg)
-    } else {
-        certify_tracking(&inp, g, &opts.knobs, variant)
-    };
     let k = cert.knobs;
     report.knobs = k;
     report.status = cert.status;
@@ -803,6 +859,7 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
             cert.min_scale.map_or("none".into(), |s| format!("{s:.5}"))
         ));
     }
+    report.reasons.extend(fallback);
     if cert.status == Status::CertifiedNumerical {
         let estimates: Vec<&str> = [
             ("lambda_m", &rc.lambda_m),
@@ -903,7 +960,7 @@ fn tightenings(
     let ls = level_set(b, &cert.derived, &k);
     let r1_best = b.r1.min(ls.r1.unwrap_or(f64::INFINITY));
     out.push(ls);
-    if let Some(vr) = velocity_rebound(&extras.rc, g, &cert.derived, r1_best) {
+    if let Some(vr) = velocity_rebound(inp.robot, g, &cert.derived, r1_best) {
         out.push(vr);
     }
     if variant != Variant::GravityTracking {

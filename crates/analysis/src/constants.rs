@@ -497,19 +497,31 @@ pub fn sampled_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 /// gives a usable bound, else the sampled ESTIMATEs of [`sampled_constants`], with the reason in the method.
 ///
 /// `lambda_m`, `lambda_M` and `k_C` come from one search over the joints not attached to the base; they are used
-/// together when the rigorous `lambda_m` is positive (a non-positive lower bound proves nothing), else all three are
-/// the estimates and the method names the rigorous bounds reached. `k_g` and `G-bar` come from a search over every
-/// joint; their bounds are valid whatever the budget, so they are RIGOROUS whenever the search runs. Each method
-/// states the boxes evaluated and the gap to the best value sampled at box centres.
+/// together when the rigorous `lambda_m` is positive (a non-positive lower bound proves nothing; the floor of
+/// [`crate::rigorous::lambda_min_floor`] makes it positive on every all-revolute arm whose bodies have rotational
+/// inertia), else all three are the estimates and the method names the rigorous bounds reached. `k_g` and `G-bar`
+/// come from a search over every joint; their bounds are valid whatever the budget, so they are RIGOROUS whenever
+/// the search runs. Each method states the boxes evaluated and the gap to the best value sampled at box centres.
 pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     arm: &D,
     rigor: &crate::rigorous::RigorOptions,
 ) -> RobotConstants {
+    model_constants_and_estimates(arm, rigor).0
+}
+
+/// [`model_constants`], and the same with the sampled ESTIMATEs of `lambda_m`, `lambda_M` and `k_C` when the
+/// rigorous ones replaced them without the search converging (the budget reached: valid bounds, possibly far from the true
+/// extremes; the certificate then also tries the estimates, docs/theory.md §8.1).
+pub fn model_constants_and_estimates<const N: usize, D: armctl_dynamics::Dynamics<N>>(
+    arm: &D,
+    rigor: &crate::rigorous::RigorOptions,
+) -> (RobotConstants, Option<RobotConstants>) {
     use crate::rigorous::{gravity_bounds, inertia_bounds, Bound};
     let sampled = sampled_constants(arm, 2000, 1);
     let Some((model, _)) = arm.tree() else {
-        return sampled;
+        return (sampled, None);
     };
+    let mut unconverged = false;
     // A RIGOROUS constant from bound `b`, its method `prefix` followed by how the search went.
     let rigorous = |b: &Bound, boxes: usize, converged: bool, what: &str, prefix: &str| {
         Labeled::new(
@@ -532,6 +544,14 @@ pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
             );
             let (boxes, converged) = (ib.boxes, ib.converged);
             rc.lambda_m = rigorous(&ib.lambda_m, boxes, converged, &what, "");
+            if ib.floor == Some(ib.lambda_m.bound) {
+                rc.lambda_m.method = format!(
+                    "the rotational-inertia floor 1 / lambda_max((1 + P) D^-1 (1 + P)^T) over every configuration \
+                     (docs/theory.md 8.1), above every box of the {}",
+                    rc.lambda_m.method
+                );
+            }
+            unconverged = !converged;
             rc.lambda_big_m = rigorous(&ib.lambda_big_m, boxes, converged, &what, "");
             rc.k_c = rigorous(
                 &ib.k_c,
@@ -580,11 +600,19 @@ pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
             }
         }
     }
-    rc
+    // The inertia constants sampled, the gravity ones as found.
+    let estimates = unconverged.then(|| RobotConstants {
+        lambda_m: sampled.lambda_m,
+        lambda_big_m: sampled.lambda_big_m,
+        k_c: sampled.k_c,
+        l_m: sampled.l_m,
+        ..rc.clone()
+    });
+    (rc, estimates)
 }
 
 /// Five significant digits, for method strings.
-fn fmt_sig(x: f64) -> String {
+pub(crate) fn fmt_sig(x: f64) -> String {
     armctl_sim::format::sig(x, 5)
 }
 

@@ -127,6 +127,75 @@ impl<T: Num> In<T> {
     }
 }
 
+/// Each body's rotational inertia about its centre of mass, `I_c = I_o - (|h|^2 1 - h h^T) / m` (`h = m c`),
+/// lowered by a bound of its rounding so that the true `I_c` is never below it. `None` when a body has a negative
+/// mass, or a first moment without mass.
+fn rotational_inertias(model: &Model) -> Option<Vec<nalgebra::Matrix3<f64>>> {
+    use nalgebra::Matrix3;
+    model
+        .inertias
+        .iter()
+        .map(|b| {
+            let h2 = b.h.norm_squared();
+            let shift = if b.m > 0.0 {
+                b.h * b.h.transpose() / b.m - Matrix3::identity() * (h2 / b.m)
+            } else if b.m == 0.0 && h2 == 0.0 {
+                Matrix3::zeros()
+            } else {
+                return None;
+            };
+            // Each entry is a few rounded operations on terms at most max|I_o| + 2 |h|^2 / m: 16 eps of that per
+            // entry, three entries per row (Gershgorin), doubled for the subtraction below.
+            let scale = b.i.abs().max() + if b.m > 0.0 { 2.0 * h2 / b.m } else { 0.0 };
+            let lower = 96.0 * f64::EPSILON * scale + f64::MIN_POSITIVE;
+            Some(b.i + shift - Matrix3::identity() * lower)
+        })
+        .collect()
+}
+
+/// A lower bound of `lambda_min(M(q))` over every configuration, from the rotational inertias alone
+/// (docs/theory.md §8.1): with `mu_b > 0` a lower bound of the smallest eigenvalue of body `b`'s rotational inertia
+/// about its centre of mass, the kinetic energy is at least `sum_b mu_b |w_b|^2 / 2`, and a revolute joint's rate
+/// is `|qd_b| = |w_b - w_parent(b)|` (unit axes, the base at rest). Over every set of body rates `w`, not only those
+/// the axes allow, `sum_b mu_b |w_b|^2 >= |qd|^2 / lambda_max(T D^-1 T^T)`, where `T = 1 + P` (`P_bp = 1` for body
+/// `b`'s parent `p`: the signs of `1 - P` flip away by depth parity on a tree) and `D = diag(mu)`. So
+/// `lambda_min(M) >= 1 / lambda_max(T D^-1 T^T)` at every `q`: no search, and exact for a chain of parallel axes
+/// (the relaxation's worst case). A mimic joint's rate is its multiplier times its coordinate's, and each
+/// coordinate's own body has multiplier 1, so the bound carries over to the coordinates. `lambda_max` is bounded
+/// above by the smaller of the largest row sum (`T D^-1 T^T` is non-negative) and the floating-point eigenvalue
+/// with [`EIG_MARGIN`]. `None` when a joint is prismatic or a body has no rotational inertia (`mu_b = 0`): the
+/// translational energy the bound drops is then needed.
+pub fn lambda_min_floor(model: &Model) -> Option<f64> {
+    let rot = rotational_inertias(model)?;
+    let n = model.nbodies();
+    if n == 0 || model.joints.iter().any(|j| j.kind != JointType::Revolute) {
+        return None;
+    }
+    let mut inv_mu = Vec::with_capacity(n);
+    for ic in &rot {
+        let ic = DMatrix::from_fn(3, 3, |r, c| ic[(r, c)]);
+        let mu = eig_range(&ic).0;
+        if !(mu > 0.0) {
+            return None;
+        }
+        inv_mu.push((1.0 / mu).next_up());
+    }
+    let t = DMatrix::from_fn(n, n, |r, c| {
+        if r == c || model.joints[r].parent == Some(c) {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let b = &t * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(inv_mu)) * t.transpose();
+    // Sums of at most 2 + children non-negative products: a relative n eps covers their rounding.
+    let grow = 1.0 + 4.0 * n as f64 * f64::EPSILON;
+    let rows = b.row_iter().map(|r| r.sum()).fold(0.0f64, f64::max) * grow;
+    let eig = eig_range(&b).1 * grow;
+    let top = rows.min(eig);
+    (top.is_finite() && top > 0.0).then(|| (1.0 / top).next_down())
+}
+
 /// Parent-to-body transform of joint `j` at `q`: origin then Rodrigues' rotation (or the translation).
 fn joint_xf<T: Num>(j: &armctl_dynamics::model::Joint, q: T) -> Xf<T> {
     let o = &j.origin;
@@ -405,6 +474,9 @@ pub struct InertiaBounds {
     pub converged: bool,
     /// Number of coordinates searched (joints not attached to the base).
     pub dims: usize,
+    /// [`lambda_min_floor`] of the model, when it has one: every box's lower bound of `lambda_min` is at least
+    /// this, so `lambda_m.bound` is too.
+    pub floor: Option<f64>,
 }
 
 /// The rigorous gravity constants of a model.
@@ -646,6 +718,59 @@ impl<const N: usize> BoxVars<N> {
     }
 }
 
+/// The workspaces that enclose `M(Q)` over a box.
+struct MEnclosure<const N: usize> {
+    /// `M` and its partial derivatives over the box (`out` holds them after [`MEnclosure::eig_bounds`]).
+    jet: Ws<Jet<Interval, N>>,
+    /// `M` at the box centre.
+    iv: Ws<Interval>,
+    /// The degree-2 Taylor models (arms of at most [`TAYLOR_DIMS`] searched coordinates).
+    taylor: Option<Ws<Taylor2<TAYLOR_DIMS>>>,
+    /// The interval enclosure of `M` (n x n).
+    menc: Vec<Interval>,
+}
+
+impl<const N: usize> MEnclosure<N> {
+    fn new(model: &Model, taylor: bool) -> Self {
+        MEnclosure {
+            jet: Ws::new(model),
+            iv: Ws::new(model),
+            taylor: taylor.then(|| Ws::new(model)),
+            menc: vec![Interval::point(0.0); N * N],
+        }
+    }
+
+    /// `(lower bound of lambda_min, upper bound of lambda_max)` of `M` over the box `bx`: the naive enclosure met
+    /// with the mean-value form ([`eig_bounds`]), and where `tq` (the box's Taylor variables) is given, the tighter
+    /// of that and [`eig_bounds_taylor`].
+    fn eig_bounds(
+        &mut self,
+        model: &Model,
+        bx: &BoxVars<N>,
+        tq: Option<&[Taylor2<TAYLOR_DIMS>]>,
+    ) -> (f64, f64) {
+        let n = N;
+        self.jet.crba(model, &bx.jets);
+        self.iv.crba(model, &bx.centre_iv);
+        for e in 0..n * n {
+            let jet = self.jet.out[e];
+            let mut mv = self.iv.out[e];
+            for l in 0..n {
+                mv = mv + jet.d[l] * bx.offset[l];
+            }
+            self.menc[e] = jet.v.meet(mv);
+        }
+        let (mut emin, mut emax) = eig_bounds(&self.menc, n);
+        if let (Some(ws), Some(tq)) = (self.taylor.as_mut(), tq) {
+            ws.crba(model, tq);
+            if let Some((lo, hi)) = eig_bounds_taylor(&ws.out[..n * n], n) {
+                (emin, emax) = (emin.max(lo), emax.min(hi));
+            }
+        }
+        (emin, emax)
+    }
+}
+
 /// Rigorous `lambda_m`, `lambda_M` and `k_C` of `model` (`N = model.nv()`).
 ///
 /// # Errors
@@ -675,8 +800,6 @@ pub fn inertia_bounds<const N: usize>(
             dims += 1;
         }
     }
-    let mut jet_ws = Ws::<Jet<Interval, N>>::new(model);
-    let mut iv_ws = Ws::<Interval>::new(model);
     let mut pt_ws = Ws::<Jet<f64, N>>::new(model);
     // The searched coordinates' noise symbols of the degree-2 Taylor models (at most TAYLOR_DIMS of them).
     let symbols: Vec<Option<usize>> = {
@@ -691,40 +814,36 @@ pub fn inertia_bounds<const N: usize>(
             })
             .collect()
     };
-    let mut tm_ws = (dims <= TAYLOR_DIMS).then(|| Ws::<Taylor2<TAYLOR_DIMS>>::new(model));
+    let taylor = dims <= TAYLOR_DIMS;
+    let floor = lambda_min_floor(model);
+    let mut enc = MEnclosure::<N>::new(model, taylor);
     let mut tq = vec![Taylor2::<TAYLOR_DIMS>::cst(0.0); n];
-    let mut menc = vec![Interval::point(0.0); n * n];
     let mut dm = vec![Interval::point(0.0); n * n * n];
     let mut dm_pt = vec![0.0; n * n * n];
     // Bounds per box: [lambda_min lower, lambda_max upper, k_C upper]; samples: the same at the centre.
     let mut eval = |lo: &[f64], hi: &[f64]| -> ([f64; 3], [f64; 3], usize) {
         let bx = BoxVars::<N>::new(lo, hi);
-        jet_ws.crba(model, &bx.jets);
-        iv_ws.crba(model, &bx.centre_iv);
         let (qc, r) = (&bx.centre, &bx.offset);
-        let mut influence = vec![0.0; n];
-        for e in 0..n * n {
-            let jet = jet_ws.out[e];
-            let mut mv = iv_ws.out[e];
-            for l in 0..n {
-                mv = mv + jet.d[l] * r[l];
-                influence[l] += jet.d[l].mag() * (hi[l] - lo[l]);
-                dm[e * n + l] = jet.d[l];
-            }
-            menc[e] = jet.v.meet(mv);
-        }
-        let (mut emin, mut emax) = eig_bounds(&menc, n);
-        let narrow = r.iter().all(|x| x.hi <= TAYLOR_MAX_HALF_WIDTH);
-        if let (Some(ws), true) = (tm_ws.as_mut(), narrow) {
+        let narrow = taylor && r.iter().all(|x| x.hi <= TAYLOR_MAX_HALF_WIDTH);
+        if narrow {
             for (l, t) in tq.iter_mut().enumerate() {
                 *t = match symbols[l] {
                     Some(k) => Taylor2::var(qc[l], r[l].hi, k),
                     None => Taylor2::cst(qc[l]),
                 };
             }
-            ws.crba(model, &tq);
-            if let Some((lo, hi)) = eig_bounds_taylor(&ws.out[..n * n], n) {
-                (emin, emax) = (emin.max(lo), emax.min(hi));
+        }
+        let tq = narrow.then_some(&tq[..]);
+        let (mut emin, emax) = enc.eig_bounds(model, &bx, tq);
+        if let Some(f) = floor {
+            emin = emin.max(f);
+        }
+        let mut influence = vec![0.0; n];
+        for e in 0..n * n {
+            let jet = enc.jet.out[e];
+            for l in 0..n {
+                influence[l] += jet.d[l].mag() * (hi[l] - lo[l]);
+                dm[e * n + l] = jet.d[l];
             }
         }
         let mut kc2 = 0.0;
@@ -776,6 +895,7 @@ pub fn inertia_bounds<const N: usize>(
         boxes,
         converged,
         dims,
+        floor,
     })
 }
 
@@ -1209,5 +1329,151 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The smallest eigenvalue of the engine's `M` at `q`.
+    fn lambda_min_at(m: &Model, d: &mut Data, q: &[f64]) -> f64 {
+        let n = m.nv();
+        let mx = crba(m, d, q).unwrap().to_vec();
+        DMatrix::from_row_slice(n, n, &mx)
+            .symmetric_eigenvalues()
+            .min()
+    }
+
+    #[test]
+    fn rotational_floor_is_below_every_sampled_lambda_min() {
+        // Reference values of the bundled arms (their sampled minima: 0.01583, 0.004414, 0.004414).
+        for (name, floor_ref) in [
+            ("ur5", 1.8616e-3),
+            ("panda", 5.2504e-4),
+            ("dual_panda", 5.2504e-4),
+        ] {
+            const REF_TOL: f64 = 1e-4;
+            let m = model(name);
+            let floor = lambda_min_floor(&m).unwrap();
+            assert!(
+                (floor / floor_ref - 1.0).abs() < REF_TOL,
+                "{name}: floor {floor}, expected {floor_ref}"
+            );
+            let mut d = Data::new(&m);
+            let mut rng = armctl_dynamics::sampling::SplitMix64::new(31);
+            for _ in 0..500 {
+                let q: Vec<f64> = (0..m.nv())
+                    .map(|_| rng.symmetric(std::f64::consts::PI))
+                    .collect();
+                let lm = lambda_min_at(&m, &mut d, &q);
+                assert!(
+                    floor <= lm,
+                    "{name}: floor {floor} above lambda_min {lm} at {q:?}"
+                );
+            }
+        }
+    }
+
+    /// Bodies without mass whose rotational inertias are isotropic, on parallel axes: `M` is exactly the
+    /// rotational energy the floor keeps, and the relaxation's freedom of direction is no freedom, so the floor is
+    /// `lambda_min(M)` itself (here constant in `q`).
+    #[test]
+    fn rotational_floor_is_exact_on_a_chain_of_parallel_axes() {
+        // Exact but for the eigenvalue margins (EIG_MARGIN times the norms).
+        const EXACT_TOL: f64 = 1e-10;
+        let mu = [0.3, 0.05, 0.2, 0.01];
+        let mut xml = String::from("<robot name=\"spin\"><link name=\"base\"/>");
+        for (k, u) in mu.iter().enumerate() {
+            let parent = if k == 0 {
+                "base".to_string()
+            } else {
+                format!("l{k}")
+            };
+            xml += &format!(
+                "<link name=\"l{c}\"><inertial><mass value=\"0\"/><inertia ixx=\"{u}\" iyy=\"{u}\" izz=\"{u}\" \
+                 ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link><joint name=\"j{c}\" type=\"revolute\">\
+                 <parent link=\"{parent}\"/><child link=\"l{c}\"/><origin xyz=\"0.4 0.1 0\"/><axis xyz=\"0 0 1\"/>\
+                 <limit effort=\"1\" velocity=\"1\" lower=\"-3\" upper=\"3\"/></joint>",
+                c = k + 1
+            );
+        }
+        xml += "</robot>";
+        let m = urdf::parse(&xml, armctl_dynamics::GRAVITY_Z_UP).unwrap();
+        let floor = lambda_min_floor(&m).unwrap();
+        let mut d = Data::new(&m);
+        for q in [[0.0; 4], [0.3, -1.0, 2.0, 0.5]] {
+            let lm = lambda_min_at(&m, &mut d, &q);
+            assert!(
+                floor <= lm && floor >= lm * (1.0 - EXACT_TOL),
+                "floor {floor}, lambda_min {lm}"
+            );
+        }
+    }
+
+    /// A mimic joint's body turns at its multiplier times its coordinate's rate: the floor of the bodies holds for
+    /// the coordinates.
+    #[test]
+    fn rotational_floor_holds_with_mimic_joints() {
+        let link = |name: &str, m: f64, i: [f64; 3]| {
+            format!(
+                "<link name=\"{name}\"><inertial><origin xyz=\"0.1 0.02 0\"/><mass value=\"{m}\"/><inertia \
+                 ixx=\"{}\" iyy=\"{}\" izz=\"{}\" ixy=\"0.001\" ixz=\"0\" iyz=\"0\"/></inertial></link>",
+                i[0], i[1], i[2]
+            )
+        };
+        let joint = |name: &str, parent: &str, child: &str, axis: &str, extra: &str| {
+            format!(
+                "<joint name=\"{name}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"{child}\"/>\
+                 <origin xyz=\"0.3 0 0.1\" rpy=\"0.3 0 0\"/><axis xyz=\"{axis}\"/><limit effort=\"1\" velocity=\"1\" \
+                 lower=\"-3\" upper=\"3\"/>{extra}</joint>"
+            )
+        };
+        let xml = format!(
+            "<robot name=\"mimic\"><link name=\"base\"/>{}{}{}{}{}{}{}</robot>",
+            link("a", 2.0, [0.02, 0.03, 0.025]),
+            link("b", 1.0, [0.01, 0.012, 0.008]),
+            link("c", 0.4, [0.004, 0.003, 0.005]),
+            joint("j1", "base", "a", "0 1 0", ""),
+            joint("j2", "a", "b", "0 0 1", ""),
+            joint(
+                "j3",
+                "b",
+                "c",
+                "1 0 0",
+                "<mimic joint=\"j2\" multiplier=\"-0.5\" offset=\"0.2\"/>"
+            ),
+            ""
+        );
+        let m = urdf::parse(&xml, armctl_dynamics::GRAVITY_Z_UP).unwrap();
+        assert!(m.has_mimic() && m.nv() == 2);
+        let floor = lambda_min_floor(&m).unwrap();
+        let mut d = Data::new(&m);
+        let mut rng = armctl_dynamics::sampling::SplitMix64::new(37);
+        let mut seen = f64::INFINITY;
+        for _ in 0..500 {
+            let q: Vec<f64> = (0..2)
+                .map(|_| rng.symmetric(std::f64::consts::PI))
+                .collect();
+            let lm = lambda_min_at(&m, &mut d, &q);
+            seen = seen.min(lm);
+            assert!(
+                floor > 0.0 && floor <= lm,
+                "floor {floor} above lambda_min {lm} at {q:?}"
+            );
+        }
+        // Reference values (the floor is loose here: these bodies' translational energy dominates).
+        const REF_TOL: f64 = 1e-4;
+        assert!(
+            (floor / 1.71368e-3 - 1.0).abs() < REF_TOL && seen > 0.0624,
+            "floor {floor}, smallest sampled lambda_min {seen}"
+        );
+    }
+
+    #[test]
+    fn rotational_floor_needs_revolute_joints_with_rotational_inertia() {
+        // The Panda's fingers are prismatic.
+        assert_eq!(lambda_min_floor(&model("panda_fingers")), None);
+        let point_masses = "<robot name=\"p\"><link name=\"base\"/><link name=\"a\"><inertial><mass value=\"1\"/>\
+            <inertia ixx=\"0\" iyy=\"0\" izz=\"0\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\
+            <joint name=\"j\" type=\"revolute\"><parent link=\"base\"/><child link=\"a\"/><origin xyz=\"0 0 0\"/>\
+            <axis xyz=\"0 0 1\"/><limit effort=\"1\" velocity=\"1\" lower=\"-3\" upper=\"3\"/></joint></robot>";
+        let m = urdf::parse(point_masses, armctl_dynamics::GRAVITY_Z_UP).unwrap();
+        assert_eq!(lambda_min_floor(&m), None);
     }
 }

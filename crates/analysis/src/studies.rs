@@ -3,7 +3,10 @@
 
 use crate::certificate::{min_scale, GainBounds, Inputs, Knobs, Variant};
 use crate::check_model::{check_model, PropertyCheck};
-use crate::constants::{model_constants, planar2_constants, trajectory_constants, RobotConstants};
+use crate::constants::{
+    fmt_sig, model_constants, model_constants_and_estimates, planar2_constants,
+    trajectory_constants, RobotConstants,
+};
 use crate::rigorous::RigorOptions;
 use crate::sampled::{SampledLoop, SampledReport};
 use crate::tune::{
@@ -191,13 +194,25 @@ pub fn tune_setup(setup: &Setup, opts: &TuneOptions) -> Result<TuneReport, Analy
     impl ArmVisitor for Visit<'_> {
         type Output = Result<TuneReport, AnalysisError>;
         fn arm<const N: usize, D: Dynamics<N>>(self, s: &ArmSetup<N, D>) -> Self::Output {
-            let rc = model_constants(&s.plant, &RigorOptions::default());
+            let (rc, estimates) = model_constants_and_estimates(&s.plant, &RigorOptions::default());
+            // A search that reached its budget gives valid but loose bounds: gains are designed on the estimates.
+            let unconverged = estimates.is_some().then(|| {
+                format!(
+                    "; the rigorous search reached its budget at lambda_m >= {}, lambda_M <= {}, k_C <= {}, so the \
+                     scales use the sampled estimates",
+                    fmt_sig(rc.lambda_m.value),
+                    fmt_sig(rc.lambda_big_m.value),
+                    fmt_sig(rc.k_c.value)
+                )
+            });
+            let rc = estimates.unwrap_or(rc);
             let how = format!(
-                "lambda_m {}, lambda_M {}, k_C {} (interval branch-and-bound where it gives a usable bound, else \
-                 sampled)",
+                "lambda_m {}, lambda_M {}, k_C {} (interval branch-and-bound where it converges, else \
+                 sampled){}",
                 rc.lambda_m.label.name(),
                 rc.lambda_big_m.label.name(),
-                rc.k_c.label.name()
+                rc.k_c.label.name(),
+                unconverged.unwrap_or_default()
             );
             tune_arm(self.0, s, rc, how)
         }

@@ -383,12 +383,13 @@ fn rigorous_urdf_constants_bracket_the_closed_form() {
     }
 }
 
-/// Where the search cannot give a positive `lambda_m` within its budget (the Panda's six angles), the inertia
-/// constants fall back to labelled ESTIMATEs that say what the rigorous search reached; gravity stays RIGOROUS.
+/// The Panda's six searched angles: no box budget within reach proves `lambda_min > 0` box by box, but the
+/// rotational-inertia floor does over every configuration, so the inertia constants are RIGOROUS (looser than the
+/// samples) and the sampled ESTIMATEs come along for the certificate's fallback; gravity stays RIGOROUS.
 #[test]
-fn seven_joint_arm_falls_back_to_labelled_estimates() {
-    use armctl_analysis::constants::{model_constants, Label};
-    use armctl_analysis::rigorous::RigorOptions;
+fn seven_joint_arm_gets_the_rotational_floor() {
+    use armctl_analysis::constants::{model_constants_and_estimates, Label};
+    use armctl_analysis::rigorous::{lambda_min_floor, RigorOptions};
     let path = format!(
         "{}/../../scenarios/panda-circle.toml",
         env!("CARGO_MANIFEST_DIR")
@@ -402,19 +403,81 @@ fn seven_joint_arm_falls_back_to_labelled_estimates() {
         max_boxes: 200,
         ..RigorOptions::default()
     };
-    let rc = model_constants(&s.plant, &opts);
-    assert_eq!(rc.lambda_m.label, Label::Estimate);
+    let (rc, estimates) = model_constants_and_estimates(&s.plant, &opts);
+    let floor = lambda_min_floor(s.plant.model()).unwrap();
+    assert_eq!(rc.lambda_m.label, Label::Rigorous);
+    assert_eq!(rc.lambda_m.value, floor);
     assert!(
-        rc.lambda_m.method.contains("rigorous search"),
+        rc.lambda_m.method.contains("rotational-inertia floor"),
         "{}",
         rc.lambda_m.method
     );
+    let est = estimates.expect("the search reached its budget: estimates kept");
+    assert_eq!(est.lambda_m.label, Label::Estimate);
+    assert!(floor < est.lambda_m.value && rc.lambda_big_m.value > est.lambda_big_m.value);
+    assert_eq!(est.k_g, rc.k_g);
     assert_eq!(rc.k_g.label, Label::Rigorous);
     assert!(
         rc.k_g.method.contains("budget reached"),
         "{}",
         rc.k_g.method
     );
+}
+
+/// Without a floor (the Panda's prismatic fingers) and without a positive bound from the search, the inertia
+/// constants fall back to labelled ESTIMATEs that say what the rigorous search reached.
+#[test]
+fn arm_without_a_floor_falls_back_to_labelled_estimates() {
+    use armctl_analysis::constants::{model_constants_and_estimates, Label};
+    use armctl_analysis::rigorous::RigorOptions;
+    let path = format!(
+        "{}/../../scenarios/panda-fingers-mimic.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let setup = sc.build().unwrap();
+    let armctl_scenario::Setup::Urdf8(s) = &setup else {
+        panic!("panda-fingers-mimic builds an 8-coordinate URDF arm");
+    };
+    let opts = RigorOptions {
+        max_boxes: 200,
+        ..RigorOptions::default()
+    };
+    let (rc, estimates) = model_constants_and_estimates(&s.plant, &opts);
+    assert_eq!(rc.lambda_m.label, Label::Estimate);
+    assert!(estimates.is_none());
+    assert!(
+        rc.lambda_m.method.contains("rigorous search"),
+        "{}",
+        rc.lambda_m.method
+    );
+}
+
+/// Gains that the UR5's RIGOROUS constants (a search that reached its budget) certify only vacuously pass with
+/// the sampled estimates: the status is CERTIFIED (numerical constants) and a reason says what the rigorous bounds
+/// gave.
+#[test]
+fn unconverged_rigorous_constants_fall_back_to_the_estimates() {
+    let path = format!(
+        "{}/../../scenarios/ur5-quintic.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut sc = Scenario::from_file(std::path::Path::new(&path)).unwrap();
+    let armctl_scenario::ControllerSection { kp, kd, .. } = &mut sc.controller;
+    *kp = armctl_scenario::GainSpec::Diagonal(vec![100.0; 6]);
+    *kd = armctl_scenario::GainSpec::Diagonal(vec![400.0; 6]);
+    let opts = CertifyOptions {
+        optimize: true,
+        ..CertifyOptions::default()
+    };
+    let json = serde_json::to_value(certify_scenario(&sc, &opts).unwrap()).unwrap();
+    assert_eq!(json["status"], "CERTIFIED (numerical constants)", "{json}");
+    let reasons = json["reasons"].to_string();
+    assert!(
+        reasons.contains("with the RIGOROUS lambda_m >= 0.0018616") && reasons.contains("vacuous"),
+        "{reasons}"
+    );
+    assert_eq!(json["constants"]["lambda_m"]["label"], "ESTIMATE");
 }
 
 /// The sampled n-DOF tightenings (tight K1, tube localisation) on the thesis circle through URDF + IK agree with the

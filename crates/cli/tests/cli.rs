@@ -537,7 +537,8 @@ fn tune_and_check_model() {
         );
         assert!(o.status.success(), "{file}: {}", stderr(&o));
         let t: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        // Two joints: the interval search bounds M rigorously; seven: it falls back to labelled estimates.
+        // Two joints: the interval search bounds M rigorously and converges; seven: it reaches its budget (valid,
+        // loose bounds), so the scales use the labelled estimates.
         let how = t["robot_constants"].as_str().unwrap();
         let want = if n == 2 {
             "lambda_m RIGOROUS"
