@@ -812,12 +812,6 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
         // sampled estimates the gains may still pass (non-vacuously), as numerical constants.
         let inp_e = inputs(est);
         let cert_e = certificate(&inp_e);
-        let rigorous = format!(
-            "with the RIGOROUS lambda_m >= {}, lambda_M <= {}, k_C <= {} (a search that reached its budget)",
-            crate::constants::fmt_sig(rc.lambda_m.value),
-            crate::constants::fmt_sig(rc.lambda_big_m.value),
-            crate::constants::fmt_sig(rc.k_c.value),
-        );
         let outcome = |c: &Certificate| match &c.bounds {
             Some(b) if c.vacuous => format!("the certificate is vacuous (r1* = {:.4} rad)", b.r1),
             Some(_) => "the gains pass".to_string(),
@@ -829,7 +823,11 @@ fn certify_tracking_variant<const N: usize, D: Dynamics<N>>(
         };
         if cert_e.status == Status::CertifiedNumerical && !cert_e.vacuous {
             fallback = Some(format!(
-                "{rigorous} {}; the certificate below uses the sampled estimates",
+                "with the RIGOROUS lambda_m >= {}, lambda_M <= {}, k_C <= {} (a search that reached its budget) {}; \
+                 the certificate below uses the sampled estimates",
+                crate::constants::fmt_sig(rc.lambda_m.value),
+                crate::constants::fmt_sig(rc.lambda_big_m.value),
+                crate::constants::fmt_sig(rc.k_c.value),
                 outcome(&cert)
             ));
             (rc, inp, cert) = (est, inp_e, cert_e);

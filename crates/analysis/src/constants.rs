@@ -510,8 +510,8 @@ pub fn model_constants<const N: usize, D: armctl_dynamics::Dynamics<N>>(
 }
 
 /// [`model_constants`], and the same with the sampled ESTIMATEs of `lambda_m`, `lambda_M` and `k_C` when the
-/// rigorous ones replaced them without the search converging (the budget reached: valid bounds, possibly far from the true
-/// extremes; the certificate then also tries the estimates, docs/theory.md §8.1).
+/// rigorous ones replaced them without the search converging (the budget reached: valid bounds, possibly far from
+/// the true extremes; the certificate then also tries the estimates, docs/theory.md §8.1).
 pub fn model_constants_and_estimates<const N: usize, D: armctl_dynamics::Dynamics<N>>(
     arm: &D,
     rigor: &crate::rigorous::RigorOptions,
@@ -553,6 +553,13 @@ pub fn model_constants_and_estimates<const N: usize, D: armctl_dynamics::Dynamic
             }
             unconverged = !converged;
             rc.lambda_big_m = rigorous(&ib.lambda_big_m, boxes, converged, &what, "");
+            if ib.ceiling == Some(ib.lambda_big_m.bound) {
+                rc.lambda_big_m.method = format!(
+                    "the ceiling lambda_max(sum_b m_b d_b d_b^T + lambda_max(I_c,b) e_b e_b^T) over every \
+                     configuration (docs/theory.md 8.1), below every box of the {}",
+                    rc.lambda_big_m.method
+                );
+            }
             rc.k_c = rigorous(
                 &ib.k_c,
                 boxes,

@@ -127,10 +127,10 @@ impl<T: Num> In<T> {
     }
 }
 
-/// Each body's rotational inertia about its centre of mass, `I_c = I_o - (|h|^2 1 - h h^T) / m` (`h = m c`),
-/// lowered by a bound of its rounding so that the true `I_c` is never below it. `None` when a body has a negative
-/// mass, or a first moment without mass.
-fn rotational_inertias(model: &Model) -> Option<Vec<nalgebra::Matrix3<f64>>> {
+/// Each body's rotational inertia about its centre of mass, `I_c = I_o - (|h|^2 1 - h h^T) / m` (`h = m c`), in
+/// floating point, with a bound `err` of its rounding: the true `I_c` lies between `I_c - err 1` and
+/// `I_c + err 1`. `None` when a body has a negative mass, or a first moment without mass.
+fn rotational_inertias(model: &Model) -> Option<Vec<(nalgebra::Matrix3<f64>, f64)>> {
     use nalgebra::Matrix3;
     model
         .inertias
@@ -145,12 +145,61 @@ fn rotational_inertias(model: &Model) -> Option<Vec<nalgebra::Matrix3<f64>>> {
                 return None;
             };
             // Each entry is a few rounded operations on terms at most max|I_o| + 2 |h|^2 / m: 16 eps of that per
-            // entry, three entries per row (Gershgorin), doubled for the subtraction below.
+            // entry, three entries per row (Gershgorin), doubled for the shift by `err` itself.
             let scale = b.i.abs().max() + if b.m > 0.0 { 2.0 * h2 / b.m } else { 0.0 };
-            let lower = 96.0 * f64::EPSILON * scale + f64::MIN_POSITIVE;
-            Some(b.i + shift - Matrix3::identity() * lower)
+            Some((b.i + shift, 96.0 * f64::EPSILON * scale + f64::MIN_POSITIVE))
         })
         .collect()
+}
+
+/// An upper bound of `lambda_max(M(q))` over every configuration (docs/theory.md §8.1): body `b`'s centre of mass
+/// moves at `|v_b| <= sum_j d_bj |q_j'|` over the joints `j` on its path to the base, with `d_bj` the length of
+/// the chain from joint `j`'s origin to the centre of mass (the joint origins' offsets and `|c_b|`: rotations keep
+/// lengths), and turns at `|w_b| <= sum_j |q_j'|`. So `q'^T M q' <= |q'|^T B |q'|` with the non-negative
+/// `B = sum_b (m_b d_b d_b^T + lambda_max(I_c,b) e_b e_b^T)` (`e_b` the path's indicator), and
+/// `lambda_M <= lambda_max(B)` (Perron: the largest quadratic form of a non-negative matrix on the unit sphere is
+/// taken at a non-negative vector). Mimic joints: `|q_b'| = |multiplier| |q_c'|`, so `B` is reduced by the
+/// absolute multipliers. `lambda_max(B)` is bounded above by the smaller of the largest row sum and the
+/// floating-point eigenvalue with [`EIG_MARGIN`], and a relative 1e-12 covers the rounding of `B`. `None` when a
+/// joint is prismatic (its offset is not bounded by the origins) or a mass is negative.
+pub fn lambda_max_ceiling(model: &Model) -> Option<f64> {
+    let rot = rotational_inertias(model)?;
+    let (nb, nv) = (model.nbodies(), model.nv());
+    if nb == 0 || model.joints.iter().any(|j| j.kind != JointType::Revolute) {
+        return None;
+    }
+    let coords = &model.topology().coordinates;
+    let mut b = DMatrix::<f64>::zeros(nv, nv);
+    let (mut d, mut e) = (vec![0.0; nv], vec![0.0; nv]);
+    for (k, (inertia, (ic, err))) in model.inertias.iter().zip(&rot).enumerate() {
+        d.iter_mut().for_each(|x| *x = 0.0);
+        e.iter_mut().for_each(|x| *x = 0.0);
+        let com = if inertia.m > 0.0 {
+            inertia.h.norm() / inertia.m
+        } else {
+            0.0
+        };
+        // Walk to the base: the chain's length from each joint's origin to the centre of mass.
+        let (mut length, mut j) = (com, Some(k));
+        while let Some(i) = j {
+            let c = &coords[i];
+            d[c.index] += length * c.multiplier.abs();
+            e[c.index] += c.multiplier.abs();
+            length += model.joints[i].origin.pos.norm();
+            j = model.joints[i].parent;
+        }
+        let ic = DMatrix::from_fn(3, 3, |r, c| ic[(r, c)]);
+        let top = eig_range(&ic).1 + err;
+        for r in 0..nv {
+            for c in 0..nv {
+                b[(r, c)] += inertia.m * d[r] * d[c] + top.max(0.0) * e[r] * e[c];
+            }
+        }
+    }
+    let grow = 1.0 + 1e-12;
+    let rows = b.row_iter().map(|r| r.sum()).fold(0.0f64, f64::max);
+    let top = rows.min(eig_range(&b).1) * grow;
+    top.is_finite().then_some(top)
 }
 
 /// A lower bound of `lambda_min(M(q))` over every configuration, from the rotational inertias alone
@@ -172,9 +221,9 @@ pub fn lambda_min_floor(model: &Model) -> Option<f64> {
         return None;
     }
     let mut inv_mu = Vec::with_capacity(n);
-    for ic in &rot {
+    for (ic, err) in &rot {
         let ic = DMatrix::from_fn(3, 3, |r, c| ic[(r, c)]);
-        let mu = eig_range(&ic).0;
+        let mu = eig_range(&ic).0 - err;
         if !(mu > 0.0) {
             return None;
         }
@@ -477,6 +526,9 @@ pub struct InertiaBounds {
     /// [`lambda_min_floor`] of the model, when it has one: every box's lower bound of `lambda_min` is at least
     /// this, so `lambda_m.bound` is too.
     pub floor: Option<f64>,
+    /// [`lambda_max_ceiling`] of the model, when it has one: every box's upper bound of `lambda_max` is at most
+    /// this, so `lambda_big_m.bound` is too.
+    pub ceiling: Option<f64>,
 }
 
 /// The rigorous gravity constants of a model.
@@ -815,7 +867,7 @@ pub fn inertia_bounds<const N: usize>(
             .collect()
     };
     let taylor = dims <= TAYLOR_DIMS;
-    let floor = lambda_min_floor(model);
+    let (floor, ceiling) = (lambda_min_floor(model), lambda_max_ceiling(model));
     let mut enc = MEnclosure::<N>::new(model, taylor);
     let mut tq = vec![Taylor2::<TAYLOR_DIMS>::cst(0.0); n];
     let mut dm = vec![Interval::point(0.0); n * n * n];
@@ -834,9 +886,12 @@ pub fn inertia_bounds<const N: usize>(
             }
         }
         let tq = narrow.then_some(&tq[..]);
-        let (mut emin, emax) = enc.eig_bounds(model, &bx, tq);
+        let (mut emin, mut emax) = enc.eig_bounds(model, &bx, tq);
         if let Some(f) = floor {
             emin = emin.max(f);
+        }
+        if let Some(c) = ceiling {
+            emax = emax.min(c);
         }
         let mut influence = vec![0.0; n];
         for e in 0..n * n {
@@ -896,6 +951,7 @@ pub fn inertia_bounds<const N: usize>(
         converged,
         dims,
         floor,
+        ceiling,
     })
 }
 
@@ -1331,29 +1387,30 @@ mod tests {
         }
     }
 
-    /// The smallest eigenvalue of the engine's `M` at `q`.
-    fn lambda_min_at(m: &Model, d: &mut Data, q: &[f64]) -> f64 {
+    /// The smallest and largest eigenvalues of the engine's `M` at `q`.
+    fn spectrum_at(m: &Model, d: &mut Data, q: &[f64]) -> (f64, f64) {
         let n = m.nv();
         let mx = crba(m, d, q).unwrap().to_vec();
-        DMatrix::from_row_slice(n, n, &mx)
-            .symmetric_eigenvalues()
-            .min()
+        let e = DMatrix::from_row_slice(n, n, &mx).symmetric_eigenvalues();
+        (e.min(), e.max())
     }
 
     #[test]
-    fn rotational_floor_is_below_every_sampled_lambda_min() {
-        // Reference values of the bundled arms (their sampled minima: 0.01583, 0.004414, 0.004414).
-        for (name, floor_ref) in [
-            ("ur5", 1.8616e-3),
-            ("panda", 5.2504e-4),
-            ("dual_panda", 5.2504e-4),
+    fn floor_and_ceiling_bracket_every_sampled_spectrum() {
+        // Reference values of the bundled arms (their sampled extremes: 0.01583 and 4.73, 0.004414 and 4.53).
+        for (name, floor_ref, ceiling_ref) in [
+            ("ur5", 1.8616e-3, 12.0115),
+            ("panda", 5.2504e-4, 13.3632),
+            ("dual_panda", 5.2504e-4, 13.3632),
         ] {
             const REF_TOL: f64 = 1e-4;
             let m = model(name);
             let floor = lambda_min_floor(&m).unwrap();
+            let ceiling = lambda_max_ceiling(&m).unwrap();
             assert!(
-                (floor / floor_ref - 1.0).abs() < REF_TOL,
-                "{name}: floor {floor}, expected {floor_ref}"
+                (floor / floor_ref - 1.0).abs() < REF_TOL
+                    && (ceiling / ceiling_ref - 1.0).abs() < REF_TOL,
+                "{name}: floor {floor}, ceiling {ceiling}, expected {floor_ref}, {ceiling_ref}"
             );
             let mut d = Data::new(&m);
             let mut rng = armctl_dynamics::sampling::SplitMix64::new(31);
@@ -1361,13 +1418,27 @@ mod tests {
                 let q: Vec<f64> = (0..m.nv())
                     .map(|_| rng.symmetric(std::f64::consts::PI))
                     .collect();
-                let lm = lambda_min_at(&m, &mut d, &q);
+                let (lo, hi) = spectrum_at(&m, &mut d, &q);
                 assert!(
-                    floor <= lm,
-                    "{name}: floor {floor} above lambda_min {lm} at {q:?}"
+                    floor <= lo && hi <= ceiling,
+                    "{name}: spectrum [{lo}, {hi}] outside [{floor}, {ceiling}] at {q:?}"
                 );
             }
         }
+    }
+
+    /// On a planar chain stretched out straight every centre of mass's speed bound is met with equality: the ceiling
+    /// is `lambda_max(M(0))`, the largest over all `q` (the thesis arm: 1.2207).
+    #[test]
+    fn ceiling_is_exact_on_a_straight_planar_chain() {
+        const EXACT_TOL: f64 = 1e-10;
+        let m = model("planar2");
+        let ceiling = lambda_max_ceiling(&m).unwrap();
+        let (_, hi) = spectrum_at(&m, &mut Data::new(&m), &[0.0, 0.0]);
+        assert!(
+            ceiling >= hi && ceiling <= hi * (1.0 + EXACT_TOL),
+            "ceiling {ceiling}, lambda_max(M(0)) {hi}"
+        );
     }
 
     /// Bodies without mass whose rotational inertias are isotropic, on parallel axes: `M` is exactly the
@@ -1398,7 +1469,7 @@ mod tests {
         let floor = lambda_min_floor(&m).unwrap();
         let mut d = Data::new(&m);
         for q in [[0.0; 4], [0.3, -1.0, 2.0, 0.5]] {
-            let lm = lambda_min_at(&m, &mut d, &q);
+            let lm = spectrum_at(&m, &mut d, &q).0;
             assert!(
                 floor <= lm && floor >= lm * (1.0 - EXACT_TOL),
                 "floor {floor}, lambda_min {lm}"
@@ -1407,9 +1478,9 @@ mod tests {
     }
 
     /// A mimic joint's body turns at its multiplier times its coordinate's rate: the floor of the bodies holds for
-    /// the coordinates.
+    /// the coordinates, and the ceiling with the multipliers' magnitudes.
     #[test]
-    fn rotational_floor_holds_with_mimic_joints() {
+    fn floor_and_ceiling_hold_with_mimic_joints() {
         let link = |name: &str, m: f64, i: [f64; 3]| {
             format!(
                 "<link name=\"{name}\"><inertial><origin xyz=\"0.1 0.02 0\"/><mass value=\"{m}\"/><inertia \
@@ -1443,6 +1514,7 @@ mod tests {
         let m = urdf::parse(&xml, armctl_dynamics::GRAVITY_Z_UP).unwrap();
         assert!(m.has_mimic() && m.nv() == 2);
         let floor = lambda_min_floor(&m).unwrap();
+        let ceiling = lambda_max_ceiling(&m).unwrap();
         let mut d = Data::new(&m);
         let mut rng = armctl_dynamics::sampling::SplitMix64::new(37);
         let mut seen = f64::INFINITY;
@@ -1450,11 +1522,15 @@ mod tests {
             let q: Vec<f64> = (0..2)
                 .map(|_| rng.symmetric(std::f64::consts::PI))
                 .collect();
-            let lm = lambda_min_at(&m, &mut d, &q);
+            let (lm, hi) = spectrum_at(&m, &mut d, &q);
             seen = seen.min(lm);
             assert!(
                 floor > 0.0 && floor <= lm,
                 "floor {floor} above lambda_min {lm} at {q:?}"
+            );
+            assert!(
+                hi <= ceiling,
+                "ceiling {ceiling} below lambda_max {hi} at {q:?}"
             );
         }
         // Reference values (the floor is loose here: these bodies' translational energy dominates).
@@ -1469,6 +1545,7 @@ mod tests {
     fn rotational_floor_needs_revolute_joints_with_rotational_inertia() {
         // The Panda's fingers are prismatic.
         assert_eq!(lambda_min_floor(&model("panda_fingers")), None);
+        assert_eq!(lambda_max_ceiling(&model("panda_fingers")), None);
         let point_masses = "<robot name=\"p\"><link name=\"base\"/><link name=\"a\"><inertial><mass value=\"1\"/>\
             <inertia ixx=\"0\" iyy=\"0\" izz=\"0\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\
             <joint name=\"j\" type=\"revolute\"><parent link=\"base\"/><child link=\"a\"/><origin xyz=\"0 0 0\"/>\

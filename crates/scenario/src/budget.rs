@@ -53,7 +53,14 @@ impl Budget {
         limit: f64,
     ) -> Result<(), ScenarioError> {
         let max = limit * self.scale;
-        if count.is_nan() || count > max {
+        if count.is_nan() {
+            // A NaN (or an infinite value times zero) in the key's value: no count to speak of.
+            return Err(invalid(
+                key,
+                format!("must be a finite number: it gives no count of {what} (NaN)"),
+            ));
+        }
+        if count > max {
             return Err(invalid(
                 key,
                 format!(
@@ -63,5 +70,32 @@ impl Budget {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_over_the_budget_or_nan_name_the_key() {
+        let b = Budget::new(1.0).unwrap();
+        assert!(b.check("k", "turns", TURNS, TURNS).is_ok());
+        let over = b.check("reference.frequency_hz", "turns", 2.0 * TURNS, TURNS);
+        let msg = over.unwrap_err().to_string();
+        assert!(
+            msg.contains("reference.frequency_hz") && msg.contains("over the budget"),
+            "{msg}"
+        );
+        let nan = b.check("reference.frequency_hz", "turns", f64::NAN, TURNS);
+        let msg = nan.unwrap_err().to_string();
+        assert!(
+            msg.contains("reference.frequency_hz") && msg.contains("must be a finite number"),
+            "{msg}"
+        );
+        assert!(Budget::new(10.0)
+            .unwrap()
+            .check("k", "turns", 2.0 * TURNS, TURNS)
+            .is_ok());
     }
 }
