@@ -196,10 +196,15 @@ pub fn lambda_max_ceiling(model: &Model) -> Option<f64> {
             }
         }
     }
-    let grow = 1.0 + 1e-12;
-    let rows = b.row_iter().map(|r| r.sum()).fold(0.0f64, f64::max);
-    let top = rows.min(eig_range(&b).1) * grow;
+    let top = nonnegative_lambda_max(&b) * (1.0 + 1e-12);
     top.is_finite().then_some(top)
+}
+
+/// An upper bound of `lambda_max` of a symmetric matrix with non-negative entries: the smaller of its largest row
+/// sum and the floating-point eigenvalue moved up by [`EIG_MARGIN`] (the caller covers the rounding of `b`).
+fn nonnegative_lambda_max(b: &DMatrix<f64>) -> f64 {
+    let rows = b.row_iter().map(|r| r.sum()).fold(0.0f64, f64::max);
+    rows.min(eig_range(b).1)
 }
 
 /// A lower bound of `lambda_min(M(q))` over every configuration, from the rotational inertias alone
@@ -238,10 +243,7 @@ pub fn lambda_min_floor(model: &Model) -> Option<f64> {
     });
     let b = &t * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(inv_mu)) * t.transpose();
     // Sums of at most 2 + children non-negative products: a relative n eps covers their rounding.
-    let grow = 1.0 + 4.0 * n as f64 * f64::EPSILON;
-    let rows = b.row_iter().map(|r| r.sum()).fold(0.0f64, f64::max) * grow;
-    let eig = eig_range(&b).1 * grow;
-    let top = rows.min(eig);
+    let top = nonnegative_lambda_max(&b) * (1.0 + 4.0 * n as f64 * f64::EPSILON);
     (top.is_finite() && top > 0.0).then(|| (1.0 / top).next_down())
 }
 
