@@ -154,12 +154,12 @@ pub fn apply(sc: &mut Scenario, o: &Overrides) -> Result<()> {
     }
     // A flag for the other integrator would do nothing: refuse it.
     match s.integrator.as_str() {
-        name @ ("auto" | "dopri5" | "bdf") if dt.is_some() => bail!(
+        name @ ("auto" | "dopri5" | "bdf" | "radau") if dt.is_some() => bail!(
             "`--dt` sets the step of `--integrator rk4`; this run uses {name} (adaptive: set --rtol/--atol, or pass \
              --integrator rk4)"
         ),
         "rk4" if rtol.is_some() || atol.is_some() => bail!(
-            "`--{}` sets the tolerance of `--integrator auto`, `dopri5` or `bdf`; this run uses rk4 (fixed step: set --dt, or pass \
+            "`--{}` sets the tolerance of `--integrator auto`, `dopri5`, `bdf` or `radau`; this run uses rk4 (fixed step: set --dt, or pass \
              --integrator dopri5)",
             if rtol.is_some() { "rtol" } else { "atol" }
         ),

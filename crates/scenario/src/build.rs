@@ -441,6 +441,11 @@ impl Scenario {
                 atol: s.atol,
                 h_max: s.h_max.unwrap_or(f64::INFINITY),
             },
+            "radau" => Integrator::Radau {
+                rtol: s.rtol,
+                atol: s.atol,
+                h_max: s.h_max.unwrap_or(f64::INFINITY),
+            },
             "auto" => Integrator::Auto {
                 rtol: s.rtol,
                 atol: s.atol,
@@ -451,7 +456,7 @@ impl Scenario {
                 return Err(invalid(
                     "simulation.integrator",
                     format!(
-                        "unknown integrator `{other}`; expected `auto`, `dopri5`, `bdf` or `rk4`"
+                        "unknown integrator `{other}`; expected `auto`, `dopri5`, `bdf`, `radau` or `rk4`"
                     ),
                 ))
             }

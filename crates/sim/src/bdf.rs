@@ -20,6 +20,7 @@
 //! peaks and the saturation timer treat both integrators alike). Nothing allocates after the first call: the
 //! Jacobian and its factorisation live in buffers kept between calls.
 
+use crate::implicit::{Jacobian, RealLu};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
 /// The highest order used (degree of the interpolant; at most 4 so that it is exact in the dense-output basis).
@@ -88,11 +89,10 @@ impl Default for BdfOptions {
 #[derive(Debug, Clone)]
 pub struct Bdf {
     pub(crate) opts: BdfOptions,
-    /// The Jacobian `J` (row-major, `n x n`).
-    jac: Vec<f64>,
-    /// The LU factors of `I - c J` (row-major) and the row permutation.
-    lu: Vec<f64>,
-    perm: Vec<usize>,
+    /// The Jacobian `J`.
+    jac: Jacobian,
+    /// The LU factors of `I - c J`.
+    lu: RealLu,
     /// Counters since creation.
     pub stats: OdeStats,
     budget: crate::ode::StepBudget,
@@ -177,9 +177,8 @@ impl Bdf {
     pub fn new(opts: BdfOptions) -> Self {
         Self {
             opts,
-            jac: Vec::new(),
-            lu: Vec::new(),
-            perm: Vec::new(),
+            jac: Jacobian::default(),
+            lu: RealLu::default(),
             stats: OdeStats::default(),
             budget: crate::ode::StepBudget::default(),
             jacobians: 0,
@@ -195,78 +194,8 @@ impl Bdf {
 
     /// `J = df/dy` at `(t, y)` by forward differences (`f0 = f(t, y)`), `n` evaluations.
     fn jacobian<S: OdeState, F: OdeSystem<S>>(&mut self, sys: &mut F, t: f64, y: &S, f0: &S) {
-        let n = y.dim();
-        for j in 0..n {
-            let yj = y.get(j);
-            let delta = f64::EPSILON.sqrt() * yj.abs().max(1.0);
-            let mut yp = *y;
-            yp.set(j, yj + delta);
-            let delta = yp.get(j) - yj;
-            let fp = sys.derivative(t, &yp);
-            for i in 0..n {
-                self.jac[i * n + j] = (fp.get(i) - f0.get(i)) / delta;
-            }
-        }
-        self.stats.rhs_evals += n;
+        self.stats.rhs_evals += self.jac.fill(sys, t, y, f0);
         self.jacobians += 1;
-    }
-
-    /// Factors `I - c J` with partial pivoting; `false` when it is singular.
-    fn factor(&mut self, n: usize, c: f64) -> bool {
-        self.factorisations += 1;
-        let a = &mut self.lu;
-        for i in 0..n {
-            for j in 0..n {
-                a[i * n + j] = if i == j { 1.0 } else { 0.0 } - c * self.jac[i * n + j];
-            }
-            self.perm[i] = i;
-        }
-        for col in 0..n {
-            let p = (col..n)
-                .max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs()))
-                .unwrap_or(col);
-            if !(a[p * n + col].abs() > 0.0) || !a[p * n + col].is_finite() {
-                return false;
-            }
-            if p != col {
-                for j in 0..n {
-                    a.swap(p * n + j, col * n + j);
-                }
-                self.perm.swap(p, col);
-            }
-            let pivot = a[col * n + col];
-            for r in col + 1..n {
-                let l = a[r * n + col] / pivot;
-                a[r * n + col] = l;
-                for j in col + 1..n {
-                    a[r * n + j] -= l * a[col * n + j];
-                }
-            }
-        }
-        true
-    }
-
-    /// Solves `(I - c J) x = b` with the factors (forward substitution with the row permutation, then backward),
-    /// in place in the state.
-    fn solve<S: OdeState>(&self, b: &S) -> S {
-        let n = b.dim();
-        let a = &self.lu;
-        let mut x = *b;
-        for i in 0..n {
-            let mut s = b.get(self.perm[i]);
-            for j in 0..i {
-                s -= a[i * n + j] * x.get(j);
-            }
-            x.set(i, s);
-        }
-        for i in (0..n).rev() {
-            let mut s = x.get(i);
-            for j in i + 1..n {
-                s -= a[i * n + j] * x.get(j);
-            }
-            x.set(i, s / a[i * n + i]);
-        }
-        x
     }
 
     /// The simplified Newton iteration for the correction `d = y - y_pred` at `t_new` with the factored
@@ -292,7 +221,7 @@ impl Bdf {
                 return None;
             }
             let b = fy.scale(c).add_scaled(-1.0, psi).add_scaled(-1.0, &corr);
-            let dy = self.solve(&b);
+            let dy = self.lu.solve(&b);
             let norm = S::error_norm(&dy, y_pred, y_pred, rtol, atol);
             let rate = norm / old_norm;
             if old_norm.is_finite()
@@ -333,11 +262,7 @@ impl Bdf {
     {
         let (rtol, atol) = (self.opts.rtol, self.opts.atol);
         let n = y0.dim();
-        if self.jac.len() != n * n {
-            self.jac = vec![0.0; n * n];
-            self.lu = vec![0.0; n * n];
-            self.perm = vec![0; n];
-        }
+        self.jac.ensure(n);
         let newton_tol = (10.0 * f64::EPSILON / rtol).max(0.03f64.min(rtol.sqrt()));
         let mut t = t0;
         let f0 = sys.derivative(t, &y0);
@@ -385,7 +310,8 @@ impl Bdf {
             let t_new = if last { t1 } else { t + g.h };
             let c = g.h / alpha(g.k);
             if c != lu_for {
-                if !self.factor(n, c) {
+                self.factorisations += 1;
+                if !self.lu.factor(&self.jac, c) {
                     // `I - c J` is singular (`c` meets the inverse of an eigenvalue of J): another step size.
                     self.stats.rejected += 1;
                     g.retry(0.5, self.opts.h_min, t)?;
@@ -506,7 +432,7 @@ fn next_order<S: OdeState>(
 }
 
 /// The step `[t_old, t_new]`'s interpolant `y(s) = D_0 + sum_(j=1..k) D_j prod_(m<j) (s - t_new + m h) / ((m + 1) h)`
-/// (degree `k <= 4`), written exactly in the Dormand-Prince dense-output basis by its values at five points.
+/// (degree `k <= 4`), written exactly in the Dormand-Prince dense-output basis ([`DenseStep::from_polynomial`]).
 fn dense<S: OdeState>(d: &[S; MAX_ORDER + 3], k: usize, t_old: f64, t_new: f64) -> DenseStep<S> {
     let h = t_new - t_old;
     let at = |th: f64| {
@@ -520,21 +446,7 @@ fn dense<S: OdeState>(d: &[S; MAX_ORDER + 3], k: usize, t_old: f64, t_new: f64) 
         }
         y
     };
-    let (p0, p1) = (at(0.0), at(1.0));
-    let r1 = p0;
-    let r2 = p1.add_scaled(-1.0, &p0);
-    // w(th) = (y(th) - r1 - th r2) / (th (1 - th)) = r3 + th r4 + th (1 - th) r5.
-    let w = |th: f64| {
-        at(th)
-            .add_scaled(-1.0, &r1)
-            .add_scaled(-th, &r2)
-            .scale(1.0 / (th * (1.0 - th)))
-    };
-    let (w1, w2, w3) = (w(0.25), w(0.5), w(0.75));
-    let r4 = w3.add_scaled(-1.0, &w1).scale(2.0);
-    let r5 = w2.scale(16.0).add_scaled(-8.0, &w1).add_scaled(-8.0, &w3);
-    let r3 = w2.add_scaled(-0.5, &r4).add_scaled(-0.25, &r5);
-    DenseStep::from_parts(t_old, h, [r1, r2, r3, r4, r5])
+    DenseStep::from_polynomial(t_old, h, at)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 
 use crate::bdf::{Bdf, BdfOptions};
 use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
+use crate::radau::{Radau, RadauOptions};
 use crate::stick::Stick;
 use crate::trajectory::Trajectory;
 use crate::watch::Watch;
@@ -122,6 +123,17 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
+    /// Three-stage Radau IIA of order 5 ([`crate::radau`]), implicit and L-stable, with the collocation
+    /// polynomial as dense output, for stiff closed loops under continuous control (under sampled control every
+    /// sample restarts it).
+    Radau {
+        /// Relative tolerance.
+        rtol: f64,
+        /// Absolute tolerance.
+        atol: f64,
+        /// Largest step (s).
+        h_max: f64,
+    },
     /// Dormand-Prince, switching to the NDF method where the loop's fast mode holds the explicit steps at their
     /// stability limit, not accuracy (Hairer's stiffness test, [`crate::ode::STIFF_STEPS`]); back to Dormand-Prince
     /// for good when the NDF trial steps are not [`AUTO_STEP_GAIN`] times longer. What happened is reported in
@@ -164,6 +176,7 @@ impl Integrator {
             Integrator::Rk4 { dt } => format!("rk4 (dt {dt:e} s)"),
             Integrator::Dopri5 { rtol, atol, h_max } => adaptive("dopri5", rtol, atol, h_max),
             Integrator::Bdf { rtol, atol, h_max } => adaptive("bdf", rtol, atol, h_max),
+            Integrator::Radau { rtol, atol, h_max } => adaptive("radau", rtol, atol, h_max),
             Integrator::Auto { rtol, atol, h_max } => adaptive("auto", rtol, atol, h_max),
         }
     }
@@ -321,6 +334,7 @@ impl SimConfig {
             }
             Integrator::Dopri5 { rtol, atol, h_max }
             | Integrator::Bdf { rtol, atol, h_max }
+            | Integrator::Radau { rtol, atol, h_max }
             | Integrator::Auto { rtol, atol, h_max } => {
                 if !(rtol > 0.0 && rtol < 1.0) {
                     return bad("simulation.rtol", format!("must be in (0, 1), got {rtol}"));
@@ -646,6 +660,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
 enum Adaptive {
     Dopri5(Dopri5),
     Bdf(Bdf),
+    Radau(Radau),
 }
 
 impl Adaptive {
@@ -654,6 +669,7 @@ impl Adaptive {
         match self {
             Adaptive::Dopri5(o) => o.stats,
             Adaptive::Bdf(o) => o.stats,
+            Adaptive::Radau(o) => o.stats,
         }
     }
 }
@@ -918,6 +934,7 @@ fn auto_switch(
             }));
             stiff.t
         }
+        Adaptive::Radau(_) => return None,
         Adaptive::Bdf(o) => {
             let (t, mean) = o.gave_up_at.take()?;
             choice.back = Some((t, mean));
@@ -964,6 +981,15 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
             run_end: Some(cfg.t_end),
             ..BdfOptions::default()
         }))),
+        Integrator::Radau { rtol, atol, h_max } => {
+            Some(Adaptive::Radau(Radau::new(RadauOptions {
+                rtol,
+                atol,
+                h_max,
+                run_end: Some(cfg.t_end),
+                ..RadauOptions::default()
+            })))
+        }
         Integrator::Rk4 { .. } => None,
     }
 }
@@ -1041,9 +1067,11 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         match (&mut adaptive, cfg.integrator) {
             (Some(ode), _) => {
                 let limit = cfg.blowup_limit;
-                // Dormand-Prince's last stage is the step's end point (FSAL), so the right-hand side's last torque is
-                // the end torque; the implicit method's last evaluation is a Newton iterate, not the end point.
-                let fsal = std::cell::Cell::new(matches!(ode, Adaptive::Dopri5(_)));
+                // Dormand-Prince's last stage is the step's end point (FSAL), and Radau evaluates the end point before
+                // it reports the step, so the right-hand side's last torque is the end torque; the NDF method's last
+                // evaluation is a Newton iterate, not the end point.
+                let fsal =
+                    std::cell::Cell::new(matches!(ode, Adaptive::Dopri5(_) | Adaptive::Radau(_)));
                 let mut step_start = (
                     t0,
                     held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
@@ -1073,6 +1101,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                             o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?
                         }
                         Adaptive::Bdf(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
+                        Adaptive::Radau(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
                     };
                     match auto_switch(
                         &mut *ode,
@@ -1084,7 +1113,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                         Some(t) => t_from = t,
                         None => break,
                     }
-                    fsal.set(matches!(ode, Adaptive::Dopri5(_)));
+                    fsal.set(matches!(ode, Adaptive::Dopri5(_) | Adaptive::Radau(_)));
                 }
             }
             (None, Integrator::Rk4 { dt }) => {
@@ -1126,7 +1155,10 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
             }
             (
                 None,
-                Integrator::Dopri5 { .. } | Integrator::Bdf { .. } | Integrator::Auto { .. },
+                Integrator::Dopri5 { .. }
+                | Integrator::Bdf { .. }
+                | Integrator::Radau { .. }
+                | Integrator::Auto { .. },
             ) => {
                 unreachable!("an adaptive run always has its integrator")
             }

@@ -261,6 +261,26 @@ impl<S: OdeState> DenseStep<S> {
         Self { t, h, rcont }
     }
 
+    /// The step `[t, t + h]` whose interpolant is the polynomial `p(th)` (`th = (s - t) / h`) of degree at most 4,
+    /// written exactly in the basis of [`Self::eval`] from its values at `th = 0, 1/4, 1/2, 3/4, 1`.
+    pub(crate) fn from_polynomial(t: f64, h: f64, p: impl Fn(f64) -> S) -> Self {
+        let (p0, p1) = (p(0.0), p(1.0));
+        let r1 = p0;
+        let r2 = p1.add_scaled(-1.0, &p0);
+        // w(th) = (p(th) - r1 - th r2) / (th (1 - th)) = r3 + th r4 + th (1 - th) r5.
+        let w = |th: f64| {
+            p(th)
+                .add_scaled(-1.0, &r1)
+                .add_scaled(-th, &r2)
+                .scale(1.0 / (th * (1.0 - th)))
+        };
+        let (w1, w2, w3) = (w(0.25), w(0.5), w(0.75));
+        let r4 = w3.add_scaled(-1.0, &w1).scale(2.0);
+        let r5 = w2.scale(16.0).add_scaled(-8.0, &w1).add_scaled(-8.0, &w3);
+        let r3 = w2.add_scaled(-0.5, &r4).add_scaled(-0.25, &r5);
+        Self::from_parts(t, h, [r1, r2, r3, r4, r5])
+    }
+
     /// End of the step.
     pub fn t_end(&self) -> f64 {
         self.t + self.h
