@@ -37,20 +37,20 @@ pub struct SolverInfo {
 /// What `integrator = "auto"` did, as written to `metrics.json` (`armctl_sim::closed_loop::AutoChoice`).
 #[derive(Debug, Serialize)]
 pub struct AutoInfo {
-    /// The method that integrated the end of the run: `dopri5` or `bdf`.
+    /// The method that integrated the end of the run: `dopri5` or `radau`.
     pub final_method: &'static str,
-    /// When Dormand-Prince's stiffness test fired and the NDF method took over (s).
-    pub bdf_from_s: Option<f64>,
+    /// When Dormand-Prince's stiffness test fired and Radau took over (s).
+    pub radau_from_s: Option<f64>,
     /// The fast mode estimated there (1/s).
     pub fast_mode_per_s: Option<f64>,
-    /// Dormand-Prince's step there, at its stability limit (s).
+    /// Dormand-Prince's step there, near its stability limit (s).
     pub explicit_step_s: Option<f64>,
-    /// When the NDF method's trial steps were too short and Dormand-Prince took over again (s).
+    /// When Radau's trial steps were too short and Dormand-Prince took over again (s).
     pub dopri5_again_from_s: Option<f64>,
-    /// The NDF method's mean trial step (s).
-    pub bdf_trial_step_s: Option<f64>,
-    /// The NDF method's tolerances as a multiple of the given ones.
-    pub bdf_tolerance_factor: f64,
+    /// Radau's mean trial step (s).
+    pub radau_trial_step_s: Option<f64>,
+    /// Radau's tolerances as a multiple of the given ones.
+    pub radau_tolerance_factor: f64,
     /// What happened, in one sentence.
     pub reason: String,
 }
@@ -68,12 +68,12 @@ impl SolverInfo {
             integrator: configured.to_string(),
             auto: s.auto.map(|a| AutoInfo {
                 final_method: a.final_method(),
-                bdf_from_s: a.to_bdf.map(|x| x.t),
-                fast_mode_per_s: a.to_bdf.map(|x| x.rho),
-                explicit_step_s: a.to_bdf.map(|x| x.h),
+                radau_from_s: a.to_radau.map(|x| x.t),
+                fast_mode_per_s: a.to_radau.map(|x| x.rho),
+                explicit_step_s: a.to_radau.map(|x| x.h),
                 dopri5_again_from_s: a.back.map(|b| b.0),
-                bdf_trial_step_s: a.back.map(|b| b.1),
-                bdf_tolerance_factor: armctl_sim::closed_loop::AUTO_BDF_TOLERANCE,
+                radau_trial_step_s: a.back.map(|b| b.1),
+                radau_tolerance_factor: armctl_sim::closed_loop::AUTO_RADAU_TOLERANCE,
                 reason: a.describe(),
             }),
         }

@@ -86,46 +86,82 @@ fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains
     }
 }
 
-/// `integrator = "auto"` (the default): on the thesis gains Dormand-Prince's steps are not held at the stability
-/// limit, so the run is Dormand-Prince's to the last bit; at 4x the gains its stiffness test fires early and the NDF
-/// method finishes the run within 1e-6 rad of the tight solution on fewer than half the evaluations.
+/// `integrator = "auto"` (the default): on the thesis gains and at 4x them Dormand-Prince's steps sit near the
+/// stability limit, its stiffness test fires early and Radau finishes the run within 1e-6 rad of the tight solution
+/// on fewer than half the evaluations (a third at 1x); on a tenth of the gains accuracy sets the explicit steps and
+/// the run is Dormand-Prince's to the last bit.
 #[test]
-fn auto_keeps_dormand_prince_unless_the_loop_is_stiff() {
-    use armctl_scenario::ReferenceSection;
+fn auto_leaves_dormand_prince_where_the_loop_is_stiff() {
     let run = |sc: &Scenario, integrator: &str| {
         let mut sc = sc.clone();
         sc.simulation.integrator = integrator.into();
         sc.build().unwrap().run().unwrap()
     };
-    let sc = Scenario::thesis();
-    let (auto, dopri) = (run(&sc, "auto"), run(&sc, "dopri5"));
-    let choice = auto.stats.auto.expect("auto reports its choice");
-    assert_eq!((choice.to_bdf, choice.final_method()), (None, "dopri5"));
+    for (scale, fewer) in [(1.0, 3), (4.0, 2)] {
+        let mut stiff = Scenario::thesis();
+        stiff.controller.scale_gains(scale);
+        let (auto, dopri) = (run(&stiff, "auto"), run(&stiff, "dopri5"));
+        let choice = auto.stats.auto.expect("auto reports its choice");
+        let switch = choice.to_radau.expect("the loop is stiff");
+        assert!(
+            switch.t < 0.1 && choice.back.is_none(),
+            "x{scale}: {choice:?}"
+        );
+        assert_eq!(choice.final_method(), "radau");
+        // Near the stability limit: h rho between AUTO_H_RHO and about Dormand-Prince's 3.3.
+        assert!(
+            (1.5..4.0).contains(&(switch.h * switch.rho)),
+            "x{scale}: {switch:?}"
+        );
+        let dev = max_dev(&auto.trajectory, &tight_run(&stiff).trajectory);
+        assert!(dev < DEFAULT_ACCURACY, "auto at x{scale}: {dev:e} rad");
+        let (na, nd) = (auto.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
+        assert!(
+            fewer * na < nd,
+            "x{scale}: auto {na} evaluations, Dormand-Prince {nd}"
+        );
+    }
+
+    let mut mild = Scenario::thesis();
+    mild.controller.scale_gains(0.1);
+    let (auto, dopri) = (run(&mild, "auto"), run(&mild, "dopri5"));
+    let choice = auto.stats.auto.unwrap();
+    assert_eq!((choice.to_radau, choice.final_method()), (None, "dopri5"));
     assert_eq!(auto.trajectory.q, dopri.trajectory.q);
     assert_eq!(auto.stats.ode, dopri.stats.ode);
+}
 
-    let mut stiff = Scenario::thesis();
-    stiff.controller.scale_gains(4.0);
-    let (auto, dopri) = (run(&stiff, "auto"), run(&stiff, "dopri5"));
-    let choice = auto.stats.auto.unwrap();
-    let switch = choice.to_bdf.expect("the 4x loop is stiff");
-    assert!(switch.t < 0.2 && choice.back.is_none(), "{choice:?}");
-    // Held at the stability limit: h rho near Dormand-Prince's 3.3.
-    assert!((3.0..4.0).contains(&(switch.h * switch.rho)), "{switch:?}");
-    let dev = max_dev(&auto.trajectory, &tight_run(&stiff).trajectory);
-    assert!(dev < DEFAULT_ACCURACY, "auto at 4x: {dev:e} rad");
-    let (na, nd) = (auto.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
-    assert!(2 * na < nd, "auto {na} evaluations, Dormand-Prince {nd}");
-
-    // A faster circle at 1.5x the gains: accuracy sets the explicit steps, and auto never leaves Dormand-Prince.
-    let mut fast = Scenario::thesis();
-    fast.controller.scale_gains(1.5);
-    if let ReferenceSection::Circle { frequency_hz, .. } = &mut fast.reference {
-        *frequency_hz = 4.0;
+/// The Radau IIA integrator (`integrator = "radau"`) at the given tolerances on the thesis circle at 1x and 4x the
+/// thesis gains: within 1e-6 rad of the tight solution at every recorded sample (its dense output included), the
+/// torque peaks found on its interpolant, and at 4x on a tenth of Dormand-Prince's evaluations or fewer.
+#[test]
+fn radau_matches_the_tight_solution_with_long_steps_on_stiff_gains() {
+    for scale in [1.0, 4.0] {
+        let mut sc = Scenario::thesis();
+        sc.controller.scale_gains(scale);
+        sc.simulation.integrator = "dopri5".into();
+        let dopri = sc.build().unwrap().run().unwrap();
+        let reference = tight_run(&sc);
+        sc.simulation.integrator = "radau".into();
+        let radau = sc.build().unwrap().run().unwrap();
+        let dev = max_dev(&radau.trajectory, &reference.trajectory);
+        assert!(dev < DEFAULT_ACCURACY, "gains x{scale}: {dev:e} rad");
+        for (a, b) in radau
+            .trajectory
+            .tau_peak
+            .iter()
+            .zip(&reference.trajectory.tau_peak)
+        {
+            assert!((a - b).abs() < 1e-3 * b.abs().max(1.0), "peak {a} vs {b}");
+        }
+        let (nr, nd) = (radau.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
+        if scale == 4.0 {
+            assert!(
+                9 * nr < nd,
+                "gains x4: {nr} evaluations against Dormand-Prince's {nd}"
+            );
+        }
     }
-    let (auto, dopri) = (run(&fast, "auto"), run(&fast, "dopri5"));
-    assert_eq!(auto.stats.auto.unwrap().to_bdf, None);
-    assert_eq!(auto.trajectory.q, dopri.trajectory.q);
 }
 
 #[test]
@@ -415,11 +451,11 @@ fn every_joint_count_up_to_max_joints_simulates_and_one_more_is_refused() {
         let setup = sc.build().unwrap();
         assert_eq!(setup.dof(), n);
         let out = setup.run().unwrap();
-        // Every chain is stiff (its tip link is light against the gains): `auto` must keep the NDF method. Handed
-        // back to Dormand-Prince once by a trial judged on its order-1 start, 13 joints took 676,440 steps.
+        // Every chain is stiff (its tip link is light against the gains): `auto` must keep Radau. (Handed back to
+        // Dormand-Prince by a trial judged on an implicit method's start, 13 joints once took 676,440 steps.)
         let auto = out.stats.auto.expect("auto is the default");
         assert!(
-            auto.to_bdf.is_some()
+            auto.to_radau.is_some()
                 && auto.back.is_none()
                 && out.stats.ode.accepted < MAX_STIFF_CHAIN_STEPS,
             "{n} joints: {auto:?}, {} steps",
@@ -653,10 +689,14 @@ fn exact_sign_coulomb_friction_sticks_in_the_band_and_fails_without_it() {
             && e.contains("simulation.stick_velocity"),
         "{e}"
     );
-    // Stopped by the integrator's pace check (here late in the budget: the chatter's steps are about 3e-8 s); also
-    // when the control is sampled, where the integrator is called once per sample: its budget and pace are the
-    // run's (a budget per call would allow 10 million steps in every sample).
-    assert!(e.contains("more than ten times the"), "{e}");
+    // Stopped at once: under `auto` the chatter makes Dormand-Prince's steps look stiff, and Radau's Newton
+    // iteration fails on the flipping sign until its step underflows. Under sampled control (Dormand-Prince
+    // throughout, called once per sample) by the pace check (the chatter's steps are about 3e-8 s): its budget and
+    // pace are the run's (a budget per call would allow 10 million steps in every sample).
+    assert!(
+        e.contains("more than ten times the") || e.contains("fell below the minimum"),
+        "{e}"
+    );
     let e = run(&(no_band(text("", 0.302, 0.5)) + "control_rate_hz = 1000.0\n"))
         .unwrap_err()
         .to_string();

@@ -20,7 +20,7 @@
 //! peaks and the saturation timer treat both integrators alike). Nothing allocates after the first call: the
 //! Jacobian and its factorisation live in buffers kept between calls.
 
-use crate::implicit::{Jacobian, RealLu};
+use crate::implicit::{Jacobian, RealLu, Trial};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
 /// The highest order used (degree of the interpolant; at most 4 so that it is exact in the dense-output basis).
@@ -290,8 +290,7 @@ impl Bdf {
         g.d[1] = f0.scale(h);
         let mut lu_for = f64::NAN;
         let accepted_before = self.stats.accepted;
-        // Start of the second half of the give-up trial: its steps are judged, not the first order-1 ones.
-        let mut t_half = t0;
+        let mut trial = Trial::new(self.opts.give_up, t0);
         let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
         while t < t1 {
             self.budget.attempt(t, end, self.opts.max_steps)?;
@@ -356,16 +355,10 @@ impl Bdf {
             jac_current = false;
             on_step(&dense(&g.d, k, t, t_new))?;
             t = t_new;
-            if let Some((n, h_least)) = self.opts.give_up {
-                let done = self.stats.accepted - accepted_before;
-                if done == n / 2 {
-                    t_half = t;
-                }
-                let mean = (t - t_half) / (n - n / 2) as f64;
-                if done == n && mean < h_least && t < t1 {
-                    self.gave_up_at = Some((t, mean));
-                    return Ok(g.d[0]);
-                }
+            let done = self.stats.accepted - accepted_before;
+            if let Some(mean) = trial.as_mut().and_then(|tr| tr.judge(done, t, t1)) {
+                self.gave_up_at = Some((t, mean));
+                return Ok(g.d[0]);
             }
             if g.n_equal < k + 1 {
                 continue;
@@ -543,7 +536,7 @@ mod tests {
         const RHO_TOL: f64 = 0.1;
         const TOL: f64 = 1e-4;
         let opts = Dopri5Options {
-            stiffness_exit: true,
+            stiffness_exit: Some(STIFF_H_RHO),
             ..Default::default()
         };
         let mut dp = Dopri5::new(opts);

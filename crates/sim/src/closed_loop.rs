@@ -134,12 +134,13 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
-    /// Dormand-Prince, switching to the NDF method where the loop's fast mode holds the explicit steps at their
-    /// stability limit, not accuracy (Hairer's stiffness test, [`crate::ode::STIFF_STEPS`]); back to Dormand-Prince
-    /// for good when the NDF trial steps are not [`AUTO_STEP_GAIN`] times longer. What happened is reported in
-    /// [`SimStats::auto`] ([`AutoChoice`]). Under sampled control: Dormand-Prince throughout.
+    /// Dormand-Prince, switching to Radau IIA where the loop's fast mode holds the explicit steps near their
+    /// stability limit rather than accuracy (Hairer's stiffness test, [`crate::ode::STIFF_STEPS`] steps with
+    /// `h rho >` [`AUTO_H_RHO`]); back to Dormand-Prince for good when Radau's trial steps are not
+    /// [`AUTO_STEP_GAIN`] times longer. What happened is reported in [`SimStats::auto`] ([`AutoChoice`]). Under
+    /// sampled control: Dormand-Prince throughout.
     Auto {
-        /// Relative tolerance (Dormand-Prince's; the NDF method runs at [`AUTO_BDF_TOLERANCE`] times it).
+        /// Relative tolerance (Dormand-Prince's; Radau runs at [`AUTO_RADAU_TOLERANCE`] times it).
         rtol: f64,
         /// Absolute tolerance (likewise).
         atol: f64,
@@ -182,16 +183,20 @@ impl Integrator {
     }
 }
 
-/// `auto` runs the NDF method at this many times the given tolerances, so that at the defaults (`1e-5`, `1e-7`)
-/// its error stays well within `1e-6` rad of a tight solution, as Dormand-Prince's does at the given ones (NDF at
-/// `1e-7`/`1e-9`: `2.0e-7` rad on the thesis circle at 4x the thesis gains, `3.4e-7` on `planar2-urdf`; at
-/// `3e-7`/`3e-9` already `9.7e-7` there).
-pub const AUTO_BDF_TOLERANCE: f64 = 0.01;
+/// `auto` runs Radau at this many times the given tolerances, so that at the defaults (`1e-5`, `1e-7`) its error
+/// stays well within `1e-6` rad of a tight solution (at `5e-6`/`5e-8`: `2.0e-7` rad on the thesis circle, `2.7e-7`
+/// at 4x the thesis gains, `2.6e-7` on `planar2-urdf`; at the given tolerances `3.7e-7`, `6.5e-7`, `6.9e-7`).
+pub const AUTO_RADAU_TOLERANCE: f64 = 0.5;
 
-/// `auto` keeps the NDF method only if the second half of its first [`AUTO_TRIAL_STEPS`] steps (the first half ramps
-/// up from order 1 and a short step) averages at least this many times the
-/// explicit step it replaced (an NDF step costs about 1.3 Dormand-Prince steps on the thesis arm; the margin keeps
-/// the more accurate explicit method near the break-even).
+/// `auto` leaves Dormand-Prince when [`crate::ode::STIFF_STEPS`] of its steps have `h rho` above this, about half
+/// of its stability limit on the negative real axis (3.3): steps held that close to the limit are shorter than
+/// accuracy needs (on the thesis gains they average `h rho = 2.1`; on a tenth of the gains, where accuracy sets
+/// them, `0.7`).
+pub const AUTO_H_RHO: f64 = 1.5;
+
+/// `auto` keeps Radau only if the second half of its first [`AUTO_TRIAL_STEPS`] steps (the first half ramps up from
+/// a short step) averages at least this many times the explicit step it replaced (a Radau step costs about 2
+/// Dormand-Prince steps on the thesis arm: 11 evaluations of the right-hand side with its Jacobians, against 6).
 pub const AUTO_STEP_GAIN: f64 = 2.0;
 
 /// See [`AUTO_STEP_GAIN`].
@@ -200,10 +205,10 @@ pub const AUTO_TRIAL_STEPS: usize = 100;
 /// What [`Integrator::Auto`] did in a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct AutoChoice {
-    /// Dormand-Prince's stiffness test fired ([`crate::ode::STIFF_STEPS`] steps at its stability limit) and the run
-    /// went on with the NDF method: where.
-    pub to_bdf: Option<crate::ode::StiffExit>,
-    /// The second half of the NDF method's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`]
+    /// Dormand-Prince's stiffness test fired ([`crate::ode::STIFF_STEPS`] steps near its stability limit,
+    /// [`AUTO_H_RHO`]) and the run went on with Radau: where.
+    pub to_radau: Option<crate::ode::StiffExit>,
+    /// The second half of Radau's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`]
     /// times the explicit
     /// step, and the run went back to Dormand-Prince for good: the time (s) and the NDF mean step (s).
     pub back: Option<(f64, f64)>,
@@ -212,10 +217,10 @@ pub struct AutoChoice {
 }
 
 impl AutoChoice {
-    /// The method that integrated most of the run's end: `"bdf"` or `"dopri5"`.
+    /// The method that integrated most of the run's end: `"radau"` or `"dopri5"`.
     pub fn final_method(&self) -> &'static str {
-        if self.to_bdf.is_some() && self.back.is_none() {
-            "bdf"
+        if self.to_radau.is_some() && self.back.is_none() {
+            "radau"
         } else {
             "dopri5"
         }
@@ -228,20 +233,21 @@ impl AutoChoice {
             return "auto: dopri5 throughout (control is sampled; every sample would restart an implicit method)"
                 .into();
         }
-        let Some(st) = self.to_bdf else {
-            return "auto: dopri5 throughout (its steps never stayed at the stability limit)"
+        let Some(st) = self.to_radau else {
+            return "auto: dopri5 throughout (its steps never stayed near the stability limit)"
                 .into();
         };
         let mut text = format!(
-            "auto: dopri5, then bdf from t = {:.4} s (stiff: fast mode {:.3e} 1/s held the explicit step at its \
-             stability limit, {})",
+            "auto: dopri5, then radau from t = {:.4} s (stiff: fast mode {:.3e} 1/s held the explicit step near its \
+             stability limit, {}, h rho {:.2})",
             st.t,
             st.rho,
-            ms(st.h)
+            ms(st.h),
+            st.h * st.rho
         );
         if let Some((t, mean)) = self.back {
             text.push_str(&format!(
-                ", then dopri5 again from t = {t:.4} s (the bdf trial steps averaged {}, less than {AUTO_STEP_GAIN} x {})",
+                ", then dopri5 again from t = {t:.4} s (the radau trial steps averaged {}, less than {AUTO_STEP_GAIN} x {})",
                 ms(mean),
                 ms(st.h)
             ));
@@ -923,19 +929,19 @@ fn auto_switch(
     let t = match ode {
         Adaptive::Dopri5(o) => {
             let stiff = o.stiff_at.take()?;
-            choice.to_bdf = Some(stiff);
-            *ode = Adaptive::Bdf(Bdf::new(BdfOptions {
-                rtol: rtol * AUTO_BDF_TOLERANCE,
-                atol: atol * AUTO_BDF_TOLERANCE,
+            choice.to_radau = Some(stiff);
+            *ode = Adaptive::Radau(Radau::new(RadauOptions {
+                rtol: rtol * AUTO_RADAU_TOLERANCE,
+                atol: atol * AUTO_RADAU_TOLERANCE,
                 h_max,
                 give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
                 run_end: Some(run_end),
-                ..BdfOptions::default()
+                ..RadauOptions::default()
             }));
             stiff.t
         }
-        Adaptive::Radau(_) => return None,
-        Adaptive::Bdf(o) => {
+        Adaptive::Bdf(_) => return None,
+        Adaptive::Radau(o) => {
             let (t, mean) = o.gave_up_at.take()?;
             choice.back = Some((t, mean));
             *ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options {
@@ -969,7 +975,7 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
                 atol,
                 h_max,
                 // `auto` watches for stiffness under continuous control only.
-                stiffness_exit: is_auto && !sampled,
+                stiffness_exit: (is_auto && !sampled).then_some(AUTO_H_RHO),
                 run_end: Some(cfg.t_end),
                 ..Dopri5Options::default()
             })))
@@ -1201,15 +1207,15 @@ mod tests {
         h_max: 0.1,
     };
 
-    /// `auto`'s two switches: Dormand-Prince that stopped as stiff hands over to the NDF method at tightened
-    /// tolerances with the trial floor from the explicit step; the NDF method that gave up hands back to
-    /// Dormand-Prince for good (no stiffness exit). The counters of each retired integrator are kept.
+    /// `auto`'s two switches: Dormand-Prince that stopped as stiff hands over to Radau at tightened tolerances
+    /// with the trial floor from the explicit step; Radau that gave up hands back to Dormand-Prince for good (no
+    /// stiffness exit). The counters of each retired integrator are kept.
     #[test]
-    fn auto_switches_to_bdf_and_back() {
+    fn auto_switches_to_radau_and_back() {
         let mut choice = AutoChoice::default();
         let mut done = OdeStats::default();
         let mut dp = Dopri5::new(Dopri5Options {
-            stiffness_exit: true,
+            stiffness_exit: Some(AUTO_H_RHO),
             ..Dopri5Options::default()
         });
         dp.stats.accepted = 7;
@@ -1224,19 +1230,22 @@ mod tests {
             auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             Some(0.25)
         );
-        let Adaptive::Bdf(bdf) = &mut ode else {
-            panic!("stiff: the NDF method next");
+        let Adaptive::Radau(radau) = &mut ode else {
+            panic!("stiff: Radau next");
         };
-        assert_eq!(bdf.opts.rtol, 1e-5 * AUTO_BDF_TOLERANCE);
-        assert_eq!(bdf.opts.atol, 1e-7 * AUTO_BDF_TOLERANCE);
+        assert_eq!(radau.opts.rtol, 1e-5 * AUTO_RADAU_TOLERANCE);
+        assert_eq!(radau.opts.atol, 1e-7 * AUTO_RADAU_TOLERANCE);
         assert_eq!(
-            bdf.opts.give_up,
+            radau.opts.give_up,
             Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * 3.3e-4))
         );
-        assert_eq!((choice.to_bdf, choice.final_method()), (Some(stiff), "bdf"));
+        assert_eq!(
+            (choice.to_radau, choice.final_method()),
+            (Some(stiff), "radau")
+        );
         assert_eq!(done.accepted, 7);
-        bdf.stats.accepted = 100;
-        bdf.gave_up_at = Some((0.3, 5e-4));
+        radau.stats.accepted = 100;
+        radau.gave_up_at = Some((0.3, 5e-4));
         assert_eq!(
             auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             Some(0.3)
@@ -1244,7 +1253,7 @@ mod tests {
         let Adaptive::Dopri5(dp) = &ode else {
             panic!("gave up: Dormand-Prince again");
         };
-        assert!(!dp.options().stiffness_exit);
+        assert_eq!(dp.options().stiffness_exit, None);
         assert_eq!(
             (choice.back, choice.final_method()),
             (Some((0.3, 5e-4)), "dopri5")

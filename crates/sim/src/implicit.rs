@@ -1,7 +1,7 @@
 //! The linear algebra of the implicit integrators ([`crate::bdf`], [`crate::radau`]): the Jacobian of the
 //! right-hand side by forward differences, and the LU factors of `I - c J` for a real `c` ([`RealLu`]) or a complex
 //! one ([`ComplexLu`]), with partial pivoting. The buffers are sized on the first call of a run and reused: nothing
-//! allocates afterwards.
+//! allocates afterwards. Also [`Trial`], the test by which `auto` hands a run back to Dormand-Prince.
 
 use crate::ode::{OdeState, OdeSystem};
 
@@ -209,5 +209,37 @@ impl ComplexLu {
             xi.set(i, x.1);
         }
         (xr, xi)
+    }
+}
+
+/// The trial of an implicit method under `auto` (its `give_up` option `(n, h_least)`): the call stops after its
+/// `n`-th accepted step when the last `n - n / 2` of them average less than `h_least` s. The first half is left out:
+/// the method starts from a short step (and the NDF method from order 1) and needs some steps to reach its pace.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Trial {
+    n: usize,
+    h_least: f64,
+    /// The start of the judged half.
+    t_half: f64,
+}
+
+impl Trial {
+    /// The trial of a call starting at `t0`, if the options ask for one.
+    pub(crate) fn new(give_up: Option<(usize, f64)>, t0: f64) -> Option<Self> {
+        give_up.map(|(n, h_least)| Self {
+            n,
+            h_least,
+            t_half: t0,
+        })
+    }
+
+    /// After the call's `done`-th accepted step, ending at `t` (before the call's end `t1`): `Some(mean step)` when
+    /// the method gives up here.
+    pub(crate) fn judge(&mut self, done: usize, t: f64, t1: f64) -> Option<f64> {
+        if done == self.n / 2 {
+            self.t_half = t;
+        }
+        let mean = (t - self.t_half) / (self.n - self.n / 2) as f64;
+        (done == self.n && mean < self.h_least && t < t1).then_some(mean)
     }
 }

@@ -204,8 +204,9 @@ pub struct Dopri5Options {
     /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call
     /// (a loop that calls once per control sample should give its horizon).
     pub run_end: Option<f64>,
-    /// Stop early when the loop is stiff (see [`Dopri5::stiff_at`]).
-    pub stiffness_exit: bool,
+    /// `Some(limit)`: stop early when the loop is stiff (see [`Dopri5::stiff_at`]), a step counting as held at
+    /// the stability limit when `h rho > limit` (Hairer's [`STIFF_H_RHO`], or lower to leave sooner).
+    pub stiffness_exit: Option<f64>,
 }
 
 impl Default for Dopri5Options {
@@ -219,7 +220,7 @@ impl Default for Dopri5Options {
             h_min: 1e-12,
             max_steps: 10_000_000,
             run_end: None,
-            stiffness_exit: false,
+            stiffness_exit: None,
         }
     }
 }
@@ -558,11 +559,10 @@ impl Dopri5 {
                 let step = dense_step((t, t_new, h), (&y, &y_new), [&k1, &k3, &k4, &k5, &k6, &k7]);
                 self.stats.accepted += 1;
                 on_step(&step)?;
-                let stiff = if self.opts.stiffness_exit {
-                    self.stiffness_test(h, (&k6, &k7), (&y6, &y_new))
-                } else {
-                    None
-                };
+                let stiff = self
+                    .opts
+                    .stiffness_exit
+                    .and_then(|limit| self.stiffness_test(limit, h, (&k6, &k7), (&y6, &y_new)));
                 let fac = (fac11 / approx_powf(self.facold, BETA) / SAFE)
                     .clamp(1.0 / FAC_MAX, 1.0 / FAC_MIN);
                 let mut h_new = (h / fac).min(self.opts.h_max);
@@ -603,9 +603,11 @@ impl Dopri5 {
     }
 
     /// Hairer's test on an accepted step of size `h` whose last two stages `k6`, `k7` were evaluated at `y6`,
-    /// `y7`: the fast mode `rho` when this step makes the loop count as stiff ([`STIFF_STEPS`]), else `None`.
+    /// `y7`: the fast mode `rho` when this step makes the loop count as stiff ([`STIFF_STEPS`] steps with
+    /// `h rho > limit`), else `None`.
     fn stiffness_test<S: OdeState>(
         &mut self,
+        limit: f64,
         h: f64,
         (k6, k7): (&S, &S),
         (y6, y7): (&S, &S),
@@ -621,7 +623,7 @@ impl Dopri5 {
         }
         let rho = (norm2(k7, k6) / den).sqrt();
         let (at_limit, calm) = &mut self.stiff_count;
-        if h * rho > STIFF_H_RHO {
+        if h * rho > limit {
             *calm = 0;
             *at_limit += 1;
             if *at_limit >= STIFF_STEPS {

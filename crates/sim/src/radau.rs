@@ -21,7 +21,7 @@
 //! The right-hand side is evaluated at the accepted step's end before the step is reported, so its last
 //! evaluation is the end point's (as Dormand-Prince's is); that value starts the next step.
 
-use crate::implicit::{ComplexLu, Jacobian, RealLu};
+use crate::implicit::{ComplexLu, Jacobian, RealLu, Trial};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
 /// The real eigenvalue of the Radau IIA matrix's inverse `A^-1`: `3 + 3^(2/3) - 3^(1/3)`.
@@ -88,6 +88,10 @@ pub struct RadauOptions {
     pub max_steps: usize,
     /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call.
     pub run_end: Option<f64>,
+    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an
+    /// [`Radau::integrate`] call average less than `h` s (see [`Radau::gave_up_at`]); the caller then has a better
+    /// method for the loop. The first half, which ramps up from a short first step, is left out.
+    pub give_up: Option<(usize, f64)>,
 }
 
 impl Default for RadauOptions {
@@ -100,6 +104,7 @@ impl Default for RadauOptions {
             h_min: 1e-12,
             max_steps: 10_000_000,
             run_end: None,
+            give_up: None,
         }
     }
 }
@@ -121,6 +126,9 @@ pub struct Radau {
     pub jacobians: usize,
     /// Factorisations (a real and a complex one each) since creation.
     pub factorisations: usize,
+    /// Set when an [`Radau::integrate`] call stopped early under [`RadauOptions::give_up`]: the time reached (s)
+    /// and the mean of the judged trial steps (s); the state returned is the one at that time.
+    pub gave_up_at: Option<(f64, f64)>,
 }
 
 /// The weights `L_k(s)` of the stage values `Z_1, Z_2, Z_3` in the collocation polynomial
@@ -221,6 +229,7 @@ impl Radau {
             budget: crate::ode::StepBudget::default(),
             jacobians: 0,
             factorisations: 0,
+            gave_up_at: None,
         }
     }
 
@@ -364,6 +373,8 @@ impl Radau {
         // The start and size of the step before the current one, for the dense output.
         let mut prev: Option<(S, f64)> = None;
         let end = self.opts.run_end.map_or(t1, |e| e.max(t1));
+        let accepted_before = self.stats.accepted;
+        let mut trial = Trial::new(self.opts.give_up, t0);
         while t < t1 {
             self.budget.attempt(t, end, self.opts.max_steps)?;
             // Land exactly on t1 (stretch the last step by up to 1 %).
@@ -486,12 +497,11 @@ impl Radau {
             y = y_new;
             h *= factor;
             self.h_next = Some(h);
-        }
-        if std::env::var_os("RADAU_DBG").is_some() {
-            eprintln!(
-                "DBG {:?} jac {} fac {}",
-                self.stats, self.jacobians, self.factorisations
-            );
+            let done = self.stats.accepted - accepted_before;
+            if let Some(mean) = trial.as_mut().and_then(|tr| tr.judge(done, t, t1)) {
+                self.gave_up_at = Some((t, mean));
+                return Ok(y);
+            }
         }
         Ok(y)
     }

@@ -372,7 +372,7 @@
     var f = fieldset('Simulation');
     if (!S.simulation) S.simulation = {};
     numberField(f, 'horizon (s)', ['simulation', 't_end'], 'simulation.t_end');
-    selectField(f, 'integrator', 'simulation.integrator', [['auto', 'auto (Dormand-Prince, BDF when stiff)'], ['dopri5', 'Dormand-Prince 5(4)'], ['bdf', 'BDF/NDF (implicit, stiff)'], ['rk4', 'RK4 (fixed step)']],
+    selectField(f, 'integrator', 'simulation.integrator', [['auto', 'auto (Dormand-Prince, Radau when stiff)'], ['dopri5', 'Dormand-Prince 5(4)'], ['radau', 'Radau IIA 5 (implicit, stiff)'], ['bdf', 'BDF/NDF (implicit, stiff)'], ['rk4', 'RK4 (fixed step)']],
       S.simulation.integrator || 'auto', function (v) { S.simulation.integrator = v; });
     numberField(f, 'control rate (Hz)', ['simulation', 'control_rate_hz'], 'simulation.control_rate_hz', { optional: true });
     el('div', { 'class': 'hint' }, f, 'control rate empty: continuous control; a rate: zero-order hold');
