@@ -150,8 +150,9 @@ pub struct Overrides {
     /// Horizon (s).
     #[arg(long, allow_hyphen_values = true)]
     pub t_end: Option<f64>,
-    /// Integrator: auto (default: dopri5 or bdf, chosen from the loop's fast mode; the choice is printed), dopri5
-    /// (adaptive), bdf (adaptive implicit, for stiff loops under continuous control) or rk4 (fixed step).
+    /// Integrator: auto (default: dopri5, or radau where the loop's fast mode holds its steps near the stability
+    /// limit; the choice is printed), dopri5 (adaptive), radau or bdf (adaptive implicit, for stiff loops under
+    /// continuous control) or rk4 (fixed step).
     #[arg(long)]
     pub integrator: Option<String>,
     /// Relative tolerance of the adaptive integrators.

@@ -148,7 +148,7 @@ fn bench_sim_json_has_the_documented_keys() {
     assert!(o.status.success(), "{}", stderr(&o));
     let b: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(b["median_s_per_run"].as_f64().unwrap() > 0.0);
-    assert!(b["steps_per_run"].as_u64().unwrap() > 1000);
+    assert!(b["steps_per_run"].as_u64().unwrap() > 100);
     assert!(b["ns_per_step"].as_f64().unwrap() > 0.0);
     assert!(!dir.join("out").exists(), "bench must not write files");
 }

@@ -450,9 +450,10 @@ impl ModelErrorSection {
 pub struct SimulationSection {
     /// Horizon (s).
     pub t_end: f64,
-    /// `"auto"` (default: `dopri5` or `bdf`, chosen per run from the loop's fast mode, see
-    /// `armctl_sim::closed_loop::AUTO_STIFFNESS`), `"dopri5"` (adaptive explicit), `"bdf"` (adaptive implicit NDF
-    /// for stiff loops under continuous control) or `"rk4"` (fixed step).
+    /// `"auto"` (default: `dopri5`, switching to `radau` where the loop's fast mode holds its steps near the
+    /// stability limit, see `armctl_sim::closed_loop::AUTO_H_RHO`), `"dopri5"` (adaptive explicit), `"radau"`
+    /// (adaptive implicit Radau IIA of order 5) or `"bdf"` (adaptive implicit NDF), both for stiff loops under
+    /// continuous control, or `"rk4"` (fixed step).
     pub integrator: String,
     /// Relative tolerance of the adaptive integrators.
     pub rtol: f64,

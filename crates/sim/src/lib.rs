@@ -2,6 +2,7 @@
 //! and sweep files, the configuration layer over it, are `armctl-scenario`.
 //!
 //! * [`ode`]: RK4 and adaptive Dormand-Prince 5(4) with dense output.
+//! * [`radau`], [`bdf`]: the implicit methods for stiff closed loops (Radau IIA of order 5, variable-order NDF).
 //! * [`closed_loop`]: plant + controller + reference, continuous or sampled (zero-order hold) control,
 //!   the recorder, divergence detection.
 //! * [`trajectory`]: the recorded samples (columnar, preallocated).

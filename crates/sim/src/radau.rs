@@ -21,6 +21,9 @@
 //! The right-hand side is evaluated at the accepted step's end before the step is reported, so its last
 //! evaluation is the end point's (as Dormand-Prince's is); that value starts the next step.
 
+// The constants are written to 17 significant digits from a 40-digit computation: the nearest double either way.
+#![allow(clippy::excessive_precision)]
+
 use crate::implicit::{ComplexLu, Jacobian, RealLu, Trial};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
@@ -460,7 +463,7 @@ impl Radau {
             rejected = false;
             let recompute_jac = iters > 2 && rate > 1e-3;
             let mut factor = (safety * predict_factor(h, memory, err_norm)).min(MAX_FACTOR);
-            if !recompute_jac && factor < 1.2 && factor >= 1.0 {
+            if !recompute_jac && (1.0..1.2).contains(&factor) {
                 factor = 1.0;
             }
             let f_start = f0;
