@@ -1,6 +1,9 @@
 //! The linear algebra of the implicit integrators ([`crate::bdf`], [`crate::radau`]): the Jacobian of the
 //! right-hand side by forward differences, and the LU factors of `I - c J` for a real `c` ([`RealLu`]) or a complex
-//! one ([`ComplexLu`]), with partial pivoting. The buffers are sized on the first call of a run and reused: nothing
+//! one ([`ComplexLu`]), with partial pivoting. When the state is `y = (q, v)` with `q' = v` (the first half of the
+//! Jacobian's rows exactly `[0 | 1]`, as for an arm), `J = [[0, 1], [A, B]]` and the system
+//! `(I - c J) (x, y) = (b1, b2)` reduces to half the size: `(1 - c B - c^2 A) y = b2 + c A b1`, `x = b1 + c y`, an
+//! eighth of the factorisation's work. The buffers are sized on the first call of a run and reused: nothing
 //! allocates afterwards. Also [`Trial`], the test by which `auto` hands a run back to Dormand-Prince.
 
 use crate::ode::{OdeState, OdeSystem};
@@ -10,6 +13,8 @@ use crate::ode::{OdeState, OdeSystem};
 pub(crate) struct Jacobian {
     pub(crate) n: usize,
     pub(crate) jac: Vec<f64>,
+    /// `Some(m)` when `n = 2 m` and the first `m` rows are exactly `[0 | 1]` (`y = (q, v)` with `q' = v`).
+    second_order: Option<usize>,
 }
 
 impl Jacobian {
@@ -20,10 +25,12 @@ impl Jacobian {
         }
         self.n = n;
         self.jac = vec![0.0; n * n];
+        self.second_order = None;
         true
     }
 
-    /// `J` at `(t, y)` by forward differences (`f0 = f(t, y)`): `n` evaluations of `sys`, returned.
+    /// `J` at `(t, y)` by forward differences (`f0 = f(t, y)`): `n` evaluations of `sys`, returned. (A component
+    /// copied from the state, as `q' = v`, gives an entry of exactly 1: its difference is the perturbation itself.)
     pub(crate) fn fill<S: OdeState, F: OdeSystem<S>>(
         &mut self,
         sys: &mut F,
@@ -43,83 +50,66 @@ impl Jacobian {
                 self.jac[i * n + j] = (fp.get(i) - f0.get(i)) / delta;
             }
         }
+        self.detect_second_order();
         n
     }
-}
 
-/// The LU factors of `I - c J` for a real `c` (row-major) and the row permutation.
-#[derive(Debug, Clone, Default)]
-pub(crate) struct RealLu {
-    lu: Vec<f64>,
-    perm: Vec<usize>,
-}
-
-impl RealLu {
-    /// Factors `I - c J`; `false` when it is singular or not finite.
-    pub(crate) fn factor(&mut self, jac: &Jacobian, c: f64) -> bool {
-        let n = jac.n;
-        self.lu.resize(n * n, 0.0);
-        self.perm.resize(n, 0);
-        let a = &mut self.lu;
-        for i in 0..n {
-            for j in 0..n {
-                a[i * n + j] = if i == j { 1.0 } else { 0.0 } - c * jac.jac[i * n + j];
-            }
-            self.perm[i] = i;
-        }
-        for col in 0..n {
-            let p = (col..n)
-                .max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs()))
-                .unwrap_or(col);
-            if !(a[p * n + col].abs() > 0.0) || !a[p * n + col].is_finite() {
-                return false;
-            }
-            if p != col {
-                for j in 0..n {
-                    a.swap(p * n + j, col * n + j);
-                }
-                self.perm.swap(p, col);
-            }
-            let pivot = a[col * n + col];
-            for r in col + 1..n {
-                let l = a[r * n + col] / pivot;
-                a[r * n + col] = l;
-                for j in col + 1..n {
-                    a[r * n + j] -= l * a[col * n + j];
-                }
-            }
-        }
-        true
+    /// Sets whether the first half of the rows is exactly `[0 | 1]`.
+    fn detect_second_order(&mut self) {
+        let (n, m) = (self.n, self.n / 2);
+        let kinematic = n % 2 == 0
+            && (0..m)
+                .all(|i| (0..n).all(|j| self.jac[i * n + j] == if j == m + i { 1.0 } else { 0.0 }));
+        self.second_order = kinematic.then_some(m);
     }
+}
 
-    /// Solves `(I - c J) x = b` with the factors (forward substitution with the row permutation, then backward).
-    pub(crate) fn solve<S: OdeState>(&self, b: &S) -> S {
-        let n = b.dim();
-        let a = &self.lu;
-        let mut x = *b;
-        for i in 0..n {
-            let mut s = b.get(self.perm[i]);
-            for j in 0..i {
-                s -= a[i * n + j] * x.get(j);
-            }
-            x.set(i, s);
-        }
-        for i in (0..n).rev() {
-            let mut s = x.get(i);
-            for j in i + 1..n {
-                s -= a[i * n + j] * x.get(j);
-            }
-            x.set(i, s / a[i * n + i]);
-        }
+/// The field of an LU factorisation: `f64` or [`Cx`].
+trait Scalar: Copy + Default {
+    fn of(x: f64) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn div(self, o: Self) -> Self;
+    /// `|x|^2`, for pivoting.
+    fn abs2(self) -> f64;
+}
+
+impl Scalar for f64 {
+    fn of(x: f64) -> Self {
         x
     }
+    fn add(self, o: Self) -> Self {
+        self + o
+    }
+    fn sub(self, o: Self) -> Self {
+        self - o
+    }
+    fn mul(self, o: Self) -> Self {
+        self * o
+    }
+    fn div(self, o: Self) -> Self {
+        self / o
+    }
+    fn abs2(self) -> f64 {
+        self * self
+    }
 }
 
-/// A complex number `(re, im)`, for [`ComplexLu`].
+/// A complex number `(re, im)`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Cx(f64, f64);
 
-impl Cx {
+impl Scalar for Cx {
+    fn of(x: f64) -> Self {
+        Cx(x, 0.0)
+    }
+    fn add(self, o: Cx) -> Cx {
+        Cx(self.0 + o.0, self.1 + o.1)
+    }
+    fn sub(self, o: Cx) -> Cx {
+        Cx(self.0 - o.0, self.1 - o.1)
+    }
     fn mul(self, o: Cx) -> Cx {
         Cx(self.0 * o.0 - self.1 * o.1, self.0 * o.1 + self.1 * o.0)
     }
@@ -130,41 +120,68 @@ impl Cx {
             (self.1 * o.0 - self.0 * o.1) / d,
         )
     }
-    fn sub(self, o: Cx) -> Cx {
-        Cx(self.0 - o.0, self.1 - o.1)
-    }
     fn abs2(self) -> f64 {
         self.0 * self.0 + self.1 * self.1
     }
 }
 
-/// The LU factors of `I - c J` for a complex `c` (row-major) and the row permutation.
+/// The LU factors (row-major, with the row permutation) of `I - c J`, or of `1 - c B - c^2 A` when the Jacobian
+/// is second-order (the module documentation), and the scratch space of a solve.
 #[derive(Debug, Clone, Default)]
-pub(crate) struct ComplexLu {
-    lu: Vec<Cx>,
+struct Lu<T> {
+    /// The size of the factored matrix (`n`, or `m = n / 2` reduced).
+    size: usize,
+    lu: Vec<T>,
     perm: Vec<usize>,
+    /// Reduced: `c` and the block `A` (`m x m`).
+    reduced: Option<T>,
+    a: Vec<T>,
+    work: Vec<T>,
 }
 
-impl ComplexLu {
-    /// Factors `I - c J` with `c = (re, im)`; `false` when it is singular or not finite.
-    pub(crate) fn factor(&mut self, jac: &Jacobian, (cr, ci): (f64, f64)) -> bool {
+impl<T: Scalar> Lu<T> {
+    /// Factors for `c`; `false` when the matrix is singular or not finite.
+    fn factor(&mut self, jac: &Jacobian, c: T) -> bool {
         let n = jac.n;
-        self.lu.resize(n * n, Cx::default());
-        self.perm.resize(n, 0);
-        let a = &mut self.lu;
-        for i in 0..n {
-            for j in 0..n {
-                let x = jac.jac[i * n + j];
-                a[i * n + j] = Cx(if i == j { 1.0 } else { 0.0 } - cr * x, -ci * x);
+        let at = |i: usize, j: usize| T::of(jac.jac[i * n + j]);
+        let one = |i: usize, j: usize| T::of(if i == j { 1.0 } else { 0.0 });
+        let size = jac.second_order.unwrap_or(n);
+        self.size = size;
+        self.lu.resize(size * size, T::default());
+        self.perm.resize(size, 0);
+        self.work.resize(3 * n, T::default());
+        match jac.second_order {
+            Some(m) => {
+                self.a.resize(m * m, T::default());
+                let cc = c.mul(c);
+                for i in 0..m {
+                    for j in 0..m {
+                        let (a, b) = (at(m + i, j), at(m + i, m + j));
+                        self.a[i * m + j] = a;
+                        self.lu[i * m + j] = one(i, j).sub(c.mul(b)).sub(cc.mul(a));
+                    }
+                }
+                self.reduced = Some(c);
             }
-            self.perm[i] = i;
+            None => {
+                for i in 0..n {
+                    for j in 0..n {
+                        self.lu[i * n + j] = one(i, j).sub(c.mul(at(i, j)));
+                    }
+                }
+                self.reduced = None;
+            }
+        }
+        let (a, n) = (&mut self.lu, size);
+        for (i, p) in self.perm.iter_mut().enumerate() {
+            *p = i;
         }
         for col in 0..n {
             let p = (col..n)
                 .max_by(|&x, &y| a[x * n + col].abs2().total_cmp(&a[y * n + col].abs2()))
                 .unwrap_or(col);
-            let m = a[p * n + col].abs2();
-            if !(m > 0.0) || !m.is_finite() {
+            let pivot_size = a[p * n + col].abs2();
+            if !(pivot_size > 0.0) || !pivot_size.is_finite() {
                 return false;
             }
             if p != col {
@@ -185,26 +202,93 @@ impl ComplexLu {
         true
     }
 
-    /// Solves `(I - c J) (x_re + i x_im) = b_re + i b_im` with the factors: `(x_re, x_im)`.
-    pub(crate) fn solve<S: OdeState>(&self, b_re: &S, b_im: &S) -> (S, S) {
-        let n = b_re.dim();
-        let a = &self.lu;
-        let (mut xr, mut xi) = (*b_re, *b_im);
-        for i in 0..n {
-            let p = self.perm[i];
-            let mut s = Cx(b_re.get(p), b_im.get(p));
-            for j in 0..i {
-                s = s.sub(a[i * n + j].mul(Cx(xr.get(j), xi.get(j))));
-            }
-            xr.set(i, s.0);
-            xi.set(i, s.1);
+    /// Solves `(I - c J) x = b` (`b(i)`, `i < n`); the solution is `self.work[..n]`.
+    fn solve(&mut self, n: usize, b: impl Fn(usize) -> T) {
+        let (size, lu, perm) = (self.size, &self.lu, &self.perm);
+        let (x, rest) = self.work.split_at_mut(n);
+        let (bb, r) = rest.split_at_mut(n);
+        for (i, v) in bb.iter_mut().enumerate() {
+            *v = b(i);
         }
-        for i in (0..n).rev() {
-            let mut s = Cx(xr.get(i), xi.get(i));
-            for j in i + 1..n {
-                s = s.sub(a[i * n + j].mul(Cx(xr.get(j), xi.get(j))));
+        // The right-hand side of the factored system.
+        let r: &[T] = match self.reduced {
+            Some(c) => {
+                let m = size;
+                for i in 0..m {
+                    let row = &self.a[i * m..(i + 1) * m];
+                    let s = row
+                        .iter()
+                        .zip(&bb[..m])
+                        .fold(T::default(), |s, (a, b)| s.add(a.mul(*b)));
+                    r[i] = bb[m + i].add(c.mul(s));
+                }
+                &r[..m]
             }
-            let x = s.div(a[i * n + i]);
+            None => bb,
+        };
+        // Forward substitution with the row permutation, then backward, into the last `size` entries of x.
+        let y = &mut x[n - size..];
+        for i in 0..size {
+            let mut s = r[perm[i]];
+            for j in 0..i {
+                s = s.sub(lu[i * size + j].mul(y[j]));
+            }
+            y[i] = s;
+        }
+        for i in (0..size).rev() {
+            let mut s = y[i];
+            for j in i + 1..size {
+                s = s.sub(lu[i * size + j].mul(y[j]));
+            }
+            y[i] = s.div(lu[i * size + i]);
+        }
+        if let Some(c) = self.reduced {
+            let m = size;
+            for i in 0..m {
+                x[i] = bb[i].add(c.mul(x[m + i]));
+            }
+        }
+    }
+}
+
+/// The LU factors of `I - c J` for a real `c`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct RealLu(Lu<f64>);
+
+impl RealLu {
+    /// Factors `I - c J`; `false` when it is singular or not finite.
+    pub(crate) fn factor(&mut self, jac: &Jacobian, c: f64) -> bool {
+        self.0.factor(jac, c)
+    }
+
+    /// Solves `(I - c J) x = b` with the factors.
+    pub(crate) fn solve<S: OdeState>(&mut self, b: &S) -> S {
+        let n = b.dim();
+        self.0.solve(n, |i| b.get(i));
+        let mut x = *b;
+        for (i, xi) in self.0.work[..n].iter().enumerate() {
+            x.set(i, *xi);
+        }
+        x
+    }
+}
+
+/// The LU factors of `I - c J` for a complex `c`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ComplexLu(Lu<Cx>);
+
+impl ComplexLu {
+    /// Factors `I - c J` with `c = (re, im)`; `false` when it is singular or not finite.
+    pub(crate) fn factor(&mut self, jac: &Jacobian, (cr, ci): (f64, f64)) -> bool {
+        self.0.factor(jac, Cx(cr, ci))
+    }
+
+    /// Solves `(I - c J) (x_re + i x_im) = b_re + i b_im` with the factors: `(x_re, x_im)`.
+    pub(crate) fn solve<S: OdeState>(&mut self, b_re: &S, b_im: &S) -> (S, S) {
+        let n = b_re.dim();
+        self.0.solve(n, |i| Cx(b_re.get(i), b_im.get(i)));
+        let (mut xr, mut xi) = (*b_re, *b_im);
+        for (i, x) in self.0.work[..n].iter().enumerate() {
             xr.set(i, x.0);
             xi.set(i, x.1);
         }
@@ -241,5 +325,102 @@ impl Trial {
         }
         let mean = (t - self.t_half) / (self.n - self.n / 2) as f64;
         (done == self.n && mean < self.h_least && t < t1).then_some(mean)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 4-component state for the tests.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct S4([f64; 4]);
+
+    impl OdeState for S4 {
+        fn add_scaled(&self, h: f64, k: &Self) -> Self {
+            S4(std::array::from_fn(|i| self.0[i] + h * k.0[i]))
+        }
+        fn scale(&self, s: f64) -> Self {
+            S4(self.0.map(|x| x * s))
+        }
+        fn error_norm(err: &Self, _: &Self, _: &Self, _: f64, _: f64) -> f64 {
+            err.max_abs()
+        }
+        fn is_finite(&self) -> bool {
+            self.0.iter().all(|x| x.is_finite())
+        }
+        fn max_abs(&self) -> f64 {
+            self.0.iter().fold(0.0, |m, x| m.max(x.abs()))
+        }
+        fn dim(&self) -> usize {
+            4
+        }
+        fn get(&self, i: usize) -> f64 {
+            self.0[i]
+        }
+        fn set(&mut self, i: usize, x: f64) {
+            self.0[i] = x;
+        }
+    }
+
+    /// Rounding of a 4 x 4 solve with entries of order 1e3.
+    const SOLVE_TOL: f64 = 1e-10;
+
+    /// `(I - c J) x` for a real or complex `c = (cr, ci)` and `x = xr + i xi`.
+    fn apply(jac: &Jacobian, (cr, ci): (f64, f64), xr: &S4, xi: &S4) -> (S4, S4) {
+        let (mut yr, mut yi) = (*xr, *xi);
+        for i in 0..4 {
+            let (mut jr, mut ji) = (0.0, 0.0);
+            for j in 0..4 {
+                jr += jac.jac[i * 4 + j] * xr.0[j];
+                ji += jac.jac[i * 4 + j] * xi.0[j];
+            }
+            yr.0[i] -= cr * jr - ci * ji;
+            yi.0[i] -= cr * ji + ci * jr;
+        }
+        (yr, yi)
+    }
+
+    /// The reduced solve of a second-order Jacobian (an arm's `[[0, 1], [A, B]]`, with a stiff `B`) and the full
+    /// one of a general Jacobian both leave residuals at rounding level, real and complex.
+    #[test]
+    fn reduced_and_full_solves_solve() {
+        let second_order = [
+            0.0, 0.0, 1.0, 0.0, //
+            0.0, 0.0, 0.0, 1.0, //
+            -800.0, 120.0, -1900.0, 300.0, //
+            90.0, -600.0, 250.0, -1500.0,
+        ];
+        for (entries, reduced) in [
+            (second_order, true),
+            (
+                {
+                    let mut general = second_order;
+                    general[1] = 1e-9;
+                    general
+                },
+                false,
+            ),
+        ] {
+            let mut jac = Jacobian::default();
+            jac.ensure(4);
+            jac.jac.copy_from_slice(&entries);
+            jac.detect_second_order();
+            assert_eq!(jac.second_order.is_some(), reduced);
+            let (b, bi) = (S4([0.3, -1.2, 2.5, 0.7]), S4([1.0, 0.2, -0.4, 0.9]));
+            let c = 2.7e-3;
+            let mut real = RealLu::default();
+            assert!(real.factor(&jac, c));
+            let x = real.solve(&b);
+            let (r, _) = apply(&jac, (c, 0.0), &x, &S4([0.0; 4]));
+            assert!(r.add_scaled(-1.0, &b).max_abs() < SOLVE_TOL, "{r:?} {b:?}");
+            let cc = (1.1e-3, -1.3e-3);
+            let mut complex = ComplexLu::default();
+            assert!(complex.factor(&jac, cc));
+            let (xr, xi) = complex.solve(&b, &bi);
+            let (rr, ri) = apply(&jac, cc, &xr, &xi);
+            assert!(rr.add_scaled(-1.0, &b).max_abs() < SOLVE_TOL, "{rr:?}");
+            assert!(ri.add_scaled(-1.0, &bi).max_abs() < SOLVE_TOL, "{ri:?}");
+        }
     }
 }

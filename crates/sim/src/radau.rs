@@ -492,6 +492,7 @@ impl Radau {
             if recompute_jac {
                 self.jacobian(sys, t_new, &y_new, &f0);
                 jac_current = true;
+                lu_for = f64::NAN;
             } else {
                 jac_current = false;
             }
