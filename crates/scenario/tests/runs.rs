@@ -50,38 +50,49 @@ fn every_controller_default_run_matches_the_tight_solution() {
     }
 }
 
-/// The implicit NDF integrator (`integrator = "bdf"`) on the thesis circle at 1x and 4x the thesis gains: within
-/// 1e-6 rad of the tight solution at every recorded sample, and at 4x, where the explicit method's step is held at
-/// its stability limit, with far fewer right-hand-side evaluations than Dormand-Prince at its default tolerances.
+/// The implicit integrators on the thesis circle at 1x and 4x the thesis gains: Radau IIA (`integrator = "radau"`)
+/// at the default tolerances and the NDF method (`"bdf"`) at 3e-7 / 3e-9, each within 1e-6 rad of the tight
+/// solution at every recorded sample (dense output included), with the torque peaks found on its interpolant, and
+/// at 4x, where the explicit method's step is held at its stability limit, on a ninth (Radau) or a quarter (NDF) of
+/// Dormand-Prince's evaluations at its default tolerances or fewer.
 #[test]
-fn bdf_matches_the_tight_solution_and_needs_far_fewer_evaluations_on_stiff_gains() {
-    for scale in [1.0, 4.0] {
-        let mut sc = Scenario::thesis();
-        sc.controller.scale_gains(scale);
-        sc.simulation.integrator = "dopri5".into();
-        let dopri = sc.build().unwrap().run().unwrap();
-        let reference = tight_run(&sc);
-        sc.simulation.integrator = "bdf".into();
-        sc.simulation.rtol = 3e-7;
-        sc.simulation.atol = 3e-9;
-        let bdf = sc.build().unwrap().run().unwrap();
-        let dev = max_dev(&bdf.trajectory, &reference.trajectory);
-        assert!(dev < DEFAULT_ACCURACY, "gains x{scale}: {dev:e} rad");
-        // The torque peak is found on the implicit method's interpolant as on Dormand-Prince's.
-        for (a, b) in bdf
-            .trajectory
-            .tau_peak
-            .iter()
-            .zip(&reference.trajectory.tau_peak)
-        {
-            assert!((a - b).abs() < 1e-3 * b.abs().max(1.0), "peak {a} vs {b}");
-        }
-        let (nb, nd) = (bdf.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
-        if scale == 4.0 {
+fn implicit_methods_match_the_tight_solution_with_far_fewer_evaluations_on_stiff_gains() {
+    for (integrator, tolerances, fewer) in [("radau", None, 9), ("bdf", Some((3e-7, 3e-9)), 4)] {
+        for scale in [1.0, 4.0] {
+            let mut sc = Scenario::thesis();
+            sc.controller.scale_gains(scale);
+            sc.simulation.integrator = "dopri5".into();
+            let dopri = sc.build().unwrap().run().unwrap();
+            let reference = tight_run(&sc);
+            sc.simulation.integrator = integrator.into();
+            if let Some((rtol, atol)) = tolerances {
+                sc.simulation.rtol = rtol;
+                sc.simulation.atol = atol;
+            }
+            let out = sc.build().unwrap().run().unwrap();
+            let dev = max_dev(&out.trajectory, &reference.trajectory);
             assert!(
-                4 * nb < nd,
-                "gains x4: {nb} evaluations against Dormand-Prince's {nd}"
+                dev < DEFAULT_ACCURACY,
+                "{integrator} at gains x{scale}: {dev:e} rad"
             );
+            for (a, b) in out
+                .trajectory
+                .tau_peak
+                .iter()
+                .zip(&reference.trajectory.tau_peak)
+            {
+                assert!(
+                    (a - b).abs() < 1e-3 * b.abs().max(1.0),
+                    "{integrator}: peak {a} vs {b}"
+                );
+            }
+            let (ni, nd) = (out.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
+            if scale == 4.0 {
+                assert!(
+                    fewer * ni < nd,
+                    "{integrator} at gains x4: {ni} evaluations against Dormand-Prince's {nd}"
+                );
+            }
         }
     }
 }
@@ -129,39 +140,6 @@ fn auto_leaves_dormand_prince_where_the_loop_is_stiff() {
     assert_eq!((choice.to_radau, choice.final_method()), (None, "dopri5"));
     assert_eq!(auto.trajectory.q, dopri.trajectory.q);
     assert_eq!(auto.stats.ode, dopri.stats.ode);
-}
-
-/// The Radau IIA integrator (`integrator = "radau"`) at the given tolerances on the thesis circle at 1x and 4x the
-/// thesis gains: within 1e-6 rad of the tight solution at every recorded sample (its dense output included), the
-/// torque peaks found on its interpolant, and at 4x on a tenth of Dormand-Prince's evaluations or fewer.
-#[test]
-fn radau_matches_the_tight_solution_with_long_steps_on_stiff_gains() {
-    for scale in [1.0, 4.0] {
-        let mut sc = Scenario::thesis();
-        sc.controller.scale_gains(scale);
-        sc.simulation.integrator = "dopri5".into();
-        let dopri = sc.build().unwrap().run().unwrap();
-        let reference = tight_run(&sc);
-        sc.simulation.integrator = "radau".into();
-        let radau = sc.build().unwrap().run().unwrap();
-        let dev = max_dev(&radau.trajectory, &reference.trajectory);
-        assert!(dev < DEFAULT_ACCURACY, "gains x{scale}: {dev:e} rad");
-        for (a, b) in radau
-            .trajectory
-            .tau_peak
-            .iter()
-            .zip(&reference.trajectory.tau_peak)
-        {
-            assert!((a - b).abs() < 1e-3 * b.abs().max(1.0), "peak {a} vs {b}");
-        }
-        let (nr, nd) = (radau.stats.ode.rhs_evals, dopri.stats.ode.rhs_evals);
-        if scale == 4.0 {
-            assert!(
-                9 * nr < nd,
-                "gains x4: {nr} evaluations against Dormand-Prince's {nd}"
-            );
-        }
-    }
 }
 
 #[test]

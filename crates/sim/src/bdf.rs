@@ -49,41 +49,7 @@ fn error_const(k: usize) -> f64 {
 }
 
 /// Tolerances and limits of [`Bdf`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BdfOptions {
-    /// Relative tolerance.
-    pub rtol: f64,
-    /// Absolute tolerance.
-    pub atol: f64,
-    /// Largest step (s); `f64::INFINITY` for none.
-    pub h_max: f64,
-    /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
-    pub h_min: f64,
-    /// Largest number of attempted steps over every [`Bdf::integrate`] call of one integrator (one run).
-    pub max_steps: usize,
-    /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call.
-    pub run_end: Option<f64>,
-    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an
-    /// [`Bdf::integrate`] call average less than `h` s (see [`Bdf::gave_up_at`]); the caller then has a better
-    /// method for the loop. The first half is left out: the method starts at order 1 from a short step and needs
-    /// some steps to reach its pace.
-    pub give_up: Option<(usize, f64)>,
-}
-
-impl Default for BdfOptions {
-    /// The engine's tolerances, no largest step, a smallest step of 1e-12 s and at most 10 million steps.
-    fn default() -> Self {
-        Self {
-            rtol: crate::closed_loop::DEFAULT_RTOL,
-            atol: crate::closed_loop::DEFAULT_ATOL,
-            h_max: f64::INFINITY,
-            h_min: 1e-12,
-            max_steps: 10_000_000,
-            run_end: None,
-            give_up: None,
-        }
-    }
-}
+pub type BdfOptions = crate::ImplicitOptions;
 
 /// The variable-order NDF integrator (see the module documentation).
 #[derive(Debug, Clone)]
@@ -446,48 +412,15 @@ fn dense<S: OdeState>(d: &[S; MAX_ORDER + 3], k: usize, t_old: f64, t_new: f64) 
 mod tests {
     use super::*;
 
-    /// A 1-D state for the tests.
-    #[derive(Debug, Clone, Copy, PartialEq)]
-    struct S2([f64; 2]);
-
-    impl OdeState for S2 {
-        fn add_scaled(&self, h: f64, k: &Self) -> Self {
-            S2([self.0[0] + h * k.0[0], self.0[1] + h * k.0[1]])
-        }
-        fn scale(&self, s: f64) -> Self {
-            S2([self.0[0] * s, self.0[1] * s])
-        }
-        fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
-            let mut sum = 0.0;
-            for i in 0..2 {
-                let s = atol + rtol * y0.0[i].abs().max(y1.0[i].abs());
-                sum += (err.0[i] / s).powi(2);
-            }
-            (sum / 2.0).sqrt()
-        }
-        fn is_finite(&self) -> bool {
-            self.0.iter().all(|x| x.is_finite())
-        }
-        fn max_abs(&self) -> f64 {
-            self.0[0].abs().max(self.0[1].abs())
-        }
-        fn dim(&self) -> usize {
-            2
-        }
-        fn get(&self, i: usize) -> f64 {
-            self.0[i]
-        }
-        fn set(&mut self, i: usize, x: f64) {
-            self.0[i] = x;
-        }
-    }
+    use crate::test_state::Arr;
+    type S2 = Arr<2>;
 
     /// A stiff linear system with a slow forced mode: `y1' = -1000 (y1 - cos t) - sin t` (solution `cos t` once
     /// the fast transient dies), `y2' = -y2` (`e^-t`).
     struct Stiff;
     impl OdeSystem<S2> for Stiff {
         fn derivative(&mut self, t: f64, y: &S2) -> S2 {
-            S2([-1000.0 * (y.0[0] - t.cos()) - t.sin(), -y.0[1]])
+            Arr([-1000.0 * (y.0[0] - t.cos()) - t.sin(), -y.0[1]])
         }
     }
 
@@ -501,7 +434,7 @@ mod tests {
         });
         let mut worst = 0.0f64;
         let y = bdf
-            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |step| {
+            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, Arr([1.0, 1.0]), 10.0, |step| {
                 // The interpolant at the step's midpoint and end, against the exact solution.
                 for s in [0.5, 1.0] {
                     let t = step.t + s * step.h;
@@ -541,7 +474,7 @@ mod tests {
         };
         let mut dp = Dopri5::new(opts);
         let y = dp
-            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |_| Ok(()))
+            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, Arr([1.0, 1.0]), 10.0, |_| Ok(()))
             .unwrap();
         let exit = dp.stiff_at.expect("the stiff system is detected");
         assert!(exit.t < 2.0, "{exit:?}");
@@ -556,7 +489,7 @@ mod tests {
         );
         let mut dp = Dopri5::new(opts);
         let y = dp
-            .integrate::<_, _, OdeError>(&mut Mild, 0.0, S2([1.0, 1.0]), 10.0, |_| Ok(()))
+            .integrate::<_, _, OdeError>(&mut Mild, 0.0, Arr([1.0, 1.0]), 10.0, |_| Ok(()))
             .unwrap();
         assert_eq!(dp.stiff_at, None);
         assert!((y.0[0] - (-10f64).exp()).abs() < TOL, "{y:?}");
@@ -579,7 +512,7 @@ mod tests {
             let mut steps = 0usize;
             let (mut t_half, mut t_last) = (0.0, 0.0);
             let y = bdf
-                .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 1.0]), 10.0, |step| {
+                .integrate::<_, _, OdeError>(&mut Stiff, 0.0, Arr([1.0, 1.0]), 10.0, |step| {
                     steps += 1;
                     t_last = step.t_end();
                     if steps == TRIAL / 2 {
@@ -608,10 +541,10 @@ mod tests {
     #[test]
     fn a_step_size_change_keeps_the_interpolating_polynomial() {
         // Differences of a cubic on step 1, rescaled to step 0.5, must be those of the same cubic on step 0.5.
-        let p = |s: f64| S2([1.0 + 2.0 * s - 0.5 * s * s + 0.25 * s * s * s, 0.0]);
+        let p = |s: f64| Arr([1.0 + 2.0 * s - 0.5 * s * s + 0.25 * s * s * s, 0.0]);
         let diffs = |h: f64| {
             let pts: Vec<S2> = (0..4).map(|i| p(-(i as f64) * h)).collect();
-            let mut d = [S2([0.0; 2]); MAX_ORDER + 3];
+            let mut d = [Arr([0.0; 2]); MAX_ORDER + 3];
             let mut cur = pts.clone();
             for (j, dj) in d.iter_mut().enumerate().take(4) {
                 *dj = cur[0];

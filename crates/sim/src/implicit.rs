@@ -8,6 +8,44 @@
 
 use crate::ode::{OdeState, OdeSystem};
 
+/// Tolerances and limits of the implicit integrators ([`crate::bdf::Bdf`], [`crate::radau::Radau`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImplicitOptions {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// Largest step (s); `f64::INFINITY` for none.
+    pub h_max: f64,
+    /// Smallest step (s) before [`crate::ode::OdeError::StepSizeUnderflow`].
+    pub h_min: f64,
+    /// Largest number of attempted steps over every `integrate` call of one integrator (one run).
+    pub max_steps: usize,
+    /// The end of the whole run (s), for the pace check of [`crate::ode::OdeError::Stalled`]; `None`: the end of
+    /// each call.
+    pub run_end: Option<f64>,
+    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an `integrate`
+    /// call average less than `h` s (the integrator's `gave_up_at` says where); the caller then has a better
+    /// method for the loop. The first half is left out: the method starts from a short step (the NDF method at
+    /// order 1) and needs some steps to reach its pace.
+    pub give_up: Option<(usize, f64)>,
+}
+
+impl Default for ImplicitOptions {
+    /// The engine's tolerances, no largest step, a smallest step of 1e-12 s and at most 10 million steps.
+    fn default() -> Self {
+        Self {
+            rtol: crate::closed_loop::DEFAULT_RTOL,
+            atol: crate::closed_loop::DEFAULT_ATOL,
+            h_max: f64::INFINITY,
+            h_min: 1e-12,
+            max_steps: 10_000_000,
+            run_end: None,
+            give_up: None,
+        }
+    }
+}
+
 /// `J = df/dy` (row-major, `n x n`) at one point.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Jacobian {
@@ -296,9 +334,7 @@ impl ComplexLu {
     }
 }
 
-/// The trial of an implicit method under `auto` (its `give_up` option `(n, h_least)`): the call stops after its
-/// `n`-th accepted step when the last `n - n / 2` of them average less than `h_least` s. The first half is left out:
-/// the method starts from a short step (and the NDF method from order 1) and needs some steps to reach its pace.
+/// The trial of an implicit method under `auto` ([`ImplicitOptions::give_up`]).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Trial {
     n: usize,
@@ -332,36 +368,8 @@ impl Trial {
 mod tests {
     use super::*;
 
-    /// A 4-component state for the tests.
-    #[derive(Debug, Clone, Copy, PartialEq)]
-    struct S4([f64; 4]);
-
-    impl OdeState for S4 {
-        fn add_scaled(&self, h: f64, k: &Self) -> Self {
-            S4(std::array::from_fn(|i| self.0[i] + h * k.0[i]))
-        }
-        fn scale(&self, s: f64) -> Self {
-            S4(self.0.map(|x| x * s))
-        }
-        fn error_norm(err: &Self, _: &Self, _: &Self, _: f64, _: f64) -> f64 {
-            err.max_abs()
-        }
-        fn is_finite(&self) -> bool {
-            self.0.iter().all(|x| x.is_finite())
-        }
-        fn max_abs(&self) -> f64 {
-            self.0.iter().fold(0.0, |m, x| m.max(x.abs()))
-        }
-        fn dim(&self) -> usize {
-            4
-        }
-        fn get(&self, i: usize) -> f64 {
-            self.0[i]
-        }
-        fn set(&mut self, i: usize, x: f64) {
-            self.0[i] = x;
-        }
-    }
+    use crate::test_state::Arr;
+    type S4 = Arr<4>;
 
     /// Rounding of a 4 x 4 solve with entries of order 1e3.
     const SOLVE_TOL: f64 = 1e-10;
@@ -407,12 +415,12 @@ mod tests {
             jac.jac.copy_from_slice(&entries);
             jac.detect_second_order();
             assert_eq!(jac.second_order.is_some(), reduced);
-            let (b, bi) = (S4([0.3, -1.2, 2.5, 0.7]), S4([1.0, 0.2, -0.4, 0.9]));
+            let (b, bi) = (Arr([0.3, -1.2, 2.5, 0.7]), Arr([1.0, 0.2, -0.4, 0.9]));
             let c = 2.7e-3;
             let mut real = RealLu::default();
             assert!(real.factor(&jac, c));
             let x = real.solve(&b);
-            let (r, _) = apply(&jac, (c, 0.0), &x, &S4([0.0; 4]));
+            let (r, _) = apply(&jac, (c, 0.0), &x, &Arr([0.0; 4]));
             assert!(r.add_scaled(-1.0, &b).max_abs() < SOLVE_TOL, "{r:?} {b:?}");
             let cc = (1.1e-3, -1.3e-3);
             let mut complex = ComplexLu::default();

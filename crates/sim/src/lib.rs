@@ -24,12 +24,15 @@ pub mod metrics;
 pub mod ode;
 pub mod radau;
 pub mod stick;
+#[cfg(test)]
+mod test_state;
 pub mod trajectory;
 pub mod watch;
 
 pub use closed_loop::{
     simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
 };
+pub use implicit::ImplicitOptions;
 pub use metrics::Metrics;
 pub use trajectory::Trajectory;
 pub use watch::Watch;

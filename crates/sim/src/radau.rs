@@ -77,40 +77,7 @@ const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
 
 /// Tolerances and limits of [`Radau`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RadauOptions {
-    /// Relative tolerance.
-    pub rtol: f64,
-    /// Absolute tolerance.
-    pub atol: f64,
-    /// Largest step (s); `f64::INFINITY` for none.
-    pub h_max: f64,
-    /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
-    pub h_min: f64,
-    /// Largest number of attempted steps over every [`Radau::integrate`] call of one integrator (one run).
-    pub max_steps: usize,
-    /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call.
-    pub run_end: Option<f64>,
-    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an
-    /// [`Radau::integrate`] call average less than `h` s (see [`Radau::gave_up_at`]); the caller then has a better
-    /// method for the loop. The first half, which ramps up from a short first step, is left out.
-    pub give_up: Option<(usize, f64)>,
-}
-
-impl Default for RadauOptions {
-    /// The engine's tolerances, no largest step, a smallest step of 1e-12 s and at most 10 million steps.
-    fn default() -> Self {
-        Self {
-            rtol: crate::closed_loop::DEFAULT_RTOL,
-            atol: crate::closed_loop::DEFAULT_ATOL,
-            h_max: f64::INFINITY,
-            h_min: 1e-12,
-            max_steps: 10_000_000,
-            run_end: None,
-            give_up: None,
-        }
-    }
-}
+pub type RadauOptions = crate::ImplicitOptions;
 
 /// The Radau IIA integrator (see the module documentation).
 #[derive(Debug, Clone)]
@@ -578,41 +545,8 @@ mod tests {
         assert!((BETA - 0.5 * (3f64.powf(5.0 / 6.0) + 3f64.powf(7.0 / 6.0))).abs() < CONSTANT_TOL);
     }
 
-    /// A 2-component state for the tests.
-    #[derive(Debug, Clone, Copy, PartialEq)]
-    struct S2([f64; 2]);
-
-    impl OdeState for S2 {
-        fn add_scaled(&self, h: f64, k: &Self) -> Self {
-            S2([self.0[0] + h * k.0[0], self.0[1] + h * k.0[1]])
-        }
-        fn scale(&self, s: f64) -> Self {
-            S2([self.0[0] * s, self.0[1] * s])
-        }
-        fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
-            let mut sum = 0.0;
-            for i in 0..2 {
-                let s = atol + rtol * y0.0[i].abs().max(y1.0[i].abs());
-                sum += (err.0[i] / s).powi(2);
-            }
-            (sum / 2.0).sqrt()
-        }
-        fn is_finite(&self) -> bool {
-            self.0.iter().all(|x| x.is_finite())
-        }
-        fn max_abs(&self) -> f64 {
-            self.0[0].abs().max(self.0[1].abs())
-        }
-        fn dim(&self) -> usize {
-            2
-        }
-        fn get(&self, i: usize) -> f64 {
-            self.0[i]
-        }
-        fn set(&mut self, i: usize, x: f64) {
-            self.0[i] = x;
-        }
-    }
+    use crate::test_state::Arr;
+    type S2 = Arr<2>;
 
     /// A stiff linear oscillator with a slow forced mode: `x' = v`, `v' = -k (x - cos t) - d (v + sin t) - cos t`,
     /// whose solution from `(1, 0)` is `(cos t, -sin t)`; with `d = 2000`, `k = 1e4` its fast mode is about
@@ -624,7 +558,7 @@ mod tests {
     impl OdeSystem<S2> for Stiff {
         fn derivative(&mut self, t: f64, y: &S2) -> S2 {
             let (x, v) = (y.0[0], y.0[1]);
-            S2([v, -K * (x - t.cos()) - D * (v + t.sin()) - t.cos()])
+            Arr([v, -K * (x - t.cos()) - D * (v + t.sin()) - t.cos()])
         }
     }
 
@@ -637,7 +571,7 @@ mod tests {
         });
         let mut worst = 0.0f64;
         let y = r
-            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, S2([1.0, 0.0]), 2.0, |step| {
+            .integrate::<_, _, OdeError>(&mut Stiff, 0.0, Arr([1.0, 0.0]), 2.0, |step| {
                 for k in 0..=10 {
                     let s = step.t + step.h * k as f64 / 10.0;
                     let y = step.eval(s);
@@ -672,7 +606,7 @@ mod tests {
         struct Riccati;
         impl OdeSystem<S2> for Riccati {
             fn derivative(&mut self, _t: f64, y: &S2) -> S2 {
-                S2([1.0, -y.0[1] * y.0[1]])
+                Arr([1.0, -y.0[1] * y.0[1]])
             }
         }
         let err = |rtol: f64| {
@@ -682,7 +616,7 @@ mod tests {
                 ..RadauOptions::default()
             });
             let y = r
-                .integrate::<_, _, OdeError>(&mut Riccati, 0.0, S2([0.0, 1.0]), 3.0, |_| Ok(()))
+                .integrate::<_, _, OdeError>(&mut Riccati, 0.0, Arr([0.0, 1.0]), 3.0, |_| Ok(()))
                 .unwrap();
             ((y.0[1] - 0.25).abs(), (y.0[0] - 3.0).abs())
         };
