@@ -20,7 +20,7 @@
 //! peaks and the saturation timer treat both integrators alike). Nothing allocates after the first call: the
 //! Jacobian and its factorisation live in buffers kept between calls.
 
-use crate::implicit::{Jacobian, RealLu, Trial};
+use crate::implicit::{Jacobian, NewtonRate, NewtonStep, RealLu, Trial};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
 /// The highest order used (degree of the interpolant; at most 4 so that it is exact in the dense-output basis).
@@ -179,7 +179,7 @@ impl Bdf {
         let (rtol, atol) = (self.opts.rtol, self.opts.atol);
         let mut y = *y_pred;
         let mut corr = y_pred.scale(0.0);
-        let mut old_norm = f64::NAN;
+        let mut verdict = NewtonRate::new(NEWTON_MAXITER, newton_tol);
         for it in 0..NEWTON_MAXITER {
             let fy = sys.derivative(t_new, &y);
             self.stats.rhs_evals += 1;
@@ -188,20 +188,15 @@ impl Bdf {
             }
             let b = fy.scale(c).add_scaled(-1.0, psi).add_scaled(-1.0, &corr);
             let dy = self.lu.solve(&b);
-            let norm = S::error_norm(&dy, y_pred, y_pred, rtol, atol);
-            let rate = norm / old_norm;
-            if old_norm.is_finite()
-                && (rate >= 1.0
-                    || rate.powi((NEWTON_MAXITER - it) as i32) / (1.0 - rate) * norm > newton_tol)
-            {
+            let step = verdict.judge(it, S::error_norm(&dy, y_pred, y_pred, rtol, atol));
+            if step == NewtonStep::Diverges {
                 return None;
             }
             y = y.add_scaled(1.0, &dy);
             corr = corr.add_scaled(1.0, &dy);
-            if norm == 0.0 || (old_norm.is_finite() && rate / (1.0 - rate) * norm < newton_tol) {
+            if let NewtonStep::Converged(_) = step {
                 return Some((y, corr, it + 1));
             }
-            old_norm = norm;
         }
         None
     }

@@ -6,9 +6,10 @@
 //! Every accepted step is checked: a non-finite state or one beyond the blow-up limit stops the run with
 //! [`SimError::Diverged`].
 
-use crate::bdf::{Bdf, BdfOptions};
+use crate::bdf::Bdf;
+use crate::implicit::ImplicitOptions;
 use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
-use crate::radau::{Radau, RadauOptions};
+use crate::radau::Radau;
 use crate::stick::Stick;
 use crate::trajectory::Trajectory;
 use crate::watch::Watch;
@@ -123,8 +124,8 @@ pub enum Integrator {
         /// Largest step (s).
         h_max: f64,
     },
-    /// Three-stage Radau IIA of order 5 ([`crate::radau`]), implicit and L-stable, with the collocation
-    /// polynomial as dense output, for stiff closed loops under continuous control (under sampled control every
+    /// Three-stage Radau IIA of order 5 ([`crate::radau`]), implicit and L-stable, with a quartic through the last
+    /// step ends as dense output, for stiff closed loops under continuous control (under sampled control every
     /// sample restarts it).
     Radau {
         /// Relative tolerance.
@@ -678,6 +679,11 @@ impl Adaptive {
             Adaptive::Radau(o) => o.stats,
         }
     }
+
+    /// Whether the right-hand side's last evaluation before a step is reported is the step's end point.
+    fn last_evaluation_is_the_end(&self) -> bool {
+        matches!(self, Adaptive::Dopri5(_) | Adaptive::Radau(_))
+    }
 }
 
 /// The right-hand side handed to the integrators.
@@ -930,13 +936,13 @@ fn auto_switch(
         Adaptive::Dopri5(o) => {
             let stiff = o.stiff_at.take()?;
             choice.to_radau = Some(stiff);
-            *ode = Adaptive::Radau(Radau::new(RadauOptions {
+            *ode = Adaptive::Radau(Radau::new(ImplicitOptions {
                 rtol: rtol * AUTO_RADAU_TOLERANCE,
                 atol: atol * AUTO_RADAU_TOLERANCE,
                 h_max,
                 give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
                 run_end: Some(run_end),
-                ..RadauOptions::default()
+                ..ImplicitOptions::default()
             }));
             stiff.t
         }
@@ -980,21 +986,19 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
                 ..Dopri5Options::default()
             })))
         }
-        Integrator::Bdf { rtol, atol, h_max } => Some(Adaptive::Bdf(Bdf::new(BdfOptions {
-            rtol,
-            atol,
-            h_max,
-            run_end: Some(cfg.t_end),
-            ..BdfOptions::default()
-        }))),
-        Integrator::Radau { rtol, atol, h_max } => {
-            Some(Adaptive::Radau(Radau::new(RadauOptions {
+        Integrator::Bdf { rtol, atol, h_max } | Integrator::Radau { rtol, atol, h_max } => {
+            let opts = ImplicitOptions {
                 rtol,
                 atol,
                 h_max,
                 run_end: Some(cfg.t_end),
-                ..RadauOptions::default()
-            })))
+                ..ImplicitOptions::default()
+            };
+            Some(if matches!(cfg.integrator, Integrator::Bdf { .. }) {
+                Adaptive::Bdf(Bdf::new(opts))
+            } else {
+                Adaptive::Radau(Radau::new(opts))
+            })
         }
         Integrator::Rk4 { .. } => None,
     }
@@ -1076,8 +1080,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 // Dormand-Prince's last stage is the step's end point (FSAL), and Radau evaluates the end point before
                 // it reports the step, so the right-hand side's last torque is the end torque; the NDF method's last
                 // evaluation is a Newton iterate, not the end point.
-                let fsal =
-                    std::cell::Cell::new(matches!(ode, Adaptive::Dopri5(_) | Adaptive::Radau(_)));
+                let fsal = std::cell::Cell::new(ode.last_evaluation_is_the_end());
                 let mut step_start = (
                     t0,
                     held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
@@ -1119,7 +1122,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                         Some(t) => t_from = t,
                         None => break,
                     }
-                    fsal.set(matches!(ode, Adaptive::Dopri5(_) | Adaptive::Radau(_)));
+                    fsal.set(ode.last_evaluation_is_the_end());
                 }
             }
             (None, Integrator::Rk4 { dt }) => {

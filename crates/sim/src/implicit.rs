@@ -334,6 +334,53 @@ impl ComplexLu {
     }
 }
 
+/// What a simplified Newton iteration does after an update of size `norm` ([`NewtonRate::judge`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum NewtonStep {
+    /// Diverging, not finite, or too slow to converge in the iterations left: give up before applying it.
+    Diverges,
+    /// Apply it and stop: converged, at this contraction rate (0 when the first update is already zero).
+    Converged(f64),
+    /// Apply it and iterate again.
+    Continue,
+}
+
+/// Shampine and Reichelt's test on a simplified Newton iteration of at most `max_iter` iterations: the contraction
+/// rate `rate = norm / norm_old` predicts the remaining error `rate / (1 - rate) norm`, which must fall below `tol`.
+pub(crate) struct NewtonRate {
+    max_iter: usize,
+    tol: f64,
+    norm_old: f64,
+}
+
+impl NewtonRate {
+    pub(crate) fn new(max_iter: usize, tol: f64) -> Self {
+        Self {
+            max_iter,
+            tol,
+            norm_old: f64::NAN,
+        }
+    }
+
+    /// The verdict on iteration `it` (from 0), whose update has the error norm `norm`.
+    pub(crate) fn judge(&mut self, it: usize, norm: f64) -> NewtonStep {
+        let rate = norm / self.norm_old;
+        let has_rate = self.norm_old.is_finite();
+        self.norm_old = norm;
+        if !norm.is_finite()
+            || (has_rate
+                && (rate >= 1.0
+                    || rate.powi((self.max_iter - it) as i32) / (1.0 - rate) * norm > self.tol))
+        {
+            NewtonStep::Diverges
+        } else if norm == 0.0 || (has_rate && rate / (1.0 - rate) * norm < self.tol) {
+            NewtonStep::Converged(if has_rate { rate } else { 0.0 })
+        } else {
+            NewtonStep::Continue
+        }
+    }
+}
+
 /// The trial of an implicit method under `auto` ([`ImplicitOptions::give_up`]).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Trial {

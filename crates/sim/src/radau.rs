@@ -24,7 +24,7 @@
 // The constants are written to 17 significant digits from a 40-digit computation: the nearest double either way.
 #![allow(clippy::excessive_precision)]
 
-use crate::implicit::{ComplexLu, Jacobian, RealLu, Trial};
+use crate::implicit::{ComplexLu, Jacobian, NewtonRate, NewtonStep, RealLu, Trial};
 use crate::ode::{initial_step, DenseStep, OdeError, OdeState, OdeStats, OdeSystem};
 
 /// The real eigenvalue of the Radau IIA matrix's inverse `A^-1`: `3 + 3^(2/3) - 3^(1/3)`.
@@ -237,8 +237,7 @@ impl Radau {
         // (alpha + i beta)^-1 h: the complex system's right-hand side is scaled by it, the real one's by h / gamma.
         let (cr, ci) = (h * ALPHA / d, -h * BETA / d);
         let mut w = combine(&TI, &z);
-        let mut norm_old = f64::NAN;
-        let mut rate = f64::NAN;
+        let mut verdict = NewtonRate::new(NEWTON_MAXITER, tol);
         for it in 0..NEWTON_MAXITER {
             let f = [0, 1, 2].map(|i| sys.derivative(t + C[i] * h, &y.add_scaled(1.0, &z[i])));
             self.stats.rhs_evals += 3;
@@ -266,26 +265,17 @@ impl Radau {
                 .sum::<f64>()
                 / 3.0)
                 .sqrt();
-            if norm_old.is_finite() {
-                rate = norm / norm_old;
-            }
-            if rate.is_finite()
-                && (rate >= 1.0
-                    || rate.powi((NEWTON_MAXITER - it) as i32) / (1.0 - rate) * norm > tol)
-            {
+            let step = verdict.judge(it, norm);
+            if step == NewtonStep::Diverges {
                 return None;
             }
             for k in 0..3 {
                 w[k] = w[k].add_scaled(1.0, &dw[k]);
             }
             z = combine(&T, &w);
-            if norm == 0.0 || (rate.is_finite() && rate / (1.0 - rate) * norm < tol) {
-                return Some((z, it + 1, if rate.is_finite() { rate } else { 0.0 }));
+            if let NewtonStep::Converged(rate) = step {
+                return Some((z, it + 1, rate));
             }
-            if !norm.is_finite() {
-                return None;
-            }
-            norm_old = norm;
         }
         None
     }
