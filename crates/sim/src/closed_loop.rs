@@ -211,7 +211,7 @@ pub struct AutoChoice {
     pub to_radau: Option<crate::ode::StiffExit>,
     /// The second half of Radau's first [`AUTO_TRIAL_STEPS`] steps averaged less than [`AUTO_STEP_GAIN`]
     /// times the explicit
-    /// step, and the run went back to Dormand-Prince for good: the time (s) and the NDF mean step (s).
+    /// step, and the run went back to Dormand-Prince for good: the time (s) and the mean Radau step (s).
     pub back: Option<(f64, f64)>,
     /// Control is sampled: Dormand-Prince throughout (every sample would restart an implicit method at order 1).
     pub sampled: bool,
