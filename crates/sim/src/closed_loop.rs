@@ -7,8 +7,7 @@
 //! [`SimError::Diverged`].
 
 use crate::bdf::Bdf;
-use crate::implicit::ImplicitOptions;
-use crate::ode::{rk4_step, DenseStep, Dopri5, Dopri5Options, OdeState, OdeStats, OdeSystem};
+use crate::ode::{rk4_step, AdaptiveOptions, DenseStep, Dopri5, OdeState, OdeStats, OdeSystem};
 use crate::radau::Radau;
 use crate::stick::Stick;
 use crate::trajectory::Trajectory;
@@ -936,13 +935,13 @@ fn auto_switch(
         Adaptive::Dopri5(o) => {
             let stiff = o.stiff_at.take()?;
             choice.to_radau = Some(stiff);
-            *ode = Adaptive::Radau(Radau::new(ImplicitOptions {
+            *ode = Adaptive::Radau(Radau::new(AdaptiveOptions {
                 rtol: rtol * AUTO_RADAU_TOLERANCE,
                 atol: atol * AUTO_RADAU_TOLERANCE,
                 h_max,
                 give_up: Some((AUTO_TRIAL_STEPS, AUTO_STEP_GAIN * stiff.h)),
                 run_end: Some(run_end),
-                ..ImplicitOptions::default()
+                ..AdaptiveOptions::default()
             }));
             stiff.t
         }
@@ -950,12 +949,12 @@ fn auto_switch(
         Adaptive::Radau(o) => {
             let (t, mean) = o.gave_up_at.take()?;
             choice.back = Some((t, mean));
-            *ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options {
+            *ode = Adaptive::Dopri5(Dopri5::new(AdaptiveOptions {
                 rtol,
                 atol,
                 h_max,
                 run_end: Some(run_end),
-                ..Dopri5Options::default()
+                ..AdaptiveOptions::default()
             }));
             t
         }
@@ -967,8 +966,24 @@ fn auto_switch(
 /// The adaptive integrator a run starts with (`None` for RK4), its step budget and pace check over the whole
 /// horizon; under `auto` also the record of the choice (`auto`).
 fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -> Option<Adaptive> {
-    match cfg.integrator {
-        Integrator::Dopri5 { rtol, atol, h_max } | Integrator::Auto { rtol, atol, h_max } => {
+    let (Integrator::Dopri5 { rtol, atol, h_max }
+    | Integrator::Auto { rtol, atol, h_max }
+    | Integrator::Bdf { rtol, atol, h_max }
+    | Integrator::Radau { rtol, atol, h_max }) = cfg.integrator
+    else {
+        return None;
+    };
+    let opts = AdaptiveOptions {
+        rtol,
+        atol,
+        h_max,
+        run_end: Some(cfg.t_end),
+        ..AdaptiveOptions::default()
+    };
+    Some(match cfg.integrator {
+        Integrator::Bdf { .. } => Adaptive::Bdf(Bdf::new(opts)),
+        Integrator::Radau { .. } => Adaptive::Radau(Radau::new(opts)),
+        _ => {
             let is_auto = matches!(cfg.integrator, Integrator::Auto { .. });
             if is_auto {
                 *auto = Some(AutoChoice {
@@ -976,32 +991,13 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
                     ..AutoChoice::default()
                 });
             }
-            Some(Adaptive::Dopri5(Dopri5::new(Dopri5Options {
-                rtol,
-                atol,
-                h_max,
+            Adaptive::Dopri5(Dopri5::new(AdaptiveOptions {
                 // `auto` watches for stiffness under continuous control only.
                 stiffness_exit: (is_auto && !sampled).then_some(AUTO_H_RHO),
-                run_end: Some(cfg.t_end),
-                ..Dopri5Options::default()
-            })))
+                ..opts
+            }))
         }
-        Integrator::Bdf { rtol, atol, h_max } | Integrator::Radau { rtol, atol, h_max } => {
-            let opts = ImplicitOptions {
-                rtol,
-                atol,
-                h_max,
-                run_end: Some(cfg.t_end),
-                ..ImplicitOptions::default()
-            };
-            Some(if matches!(cfg.integrator, Integrator::Bdf { .. }) {
-                Adaptive::Bdf(Bdf::new(opts))
-            } else {
-                Adaptive::Radau(Radau::new(opts))
-            })
-        }
-        Integrator::Rk4 { .. } => None,
-    }
+    })
 }
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
@@ -1217,9 +1213,9 @@ mod tests {
     fn auto_switches_to_radau_and_back() {
         let mut choice = AutoChoice::default();
         let mut done = OdeStats::default();
-        let mut dp = Dopri5::new(Dopri5Options {
+        let mut dp = Dopri5::new(AdaptiveOptions {
             stiffness_exit: Some(AUTO_H_RHO),
-            ..Dopri5Options::default()
+            ..AdaptiveOptions::default()
         });
         dp.stats.accepted = 7;
         let stiff = StiffExit {
@@ -1274,7 +1270,7 @@ mod tests {
             auto_switch(&mut ode, AUTO, Some(&mut choice), &mut done, 1.0),
             None
         );
-        let mut ode = Adaptive::Dopri5(Dopri5::new(Dopri5Options::default()));
+        let mut ode = Adaptive::Dopri5(Dopri5::new(AdaptiveOptions::default()));
         assert_eq!(
             auto_switch(&mut ode, Integrator::DEFAULT, None, &mut done, 1.0),
             None

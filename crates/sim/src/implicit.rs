@@ -6,45 +6,11 @@
 //! eighth of the factorisation's work. The buffers are sized on the first call of a run and reused: nothing
 //! allocates afterwards. Also [`Trial`], the test by which `auto` hands a run back to Dormand-Prince.
 
-use crate::ode::{OdeState, OdeSystem};
+use crate::ode::{AdaptiveOptions, OdeState, OdeSystem};
 
-/// Tolerances and limits of the implicit integrators ([`crate::bdf::Bdf`], [`crate::radau::Radau`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ImplicitOptions {
-    /// Relative tolerance.
-    pub rtol: f64,
-    /// Absolute tolerance.
-    pub atol: f64,
-    /// Largest step (s); `f64::INFINITY` for none.
-    pub h_max: f64,
-    /// Smallest step (s) before [`crate::ode::OdeError::StepSizeUnderflow`].
-    pub h_min: f64,
-    /// Largest number of attempted steps over every `integrate` call of one integrator (one run).
-    pub max_steps: usize,
-    /// The end of the whole run (s), for the pace check of [`crate::ode::OdeError::Stalled`]; `None`: the end of
-    /// each call.
-    pub run_end: Option<f64>,
-    /// `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted steps of an `integrate`
-    /// call average less than `h` s (the integrator's `gave_up_at` says where); the caller then has a better
-    /// method for the loop. The first half is left out: the method starts from a short step (the NDF method at
-    /// order 1) and needs some steps to reach its pace.
-    pub give_up: Option<(usize, f64)>,
-}
-
-impl Default for ImplicitOptions {
-    /// The engine's tolerances, no largest step, a smallest step of 1e-12 s and at most 10 million steps.
-    fn default() -> Self {
-        Self {
-            rtol: crate::closed_loop::DEFAULT_RTOL,
-            atol: crate::closed_loop::DEFAULT_ATOL,
-            h_max: f64::INFINITY,
-            h_min: 1e-12,
-            max_steps: 10_000_000,
-            run_end: None,
-            give_up: None,
-        }
-    }
-}
+/// The options of the implicit integrators ([`crate::bdf::Bdf`], [`crate::radau::Radau`]); their own field is
+/// [`AdaptiveOptions::give_up`].
+pub type ImplicitOptions = AdaptiveOptions;
 
 /// `J = df/dy` (row-major, `n x n`) at one point.
 #[derive(Debug, Clone, Default)]

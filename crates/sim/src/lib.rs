@@ -34,6 +34,7 @@ pub use closed_loop::{
 };
 pub use implicit::ImplicitOptions;
 pub use metrics::Metrics;
+pub use ode::AdaptiveOptions;
 pub use trajectory::Trajectory;
 pub use watch::Watch;
 

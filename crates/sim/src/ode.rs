@@ -188,9 +188,11 @@ pub fn rk4_step<S: OdeState, F: OdeSystem<S>>(sys: &mut F, t: f64, y: &S, h: f64
         .add_scaled(h / 6.0, &k4)
 }
 
-/// Tolerances and limits of [`Dopri5`].
+/// Tolerances and limits of the adaptive integrators: [`Dopri5`] ([`Dopri5Options`]) and the implicit
+/// [`crate::bdf::Bdf`] and [`crate::radau::Radau`] ([`crate::ImplicitOptions`]). Each method's own field is
+/// marked; the other methods leave it unused.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Dopri5Options {
+pub struct AdaptiveOptions {
     /// Relative tolerance.
     pub rtol: f64,
     /// Absolute tolerance.
@@ -199,17 +201,26 @@ pub struct Dopri5Options {
     pub h_max: f64,
     /// Smallest step (s) before [`OdeError::StepSizeUnderflow`].
     pub h_min: f64,
-    /// Largest number of attempted steps over every [`Dopri5::integrate`] call of one integrator (one run).
+    /// Largest number of attempted steps over every `integrate` call of one integrator (one run).
     pub max_steps: usize,
     /// The end of the whole run (s), for the pace check of [`OdeError::Stalled`]; `None`: the end of each call
     /// (a loop that calls once per control sample should give its horizon).
     pub run_end: Option<f64>,
-    /// `Some(limit)`: stop early when the loop is stiff (see [`Dopri5::stiff_at`]), a step counting as held at
-    /// the stability limit when `h rho > limit` (Hairer's [`STIFF_H_RHO`], or lower to leave sooner).
+    /// Dormand-Prince only. `Some(limit)`: stop early when the loop is stiff (see [`Dopri5::stiff_at`]), a step
+    /// counting as held at the stability limit when `h rho > limit` (Hairer's [`STIFF_H_RHO`], or lower to leave
+    /// sooner).
     pub stiffness_exit: Option<f64>,
+    /// The implicit methods only. `Some((n, h))`: stop early when the last `n - n / 2` of the first `n` accepted
+    /// steps of an `integrate` call average less than `h` s (the integrator's `gave_up_at` says where); the caller
+    /// then has a better method for the loop. The first half is left out: the method starts from a short step (the
+    /// NDF method at order 1) and needs some steps to reach its pace.
+    pub give_up: Option<(usize, f64)>,
 }
 
-impl Default for Dopri5Options {
+/// The options of [`Dopri5`].
+pub type Dopri5Options = AdaptiveOptions;
+
+impl Default for AdaptiveOptions {
     /// The engine's tolerances ([`crate::closed_loop::DEFAULT_RTOL`], [`crate::closed_loop::DEFAULT_ATOL`]), no
     /// largest step, a smallest step of 1e-12 s and at most 10 million steps.
     fn default() -> Self {
@@ -221,6 +232,7 @@ impl Default for Dopri5Options {
             max_steps: 10_000_000,
             run_end: None,
             stiffness_exit: None,
+            give_up: None,
         }
     }
 }
