@@ -77,6 +77,47 @@ pub struct Metrics {
     pub time_saturated_s: Vec<f64>,
 }
 
+/// Runs `$body` with the constant `$k` set to the joint count `$n` for the counts of real arms (1 to 7: a pass
+/// compiled for its size, loops over joints unrolled), and to 0 (the count read at run time) for any other.
+macro_rules! by_joint_count {
+    ($n:expr, $k:ident => $body:expr) => {
+        match $n {
+            1 => {
+                const $k: usize = 1;
+                $body
+            }
+            2 => {
+                const $k: usize = 2;
+                $body
+            }
+            3 => {
+                const $k: usize = 3;
+                $body
+            }
+            4 => {
+                const $k: usize = 4;
+                $body
+            }
+            5 => {
+                const $k: usize = 5;
+                $body
+            }
+            6 => {
+                const $k: usize = 6;
+                $body
+            }
+            7 => {
+                const $k: usize = 7;
+                $body
+            }
+            _ => {
+                const $k: usize = 0;
+                $body
+            }
+        }
+    };
+}
+
 /// The last crossing of `max_j |e_j|` below `threshold` (see the module docs; no hold applied).
 pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
     let n = traj.len();
@@ -100,19 +141,15 @@ pub fn settling_time(traj: &Trajectory, threshold: f64) -> Option<f64> {
 pub fn settling_times(traj: &Trajectory, thresholds: &[f64]) -> Vec<Option<f64>> {
     let n = traj.len();
     let mut last_above: Vec<Option<usize>> = vec![None; thresholds.len()];
-    let mut open = thresholds.len();
-    for i in (0..n).rev() {
-        if open == 0 {
-            break;
-        }
-        let m = traj.max_abs_error(i);
-        for (k, h) in thresholds.iter().enumerate() {
-            if last_above[k].is_none() && m >= *h {
-                last_above[k] = Some(i);
-                open -= 1;
-            }
-        }
-    }
+    // Going backwards, a threshold closes at the first sample at or above it, so the smaller of two closes no
+    // earlier in the pass: the open thresholds are always the largest ones. With them in ascending order, a sample
+    // needs one comparison, with the smallest open one. (A NaN threshold never closes, as no value is at or above
+    // it; it is left out.)
+    let mut order: Vec<usize> = (0..thresholds.len())
+        .filter(|&k| !thresholds[k].is_nan())
+        .collect();
+    order.sort_by(|&a, &b| thresholds[a].total_cmp(&thresholds[b]));
+    by_joint_count!(traj.n, K => close_backwards::<K>(traj, thresholds, &order, &mut last_above));
     thresholds
         .iter()
         .zip(last_above)
@@ -126,6 +163,44 @@ pub fn settling_times(traj: &Trajectory, thresholds: &[f64]) -> Vec<Option<f64>>
             }
         })
         .collect()
+}
+
+/// The backward pass of [`settling_times`]: `last_above[k]`, the last sample with `max_j |e_j| >= thresholds[k]`,
+/// for the thresholds `order` lists in ascending order. `K`: the joint count when known at compile time, else 0.
+/// The rows of `q` and `q_d` by iterators, not `max_abs_error(i)`: no index arithmetic or bounds check per joint
+/// (this pass often runs over the whole run, as a threshold first crossed in the transient is found last).
+#[inline(always)]
+fn close_backwards<const K: usize>(
+    traj: &Trajectory,
+    thresholds: &[f64],
+    order: &[usize],
+    last_above: &mut [Option<usize>],
+) {
+    let n = if K == 0 { traj.n } else { K };
+    let rows = n.max(1);
+    let samples = traj.q.chunks_exact(rows).zip(traj.q_ref.chunks_exact(rows));
+    let mut closed = 0;
+    for (i, (q, q_ref)) in samples.enumerate().take(traj.len()).rev() {
+        let Some(&smallest) = order.get(closed) else {
+            break;
+        };
+        let m = max_abs_difference(&q[..n], &q_ref[..n]);
+        if m >= thresholds[smallest] {
+            while let Some(&k) = order.get(closed).filter(|&&k| m >= thresholds[k]) {
+                last_above[k] = Some(i);
+                closed += 1;
+            }
+        }
+    }
+}
+
+/// `max_j |a_j - b_j|` (0 for empty rows), as [`Trajectory::max_abs_error`] computes it.
+#[inline]
+fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// The order in which `compare` ranks runs: by steady rms |e|, smallest first (ties keep their order).
@@ -143,6 +218,94 @@ pub fn rank_by_steady_rms<'a>(metrics: impl IntoIterator<Item = &'a Metrics>) ->
 pub fn threshold_key(h: f64) -> String {
     let s = format!("{h:.10}");
     s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// The running maxima and sums of [`Metrics::compute`]'s pass over the samples.
+struct Pass {
+    /// `max |e_j|` per joint.
+    max_abs_error: Vec<f64>,
+    /// `max |tau_j|` per joint over the recorded samples.
+    max_abs_torque: Vec<f64>,
+    /// `max |e_j|` per joint over the steady window.
+    steady_max: Vec<f64>,
+    /// `sum |e|^2` over the steady window.
+    sum_sq: f64,
+    /// Samples in the steady window.
+    count: usize,
+    /// `max |e|^2`, `max |e'|^2` and the largest squared tip distance over the steady window.
+    max_norm: f64,
+    max_vel: f64,
+    max_cart: f64,
+}
+
+impl Pass {
+    fn new(n: usize) -> Self {
+        Self {
+            max_abs_error: vec![0.0; n],
+            max_abs_torque: vec![0.0; n],
+            steady_max: vec![0.0; n],
+            sum_sq: 0.0,
+            count: 0,
+            max_norm: 0.0,
+            max_vel: 0.0,
+            max_cart: 0.0,
+        }
+    }
+
+    /// One pass over the samples of `traj` with the steady window from `start`, rows by iterators (no index
+    /// arithmetic or bounds check per joint). `K`: the joint count when it is known at compile time, 0 to read
+    /// it from `traj`. The sums and maxima run in the order of `Trajectory::error_norm_squared` and the other
+    /// accessors, so the values are theirs to the bit.
+    #[inline(always)]
+    fn run<const K: usize>(&mut self, traj: &Trajectory, start: f64) {
+        let n = if K == 0 { traj.n } else { K };
+        let rows = n.max(1);
+        let samples = traj
+            .t
+            .iter()
+            .zip(traj.q.chunks_exact(rows).zip(traj.q_ref.chunks_exact(rows)))
+            .zip(traj.v.chunks_exact(rows).zip(traj.v_ref.chunks_exact(rows)))
+            .zip(traj.tau.chunks_exact(rows))
+            .zip(traj.tip.iter().zip(&traj.tip_ref));
+        for ((((&t, (q, q_ref)), (v, v_ref)), tau), (tip, tip_ref)) in samples {
+            let in_window = t >= start - 1e-12;
+            let mut en2 = 0.0;
+            let joints = self
+                .max_abs_error
+                .iter_mut()
+                .zip(self.max_abs_torque.iter_mut())
+                .zip(self.steady_max.iter_mut())
+                .zip(q[..n].iter().zip(&q_ref[..n]))
+                .zip(&tau[..n]);
+            for ((((max_e, max_tau), steady_e), (a, b)), u) in joints {
+                let e = a - b;
+                let abs_e = e.abs();
+                *max_e = max_e.max(abs_e);
+                *max_tau = max_tau.max(u.abs());
+                if in_window {
+                    *steady_e = steady_e.max(abs_e);
+                    en2 += e * e;
+                }
+            }
+            if in_window {
+                // Squared norms; sqrt is monotone and correctly rounded, so max(sqrt) = sqrt(max) exactly.
+                self.sum_sq += en2;
+                self.count += 1;
+                self.max_norm = self.max_norm.max(en2);
+                let ev2 = v[..n]
+                    .iter()
+                    .zip(&v_ref[..n])
+                    .fold(0.0, |acc, (a, b)| acc + (a - b) * (a - b));
+                self.max_vel = self.max_vel.max(ev2);
+                let (dx, dy, dz) = (
+                    tip[0] - tip_ref[0],
+                    tip[1] - tip_ref[1],
+                    tip[2] - tip_ref[2],
+                );
+                self.max_cart = self.max_cart.max(dx * dx + dy * dy + dz * dz);
+            }
+        }
+    }
 }
 
 impl Metrics {
@@ -168,31 +331,18 @@ impl Metrics {
             settling_time_s.insert(threshold_key(*h), held);
             last_crossing_s.insert(threshold_key(*h), t);
         }
-        let mut max_abs_error_rad = vec![0.0f64; n];
-        let mut max_abs_torque_nm = vec![0.0f64; n];
-        let mut steady_max = vec![0.0f64; n];
-        let (mut sum_sq, mut count, mut max_norm, mut max_vel, mut max_cart) =
-            (0.0, 0usize, 0.0f64, 0.0f64, 0.0f64);
-        for i in 0..len {
-            let in_window = traj.t[i] >= start - 1e-12;
-            for j in 0..n {
-                let e = traj.error(i, j).abs();
-                max_abs_error_rad[j] = max_abs_error_rad[j].max(e);
-                max_abs_torque_nm[j] = max_abs_torque_nm[j].max(traj.tau_at(i)[j].abs());
-                if in_window {
-                    steady_max[j] = steady_max[j].max(e);
-                }
-            }
-            if in_window {
-                // Squared norms; sqrt is monotone and correctly rounded, so max(sqrt) = sqrt(max) exactly.
-                let en2 = traj.error_norm_squared(i);
-                sum_sq += en2;
-                count += 1;
-                max_norm = max_norm.max(en2);
-                max_vel = max_vel.max(traj.velocity_error_norm_squared(i));
-                max_cart = max_cart.max(traj.cartesian_error_squared(i));
-            }
-        }
+        let mut acc = Pass::new(n);
+        by_joint_count!(n, K => acc.run::<K>(traj, start));
+        let Pass {
+            max_abs_error: max_abs_error_rad,
+            max_abs_torque: mut max_abs_torque_nm,
+            steady_max,
+            sum_sq,
+            count,
+            max_norm,
+            max_vel,
+            max_cart,
+        } = acc;
         let (max_norm, max_vel, max_cart) = (max_norm.sqrt(), max_vel.sqrt(), max_cart.sqrt());
         // The engine's peaks over every applied torque (held samples, accepted steps) include the recorded ones.
         if traj.tau_peak.len() == n {
@@ -253,13 +403,19 @@ mod tests {
     #[test]
     fn one_pass_settling_times_equal_the_single_threshold_ones() {
         let tr = synthetic();
-        let hs = [0.5, 0.2, 0.05, 0.02, 0.01, 0.001, 1e-9];
+        // 0.2995: only the first sample is above it. In any order, a NaN among them (never crossed).
+        let hs = [0.5, 0.2995, 0.2, 0.05, 0.02, 0.01, 0.001, 1e-9];
         let all = settling_times(&tr, &hs);
         for (h, t) in hs.iter().zip(&all) {
             assert_eq!(*t, settling_time(&tr, *h), "threshold {h}");
         }
         assert_eq!(all[0], Some(0.0));
-        assert_eq!(all[6], None);
+        assert!(all[1].is_some_and(|t| t > 0.0 && t < 1e-3), "{:?}", all[1]);
+        assert_eq!(all[7], None);
+        let mixed = [0.02, f64::NAN, 1e-9, 0.5, 0.001, 0.2995, -f64::NAN, 0.05];
+        for (h, t) in mixed.iter().zip(settling_times(&tr, &mixed)) {
+            assert_eq!(t, settling_time(&tr, *h), "threshold {h}");
+        }
     }
 
     #[test]
@@ -272,5 +428,90 @@ mod tests {
             .map(|i| tr.error_norm(i))
             .fold(0.0, f64::max);
         assert_eq!(m.steady.max_error_norm_rad, max_norm);
+    }
+
+    /// `n` joints with every recorded quantity moving.
+    fn rich(n: usize) -> Trajectory {
+        let mut tr = Trajectory::with_capacity(n, 3001);
+        for i in 0..3001 {
+            let t = i as f64 * 1e-3;
+            let e = |k: f64| 0.2 * (-k * t).exp() * (7.0 * k * t).sin() + 1e-3 * (40.0 * t).cos();
+            tr.t.push(t);
+            for j in 0..n {
+                let k = 1.0 + j as f64 * 0.7;
+                tr.q.push((k * t).sin() + e(k));
+                tr.q_ref.push((k * t).sin());
+                tr.v.push((3.0 * k * t).cos());
+                tr.v_ref.push(e(1.5 * k));
+                tr.tau.push(50.0 * (5.0 * k * t).sin() - 20.0 * t);
+            }
+            tr.tip.push([t.cos(), t.sin(), 0.1 * e(1.0)]);
+            tr.tip_ref.push([t.cos() + e(2.0), t.sin(), 0.0]);
+            tr.lyapunov.push(e(1.0).abs());
+        }
+        tr
+    }
+
+    /// The one-pass loop of `Metrics::compute` gives what the per-sample accessors give, to the bit.
+    #[test]
+    fn one_pass_metrics_equal_the_accessors_bit_for_bit() {
+        // A joint count with a pass compiled for it and one above them.
+        for n in [3, 9] {
+            check_against_accessors(&rich(n));
+        }
+    }
+
+    fn check_against_accessors(tr: &Trajectory) {
+        let n = tr.n;
+        let m = Metrics::compute(tr, 0.6, 0.1).unwrap();
+        let start = m.steady.window_s[0];
+        let all: Vec<usize> = (0..tr.len()).collect();
+        let window: Vec<usize> = all
+            .iter()
+            .copied()
+            .filter(|&i| tr.t[i] >= start - 1e-12)
+            .collect();
+        assert!(window.len() > 1000 && window.len() < all.len());
+        let max_over =
+            |ids: &[usize], f: &dyn Fn(usize) -> f64| ids.iter().map(|&i| f(i)).fold(0.0, f64::max);
+        let sum_sq: f64 = window.iter().map(|&i| tr.error_norm_squared(i)).sum();
+        assert_eq!(
+            m.steady.rms_error_norm_rad,
+            (sum_sq / window.len() as f64).sqrt()
+        );
+        assert_eq!(
+            m.steady.max_error_norm_rad,
+            max_over(&window, &|i| tr.error_norm(i))
+        );
+        assert_eq!(
+            m.steady.max_velocity_error_norm_rad_s,
+            max_over(&window, &|i| tr.velocity_error_norm(i))
+        );
+        assert_eq!(
+            m.steady.max_cartesian_error_m,
+            max_over(&window, &|i| tr.cartesian_error_squared(i).sqrt())
+        );
+        for j in 0..n {
+            assert_eq!(
+                m.max_abs_error_rad[j],
+                max_over(&all, &|i| tr.error(i, j).abs())
+            );
+            assert_eq!(
+                m.steady.max_abs_error_rad[j],
+                max_over(&window, &|i| tr.error(i, j).abs())
+            );
+            assert_eq!(
+                m.max_abs_torque_nm[j],
+                max_over(&all, &|i| tr.tau_at(i)[j].abs())
+            );
+        }
+        for h in SETTLING_THRESHOLDS {
+            assert_eq!(
+                m.last_crossing_s[&threshold_key(h)],
+                settling_time(tr, h),
+                "threshold {h}"
+            );
+        }
+        assert_eq!(m.final_error_norm_rad, tr.error_norm(tr.len() - 1));
     }
 }
