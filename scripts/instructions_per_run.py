@@ -7,7 +7,13 @@ divides the difference by 10, so that start-up, scenario building and warm-up ca
 exclusive count of each function above 1 %, and the instructions per right-hand-side evaluation, per step and per
 recorded sample as `bench sim` reports those counts.
 
+With `--sweep [FILE]` it counts a sweep's runs instead: `armctl bench sweep [FILE] --threads 1` with `--runs 10`
+and `--runs 30` (31 and 93 runs: `bench sweep` runs min(runs, 500) for its phase timing, max(runs / 10, 1) to warm
+up, then `runs` on one thread and `runs` on all), the difference divided by 62: scenario, build, simulation,
+metrics and the table row of one run, the sweep's start-up cancelled.
+
 Usage: python3 scripts/instructions_per_run.py [--armctl target/release/armctl] [-- BENCH-SIM-ARGS...]
+       python3 scripts/instructions_per_run.py [--armctl target/release/armctl] --sweep [FILE]
 """
 import argparse
 import json
@@ -18,10 +24,10 @@ import sys
 import tempfile
 
 
-def callgrind(armctl, args, runs, folder):
+def callgrind(armctl, args, runs, folder, command="sim"):
     out = os.path.join(folder, f"cg_{runs}.out")
     subprocess.run(
-        ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", armctl, "bench", "sim", *args,
+        ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", armctl, "bench", command, *args,
          "--runs", str(runs)],
         check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     text = subprocess.run(["callgrind_annotate", "--inclusive=no", out], check=True, capture_output=True,
@@ -41,11 +47,37 @@ def callgrind(armctl, args, runs, folder):
     return total, functions
 
 
+def bench_sweep_runs(runs):
+    """Runs that `armctl bench sweep --runs RUNS` simulates: phase timing, warm-up, one thread, all threads."""
+    return min(runs, 500) + max(runs // 10, 1) + 2 * runs
+
+
+def sweep(armctl, file):
+    args = ([file] if file else []) + ["--threads", "1"]
+    with tempfile.TemporaryDirectory() as folder:
+        t1, f1 = callgrind(armctl, args, 10, folder, "sweep")
+        t2, f2 = callgrind(armctl, args, 30, folder, "sweep")
+    runs = bench_sweep_runs(30) - bench_sweep_runs(10)
+    per_run = (t2 - t1) / runs
+    print(f"{file or 'thesis-initial-states (built in)'}: {per_run / 1e6:.2f} M instructions per sweep run")
+    rows = sorted(((f2[k] - f1.get(k, 0)) / runs, k) for k in f2)
+    for n, name in reversed(rows):
+        if n >= 0.01 * per_run:
+            print(f"  {n / 1e6:7.2f} M  {100 * n / per_run:5.1f} %  {name[:110]}")
+    metrics = sum(n for n, name in rows if "armctl_sim::metrics::" in name)
+    print(f"metrics (armctl_sim::metrics): {metrics / 1e6:.2f} M per run")
+    return 0
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--armctl", default="target/release/armctl")
+    p.add_argument("--sweep", nargs="?", const="", default=None, metavar="FILE",
+                   help="count the runs of `armctl bench sweep [FILE]` instead (default: its built-in sweep)")
     p.add_argument("rest", nargs="*", help="arguments of `armctl bench sim` (after --)")
     a = p.parse_args()
+    if a.sweep is not None:
+        return sweep(a.armctl, a.sweep)
     counts = json.loads(subprocess.run([a.armctl, "bench", "sim", *a.rest, "--runs", "1", "--json"], check=True,
                                        capture_output=True, text=True).stdout)
     with tempfile.TemporaryDirectory() as folder:
