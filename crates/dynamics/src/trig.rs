@@ -75,7 +75,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// doubles): the reduction, both polynomials, and the quadrant's swap and signs from the bits of `k`, each the same
 /// operation as in [`sin_cos`], so the results are identical. Either argument beyond [`sin_cos`]'s range or not
 /// finite: two scalar calls.
-#[inline]
+///
+/// Always inlined: as a call it costs about 15 of its 95 instructions (arguments and results through memory).
+#[inline(always)]
 pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
     #[cfg(target_arch = "x86_64")]
     {
@@ -89,7 +91,7 @@ pub fn sin_cos2(x: [f64; 2]) -> [(f64, f64); 2] {
 
 /// The two-lane body of [`sin_cos2`] (`|x_i| < LIMIT`, both finite).
 #[cfg(target_arch = "x86_64")]
-#[inline]
+#[inline(always)]
 unsafe fn sin_cos2_sse2(x: [f64; 2]) -> [(f64, f64); 2] {
     use std::arch::x86_64::*;
     let splat = |v: f64| _mm_set1_pd(v);
