@@ -437,6 +437,21 @@ pub struct ExtState<const N: usize> {
     pub om: VecN<N>,
 }
 
+/// `sum += (e_j / (atol + rtol max(|a_j|, |b_j|)))^2` over the joints, in joint order: one part's terms of the error
+/// norm of [`ExtState`] and [`LeanState`].
+#[inline(always)]
+fn add_scaled_squares<const N: usize>(
+    sum: &mut f64,
+    e: &VecN<N>,
+    (a, b): (&VecN<N>, &VecN<N>),
+    (rtol, atol): (f64, f64),
+) {
+    for j in 0..N {
+        let s = atol + rtol * a[j].abs().max(b[j].abs());
+        *sum += (e[j] / s).powi(2);
+    }
+}
+
 impl<const N: usize> OdeState for ExtState<N> {
     #[inline]
     fn add_scaled(&self, h: f64, k: &Self) -> Self {
@@ -464,17 +479,15 @@ impl<const N: usize> OdeState for ExtState<N> {
     #[inline]
     fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
         let mut sum = 0.0;
-        let mut part = |e: &VecN<N>, a: &VecN<N>, b: &VecN<N>| {
-            for j in 0..N {
-                let s = atol + rtol * a[j].abs().max(b[j].abs());
-                sum += (e[j] / s).powi(2);
-            }
-        };
-        part(&err.q, &y0.q, &y1.q);
-        part(&err.v, &y0.v, &y1.v);
-        part(&err.z, &y0.z, &y1.z);
-        part(&err.th, &y0.th, &y1.th);
-        part(&err.om, &y0.om, &y1.om);
+        for (e, a, b) in [
+            (&err.q, &y0.q, &y1.q),
+            (&err.v, &y0.v, &y1.v),
+            (&err.z, &y0.z, &y1.z),
+            (&err.th, &y0.th, &y1.th),
+            (&err.om, &y0.om, &y1.om),
+        ] {
+            add_scaled_squares(&mut sum, e, (a, b), (rtol, atol));
+        }
         (sum / (2 * N) as f64).sqrt()
     }
 
@@ -582,14 +595,8 @@ impl<const N: usize> OdeState for LeanState<N> {
     #[inline]
     fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
         let mut sum = 0.0;
-        let mut part = |e: &VecN<N>, a: &VecN<N>, b: &VecN<N>| {
-            for j in 0..N {
-                let s = atol + rtol * a[j].abs().max(b[j].abs());
-                sum += (e[j] / s).powi(2);
-            }
-        };
-        part(&err.0.q, &y0.0.q, &y1.0.q);
-        part(&err.0.v, &y0.0.v, &y1.0.v);
+        add_scaled_squares(&mut sum, &err.0.q, (&y0.0.q, &y1.0.q), (rtol, atol));
+        add_scaled_squares(&mut sum, &err.0.v, (&y0.0.v, &y1.0.v), (rtol, atol));
         (sum / (2 * N) as f64).sqrt()
     }
 

@@ -81,35 +81,14 @@ pub struct Metrics {
 /// compiled for its size, loops over joints unrolled), and to 0 (the count read at run time) for any other.
 macro_rules! by_joint_count {
     ($n:expr, $k:ident => $body:expr) => {
+        by_joint_count!(@arms $n, $k, $body, 1 2 3 4 5 6 7)
+    };
+    (@arms $n:expr, $k:ident, $body:expr, $($count:literal)*) => {
         match $n {
-            1 => {
-                const $k: usize = 1;
+            $($count => {
+                const $k: usize = $count;
                 $body
-            }
-            2 => {
-                const $k: usize = 2;
-                $body
-            }
-            3 => {
-                const $k: usize = 3;
-                $body
-            }
-            4 => {
-                const $k: usize = 4;
-                $body
-            }
-            5 => {
-                const $k: usize = 5;
-                $body
-            }
-            6 => {
-                const $k: usize = 6;
-                $body
-            }
-            7 => {
-                const $k: usize = 7;
-                $body
-            }
+            })*
             _ => {
                 const $k: usize = 0;
                 $body
