@@ -8,7 +8,8 @@
 //!   (Spong's flexible-joint model `M(q) q'' + C q' + G + F = K (theta - q)`, `B theta'' + K (theta - q) = tau`);
 //! * the state `z` of the dirty-derivative filter `v_hat = w_c (y - z)`, `z' = w_c (y - z)` under continuous control.
 //!
-//! A run with neither integrates the link state alone (`LeanState`), with the same numbers.
+//! A run with neither integrates the link state alone (`LeanState`): the explicit methods give the same numbers,
+//! the implicit ones smaller linear systems.
 //!
 //! Measurement effects act at the sample instants of sampled control (`simulation.control_rate_hz`), in this
 //! order: position source (link or motor), quantization to `2 pi / counts` (rad; metres for prismatic joints),
@@ -558,7 +559,10 @@ impl<const N: usize> EffectState<N> for ExtState<N> {
 /// and derivative of such a run, so leaving them out changes nothing but the work: the integrators' arithmetic,
 /// error norm and checks on `2 N` numbers instead of `5 N`, and the implicit methods' finite-difference Jacobian
 /// over `2 N` columns. The error norm sums in [`ExtState`]'s order (every `q` term, then every `q'` term) and the
-/// components come in its order, so a run gives the same numbers bit for bit.
+/// components come in its order, so a run with an explicit method (Dormand-Prince, RK4; `auto` under sampled
+/// control) gives the same numbers bit for bit. The implicit methods solve `2 N`-wide systems instead of `5 N`-wide ones
+/// with zero rows, and recognise the rows `q' = v` (as in the plain loop), so their runs move by rounding and
+/// Newton's path, within their accuracy.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct LeanState<const N: usize>(ArmState<N>);
 
@@ -639,6 +643,7 @@ struct EffectLoop<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Siz
     filter_ramp: f64,
     /// The friction effect has exact-sign levels that can stick ([`Friction::exact_sign`]).
     exact_friction: bool,
+    /// The integrated state type ([`ExtState`] or [`LeanState`]).
     state: std::marker::PhantomData<X>,
 }
 

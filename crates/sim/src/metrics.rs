@@ -211,9 +211,11 @@ struct Pass {
     sum_sq: f64,
     /// Samples in the steady window.
     count: usize,
-    /// `max |e|^2`, `max |e'|^2` and the largest squared tip distance over the steady window.
+    /// `max |e|^2` over the steady window.
     max_norm: f64,
+    /// `max |e'|^2` over the steady window.
     max_vel: f64,
+    /// The largest squared tip distance from the reference tip over the steady window (m^2).
     max_cart: f64,
 }
 
