@@ -662,9 +662,38 @@ fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(rand_distr::StandardNormal)
 }
 
-impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized, X: EffectState<N>>
-    EffectLoop<'_, '_, N, D, R, X>
+impl<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized, X: EffectState<N>>
+    EffectLoop<'s, 'a, N, D, R, X>
 {
+    /// The loop of `base` with the effects `fx` under `timing`: the sample period and the discrete filter's
+    /// constants derived once.
+    fn new(base: &'s ClosedLoop<'a, N, D, R>, fx: &'s Effects<N>, timing: &ControlTiming) -> Self {
+        let period = match *timing {
+            ControlTiming::Sampled { period } => period,
+            ControlTiming::Continuous => 0.0,
+        };
+        let filter_decay = match fx.sensors.velocity {
+            VelocitySource::DirtyDerivative { cutoff_rad_s } => (-cutoff_rad_s * period).exp(),
+            VelocitySource::Measured => 0.0,
+        };
+        let filter_ramp = match fx.sensors.velocity {
+            VelocitySource::DirtyDerivative { cutoff_rad_s } if period > 0.0 => {
+                let a = cutoff_rad_s * period;
+                1.0 - (1.0 - filter_decay) / a
+            }
+            _ => 0.0,
+        };
+        Self {
+            base,
+            fx,
+            period,
+            filter_decay,
+            filter_ramp,
+            exact_friction: fx.exact_friction(),
+            state: std::marker::PhantomData,
+        }
+    }
+
     /// The measured position and velocity sources (link, or motor for motor-side feedback).
     #[inline]
     fn sources(&self, x: &ExtState<N>) -> (VecN<N>, VecN<N>) {
@@ -936,36 +965,12 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
-    let period = match cfg.timing {
-        ControlTiming::Sampled { period } => period,
-        ControlTiming::Continuous => 0.0,
-    };
-    let filter_decay = match fx.sensors.velocity {
-        VelocitySource::DirtyDerivative { cutoff_rad_s } => (-cutoff_rad_s * period).exp(),
-        VelocitySource::Measured => 0.0,
-    };
-    let filter_ramp = match fx.sensors.velocity {
-        VelocitySource::DirtyDerivative { cutoff_rad_s } if period > 0.0 => {
-            let a = cutoff_rad_s * period;
-            1.0 - (1.0 - filter_decay) / a
-        }
-        _ => 0.0,
-    };
-    let continuous_filter =
-        period == 0.0 && matches!(fx.sensors.velocity, VelocitySource::DirtyDerivative { .. });
+    let continuous_filter = matches!(cfg.timing, ControlTiming::Continuous)
+        && matches!(fx.sensors.velocity, VelocitySource::DirtyDerivative { .. });
     macro_rules! run_with {
         ($state:ty) => {{
-            let lp = EffectLoop::<N, D, R, $state> {
-                base: sys,
-                fx,
-                period,
-                filter_decay,
-                filter_ramp,
-                exact_friction: fx.exact_friction(),
-                state: std::marker::PhantomData,
-            };
-            let x = lp.initial(&x0);
-            run_loop(&lp, x, cfg, out, tip_ref, watch)
+            let lp = EffectLoop::<N, D, R, $state>::new(sys, fx, &cfg.timing);
+            run_loop(&lp, lp.initial(&x0), cfg, out, tip_ref, watch)
         }};
     }
     if fx.elasticity.is_none() && !continuous_filter {
@@ -1007,25 +1012,13 @@ mod tests {
         );
     }
 
-    /// Runs `sys` with `fx` integrating the state `X`, as `simulate_with_effects_recorded` does.
+    /// Runs `sys` with `fx` integrating the state `X` (`simulate_with_effects_recorded` chooses it).
     fn run_as<X: EffectState<2>>(
         sys: &ClosedLoop<'_, 2, Planar2, JointSinusoid<2>>,
         fx: &Effects<2>,
         cfg: &SimConfig,
     ) -> (Trajectory, SimStats) {
-        let period = match cfg.timing {
-            ControlTiming::Sampled { period } => period,
-            ControlTiming::Continuous => 0.0,
-        };
-        let lp = EffectLoop::<2, Planar2, JointSinusoid<2>, X> {
-            base: sys,
-            fx,
-            period,
-            filter_decay: 0.0,
-            filter_ramp: 0.0,
-            exact_friction: fx.exact_friction(),
-            state: std::marker::PhantomData,
-        };
+        let lp = EffectLoop::<2, Planar2, JointSinusoid<2>, X>::new(sys, fx, &cfg.timing);
         let x0 = ArmState {
             q: Vector2::new(0.3, -0.2),
             v: Vector2::zeros(),
@@ -1077,8 +1070,13 @@ mod tests {
             timing: ControlTiming::Sampled { period: 1e-3 },
             ..SimConfig::default()
         };
-        let (full, full_stats) = run_as::<ExtState<2>>(&sys, &fx, &sampled);
-        let (lean, lean_stats) = run_as::<LeanState<2>>(&sys, &fx, &sampled);
+        let both = |fx: &Effects<2>, cfg: &SimConfig| {
+            (
+                run_as::<ExtState<2>>(&sys, fx, cfg),
+                run_as::<LeanState<2>>(&sys, fx, cfg),
+            )
+        };
+        let ((full, full_stats), (lean, lean_stats)) = both(&fx, &sampled);
         assert_same(&full, &lean, "sampled");
         assert_eq!(full_stats.ode, lean_stats.ode);
         let continuous = |integrator| SimConfig {
@@ -1095,8 +1093,7 @@ mod tests {
             atol: 1e-8,
             h_max: f64::INFINITY,
         });
-        let (full, full_stats) = run_as::<ExtState<2>>(&sys, &fx, &dopri5);
-        let (lean, lean_stats) = run_as::<LeanState<2>>(&sys, &fx, &dopri5);
+        let ((full, full_stats), (lean, lean_stats)) = both(&fx, &dopri5);
         assert_same(&full, &lean, "Dormand-Prince");
         assert_eq!(full_stats.ode, lean_stats.ode);
         let radau = continuous(Integrator::Radau {
@@ -1104,8 +1101,7 @@ mod tests {
             atol: 1e-8,
             h_max: f64::INFINITY,
         });
-        let (full, full_stats) = run_as::<ExtState<2>>(&sys, &fx, &radau);
-        let (lean, lean_stats) = run_as::<LeanState<2>>(&sys, &fx, &radau);
+        let ((full, full_stats), (lean, lean_stats)) = both(&fx, &radau);
         let apart = largest_difference(&full.q, &lean.q);
         assert!(apart < CLOSE, "{apart}");
         assert!(

@@ -8,7 +8,7 @@
 //! The hold is one reference period for periodic references and `max(10 % of the horizon, 0.1 s)` otherwise
 //! ([`default_hold`]); `metrics.json` reports it and the last crossing of every threshold.
 
-use crate::trajectory::Trajectory;
+use crate::trajectory::{max_abs_difference, Trajectory};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -171,15 +171,6 @@ fn close_backwards<const K: usize>(
             }
         }
     }
-}
-
-/// `max_j |a_j - b_j|` (0 for empty rows), as [`Trajectory::max_abs_error`] computes it.
-#[inline]
-fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
 }
 
 /// The order in which `compare` ranks runs: by steady rms |e|, smallest first (ties keep their order).

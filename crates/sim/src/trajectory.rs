@@ -121,9 +121,7 @@ impl Trajectory {
 
     /// `max_j |e_j|` at sample `i`.
     pub fn max_abs_error(&self, i: usize) -> f64 {
-        (0..self.n)
-            .map(|j| self.error(i, j).abs())
-            .fold(0.0, f64::max)
+        max_abs_difference(self.q_at(i), self.q_ref_at(i))
     }
 
     /// `|e|^2` at sample `i`.
@@ -165,4 +163,13 @@ impl Trajectory {
         let (a, b) = (self.tip[i], self.tip_ref[i]);
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
     }
+}
+
+/// `max_j |a_j - b_j|` (0 for empty rows): [`Trajectory::max_abs_error`] of one row, and the metrics' passes.
+#[inline]
+pub(crate) fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
