@@ -764,7 +764,7 @@ impl Scenario {
             };
             Ok(Arc::new(ReferenceBundle {
                 reference: Arc::new(reference),
-                tip_ref: shared.then(Default::default),
+                grid: shared.then(Default::default),
                 start,
                 description,
             }))
@@ -827,7 +827,7 @@ impl Scenario {
                 gains,
             },
             reference: bundle.reference.clone(),
-            tip_ref: bundle.tip_ref.clone(),
+            grid: bundle.grid.clone(),
             watch: None,
             x0,
             cfg,

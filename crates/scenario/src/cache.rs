@@ -56,14 +56,15 @@ impl Hash for ReferenceKey {
     }
 }
 
-/// `FK(q_d)` on a record grid (keyed by the bits of `record_dt`), written once by the first complete run.
-pub(crate) type TipRefCache = OnceLock<(u64, Vec<[f64; 3]>)>;
+/// The reference and `FK(q_d)` on a record grid (keyed by the bits of `record_dt`), written once after the first
+/// complete run.
+pub(crate) type GridCache<const N: usize> = OnceLock<(u64, armctl_sim::ReferenceGrid<N>)>;
 
 /// The loop reference of a setup with what building needs from the exact one.
 pub(crate) struct ReferenceBundle<const N: usize> {
     pub(crate) reference: Arc<crate::setup::LoopReference<N>>,
-    /// Shared `FK(q_d)` on the record grid: only for setups built through a cache.
-    pub(crate) tip_ref: Option<Arc<TipRefCache>>,
+    /// The shared reference and `FK(q_d)` on the record grid: only for setups built through a cache.
+    pub(crate) grid: Option<Arc<GridCache<N>>>,
     pub(crate) start: RefSample<N>,
     pub(crate) description: String,
 }

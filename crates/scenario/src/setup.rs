@@ -1,7 +1,7 @@
 //! The runnable scenario: [`Setup`] by robot type, each an [`ArmSetup`] with the joint count fixed at compile time,
 //! and [`Setup::visit`], the one dispatch point over them.
 
-use crate::cache::TipRefCache;
+use crate::cache::GridCache;
 use armctl_control::reference::Tabulated;
 use armctl_control::{ControlError, Controller, Reference};
 use armctl_dynamics::planar2::Planar2;
@@ -196,17 +196,17 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub stick_velocity: f64,
     /// Real-world effects (none by default).
     pub effects: armctl_sim::effects::Effects<N>,
-    /// `FK(q_d)` on the record grid, filled by the first complete run and shared by the setups built from one
-    /// cached reference (`None` without a [`crate::BuildCache`]: every run computes its own).
-    pub(crate) tip_ref: Option<std::sync::Arc<TipRefCache>>,
+    /// The reference and `FK(q_d)` on the record grid, filled after the first complete run and shared by the setups
+    /// built from one cached reference (`None` without a [`crate::BuildCache`]: every run computes its own).
+    pub(crate) grid: Option<std::sync::Arc<GridCache<N>>>,
     /// Progress and stop controls of the runs of this setup (`None`: unwatched; see [`armctl_sim::watch`]).
     pub watch: Option<std::sync::Arc<armctl_sim::Watch>>,
 }
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
     /// Runs the simulation into `out` (its allocation is reused). A setup built through a
-    /// [`crate::BuildCache`] records `FK(q_d)` from the first complete run of its reference instead of
-    /// recomputing it; without one, every run is cold.
+    /// [`crate::BuildCache`] reads the reference and `FK(q_d)` on the record grid from the first complete run of
+    /// its reference instead of recomputing them ([`armctl_sim::ReferenceGrid`]); without one, every run is cold.
     ///
     /// # Errors
     /// Any [`SimError`] of the engine.
@@ -220,11 +220,11 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
         .with_stick_velocity(self.stick_velocity);
         let key = self.cfg.record_dt.to_bits();
         let cached = self
-            .tip_ref
+            .grid
             .as_ref()
             .and_then(|c| c.get())
             .filter(|(k, _)| *k == key)
-            .map(|(_, v)| v.as_slice());
+            .map(|(_, g)| g);
         let stats = armctl_sim::effects::simulate_with_effects_recorded(
             &sys,
             &self.effects,
@@ -235,10 +235,11 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             self.watch.as_deref(),
         )
         .map_err(|e| self.explain_chatter(e))?;
-        if let Some(c) = &self.tip_ref {
+        if let Some(c) = &self.grid {
             if c.get().is_none() {
                 // The first complete run fills the cache (one allocation per reference, never per run).
-                let _ = c.set((key, out.tip_ref.clone()));
+                let grid = armctl_sim::ReferenceGrid::from_run(&*self.reference, out);
+                let _ = c.set((key, grid));
             }
         }
         Ok(stats)

@@ -10,7 +10,7 @@ use crate::bdf::Bdf;
 use crate::ode::{rk4_step, AdaptiveOptions, DenseStep, Dopri5, OdeState, OdeStats, OdeSystem};
 use crate::radau::Radau;
 use crate::stick::Stick;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{ReferenceGrid, Trajectory};
 use crate::watch::Watch;
 use crate::SimError;
 use armctl_control::lyapunov::thesis_v;
@@ -502,6 +502,9 @@ pub(crate) trait LoopSystem<const N: usize> {
     fn arm(x: &Self::X) -> ArmState<N>;
     /// The reference at `t`, through the workspace's cache (the recorder then shares it with the torque).
     fn reference_sample(&self, ws: &mut Self::Ws, t: f64) -> RefSample<N>;
+    /// Makes `r` the reference sample at `t` for the next evaluations at that time (as if
+    /// [`Self::reference_sample`] had computed it): `r` must be the reference at `t`.
+    fn prime_reference(&self, ws: &mut Self::Ws, t: f64, r: &RefSample<N>);
     /// The plant's workspace inside `ws` (shared with the controller's when the model is the plant, so that its
     /// caches hit).
     fn plant_workspace(ws: &mut Self::Ws) -> &mut <Self::Plant as Dynamics<N>>::Workspace;
@@ -557,6 +560,12 @@ impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a
             ws.last_ref = (t, self.reference.sample(t));
         }
         ws.last_ref.1
+    }
+
+    /// Sets the cached reference sample: `r` is the reference at `t`.
+    #[inline]
+    pub(crate) fn prime_reference_of(ws: &mut PlainWs<N, D::Workspace>, t: f64, r: &RefSample<N>) {
+        ws.last_ref = (t, *r);
     }
 
     /// The plant's workspace inside the loop's.
@@ -654,6 +663,11 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> LoopSystem<N>
     #[inline]
     fn reference_sample(&self, ws: &mut Self::Ws, t: f64) -> RefSample<N> {
         self.cached_reference(ws, t)
+    }
+
+    #[inline]
+    fn prime_reference(&self, ws: &mut Self::Ws, t: f64, r: &RefSample<N>) {
+        Self::prime_reference_of(ws, t, r);
     }
 
     #[inline]
@@ -788,8 +802,9 @@ struct Recorder<'b, 'c, const N: usize, L: LoopSystem<N>> {
     out: &'c mut Trajectory,
     next: usize,
     count: usize,
-    /// `FK(q_d)` on the record grid from an earlier run with the same reference and plant (a sweep reuses it).
-    tip_ref: Option<&'b [[f64; 3]]>,
+    /// The reference and `FK(q_d)` on the record grid from an earlier run with the same reference and plant (a
+    /// sweep reuses it).
+    grid: Option<&'b ReferenceGrid<N>>,
     /// Progress and stop requests of a watched run.
     watch: Option<&'b Watch>,
     /// Looks at the watch so far (the clock is read every [`crate::watch::CLOCK_EVERY`]).
@@ -836,7 +851,14 @@ impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
     }
 
     fn push(&mut self, t: f64, x: &L::X, held: Option<VecN<N>>) -> Result<(), SimError> {
-        let r: RefSample<N> = self.sys.reference_sample(&mut self.ws, t);
+        let cached = self.grid.and_then(|g| g.get(self.next, t));
+        let r: RefSample<N> = match cached {
+            Some((r, _)) => {
+                self.sys.prime_reference(&mut self.ws, t, r);
+                *r
+            }
+            None => self.sys.reference_sample(&mut self.ws, t),
+        };
         let tau = match held {
             Some(u) => u,
             None => self.sys.continuous_torque(&mut self.ws, t, x),
@@ -860,8 +882,8 @@ impl<const N: usize, L: LoopSystem<N>> Recorder<'_, '_, N, L> {
             });
         }
         let tip = plant.tip_position(pws, &x.q);
-        let tip_ref = match self.tip_ref.and_then(|c| c.get(self.next)) {
-            Some(p) => nalgebra::Vector3::new(p[0], p[1], p[2]),
+        let tip_ref = match cached {
+            Some((_, p)) => nalgebra::Vector3::new(p[0], p[1], p[2]),
             None => plant.tip_position(pws, &r.q),
         };
         let o = &mut *self.out;
@@ -1001,15 +1023,14 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
 }
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
-/// output or RK4 landing on the record grid, divergence checks, recording. `tip_ref`, when given, is `FK(q_d)` on
-/// the record grid (`tip_ref[k]` at sample `k`) from an earlier run with the same reference and plant, recorded
-/// instead of recomputed. `watch`, when given, sees the progress after every step and can stop the run.
+/// output or RK4 landing on the record grid, divergence checks, recording. `grid`, when given, is the reference and
+/// `FK(q_d)` on the record grid from an earlier run with the same reference and plant, read instead of recomputed. `watch`, when given, sees the progress after every step and can stop the run.
 pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     sys: &L,
     x0: L::X,
     cfg: &SimConfig,
     out: &mut Trajectory,
-    tip_ref: Option<&[[f64; 3]]>,
+    grid: Option<&ReferenceGrid<N>>,
     watch: Option<&Watch>,
 ) -> Result<SimStats, SimError> {
     cfg.validate()?;
@@ -1037,7 +1058,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         out,
         next: 0,
         count,
-        tip_ref,
+        grid,
         watch,
         looks: 0,
     };

@@ -25,7 +25,7 @@ use crate::closed_loop::{
     run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
 };
 use crate::ode::OdeState;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{ReferenceGrid, Trajectory};
 use crate::SimError;
 use armctl_control::{GravityTerm, RefSample, Reference};
 use armctl_dynamics::{Dynamics, MatN, VecN};
@@ -924,6 +924,11 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized, X: EffectState<N>
     }
 
     #[inline]
+    fn prime_reference(&self, ws: &mut Self::Ws, t: f64, r: &RefSample<N>) {
+        ClosedLoop::<N, D, R>::prime_reference_of(ws, t, r);
+    }
+
+    #[inline]
     fn plant_workspace(ws: &mut Self::Ws) -> &mut D::Workspace {
         ClosedLoop::<N, D, R>::plant_workspace_of(ws)
     }
@@ -944,9 +949,9 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     simulate_with_effects_recorded(sys, fx, x0, cfg, out, None, None)
 }
 
-/// [`simulate_with_effects`] with `FK(q_d)` on the record grid given instead of recomputed: `tip_ref[k]` is the
-/// reference tip at record sample `k`, from an earlier run with the same reference, plant and record grid (a
-/// sweep's runs share it). With `None` it is computed, as in [`simulate_with_effects`]. `watch`, when given, sees
+/// [`simulate_with_effects`] with the reference and `FK(q_d)` on the record grid given instead of recomputed
+/// ([`ReferenceGrid`], from an earlier run with the same reference, plant and record grid: a sweep's runs share
+/// it). With `None` they are computed, as in [`simulate_with_effects`]. `watch`, when given, sees
 /// the run's progress after every step and can stop it ([`crate::watch::Watch`]).
 ///
 /// # Errors
@@ -957,11 +962,11 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     x0: ArmState<N>,
     cfg: &SimConfig,
     out: &mut Trajectory,
-    tip_ref: Option<&[[f64; 3]]>,
+    grid: Option<&ReferenceGrid<N>>,
     watch: Option<&crate::Watch>,
 ) -> Result<SimStats, SimError> {
     if fx.is_none() {
-        return run_loop(sys, x0, cfg, out, tip_ref, watch);
+        return run_loop(sys, x0, cfg, out, grid, watch);
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
@@ -970,7 +975,7 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     macro_rules! run_with {
         ($state:ty) => {{
             let lp = EffectLoop::<N, D, R, $state>::new(sys, fx, &cfg.timing);
-            run_loop(&lp, lp.initial(&x0), cfg, out, tip_ref, watch)
+            run_loop(&lp, lp.initial(&x0), cfg, out, grid, watch)
         }};
     }
     if fx.elasticity.is_none() && !continuous_filter {

@@ -35,7 +35,7 @@ pub use closed_loop::{
 pub use implicit::ImplicitOptions;
 pub use metrics::Metrics;
 pub use ode::AdaptiveOptions;
-pub use trajectory::Trajectory;
+pub use trajectory::{ReferenceGrid, Trajectory};
 pub use watch::Watch;
 
 /// Errors of a simulation run.

@@ -173,3 +173,52 @@ pub(crate) fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
 }
+
+/// The reference of a run on its record grid, kept from a complete run for later runs with the same reference,
+/// plant and record grid (a sweep's runs share it): the recorder reads `q_d`, `q_d'`, `q_d''` and `FK(q_d)` from it
+/// instead of evaluating the reference and the forward kinematics at every sample. A sample is used only where its
+/// time equals the run's record time bit for bit, so a grid of another run is never misread; the outputs are
+/// those of a run without it, bit for bit (the reference is a pure function of time).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReferenceGrid<const N: usize> {
+    /// Record times (s).
+    t: Vec<f64>,
+    /// The reference at each record time.
+    samples: Vec<armctl_control::RefSample<N>>,
+    /// `FK(q_d)` at each record time (m).
+    tip: Vec<[f64; 3]>,
+}
+
+impl<const N: usize> ReferenceGrid<N> {
+    /// The grid of the complete run `out` (`N` joints): its record times and recorded `FK(q_d)`, and `reference`
+    /// evaluated at those times (the reference the run used). One allocation per vector, `out.len()` entries each.
+    pub fn from_run<R: armctl_control::Reference<N> + ?Sized>(
+        reference: &R,
+        out: &Trajectory,
+    ) -> Self {
+        Self {
+            t: out.t.clone(),
+            samples: out.t.iter().map(|&t| reference.sample(t)).collect(),
+            tip: out.tip_ref.clone(),
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len().min(self.samples.len()).min(self.tip.len())
+    }
+
+    /// Whether the grid has no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Sample `k` when it exists and its time is `t` exactly: the reference and `FK(q_d)`.
+    #[inline]
+    pub fn get(&self, k: usize, t: f64) -> Option<(&armctl_control::RefSample<N>, &[f64; 3])> {
+        match (self.t.get(k), self.samples.get(k), self.tip.get(k)) {
+            (Some(&tk), Some(r), Some(p)) if tk.to_bits() == t.to_bits() => Some((r, p)),
+            _ => None,
+        }
+    }
+}

@@ -335,3 +335,68 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
     assert!(!out.is_empty() && out.t.last().copied().unwrap() <= t + 1e-12);
     assert!(text.contains("time budget"), "{text}");
 }
+
+/// A run given the reference on its record grid (a sweep's later runs) records exactly what a cold run records,
+/// on the plain loop and on the loop with effects; the recorder does read the grid (a grid of another reference on
+/// the same times shows up in `q_ref` and `tip_ref`), and a grid on other times is not used.
+#[test]
+fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
+    use armctl_control::reference::JointSinusoid;
+    use armctl_sim::effects::{simulate_with_effects_recorded, Effects, Saturation};
+    use armctl_sim::ReferenceGrid;
+    let arm = Planar2::thesis();
+    let sinusoid = |offset: f64| {
+        JointSinusoid::new(
+            Vector2::new(0.3 + offset, 0.8),
+            Vector2::new(0.2, 0.1),
+            Vector2::new(1.5, 2.0),
+            Vector2::new(0.0, 0.4),
+        )
+        .unwrap()
+    };
+    let reference = sinusoid(0.0);
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = exact_loop(&arm, ControlLaw::PdGravity, gains, &reference);
+    let x0 = ArmState {
+        q: Vector2::new(0.1, 0.2),
+        v: Vector2::zeros(),
+    };
+    let continuous = SimConfig {
+        t_end: 1.0,
+        ..SimConfig::default()
+    };
+    let sampled = SimConfig {
+        timing: ControlTiming::Sampled { period: 1e-3 },
+        ..continuous
+    };
+    let saturated = Effects {
+        saturation: Some(Saturation {
+            torque_limit: Vector2::new(40.0, 15.0),
+            rate_limit: None,
+        }),
+        ..Effects::default()
+    };
+    let none = Effects::default();
+    for (cfg, fx) in [(&continuous, &none), (&sampled, &saturated)] {
+        let run = |grid: Option<&ReferenceGrid<2>>| {
+            let mut out = Trajectory::default();
+            simulate_with_effects_recorded(&sys, fx, x0, cfg, &mut out, grid, None).unwrap();
+            out
+        };
+        let cold = run(None);
+        let grid = ReferenceGrid::from_run(&reference, &cold);
+        assert_eq!(grid.len(), cold.len());
+        assert_eq!(run(Some(&grid)), cold);
+        // The recorder reads the grid: one of a shifted reference on the same times is what it records.
+        let other = ReferenceGrid::from_run(&sinusoid(0.25), &cold);
+        let read = run(Some(&other));
+        assert!((read.q_ref[0] - cold.q_ref[0] - 0.25).abs() < 1e-15);
+        assert_ne!(read.lyapunov, cold.lyapunov);
+        // A grid on other record times is never used.
+        let mut coarse = cold.clone();
+        coarse.t.iter_mut().for_each(|t| *t *= 1.0 + 1e-12);
+        let shifted = ReferenceGrid::from_run(&sinusoid(0.25), &coarse);
+        assert!(shifted.get(1, cold.t[1]).is_none());
+        assert_eq!(run(Some(&shifted)).q_ref[2..], cold.q_ref[2..]);
+    }
+}
