@@ -8,8 +8,9 @@
 //!   (Spong's flexible-joint model `M(q) q'' + C q' + G + F = K (theta - q)`, `B theta'' + K (theta - q) = tau`);
 //! * the state `z` of the dirty-derivative filter `v_hat = w_c (y - z)`, `z' = w_c (y - z)` under continuous control.
 //!
-//! A run with neither integrates the link state alone (`LeanState`): the explicit methods give the same numbers,
-//! the implicit ones smaller linear systems.
+//! A run with neither integrates the link state alone (`LeanState`), one with only one of them the link state and
+//! that part (`ElasticState`, `FilterState`): the explicit methods give the same numbers, the implicit ones smaller
+//! linear systems.
 //!
 //! Measurement effects act at the sample instants of sampled control (`simulation.control_rate_hz`), in this
 //! order: position source (link or motor), quantization to `2 pi / counts` (rad; metres for prismatic joints),
@@ -453,88 +454,64 @@ fn add_scaled_squares<const N: usize>(
     }
 }
 
-impl<const N: usize> OdeState for ExtState<N> {
-    #[inline]
-    fn add_scaled(&self, h: f64, k: &Self) -> Self {
-        Self {
-            q: self.q + k.q * h,
-            v: self.v + k.v * h,
-            z: self.z + k.z * h,
-            th: self.th + k.th * h,
-            om: self.om + k.om * h,
+/// `OdeState` for a state made of `VecN<N>` parts: `add_scaled` and `scale` part by part, the error norm as the RMS
+/// over the arm's `2 N` components with every part's scaled errors summed in the order `norm` lists them (the
+/// order of [`ExtState`]'s parts, so that a state without some of them sums the same terms in the same order), the
+/// components of `get` and `set` in the order `layout` lists the parts.
+macro_rules! parts_state {
+    ($name:ident, norm: [$($n:ident),+], layout: [$($l:ident),+]) => {
+        impl<const N: usize> OdeState for $name<N> {
+            #[inline]
+            fn add_scaled(&self, h: f64, k: &Self) -> Self {
+                Self { $($n: self.$n + k.$n * h),+ }
+            }
+
+            #[inline]
+            fn scale(&self, s: f64) -> Self {
+                Self { $($n: self.$n * s),+ }
+            }
+
+            #[inline]
+            fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
+                let mut sum = 0.0;
+                $(add_scaled_squares(&mut sum, &err.$n, (&y0.$n, &y1.$n), (rtol, atol));)+
+                (sum / (2 * N) as f64).sqrt()
+            }
+
+            #[inline]
+            fn is_finite(&self) -> bool {
+                [$(&self.$n),+].iter().all(|x| x.iter().all(|c| c.is_finite()))
+            }
+
+            #[inline]
+            fn max_abs(&self) -> f64 {
+                [$(self.$n.amax()),+].into_iter().fold(0.0, f64::max)
+            }
+
+            #[inline]
+            fn dim(&self) -> usize {
+                [$(stringify!($l)),+].len() * N
+            }
+
+            #[inline]
+            fn get(&self, i: usize) -> f64 {
+                [$(&self.$l),+][i / N][i % N]
+            }
+
+            #[inline]
+            fn set(&mut self, i: usize, x: f64) {
+                let parts = [$(&mut self.$l),+];
+                parts[i / N][i % N] = x;
+            }
         }
-    }
-
-    #[inline]
-    fn scale(&self, s: f64) -> Self {
-        Self {
-            q: self.q * s,
-            v: self.v * s,
-            z: self.z * s,
-            th: self.th * s,
-            om: self.om * s,
-        }
-    }
-
-    /// The RMS over the arm's `2N` components, with the extra states' scaled errors added to the sum.
-    #[inline]
-    fn error_norm(err: &Self, y0: &Self, y1: &Self, rtol: f64, atol: f64) -> f64 {
-        let mut sum = 0.0;
-        for (e, a, b) in [
-            (&err.q, &y0.q, &y1.q),
-            (&err.v, &y0.v, &y1.v),
-            (&err.z, &y0.z, &y1.z),
-            (&err.th, &y0.th, &y1.th),
-            (&err.om, &y0.om, &y1.om),
-        ] {
-            add_scaled_squares(&mut sum, e, (a, b), (rtol, atol));
-        }
-        (sum / (2 * N) as f64).sqrt()
-    }
-
-    #[inline]
-    fn is_finite(&self) -> bool {
-        [&self.q, &self.v, &self.z, &self.th, &self.om]
-            .iter()
-            .all(|x| x.iter().all(|c| c.is_finite()))
-    }
-
-    #[inline]
-    fn max_abs(&self) -> f64 {
-        self.q
-            .amax()
-            .max(self.v.amax())
-            .max(self.z.amax())
-            .max(self.th.amax())
-            .max(self.om.amax())
-    }
-
-    #[inline]
-    fn dim(&self) -> usize {
-        5 * N
-    }
-
-    /// `q`, `q'`, `z`, `theta`, `omega`, `N` components each.
-    #[inline]
-    fn get(&self, i: usize) -> f64 {
-        let part = [&self.q, &self.v, &self.z, &self.th, &self.om][i / N];
-        part[i % N]
-    }
-
-    #[inline]
-    fn set(&mut self, i: usize, x: f64) {
-        let part = match i / N {
-            0 => &mut self.q,
-            1 => &mut self.v,
-            2 => &mut self.z,
-            3 => &mut self.th,
-            _ => &mut self.om,
-        };
-        part[i % N] = x;
-    }
+    };
 }
 
-/// The state a loop with effects integrates: [`ExtState`], or [`LeanState`] when no effect adds a state.
+parts_state!(ExtState, norm: [q, v, z, th, om], layout: [q, v, z, th, om]);
+
+/// The state a loop with effects integrates: [`ExtState`] when elastic joints and a continuous dirty derivative
+/// both add their states, [`LeanState`] when no effect adds one, [`ElasticState`] or [`FilterState`] when only one
+/// of them does.
 pub(crate) trait EffectState<const N: usize>: OdeState {
     /// The state with every part (the parts this type lacks are zero).
     fn ext(&self) -> ExtState<N>;
@@ -631,6 +608,81 @@ impl<const N: usize> OdeState for LeanState<N> {
     }
 }
 
+/// The link and motor states of elastic joints, for runs without a continuous dirty derivative: [`ExtState`]
+/// without its filter part `z`, which is zero in every state and derivative of such a run. The error norm sums
+/// in [`ExtState`]'s order without the zero terms (every `q`, `q'`, `theta`, then `theta'` term), so Dormand-Prince and RK4
+/// give the same steps bit for bit. The components come positions first, `(q, theta, q', theta')`: with
+/// `q' = v` and `theta' = omega` the Jacobian's first half of rows is exactly `[0 | 1]`, and the implicit methods
+/// solve systems of `2 N` instead of `5 N` unknowns ([`crate::implicit`]'s second-order reduction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ElasticState<const N: usize> {
+    q: VecN<N>,
+    v: VecN<N>,
+    th: VecN<N>,
+    om: VecN<N>,
+}
+
+impl<const N: usize> EffectState<N> for ElasticState<N> {
+    #[inline(always)]
+    fn ext(&self) -> ExtState<N> {
+        ExtState {
+            q: self.q,
+            v: self.v,
+            z: VecN::zeros(),
+            th: self.th,
+            om: self.om,
+        }
+    }
+
+    #[inline(always)]
+    fn from_ext(x: ExtState<N>) -> Self {
+        Self {
+            q: x.q,
+            v: x.v,
+            th: x.th,
+            om: x.om,
+        }
+    }
+}
+
+parts_state!(ElasticState, norm: [q, v, th, om], layout: [q, th, v, om]);
+
+/// The link state and the dirty-derivative filter `z`, for runs under continuous control with that filter and no
+/// elastic joints: [`ExtState`] without its motor parts, which are zero in every state and derivative of such a run.
+/// The error norm and the components come in [`ExtState`]'s order without the zero parts (`q`, `q'`, `z`), so
+/// Dormand-Prince gives the same steps bit for bit; the implicit methods solve `3 N`-wide systems instead of
+/// `5 N`-wide ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FilterState<const N: usize> {
+    q: VecN<N>,
+    v: VecN<N>,
+    z: VecN<N>,
+}
+
+impl<const N: usize> EffectState<N> for FilterState<N> {
+    #[inline(always)]
+    fn ext(&self) -> ExtState<N> {
+        ExtState {
+            q: self.q,
+            v: self.v,
+            z: self.z,
+            th: VecN::zeros(),
+            om: VecN::zeros(),
+        }
+    }
+
+    #[inline(always)]
+    fn from_ext(x: ExtState<N>) -> Self {
+        Self {
+            q: x.q,
+            v: x.v,
+            z: x.z,
+        }
+    }
+}
+
+parts_state!(FilterState, norm: [q, v, z], layout: [q, v, z]);
+
 /// The loop with effects, integrating the state `X`.
 struct EffectLoop<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized, X> {
     base: &'s ClosedLoop<'a, N, D, R>,
@@ -643,7 +695,7 @@ struct EffectLoop<'s, 'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Siz
     filter_ramp: f64,
     /// The friction effect has exact-sign levels that can stick ([`Friction::exact_sign`]).
     exact_friction: bool,
-    /// The integrated state type ([`ExtState`] or [`LeanState`]).
+    /// The integrated state type ([`ExtState`], [`LeanState`], [`ElasticState`] or [`FilterState`]).
     state: std::marker::PhantomData<X>,
 }
 
@@ -978,10 +1030,11 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
             run_loop(&lp, lp.initial(&x0), cfg, out, grid, watch)
         }};
     }
-    if fx.elasticity.is_none() && !continuous_filter {
-        run_with!(LeanState<N>)
-    } else {
-        run_with!(ExtState<N>)
+    match (fx.elasticity.is_some(), continuous_filter) {
+        (false, false) => run_with!(LeanState<N>),
+        (true, false) => run_with!(ElasticState<N>),
+        (false, true) => run_with!(FilterState<N>),
+        (true, true) => run_with!(ExtState<N>),
     }
 }
 
@@ -1033,12 +1086,8 @@ mod tests {
         (out, stats)
     }
 
-    /// A run whose effects add no state integrates the link state alone and gives the full state's numbers bit for
-    /// bit under sampled control and with Dormand-Prince; with Radau its linear systems lose the zero rows, its
-    /// Jacobian the zero columns (fewer evaluations), and the result stays within the integration's accuracy.
-    #[test]
-    fn the_lean_state_gives_the_full_states_run() {
-        let arm = Planar2::thesis();
+    /// The arm, reference and controller of the state tests.
+    fn state_test_parts() -> (Planar2, JointSinusoid<2>, Controller<2>) {
         let reference = JointSinusoid::new(
             Vector2::new(0.5, 1.0),
             Vector2::new(0.4, 0.3),
@@ -1051,8 +1100,12 @@ mod tests {
             gains: Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0))
                 .unwrap(),
         };
-        let sys = ClosedLoop::exact(&arm, controller, &reference);
-        let fx = Effects {
+        (Planar2::thesis(), reference, controller)
+    }
+
+    /// The effects of the state tests: saturation, friction, encoders (the latter dropped under continuous control).
+    fn state_test_effects() -> Effects<2> {
+        Effects {
             saturation: Some(Saturation {
                 torque_limit: Vector2::new(60.0, 25.0),
                 rate_limit: None,
@@ -1069,7 +1122,72 @@ mod tests {
                 ..Sensors::default()
             },
             ..Effects::default()
+        }
+    }
+
+    /// A run whose effects add no state integrates the link state alone and gives the full state's numbers bit for
+    /// bit under sampled control and with Dormand-Prince; with Radau its linear systems lose the zero rows, its
+    /// Jacobian the zero columns (fewer evaluations), and the result stays within the integration's accuracy.
+    #[test]
+    fn the_lean_state_gives_the_full_states_run() {
+        smaller_state_gives_the_full_states_run::<LeanState<2>>(&state_test_effects());
+    }
+
+    /// A run with elastic joints and no continuous filter integrates the link and motor states alone, with the
+    /// same guarantees; its implicit steps solve `2 N`-wide systems (the second-order reduction on `(q, theta)`).
+    #[test]
+    fn the_elastic_state_gives_the_full_states_run() {
+        let fx = Effects {
+            elasticity: Some(Elasticity {
+                stiffness: Vector2::new(2.0e4, 1.0e4),
+                motor_inertia: Vector2::new(0.05, 0.03),
+                feedback: Feedback::Motor,
+            }),
+            ..state_test_effects()
         };
+        smaller_state_gives_the_full_states_run::<ElasticState<2>>(&fx);
+        // Positions first: the derivative's first 2 N components are the state's last 2 N (q' = v, theta' = omega),
+        // the layout the implicit methods' second-order reduction needs.
+        let (arm, reference, controller) = state_test_parts();
+        let sys = ClosedLoop::exact(&arm, controller, &reference);
+        let lp = EffectLoop::<2, Planar2, JointSinusoid<2>, ElasticState<2>>::new(
+            &sys,
+            &fx,
+            &ControlTiming::Continuous,
+        );
+        let x = ElasticState {
+            q: Vector2::new(0.3, -0.2),
+            v: Vector2::new(1.5, -0.7),
+            th: Vector2::new(0.31, -0.18),
+            om: Vector2::new(1.2, -0.4),
+        };
+        let (dx, _) = lp.derivative(&mut lp.workspace(), 0.1, &x, None);
+        for i in 0..4 {
+            assert_eq!(dx.get(i), x.get(4 + i), "component {i}");
+        }
+    }
+
+    /// A run under continuous control with a dirty derivative and no elastic joints integrates the link state and
+    /// the filter alone, with the same guarantees.
+    #[test]
+    fn the_filter_state_gives_the_full_states_run() {
+        let fx = Effects {
+            sensors: Sensors {
+                velocity: VelocitySource::DirtyDerivative {
+                    cutoff_rad_s: 300.0,
+                },
+                ..state_test_effects().sensors
+            },
+            ..state_test_effects()
+        };
+        smaller_state_gives_the_full_states_run::<FilterState<2>>(&fx);
+    }
+
+    /// `X` against [`ExtState`] on `fx`: sampled (with `fx`) and Dormand-Prince runs (without its sensors but the
+    /// velocity source) bit for bit, Radau within [`CLOSE`] with fewer evaluations.
+    fn smaller_state_gives_the_full_states_run<X: EffectState<2>>(fx: &Effects<2>) {
+        let (arm, reference, controller) = state_test_parts();
+        let sys = ClosedLoop::exact(&arm, controller, &reference);
         let sampled = SimConfig {
             t_end: 1.0,
             timing: ControlTiming::Sampled { period: 1e-3 },
@@ -1078,10 +1196,10 @@ mod tests {
         let both = |fx: &Effects<2>, cfg: &SimConfig| {
             (
                 run_as::<ExtState<2>>(&sys, fx, cfg),
-                run_as::<LeanState<2>>(&sys, fx, cfg),
+                run_as::<X>(&sys, fx, cfg),
             )
         };
-        let ((full, full_stats), (lean, lean_stats)) = both(&fx, &sampled);
+        let ((full, full_stats), (lean, lean_stats)) = both(fx, &sampled);
         assert_same(&full, &lean, "sampled");
         assert_eq!(full_stats.ode, lean_stats.ode);
         let continuous = |integrator| SimConfig {
@@ -1090,8 +1208,11 @@ mod tests {
             ..SimConfig::default()
         };
         let fx = Effects {
-            sensors: Sensors::default(),
-            ..fx
+            sensors: Sensors {
+                velocity: fx.sensors.velocity,
+                ..Sensors::default()
+            },
+            ..*fx
         };
         let dopri5 = continuous(Integrator::Dopri5 {
             rtol: 1e-6,
