@@ -1082,6 +1082,10 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
         };
         rhs.held = if sampled {
             stats.control_updates += 1;
+            // A sample instant on the record grid (control at the record rate) has its reference there.
+            if let Some((r, _)) = rec.grid.and_then(|g| g.get(k, t0)) {
+                sys.prime_reference(&mut rhs.ws, t0, r);
+            }
             let u = sys.control_update(&mut rhs.ws, &mut sampled_state, k, t0, &x);
             torques.held(&u, t1 - t0);
             Some(u)

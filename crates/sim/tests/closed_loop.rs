@@ -338,7 +338,8 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
 
 /// A run given the reference on its record grid (a sweep's later runs) records exactly what a cold run records,
 /// on the plain loop and on the loop with effects; the recorder does read the grid (a grid of another reference on
-/// the same times shows up in `q_ref` and `tip_ref`), and a grid on other times is not used.
+/// the same times shows up in `q_ref` and `V`), so does the controller at sample instants on the grid, and a grid on
+/// other times is not used.
 #[test]
 fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
     use armctl_control::reference::JointSinusoid;
@@ -377,7 +378,7 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
         ..Effects::default()
     };
     let none = Effects::default();
-    for (cfg, fx) in [(&continuous, &none), (&sampled, &saturated)] {
+    for (cfg, fx, steers) in [(&continuous, &none, false), (&sampled, &saturated, true)] {
         let run = |grid: Option<&ReferenceGrid<2>>| {
             let mut out = Trajectory::default();
             simulate_with_effects_recorded(&sys, fx, x0, cfg, &mut out, grid, None).unwrap();
@@ -392,6 +393,9 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
         let read = run(Some(&other));
         assert!((read.q_ref[0] - cold.q_ref[0] - 0.25).abs() < 1e-15);
         assert_ne!(read.lyapunov, cold.lyapunov);
+        // Under sampled control at the record rate the controller reads it too (the state then moves); under
+        // continuous control only the records do.
+        assert_eq!(read.q != cold.q, steers);
         // A grid on other record times is never used.
         let mut coarse = cold.clone();
         coarse.t.iter_mut().for_each(|t| *t *= 1.0 + 1e-12);
