@@ -710,6 +710,28 @@ struct Sampled<const N: usize> {
     prev_tau: Option<VecN<N>>,
 }
 
+/// `x.round()` (to the nearest integer, ties away from zero), without the C library call the baseline x86-64
+/// target makes for it: `|x| < 2^52` truncates through `i64` (exact there) and corrects by the remainder, which is
+/// exact too; the sign of a zero result is `x`'s, as `round` gives it. Larger or non-finite `x` are returned as they
+/// are (already integers, infinite or NaN), as `round` returns them.
+#[inline]
+fn round_half_away(x: f64) -> f64 {
+    const NO_FRACTION: f64 = 4_503_599_627_370_496.0; // 2^52
+    if !(x.abs() < NO_FRACTION) {
+        return x;
+    }
+    let t = x as i64 as f64;
+    let d = x - t;
+    let r = if d >= 0.5 {
+        t + 1.0
+    } else if d <= -0.5 {
+        t - 1.0
+    } else {
+        t
+    };
+    r.copysign(x)
+}
+
 fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(rand_distr::StandardNormal)
 }
@@ -909,7 +931,7 @@ impl<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized, X: EffectState<N>
         if let Some(c) = &se.counts_per_rev {
             for j in 0..N {
                 let step = std::f64::consts::TAU / c[j];
-                y[j] = (y[j] / step).round() * step;
+                y[j] = round_half_away(y[j] / step) * step;
             }
         }
         for j in 0..N {
@@ -1084,6 +1106,52 @@ mod tests {
         let mut out = Trajectory::default();
         let stats = run_loop(&lp, lp.initial(&x0), cfg, &mut out, None, None).unwrap();
         (out, stats)
+    }
+
+    /// `round_half_away` is `f64::round` bit for bit: ties, values next to ties, signed zeros, the range ends,
+    /// non-finite values and a seeded sweep of magnitudes.
+    #[test]
+    fn round_half_away_is_the_librarys_round() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.3,
+            -0.3,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+        ];
+        xs.extend([
+            -0.49999999999999994,
+            4503599627370495.5,
+            -4503599627370495.5,
+            4503599627370496.0,
+        ]);
+        xs.extend([
+            9.1e15,
+            -9.1e15,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+        ]);
+        for k in -2000..2000 {
+            let tie = k as f64 + 0.5;
+            xs.extend([tie, tie.next_up(), tie.next_down()]);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..100_000 {
+            let scale = 10f64.powi(rng.random_range(-6..16));
+            xs.push((rng.random::<f64>() - 0.5) * scale);
+        }
+        for x in xs {
+            assert_eq!(round_half_away(x).to_bits(), x.round().to_bits(), "{x:e}");
+        }
+        assert!(round_half_away(f64::NAN).is_nan());
     }
 
     /// The arm, reference and controller of the state tests.
