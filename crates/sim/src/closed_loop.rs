@@ -1024,7 +1024,9 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
 
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
 /// output or RK4 landing on the record grid, divergence checks, recording. `grid`, when given, is the reference and
-/// `FK(q_d)` on the record grid from an earlier run with the same reference and plant, read instead of recomputed. `watch`, when given, sees the progress after every step and can stop the run.
+/// `FK(q_d)` on the record grid from an earlier run with the same reference and plant, read instead of recomputed
+/// (by the recorder, and by the controller at sample instants on the grid). `watch`, when given, sees the progress
+/// after every step and can stop the run.
 pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     sys: &L,
     x0: L::X,

@@ -609,9 +609,9 @@ impl<const N: usize> OdeState for LeanState<N> {
 }
 
 /// The link and motor states of elastic joints, for runs without a continuous dirty derivative: [`ExtState`]
-/// without its filter part `z`, which is zero in every state and derivative of such a run. The error norm sums
-/// in [`ExtState`]'s order without the zero terms (every `q`, `q'`, `theta`, then `theta'` term), so Dormand-Prince and RK4
-/// give the same steps bit for bit. The components come positions first, `(q, theta, q', theta')`: with
+/// without its filter part `z`, which is zero in every state and derivative of such a run. The error norm sums in
+/// [`ExtState`]'s order without the zero terms (every `q`, `q'`, `theta`, then `theta'` term), so Dormand-Prince
+/// and RK4 give the same steps bit for bit. The components come positions first, `(q, theta, q', theta')`: with
 /// `q' = v` and `theta' = omega` the Jacobian's first half of rows is exactly `[0 | 1]`, and the implicit methods
 /// solve systems of `2 N` instead of `5 N` unknowns ([`crate::implicit`]'s second-order reduction).
 #[derive(Debug, Clone, Copy, PartialEq)]
