@@ -56,9 +56,9 @@ impl Hash for ReferenceKey {
     }
 }
 
-/// The reference and `FK(q_d)` on a record grid (keyed by the bits of `record_dt`), written once after the first
-/// complete run.
-pub(crate) type GridCache<const N: usize> = OnceLock<(u64, armctl_sim::ReferenceGrid<N>)>;
+/// The reference and `FK(q_d)` on the record grid of the first complete run, written once after it (a run on
+/// another grid finds no sample whose time matches and computes its own).
+pub(crate) type GridCache<const N: usize> = OnceLock<armctl_sim::ReferenceGrid<N>>;
 
 /// The loop reference of a setup with what building needs from the exact one.
 pub(crate) struct ReferenceBundle<const N: usize> {

@@ -218,13 +218,7 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             &*self.reference,
         )
         .with_stick_velocity(self.stick_velocity);
-        let key = self.cfg.record_dt.to_bits();
-        let cached = self
-            .grid
-            .as_ref()
-            .and_then(|c| c.get())
-            .filter(|(k, _)| *k == key)
-            .map(|(_, g)| g);
+        let cached = self.grid.as_ref().and_then(|c| c.get());
         let stats = armctl_sim::effects::simulate_with_effects_recorded(
             &sys,
             &self.effects,
@@ -238,8 +232,7 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
         if let Some(c) = &self.grid {
             if c.get().is_none() {
                 // The first complete run fills the cache (one allocation per reference, never per run).
-                let grid = armctl_sim::ReferenceGrid::from_run(&*self.reference, out);
-                let _ = c.set((key, grid));
+                let _ = c.set(armctl_sim::ReferenceGrid::from_run(&*self.reference, out));
             }
         }
         Ok(stats)

@@ -181,43 +181,42 @@ pub(crate) fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
 /// those of a run without it, bit for bit (the reference is a pure function of time).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ReferenceGrid<const N: usize> {
-    /// Record times (s).
-    t: Vec<f64>,
-    /// The reference at each record time.
-    samples: Vec<armctl_control::RefSample<N>>,
-    /// `FK(q_d)` at each record time (m).
-    tip: Vec<[f64; 3]>,
+    /// Per record sample: its time (s), the reference there and `FK(q_d)` (m).
+    samples: Vec<(f64, armctl_control::RefSample<N>, [f64; 3])>,
 }
 
 impl<const N: usize> ReferenceGrid<N> {
     /// The grid of the complete run `out` (`N` joints): its record times and recorded `FK(q_d)`, and `reference`
-    /// evaluated at those times (the reference the run used). One allocation per vector, `out.len()` entries each.
+    /// evaluated at those times (the reference the run used). One allocation of `out.len()` entries.
     pub fn from_run<R: armctl_control::Reference<N> + ?Sized>(
         reference: &R,
         out: &Trajectory,
     ) -> Self {
         Self {
-            t: out.t.clone(),
-            samples: out.t.iter().map(|&t| reference.sample(t)).collect(),
-            tip: out.tip_ref.clone(),
+            samples: out
+                .t
+                .iter()
+                .zip(&out.tip_ref)
+                .map(|(&t, &tip)| (t, reference.sample(t), tip))
+                .collect(),
         }
     }
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        self.t.len().min(self.samples.len()).min(self.tip.len())
+        self.samples.len()
     }
 
     /// Whether the grid has no samples.
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.samples.is_empty()
     }
 
     /// Sample `k` when it exists and its time is `t` exactly: the reference and `FK(q_d)`.
     #[inline]
     pub fn get(&self, k: usize, t: f64) -> Option<(&armctl_control::RefSample<N>, &[f64; 3])> {
-        match (self.t.get(k), self.samples.get(k), self.tip.get(k)) {
-            (Some(&tk), Some(r), Some(p)) if tk.to_bits() == t.to_bits() => Some((r, p)),
+        match self.samples.get(k) {
+            Some((tk, r, p)) if tk.to_bits() == t.to_bits() => Some((r, p)),
             _ => None,
         }
     }
