@@ -537,8 +537,8 @@ impl<const N: usize> EffectState<N> for ExtState<N> {
 /// error norm and checks on `2 N` numbers instead of `5 N`, and the implicit methods' finite-difference Jacobian
 /// over `2 N` columns. The error norm sums in [`ExtState`]'s order (every `q` term, then every `q'` term) and the
 /// components come in its order, so a run with an explicit method (Dormand-Prince, RK4; `auto` under sampled
-/// control) gives the same numbers bit for bit. The implicit methods solve `2 N`-wide systems instead of `5 N`-wide ones
-/// with zero rows, and recognise the rows `q' = v` (as in the plain loop), so their runs move by rounding and
+/// control) gives the same numbers bit for bit. The implicit methods solve `2 N`-wide systems instead of `5 N`-wide
+/// ones with zero rows, and recognise the rows `q' = v` (as in the plain loop), so their runs move by rounding and
 /// Newton's path, within their accuracy.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct LeanState<const N: usize>(ArmState<N>);

@@ -397,9 +397,9 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
         // continuous control only the records do.
         assert_eq!(read.q != cold.q, steers);
         // A grid on other record times is never used.
-        let mut coarse = cold.clone();
-        coarse.t.iter_mut().for_each(|t| *t *= 1.0 + 1e-12);
-        let shifted = ReferenceGrid::from_run(&sinusoid(0.25), &coarse);
+        let mut later = cold.clone();
+        later.t.iter_mut().for_each(|t| *t *= 1.0 + 1e-12);
+        let shifted = ReferenceGrid::from_run(&sinusoid(0.25), &later);
         assert!(shifted.get(1, cold.t[1]).is_none());
         assert_eq!(run(Some(&shifted)).q_ref[2..], cold.q_ref[2..]);
     }
