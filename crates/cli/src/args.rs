@@ -323,6 +323,10 @@ pub struct BenchSimArgs {
     /// Timed runs (after warm-up).
     #[arg(long, default_value_t = 200)]
     pub runs: usize,
+    /// Record on the integrating thread (by default a run records on a second core while it integrates, where
+    /// the machine has one; the numbers are the same to the bit).
+    #[arg(long)]
+    pub one_thread: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

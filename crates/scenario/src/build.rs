@@ -829,6 +829,7 @@ impl Scenario {
             reference: bundle.reference.clone(),
             grid: bundle.grid.clone(),
             watch: None,
+            parallel_recording: false,
             x0,
             cfg,
             steady_fraction: self.simulation.steady_fraction,

@@ -201,6 +201,10 @@ pub struct ArmSetup<const N: usize, D: armctl_dynamics::Dynamics<N>> {
     pub(crate) grid: Option<std::sync::Arc<GridCache<N>>>,
     /// Progress and stop controls of the runs of this setup (`None`: unwatched; see [`armctl_sim::watch`]).
     pub watch: Option<std::sync::Arc<armctl_sim::Watch>>,
+    /// Whether the runs of this setup may record on the helper thread while they integrate
+    /// ([`armctl_sim::RunOptions::parallel_recording`]; same trajectory to the bit). Off unless asked for: for a
+    /// lone run on a machine with a free core, not for a sweep's runs.
+    pub parallel_recording: bool,
 }
 
 impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
@@ -226,7 +230,10 @@ impl<const N: usize, D: armctl_dynamics::Dynamics<N>> ArmSetup<N, D> {
             &self.cfg,
             out,
             cached,
-            self.watch.as_deref(),
+            armctl_sim::RunOptions {
+                watch: self.watch.as_deref(),
+                parallel_recording: self.parallel_recording,
+            },
         )
         .map_err(|e| self.explain_chatter(e))?;
         if let Some(c) = &self.grid {
@@ -402,6 +409,13 @@ impl Setup {
     /// [`SimError::Stopped`]) when it is stopped or its deadline passes.
     pub fn set_watch(&mut self, watch: std::sync::Arc<armctl_sim::Watch>) {
         with_dof!(self, s => s.watch = Some(watch))
+    }
+
+    /// Lets every later run of this setup record on the process's helper thread while it integrates (`on`), or
+    /// not: the same trajectory to the bit, sooner when a core is free ([`armctl_sim::helper`]). For lone runs;
+    /// a sweep's runs keep every core busy already.
+    pub fn set_parallel_recording(&mut self, on: bool) {
+        with_dof!(self, s => s.parallel_recording = on)
     }
 
     /// Runs the scenario and computes its metrics.

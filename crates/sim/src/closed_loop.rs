@@ -447,6 +447,8 @@ pub struct SimStats {
     pub samples: usize,
     /// Control updates (sample instants; 0 for continuous control).
     pub control_updates: usize,
+    /// Whether the run recorded on the helper thread while it integrated ([`RunOptions::parallel_recording`]).
+    pub parallel_recording: bool,
 }
 
 /// A closed loop as the integration engine sees it: a state type, its right-hand side for an applied torque,
@@ -454,15 +456,15 @@ pub struct SimStats {
 ///
 /// [`ClosedLoop`] itself is the plain loop (state `(q, q')`); [`crate::effects`] adds sensor, actuator and plant
 /// effects with an extended state. The engine ([`run_loop`]) is shared.
-pub(crate) trait LoopSystem<const N: usize> {
+pub(crate) trait LoopSystem<const N: usize>: Sync {
     /// The simulated arm.
     type Plant: Dynamics<N>;
     /// The desired trajectory.
     type Ref: Reference<N> + ?Sized;
     /// The integrated state.
-    type X: OdeState;
-    /// Scratch space of one evaluator (the right-hand side, or the recorder).
-    type Ws;
+    type X: OdeState + Send;
+    /// Scratch space of one evaluator (the right-hand side, or the recorder, which may run on the helper thread).
+    type Ws: Send;
     /// State carried between sample instants (filters, delay lines, noise generators).
     type Sampled;
     /// The simulated arm.
@@ -936,7 +938,7 @@ pub fn simulate<const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized>(
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    run_loop(sys, x0, cfg, out, None, None)
+    run_loop(sys, x0, cfg, out, None, RunOptions::default())
 }
 
 /// After an adaptive integrator returned: where `auto` switches methods ([`AutoChoice`]), replacing `ode` and
@@ -1022,6 +1024,135 @@ fn new_adaptive(cfg: &SimConfig, sampled: bool, auto: &mut Option<AutoChoice>) -
     })
 }
 
+/// How one run uses the machine, apart from what it simulates.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunOptions<'w> {
+    /// Progress and stop requests from another thread (see [`crate::watch`]).
+    pub watch: Option<&'w Watch>,
+    /// Record on the process's helper thread while the integrator goes on ([`crate::helper`]): for a run under
+    /// continuous control with an adaptive integrator, alone on a machine with a free core. The trajectory, the
+    /// statistics and any error are those of the sequential run, to the bit; a run that finds the helper busy
+    /// runs sequentially. Off in sweeps, whose runs already keep every core busy.
+    pub parallel_recording: bool,
+}
+
+/// Steps the integrator may run ahead of the recorder on the helper thread (about a fifth of the thesis run,
+/// enough to cover the helper's wake-up when it was asleep).
+const PIPELINE_SLOTS: usize = 128;
+
+/// The numbers of one step handed to the recorder: start, size, whether the end torque is known, that torque, and
+/// the interpolant's five coefficient states of `dim` components each.
+fn step_words<const N: usize>(dim: usize) -> usize {
+    3 + N + 5 * dim
+}
+
+/// Writes `step` and its end torque as [`step_words`] numbers.
+fn write_step<const N: usize, S: OdeState>(msg: &mut [f64], step: &DenseStep<S>, tau_end: Option<VecN<N>>) {
+    msg[0] = step.t;
+    msg[1] = step.h;
+    msg[2] = if tau_end.is_some() { 1.0 } else { 0.0 };
+    if let Some(tau) = tau_end {
+        msg[3..3 + N].copy_from_slice(tau.as_slice());
+    }
+    let coefficients = step.coefficients();
+    let dim = coefficients[0].dim();
+    for (k, r) in coefficients.iter().enumerate() {
+        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim].iter_mut().enumerate() {
+            *w = r.get(i);
+        }
+    }
+}
+
+/// The step written by [`write_step`]; `template` gives the state type its shape (every component is set).
+fn read_step<const N: usize, S: OdeState>(msg: &[f64], template: S) -> (DenseStep<S>, Option<VecN<N>>) {
+    let dim = template.dim();
+    let tau_end = (msg[2] != 0.0).then(|| VecN::<N>::from_column_slice(&msg[3..3 + N]));
+    let coefficients = std::array::from_fn(|k| {
+        let mut r = template;
+        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim].iter().enumerate() {
+            r.set(i, *w);
+        }
+        r
+    });
+    (DenseStep::from_parts(msg[0], msg[1], coefficients), tau_end)
+}
+
+/// What follows an accepted step under continuous control or within a sample period: the torque statistics over
+/// the step and the samples it covers. The recorder's part of a step, on whichever thread records.
+struct AfterStep<'s, const N: usize, L> {
+    sys: &'s L,
+    held: Option<VecN<N>>,
+    /// The last step's end and its torque.
+    step_start: (f64, VecN<N>),
+}
+
+impl<const N: usize, L: LoopSystem<N>> AfterStep<'_, N, L> {
+    /// Takes `step` (ending at the torque `tau_end` when the integrator knows it).
+    fn take(
+        &mut self,
+        rec: &mut Recorder<'_, '_, N, L>,
+        torques: &mut TorqueStats<N>,
+        step: &DenseStep<L::X>,
+        tau_end: Option<VecN<N>>,
+    ) -> Result<(), SimError> {
+        let t_end = step.t_end();
+        if self.held.is_none() {
+            let (sys, ws) = (self.sys, &mut rec.ws);
+            let tau_end =
+                tau_end.unwrap_or_else(|| sys.continuous_torque(ws, t_end, &step.eval(t_end)));
+            let (ta, tau_a) = self.step_start;
+            torques.step(ta, t_end, &tau_a, &tau_end, |t| {
+                sys.continuous_torque(ws, t, &step.eval(t))
+            });
+            self.step_start = (t_end, tau_end);
+        }
+        rec.record_until(t_end, false, self.held, |t| step.eval(t))
+    }
+}
+
+/// One segment's adaptive integration, with `auto`'s switches between the methods.
+struct Segment<'a> {
+    ode: &'a mut Adaptive,
+    integrator: Integrator,
+    auto: Option<&'a mut AutoChoice>,
+    done: &'a mut OdeStats,
+    run_end: f64,
+    /// Whether the right-hand side's last torque is the step's end torque (see `run_loop`).
+    fsal: &'a std::cell::Cell<bool>,
+}
+
+impl Segment<'_> {
+    /// Integrates `x` from `t0` to `t1`, calling `on_step` after every accepted step.
+    fn integrate<S: OdeState, F: OdeSystem<S>>(
+        &mut self,
+        rhs: &mut F,
+        t0: f64,
+        mut x: S,
+        t1: f64,
+        mut on_step: impl FnMut(&DenseStep<S>) -> Result<(), SimError>,
+    ) -> Result<S, SimError> {
+        let mut t_from = t0;
+        loop {
+            x = match &mut *self.ode {
+                Adaptive::Dopri5(o) => o.integrate(rhs, t_from, x, t1, &mut on_step)?,
+                Adaptive::Bdf(o) => o.integrate(rhs, t_from, x, t1, &mut on_step)?,
+                Adaptive::Radau(o) => o.integrate(rhs, t_from, x, t1, &mut on_step)?,
+            };
+            match auto_switch(
+                &mut *self.ode,
+                self.integrator,
+                self.auto.as_deref_mut(),
+                self.done,
+                self.run_end,
+            ) {
+                Some(t) => t_from = t,
+                None => return Ok(x),
+            }
+            self.fsal.set(self.ode.last_evaluation_is_the_end());
+        }
+    }
+}
+
 /// The integration engine shared by every loop: segments between sample instants, Dormand-Prince with dense
 /// output or RK4 landing on the record grid, divergence checks, recording. `grid`, when given, is the reference and
 /// `FK(q_d)` on the record grid from an earlier run with the same reference and plant, read instead of recomputed
@@ -1033,8 +1164,9 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
     cfg: &SimConfig,
     out: &mut Trajectory,
     grid: Option<&ReferenceGrid<N>>,
-    watch: Option<&Watch>,
+    run: RunOptions<'_>,
 ) -> Result<SimStats, SimError> {
+    let watch = run.watch;
     cfg.validate()?;
     sys.reference().validate(0.0, cfg.t_end)?;
     check_state(0.0, &x0, L::arm, cfg.blowup_limit)?;
@@ -1104,49 +1236,75 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 // it reports the step, so the right-hand side's last torque is the end torque; the NDF method's last
                 // evaluation is a Newton iterate, not the end point.
                 let fsal = std::cell::Cell::new(ode.last_evaluation_is_the_end());
-                let mut step_start = (
-                    t0,
-                    held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x)),
-                );
-                torques.see(&step_start.1);
-                let mut on_step = |step: &DenseStep<L::X>| {
-                    let t_end = step.t_end();
-                    check_state(t_end, &step.eval(t_end), L::arm, limit)?;
-                    if held.is_none() {
-                        let ws = &mut rec.ws;
-                        let tau_end = if fsal.get() {
-                            last_tau.get()
-                        } else {
-                            sys.continuous_torque(ws, t_end, &step.eval(t_end))
-                        };
-                        torques.step(step_start.0, t_end, &step_start.1, &tau_end, |t| {
-                            sys.continuous_torque(ws, t, &step.eval(t))
-                        });
-                        step_start = (t_end, tau_end);
-                    }
-                    rec.record_until(t_end, false, held, |t| step.eval(t))
+                let tau0 = held.unwrap_or_else(|| sys.continuous_torque(&mut rec.ws, t0, &x));
+                torques.see(&tau0);
+                let mut after = AfterStep {
+                    sys,
+                    held,
+                    step_start: (t0, tau0),
                 };
-                let mut t_from = t0;
-                loop {
-                    x = match ode {
-                        Adaptive::Dopri5(o) => {
-                            o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?
-                        }
-                        Adaptive::Bdf(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
-                        Adaptive::Radau(o) => o.integrate(&mut rhs, t_from, x, t1, &mut on_step)?,
-                    };
-                    match auto_switch(
-                        &mut *ode,
-                        cfg.integrator,
-                        stats.auto.as_mut(),
-                        &mut done,
-                        cfg.t_end,
-                    ) {
-                        Some(t) => t_from = t,
-                        None => break,
+                let mut segment = Segment {
+                    ode,
+                    integrator: cfg.integrator,
+                    auto: stats.auto.as_mut(),
+                    done: &mut done,
+                    run_end: cfg.t_end,
+                    fsal: &fsal,
+                };
+                let helper = if held.is_none() && run.parallel_recording {
+                    crate::helper::lease()
+                } else {
+                    None
+                };
+                x = match helper {
+                    None => segment.integrate(&mut rhs, t0, x, t1, |step| {
+                        let t_end = step.t_end();
+                        check_state(t_end, &step.eval(t_end), L::arm, limit)?;
+                        let tau_end = fsal.get().then(|| last_tau.get());
+                        after.take(&mut rec, &mut torques, step, tau_end)
+                    })?,
+                    Some(lease) => {
+                        stats.parallel_recording = true;
+                        let dim = x.dim();
+                        let ring = crate::helper::Ring::new(step_words::<N>(dim), PIPELINE_SLOTS);
+                        let (tx, mut rx) = ring.ends();
+                        let (rec_side, torques_side) = (&mut rec, &mut torques);
+                        let (integrated, recorded) = lease.pair(
+                            || {
+                                // Owned here, so that the recorder learns when no more steps come (and also when
+                                // this side unwinds).
+                                let mut tx = tx;
+                                let mut msg = vec![0.0; step_words::<N>(dim)];
+                                segment.integrate(&mut rhs, t0, x, t1, |step| {
+                                    let t_end = step.t_end();
+                                    check_state(t_end, &step.eval(t_end), L::arm, limit)?;
+                                    write_step(&mut msg, step, fsal.get().then(|| last_tau.get()));
+                                    if tx.push(&msg) {
+                                        Ok(())
+                                    } else {
+                                        // The recorder has stopped, with the error that ends the run.
+                                        Err(SimError::Stopped {
+                                            t: t_end,
+                                            reason: crate::watch::StopReason::Requested,
+                                        })
+                                    }
+                                })
+                            },
+                            move || {
+                                let mut msg = vec![0.0; step_words::<N>(dim)];
+                                while rx.pop(&mut msg) {
+                                    let (step, tau_end) = read_step::<N, L::X>(&msg, x_start);
+                                    after.take(rec_side, torques_side, &step, tau_end)?;
+                                }
+                                Ok::<(), SimError>(())
+                            },
+                        );
+                        // In the sequential order the recorder's error comes first: the integrator would not have
+                        // gone on past the step whose samples failed.
+                        recorded?;
+                        integrated?
                     }
-                    fsal.set(ode.last_evaluation_is_the_end());
-                }
+                };
             }
             (None, Integrator::Rk4 { dt }) => {
                 let mut t = t0;

@@ -23,7 +23,8 @@
 //! saturation, extra friction, elasticity and the dirty derivative apply; the others are an error there.
 
 use crate::closed_loop::{
-    run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, SimConfig, SimStats,
+    run_loop, ArmState, ClosedLoop, ControlTiming, LoopSystem, PlainWs, RunOptions, SimConfig,
+    SimStats,
 };
 use crate::ode::OdeState;
 use crate::trajectory::{ReferenceGrid, Trajectory};
@@ -1020,13 +1021,14 @@ pub fn simulate_with_effects<const N: usize, D: Dynamics<N>, R: Reference<N> + ?
     cfg: &SimConfig,
     out: &mut Trajectory,
 ) -> Result<SimStats, SimError> {
-    simulate_with_effects_recorded(sys, fx, x0, cfg, out, None, None)
+    simulate_with_effects_recorded(sys, fx, x0, cfg, out, None, RunOptions::default())
 }
 
 /// [`simulate_with_effects`] with the reference and `FK(q_d)` on the record grid given instead of recomputed
 /// ([`ReferenceGrid`], from an earlier run with the same reference, plant and record grid: a sweep's runs share
-/// it). With `None` they are computed, as in [`simulate_with_effects`]. `watch`, when given, sees
-/// the run's progress after every step and can stop it ([`crate::watch::Watch`]).
+/// it). With `None` they are computed, as in [`simulate_with_effects`]. `run.watch`, when given, sees
+/// the run's progress after every step and can stop it ([`crate::watch::Watch`]); `run.parallel_recording` lets
+/// the run record on the helper thread ([`RunOptions`]).
 ///
 /// # Errors
 /// As [`simulate_with_effects`], and [`SimError::Stopped`] when the watch stops the run.
@@ -1037,10 +1039,10 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     cfg: &SimConfig,
     out: &mut Trajectory,
     grid: Option<&ReferenceGrid<N>>,
-    watch: Option<&crate::Watch>,
+    run: RunOptions<'_>,
 ) -> Result<SimStats, SimError> {
     if fx.is_none() {
-        return run_loop(sys, x0, cfg, out, grid, watch);
+        return run_loop(sys, x0, cfg, out, grid, run);
     }
     cfg.validate()?;
     fx.validate(&cfg.timing, sys.controller.law)?;
@@ -1049,7 +1051,7 @@ pub fn simulate_with_effects_recorded<const N: usize, D: Dynamics<N>, R: Referen
     macro_rules! run_with {
         ($state:ty) => {{
             let lp = EffectLoop::<N, D, R, $state>::new(sys, fx, &cfg.timing);
-            run_loop(&lp, lp.initial(&x0), cfg, out, grid, watch)
+            run_loop(&lp, lp.initial(&x0), cfg, out, grid, run)
         }};
     }
     match (fx.elasticity.is_some(), continuous_filter) {
@@ -1104,7 +1106,7 @@ mod tests {
             v: Vector2::zeros(),
         };
         let mut out = Trajectory::default();
-        let stats = run_loop(&lp, lp.initial(&x0), cfg, &mut out, None, None).unwrap();
+        let stats = run_loop(&lp, lp.initial(&x0), cfg, &mut out, None, RunOptions::default()).unwrap();
         (out, stats)
     }
 

@@ -10,6 +10,7 @@
 //! * [`metrics`]: settling times, steady-state band, peak torques.
 //! * [`effects`]: saturation, sensors, delay, two-rate control, friction, elasticity, model error.
 //! * [`stick`]: the sticking band of exact-sign Coulomb friction.
+//! * [`helper`]: the helper thread a lone run records on while it integrates, and the queue between them.
 //! * [`watch`]: progress of a run and a way to stop it from another thread (a stop request, a deadline).
 // `!(x > 0.0)` is the NaN-rejecting form of `x <= 0.0`, used on purpose in input checks; joint loops index
 // several arrays at once.
@@ -19,6 +20,7 @@ pub mod bdf;
 pub mod closed_loop;
 pub mod effects;
 pub mod format;
+pub mod helper;
 mod implicit;
 pub mod metrics;
 pub mod ode;
@@ -30,7 +32,7 @@ pub mod trajectory;
 pub mod watch;
 
 pub use closed_loop::{
-    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, SimConfig, SimStats,
+    simulate, ArmState, ClosedLoop, ControlTiming, Integrator, RunOptions, SimConfig, SimStats,
 };
 pub use implicit::ImplicitOptions;
 pub use metrics::Metrics;

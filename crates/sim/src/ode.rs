@@ -4,8 +4,9 @@
 //! The integrators are generic over [`OdeState`] (a small fixed-size vector type), never allocate, and report every
 //! accepted Dormand-Prince step as a [`DenseStep`] that can be evaluated anywhere inside the step.
 
-/// A state vector the integrators can combine.
-pub trait OdeState: Copy {
+/// A state vector the integrators can combine (plain numbers: `Send` and `Sync`, so that a run can record on a
+/// second thread, [`crate::helper`]).
+pub trait OdeState: Copy + Send + Sync {
     /// `self + h k`.
     fn add_scaled(&self, h: f64, k: &Self) -> Self;
     /// `s self`.
@@ -292,6 +293,11 @@ impl<S: OdeState> DenseStep<S> {
         let r5 = w2.scale(16.0).add_scaled(-8.0, &w1).add_scaled(-8.0, &w3);
         let r3 = w2.add_scaled(-0.5, &r4).add_scaled(-0.25, &r5);
         Self::from_parts(t, h, [r1, r2, r3, r4, r5])
+    }
+
+    /// The interpolant's coefficient states `r1 ... r5` (see [`Self::from_parts`]).
+    pub(crate) fn coefficients(&self) -> &[S; 5] {
+        &self.rcont
     }
 
     /// End of the step.

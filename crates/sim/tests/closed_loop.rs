@@ -293,6 +293,7 @@ fn invalid_settings_name_their_key() {
 fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
     use armctl_sim::effects::{simulate_with_effects_recorded, Effects};
     use armctl_sim::watch::{StopReason, Watch};
+    use armctl_sim::RunOptions;
     let arm = Planar2::thesis();
     let reference = JointSetPoint {
         target: Vector2::new(0.5, 0.5),
@@ -307,33 +308,43 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
         t_end: 2.0,
         ..SimConfig::default()
     };
-    let fx = Effects::default();
-    let mut out = Trajectory::default();
-    // Unstopped: the run ends normally and the watch saw it reach t_end.
-    let w = Watch::default();
-    simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap();
-    assert_eq!(w.reached(), cfg.t_end);
-    // A stop asked for before the start ends the run at its first look.
-    let w = Watch::default();
-    w.stop();
-    let err =
-        simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap_err();
-    assert!(
-        matches!(err, SimError::Stopped { t, reason: StopReason::Requested } if t < 0.01),
-        "{err}"
-    );
-    // A deadline already past ends it within CLOCK_EVERY steps, with the samples until then recorded.
-    let w = Watch::new(Some(std::time::Instant::now()));
-    let err =
-        simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, Some(&w)).unwrap_err();
-    let text = err.to_string();
-    let SimError::Stopped { t, reason } = err else {
-        panic!("{err}")
-    };
-    assert_eq!(reason, StopReason::Deadline);
-    assert!(t > 0.0 && t < cfg.t_end, "stopped at {t}");
-    assert!(!out.is_empty() && out.t.last().copied().unwrap() <= t + 1e-12);
-    assert!(text.contains("time budget"), "{text}");
+    // Sequentially and with recording on the helper thread (the recorder looks at the watch).
+    for parallel_recording in [false, true] {
+        fn options(w: &Watch, parallel_recording: bool) -> RunOptions<'_> {
+            RunOptions {
+                watch: Some(w),
+                parallel_recording,
+            }
+        }
+        let watched = |w| options(w, parallel_recording);
+        let fx = Effects::default();
+        let mut out = Trajectory::default();
+        // Unstopped: the run ends normally and the watch saw it reach t_end.
+        let w = Watch::default();
+        simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w)).unwrap();
+        assert_eq!(w.reached(), cfg.t_end);
+        // A stop asked for before the start ends the run at its first look.
+        let w = Watch::default();
+        w.stop();
+        let err =
+            simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w)).unwrap_err();
+        assert!(
+            matches!(err, SimError::Stopped { t, reason: StopReason::Requested } if t < 0.01),
+            "{err}"
+        );
+        // A deadline already past ends it within CLOCK_EVERY steps, with the samples until then recorded.
+        let w = Watch::new(Some(std::time::Instant::now()));
+        let err =
+            simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w)).unwrap_err();
+        let text = err.to_string();
+        let SimError::Stopped { t, reason } = err else {
+            panic!("{err}")
+        };
+        assert_eq!(reason, StopReason::Deadline);
+        assert!(t > 0.0 && t < cfg.t_end, "stopped at {t}");
+        assert!(!out.is_empty() && out.t.last().copied().unwrap() <= t + 1e-12);
+        assert!(text.contains("time budget"), "{text}");
+    }
 }
 
 /// A run given the reference on its record grid (a sweep's later runs) records exactly what a cold run records,
@@ -381,7 +392,8 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
     for (cfg, fx, steers) in [(&continuous, &none, false), (&sampled, &saturated, true)] {
         let run = |grid: Option<&ReferenceGrid<2>>| {
             let mut out = Trajectory::default();
-            simulate_with_effects_recorded(&sys, fx, x0, cfg, &mut out, grid, None).unwrap();
+            simulate_with_effects_recorded(&sys, fx, x0, cfg, &mut out, grid, Default::default())
+                .unwrap();
             out
         };
         let cold = run(None);
@@ -403,4 +415,113 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
         assert!(shifted.get(1, cold.t[1]).is_none());
         assert_eq!(run(Some(&shifted)).q_ref[2..], cold.q_ref[2..]);
     }
+}
+
+/// Recording on the helper thread while the integrator goes on gives the sequential run to the bit: every
+/// adaptive integrator (`auto` switching to Radau, Dormand-Prince, the NDF method, whose end torque the recorder
+/// computes itself), with and without a torque limit (its crossings bisected on the recorder's side), and the same
+/// error, at the same time and state, for a run that diverges.
+#[test]
+fn parallel_recording_gives_the_sequential_run_bit_for_bit() {
+    use armctl_control::reference::JointSinusoid;
+    use armctl_sim::effects::{simulate_with_effects_recorded, Effects, Saturation};
+    use armctl_sim::{RunOptions, SimStats};
+    let arm = Planar2::thesis();
+    let reference = JointSinusoid::new(
+        Vector2::new(0.3, 0.8),
+        Vector2::new(0.4, 0.3),
+        Vector2::new(4.0, 5.0),
+        Vector2::new(0.0, 0.4),
+    )
+    .unwrap();
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = exact_loop(&arm, ControlLaw::PdGravityTracking, gains, &reference);
+    let x0 = ArmState {
+        q: Vector2::new(0.1, 0.2),
+        v: Vector2::zeros(),
+    };
+    let saturated = Effects {
+        saturation: Some(Saturation {
+            torque_limit: Vector2::new(60.0, 25.0),
+            rate_limit: None,
+        }),
+        ..Effects::default()
+    };
+    let none = Effects::default();
+    let run = |cfg: &SimConfig, fx: &Effects<2>, parallel_recording: bool| {
+        let mut out = Trajectory::default();
+        let options = RunOptions {
+            watch: None,
+            parallel_recording,
+        };
+        let result = simulate_with_effects_recorded(&sys, fx, x0, cfg, &mut out, None, options);
+        (result, out)
+    };
+    // The helper may be busy with another test's run (the run then records sequentially): retry until it was not.
+    let parallel = |cfg: &SimConfig, fx: &Effects<2>| {
+        for _ in 0..500 {
+            let (result, out) = run(cfg, fx, true);
+            if result.as_ref().map_or(true, |s: &SimStats| s.parallel_recording) {
+                return (result, out);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        panic!("the helper thread never became free");
+    };
+    let integrators = [
+        Integrator::DEFAULT,
+        Integrator::Dopri5 {
+            rtol: 1e-6,
+            atol: 1e-8,
+            h_max: f64::INFINITY,
+        },
+        Integrator::Bdf {
+            rtol: 1e-6,
+            atol: 1e-8,
+            h_max: f64::INFINITY,
+        },
+    ];
+    let mut switched = false;
+    for integrator in integrators {
+        let cfg = SimConfig {
+            t_end: 1.5,
+            integrator,
+            ..SimConfig::default()
+        };
+        for fx in [&none, &saturated] {
+            let (seq, seq_out) = run(&cfg, fx, false);
+            let (par, par_out) = parallel(&cfg, fx);
+            let (seq, par) = (seq.unwrap(), par.unwrap());
+            assert!(!seq.parallel_recording && par.parallel_recording);
+            assert_eq!(
+                SimStats {
+                    parallel_recording: false,
+                    ..par
+                },
+                seq
+            );
+            assert_eq!(par_out, seq_out, "{integrator:?}");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&par_out.q), bits(&seq_out.q));
+            assert_eq!(bits(&par_out.tau), bits(&seq_out.tau));
+            assert_eq!(bits(&par_out.time_saturated), bits(&seq_out.time_saturated));
+            if std::ptr::eq(fx, &saturated) {
+                assert!(seq_out.time_saturated.iter().any(|&s| s > 0.0));
+            }
+            switched |= seq.auto.is_some_and(|a| a.to_radau.is_some());
+        }
+    }
+    assert!(switched, "auto switched to Radau in one of the runs");
+    // A run that leaves the blow-up limit fails with the same error either way.
+    let cfg = SimConfig {
+        t_end: 1.5,
+        blowup_limit: 1.2,
+        ..SimConfig::default()
+    };
+    let (seq, seq_out) = run(&cfg, &none, false);
+    let (par, par_out) = parallel(&cfg, &none);
+    let err = seq.unwrap_err();
+    assert!(matches!(err, SimError::Diverged { .. }), "{err}");
+    assert_eq!(par.unwrap_err(), err);
+    assert_eq!(par_out, seq_out);
 }

@@ -48,9 +48,10 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
         bail!("`--runs` must be at least 1");
     }
     let sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
-    let setup = sc
+    let mut setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    setup.set_parallel_recording(!args.one_thread);
     let mut traj = Trajectory::default();
     // Warm-up (also sizes the trajectory buffers, so the timed runs do not allocate).
     let warm = (args.runs / 10).clamp(1, 20);
@@ -82,14 +83,23 @@ pub fn sim(args: BenchSimArgs) -> Result<ExitCode> {
         ns_per_rhs_eval: median * 1e9 / stats.ode.rhs_evals.max(1) as f64,
         simulated_s_per_wall_s: setup.config().t_end / median,
         cpu: cpu_name(),
-        threads: 1,
+        threads: if stats.parallel_recording { 2 } else { 1 },
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
         println!(
-            "{}: {} with {}, {} runs on one thread of {}",
-            result.scenario, result.controller, result.integrator, result.runs, result.cpu
+            "{}: {} with {}, {} runs on {} of {}",
+            result.scenario,
+            result.controller,
+            result.integrator,
+            result.runs,
+            if stats.parallel_recording {
+                "two threads (recording on the second)"
+            } else {
+                "one thread"
+            },
+            result.cpu
         );
         if let Some(a) = &result.auto {
             println!("{a}");

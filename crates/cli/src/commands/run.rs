@@ -174,9 +174,11 @@ pub fn summary(out: &RunOutput, wall: f64) -> String {
 /// `armctl run`.
 pub fn run(args: RunArgs) -> Result<ExitCode> {
     let sc = settings::resolve(args.scenario.as_deref(), &args.overrides)?;
-    let setup = sc
+    let mut setup = sc
         .build()
         .with_context(|| format!("scenario `{}` is invalid", sc.name))?;
+    // A lone run: it records on a second core where one is free (the same numbers to the bit).
+    setup.set_parallel_recording(true);
     super::output::warn_model(&setup, args.output.quiet);
     let start = Instant::now();
     let out = setup
