@@ -307,7 +307,9 @@ impl PyScenario {
     /// `DivergedError` (with `t` and `state`) when the run leaves the finite numbers.
     fn run(&self, py: Python<'_>) -> PyResult<PyRun> {
         guarded(py, || {
-            let setup = self.build(py)?;
+            let mut setup = self.build(py)?;
+            // A lone run: it records on a second core where one is free (the same numbers to the bit).
+            setup.set_parallel_recording(true);
             let start = Instant::now();
             let out = py
                 .detach(|| setup.run())

@@ -1047,7 +1047,11 @@ fn step_words<const N: usize>(dim: usize) -> usize {
 }
 
 /// Writes `step` and its end torque as [`step_words`] numbers.
-fn write_step<const N: usize, S: OdeState>(msg: &mut [f64], step: &DenseStep<S>, tau_end: Option<VecN<N>>) {
+fn write_step<const N: usize, S: OdeState>(
+    msg: &mut [f64],
+    step: &DenseStep<S>,
+    tau_end: Option<VecN<N>>,
+) {
     msg[0] = step.t;
     msg[1] = step.h;
     msg[2] = if tau_end.is_some() { 1.0 } else { 0.0 };
@@ -1057,19 +1061,28 @@ fn write_step<const N: usize, S: OdeState>(msg: &mut [f64], step: &DenseStep<S>,
     let coefficients = step.coefficients();
     let dim = coefficients[0].dim();
     for (k, r) in coefficients.iter().enumerate() {
-        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim].iter_mut().enumerate() {
+        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim]
+            .iter_mut()
+            .enumerate()
+        {
             *w = r.get(i);
         }
     }
 }
 
 /// The step written by [`write_step`]; `template` gives the state type its shape (every component is set).
-fn read_step<const N: usize, S: OdeState>(msg: &[f64], template: S) -> (DenseStep<S>, Option<VecN<N>>) {
+fn read_step<const N: usize, S: OdeState>(
+    msg: &[f64],
+    template: S,
+) -> (DenseStep<S>, Option<VecN<N>>) {
     let dim = template.dim();
     let tau_end = (msg[2] != 0.0).then(|| VecN::<N>::from_column_slice(&msg[3..3 + N]));
     let coefficients = std::array::from_fn(|k| {
         let mut r = template;
-        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim].iter().enumerate() {
+        for (i, w) in msg[3 + N + k * dim..3 + N + (k + 1) * dim]
+            .iter()
+            .enumerate()
+        {
             r.set(i, *w);
         }
         r

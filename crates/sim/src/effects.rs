@@ -1106,7 +1106,15 @@ mod tests {
             v: Vector2::zeros(),
         };
         let mut out = Trajectory::default();
-        let stats = run_loop(&lp, lp.initial(&x0), cfg, &mut out, None, RunOptions::default()).unwrap();
+        let stats = run_loop(
+            &lp,
+            lp.initial(&x0),
+            cfg,
+            &mut out,
+            None,
+            RunOptions::default(),
+        )
+        .unwrap();
         (out, stats)
     }
 

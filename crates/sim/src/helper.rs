@@ -144,7 +144,11 @@ impl Lease {
     /// Runs `side` on the helper thread while `main` runs on this one, and returns both results once both have
     /// finished. A panic of either is resumed here after both have finished. The two must not wait for each other
     /// without a way out: a [`Ring`]'s ends tell the other side when one stops.
-    pub fn pair<A, B: Send>(self, main: impl FnOnce() -> A, side: impl FnOnce() -> B + Send) -> (A, B) {
+    pub fn pair<A, B: Send>(
+        self,
+        main: impl FnOnce() -> A,
+        side: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
         let shared = &*self.helper.shared;
         let mut result: Option<std::thread::Result<B>> = None;
         let slot = &mut result;
@@ -156,7 +160,9 @@ impl Lease {
         // helper has finished the job (the helper runs the posted job and nothing else, catching its panics), and
         // `result` is read only after that.
         let job: Job = unsafe {
-            std::mem::transmute::<Box<dyn FnOnce() + Send + '_>, Box<dyn FnOnce() + Send + 'static>>(job)
+            std::mem::transmute::<Box<dyn FnOnce() + Send + '_>, Box<dyn FnOnce() + Send + 'static>>(
+                job,
+            )
         };
         *shared.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(job);
         let ticket = shared.posted.fetch_add(1, Ordering::AcqRel) + 1;

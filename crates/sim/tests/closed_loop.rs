@@ -326,16 +326,16 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
         // A stop asked for before the start ends the run at its first look.
         let w = Watch::default();
         w.stop();
-        let err =
-            simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w)).unwrap_err();
+        let err = simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w))
+            .unwrap_err();
         assert!(
             matches!(err, SimError::Stopped { t, reason: StopReason::Requested } if t < 0.01),
             "{err}"
         );
         // A deadline already past ends it within CLOCK_EVERY steps, with the samples until then recorded.
         let w = Watch::new(Some(std::time::Instant::now()));
-        let err =
-            simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w)).unwrap_err();
+        let err = simulate_with_effects_recorded(&sys, &fx, x0, &cfg, &mut out, None, watched(&w))
+            .unwrap_err();
         let text = err.to_string();
         let SimError::Stopped { t, reason } = err else {
             panic!("{err}")
@@ -461,7 +461,10 @@ fn parallel_recording_gives_the_sequential_run_bit_for_bit() {
     let parallel = |cfg: &SimConfig, fx: &Effects<2>| {
         for _ in 0..500 {
             let (result, out) = run(cfg, fx, true);
-            if result.as_ref().map_or(true, |s: &SimStats| s.parallel_recording) {
+            if result
+                .as_ref()
+                .map_or(true, |s: &SimStats| s.parallel_recording)
+            {
                 return (result, out);
             }
             std::thread::sleep(std::time::Duration::from_millis(5));

@@ -505,6 +505,8 @@ pub fn run_answer(
     if let Some(w) = watch {
         setup.set_watch(w);
     }
+    // A lone run: it records on a second core where one is free (the same numbers to the bit).
+    setup.set_parallel_recording(true);
     let mut traj = Trajectory::default();
     let started = Instant::now();
     let build_ms = (started - build_started).as_secs_f64() * 1e3;
@@ -673,6 +675,7 @@ fn export_run(
 ) -> Result<Vec<PathBuf>, String> {
     let mut setup = sc.build().map_err(|e| e.to_string())?;
     setup.set_watch(Arc::new(Watch::new(Some(deadline))));
+    setup.set_parallel_recording(true);
     let out = setup.run().map_err(|e| e.to_string())?;
     let _lock = armctl_report::run_folder::lock_folder(dir).map_err(|e| e.to_string())?;
     let scenario = dir.join("scenario.toml");
