@@ -518,9 +518,18 @@ pub(crate) struct PlainWs<const N: usize, W> {
     model_ws: W,
     /// The controller's model is the plant itself: one workspace serves both (its caches then hit).
     shared_model: bool,
-    /// The last reference sample and its time (Dormand-Prince evaluates stages 6 and 7 at one time).
-    last_ref: (f64, RefSample<N>),
+    /// The times of the last [`REF_CACHE`] reference samples (NaN: none yet).
+    ref_times: [f64; REF_CACHE],
+    /// Those samples.
+    ref_samples: [RefSample<N>; REF_CACHE],
+    /// The entry of `last_ref` the next new time replaces (the oldest).
+    next_ref: usize,
 }
+
+/// Reference samples a loop workspace keeps: Radau evaluates its three stages at the same three times in every
+/// Newton iteration, the last of them the step's end, where the end slope and the next Jacobian are evaluated too;
+/// Dormand-Prince evaluates its stages 6 and 7 at one time.
+const REF_CACHE: usize = 3;
 
 impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a, N, D, R> {
     #[inline]
@@ -529,7 +538,9 @@ impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a
             plant_ws: self.plant.workspace(),
             model_ws: self.model.workspace(),
             shared_model: std::ptr::eq(self.plant, self.model),
-            last_ref: (f64::NAN, self.reference.sample(0.0)),
+            ref_times: [f64::NAN; REF_CACHE],
+            ref_samples: [self.reference.sample(0.0); REF_CACHE],
+            next_ref: 0,
         }
     }
 
@@ -551,23 +562,29 @@ impl<'a, const N: usize, D: Dynamics<N>, R: Reference<N> + ?Sized> ClosedLoop<'a
         self.controller.torque(self.model, mws, q, v, &r)
     }
 
-    /// The reference at `t`, cached per time.
+    /// The reference at `t`, from the workspace's last [`REF_CACHE`] samples when one is at `t` (the reference is
+    /// a function of time alone, so the sample is the one `sample(t)` would return).
     #[inline]
     pub(crate) fn cached_reference(
         &self,
         ws: &mut PlainWs<N, D::Workspace>,
         t: f64,
     ) -> RefSample<N> {
-        if ws.last_ref.0 != t {
-            ws.last_ref = (t, self.reference.sample(t));
+        if let Some(k) = ws.ref_times.iter().position(|tk| *tk == t) {
+            return ws.ref_samples[k];
         }
-        ws.last_ref.1
+        let r = self.reference.sample(t);
+        Self::prime_reference_of(ws, t, &r);
+        r
     }
 
-    /// Sets the cached reference sample: `r` is the reference at `t`.
+    /// Adds a sample to the cache: `r` is the reference at `t`; it replaces the oldest.
     #[inline]
     pub(crate) fn prime_reference_of(ws: &mut PlainWs<N, D::Workspace>, t: f64, r: &RefSample<N>) {
-        ws.last_ref = (t, *r);
+        let k = ws.next_ref;
+        ws.ref_times[k] = t;
+        ws.ref_samples[k] = *r;
+        ws.next_ref = if k + 1 == REF_CACHE { 0 } else { k + 1 };
     }
 
     /// The plant's workspace inside the loop's.
