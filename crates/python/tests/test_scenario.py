@@ -2,7 +2,11 @@
 trajectory bit for bit, metrics.json's keys and numbers, certify --json equal; and the errors of bad scenarios."""
 
 import json
+import os
+import select
+import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -49,6 +53,38 @@ def test_run_equals_the_command_line(armctl_bin, tmp_path, scenario, flags, edit
     assert run.e.shape == run.q.shape and np.array_equal(run.e, run.q - run.qd)
     assert np.array_equal(run.de, run.v - run.vd)
     assert run.tip.shape == (len(run.t), 3) and run.V.shape == run.t.shape
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork on this platform")
+def test_a_child_forked_after_a_run_runs_too():
+    # A run records on a helper thread the process keeps; a child made by fork (multiprocessing's default on Linux
+    # before Python 3.14) inherits the record of that thread but not the thread, and must not wait for it.
+    parent = armctl.Scenario.thesis().with_(t_end=1.0).run().csv()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.close(read)
+            text = armctl.Scenario.thesis().with_(t_end=1.0).run().csv().encode()
+            with os.fdopen(write, "wb") as f:
+                f.write(text)
+        finally:
+            os._exit(0)
+    os.close(write)
+    got = b""
+    deadline = time.monotonic() + 60
+    with os.fdopen(read, "rb") as f:
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([f], [], [], 1.0)
+            if ready:
+                chunk = os.read(f.fileno(), 1 << 16)
+                if not chunk:
+                    break
+                got += chunk
+        else:
+            os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    assert got.decode() == parent, "the forked child's run hung or differed"
 
 
 def test_write_gives_the_command_line_files(armctl_bin, tmp_path):

@@ -42,6 +42,9 @@ struct Shared {
 struct Helper {
     shared: Arc<Shared>,
     thread: Thread,
+    /// The process that started the thread: a child made by `fork` (Python's `multiprocessing`, for one) inherits
+    /// this value but not the thread, and must not post jobs nobody will run.
+    process: u32,
 }
 
 /// The process's helper thread (`None`: it could not be started).
@@ -67,6 +70,7 @@ fn helper() -> Option<&'static Helper> {
                 .map(|h| Helper {
                     shared,
                     thread: h.thread().clone(),
+                    process: std::process::id(),
                 })
         })
         .as_ref()
@@ -103,9 +107,13 @@ pub struct Lease {
 }
 
 /// The helper thread when it is free (starting it on first use); `None` when another thread's run holds it, when
-/// the machine has one core, or when the thread cannot be started.
+/// the machine has one core, when the thread cannot be started, or in a child process forked after it started
+/// (which has no such thread).
 pub fn lease() -> Option<Lease> {
     let helper = helper()?;
+    if helper.process != std::process::id() {
+        return None;
+    }
     helper
         .shared
         .leased
