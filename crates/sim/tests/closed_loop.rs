@@ -528,3 +528,64 @@ fn parallel_recording_gives_the_sequential_run_bit_for_bit() {
     assert_eq!(par.unwrap_err(), err);
     assert_eq!(par_out, seq_out);
 }
+
+/// Runs asking for the helper thread from several threads at once: one at a time gets it, the others record on
+/// their own thread, and every run is the sequential run to the bit.
+#[test]
+fn concurrent_runs_share_the_helper_and_each_gives_the_sequential_run() {
+    use armctl_sim::effects::{simulate_with_effects_recorded, Effects};
+    use armctl_sim::RunOptions;
+    let arm = Planar2::thesis();
+    let reference = armctl_control::reference::JointSinusoid::new(
+        Vector2::new(0.3, 0.8),
+        Vector2::new(0.4, 0.3),
+        Vector2::new(4.0, 5.0),
+        Vector2::new(0.0, 0.4),
+    )
+    .unwrap();
+    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
+    let sys = exact_loop(&arm, ControlLaw::PdGravityTracking, gains, &reference);
+    let cfg = SimConfig {
+        t_end: 0.5,
+        ..SimConfig::default()
+    };
+    let x0 = ArmState {
+        q: Vector2::new(0.1, 0.2),
+        v: Vector2::zeros(),
+    };
+    let run = |parallel_recording: bool| {
+        let mut out = Trajectory::default();
+        let options = RunOptions {
+            watch: None,
+            parallel_recording,
+        };
+        let stats = simulate_with_effects_recorded(
+            &sys,
+            &Effects::default(),
+            x0,
+            &cfg,
+            &mut out,
+            None,
+            options,
+        )
+        .unwrap();
+        (stats.parallel_recording, out)
+    };
+    let (_, sequential) = run(false);
+    let parallel_runs = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..4 {
+            s.spawn(|| {
+                for _ in 0..25 {
+                    let (parallel, out) = run(true);
+                    assert_eq!(out, sequential);
+                    if parallel {
+                        parallel_runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                }
+            });
+        }
+    });
+    let n = parallel_runs.into_inner();
+    assert!(n > 0, "no run got the helper thread");
+}
