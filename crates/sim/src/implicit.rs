@@ -207,8 +207,24 @@ impl<T: Scalar> Lu<T> {
     }
 
     /// Solves `(I - c J) x = b` (`b(i)`, `i < n`); the solution is `self.work[..n]`.
+    #[inline]
     fn solve(&mut self, n: usize, b: impl Fn(usize) -> T) {
-        let (size, lu, perm) = (self.size, &self.lu, &self.perm);
+        // The factored sizes of arms of up to four joints (reduced) get loops of fixed length, unrolled: the same
+        // operations in the same order, without the loop and bounds-check overhead that is most of a small solve.
+        match self.size {
+            1 => self.solve_sized::<1>(n, b),
+            2 => self.solve_sized::<2>(n, b),
+            3 => self.solve_sized::<3>(n, b),
+            4 => self.solve_sized::<4>(n, b),
+            _ => self.solve_sized::<0>(n, b),
+        }
+    }
+
+    /// [`Lu::solve`] for a factored size of `S` (`S = 0`: any size, read from `self.size`).
+    #[inline]
+    fn solve_sized<const S: usize>(&mut self, n: usize, b: impl Fn(usize) -> T) {
+        let size = if S == 0 { self.size } else { S };
+        let (lu, perm) = (&self.lu[..size * size], &self.perm[..size]);
         let (x, rest) = self.work.split_at_mut(n);
         let (bb, r) = rest.split_at_mut(n);
         for (i, v) in bb.iter_mut().enumerate() {
