@@ -145,17 +145,36 @@ struct Lu<T> {
 
 impl<T: Scalar> Lu<T> {
     /// Factors for `c`; `false` when the matrix is singular or not finite.
+    #[inline]
     fn factor(&mut self, jac: &Jacobian, c: T) -> bool {
+        // As in `solve`: fixed loop lengths for the small factored sizes, the same operations in the same order.
+        match jac.second_order.unwrap_or(jac.n) {
+            1 => self.factor_sized::<1>(jac, c),
+            2 => self.factor_sized::<2>(jac, c),
+            3 => self.factor_sized::<3>(jac, c),
+            4 => self.factor_sized::<4>(jac, c),
+            _ => self.factor_sized::<0>(jac, c),
+        }
+    }
+
+    /// [`Lu::factor`] for a factored size of `S` (`S = 0`: any size).
+    #[inline]
+    fn factor_sized<const S: usize>(&mut self, jac: &Jacobian, c: T) -> bool {
         let n = jac.n;
         let at = |i: usize, j: usize| T::of(jac.jac[i * n + j]);
         let one = |i: usize, j: usize| T::of(if i == j { 1.0 } else { 0.0 });
-        let size = jac.second_order.unwrap_or(n);
+        let size = if S == 0 {
+            jac.second_order.unwrap_or(n)
+        } else {
+            S
+        };
         self.size = size;
         self.lu.resize(size * size, T::default());
         self.perm.resize(size, 0);
         self.work.resize(3 * n, T::default());
         match jac.second_order {
-            Some(m) => {
+            Some(_) => {
+                let m = size;
                 self.a.resize(m * m, T::default());
                 let cc = c.mul(c);
                 for i in 0..m {
@@ -168,6 +187,7 @@ impl<T: Scalar> Lu<T> {
                 self.reduced = Some(c);
             }
             None => {
+                let n = size;
                 for i in 0..n {
                     for j in 0..n {
                         self.lu[i * n + j] = one(i, j).sub(c.mul(at(i, j)));
