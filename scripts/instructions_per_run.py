@@ -12,6 +12,9 @@ and `--runs 30` (31 and 93 runs: `bench sweep` runs min(runs, 500) for its phase
 up, then `runs` on one thread and `runs` on all), the difference divided by 62: scenario, build, simulation,
 metrics and the table row of one run, the sweep's start-up cancelled.
 
+`bench sim` is counted with `--one-thread` (added where the binary has it): callgrind serializes threads, and a
+two-thread run's waiting would be counted as work.
+
 Usage: python3 scripts/instructions_per_run.py [--armctl target/release/armctl] [-- BENCH-SIM-ARGS...]
        python3 scripts/instructions_per_run.py [--armctl target/release/armctl] --sweep [FILE]
 """
@@ -78,6 +81,11 @@ def main():
     a = p.parse_args()
     if a.sweep is not None:
         return sweep(a.armctl, a.sweep)
+    # A lone run records on a second thread; callgrind runs the threads one at a time, so the helper's spinning
+    # would be counted as work. Count the one-thread run (the same arithmetic), where the binary has the flag.
+    sim_help = subprocess.run([a.armctl, "bench", "sim", "--help"], capture_output=True, text=True).stdout
+    if "--one-thread" in sim_help and "--one-thread" not in a.rest:
+        a.rest.append("--one-thread")
     counts = json.loads(subprocess.run([a.armctl, "bench", "sim", *a.rest, "--runs", "1", "--json"], check=True,
                                        capture_output=True, text=True).stdout)
     with tempfile.TemporaryDirectory() as folder:
