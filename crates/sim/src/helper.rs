@@ -27,6 +27,16 @@ const SPINS_PER_YIELD: u32 = 4096;
 
 type Job = Box<dyn FnOnce() + Send + 'static>;
 
+/// One round of a waiting side's loop: a spin hint, and a yield every [`SPINS_PER_YIELD`] rounds.
+fn back_off(spins: &mut u32) {
+    *spins = spins.wrapping_add(1);
+    if spins.is_multiple_of(SPINS_PER_YIELD) {
+        std::thread::yield_now();
+    } else {
+        std::hint::spin_loop();
+    }
+}
+
 /// What the lessee and the helper share.
 struct Shared {
     /// The posted job, taken by the helper.
@@ -138,12 +148,7 @@ impl Drop for WaitFor<'_> {
     fn drop(&mut self) {
         let mut spins = 0u32;
         while self.shared.finished.load(Ordering::Acquire) < self.ticket {
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(SPINS_PER_YIELD) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+            back_off(&mut spins);
         }
     }
 }
@@ -243,12 +248,7 @@ impl Producer<'_> {
             if tail - r.head.load(Ordering::Acquire) < r.slots {
                 break;
             }
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(SPINS_PER_YIELD) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+            back_off(&mut spins);
         }
         let at = (tail % r.slots) * r.stride;
         for (w, x) in r.words[at..at + r.stride].iter().zip(msg) {
@@ -286,12 +286,7 @@ impl Consumer<'_> {
             if r.closed.load(Ordering::Acquire) && r.tail.load(Ordering::Acquire) == head {
                 return false;
             }
-            spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(SPINS_PER_YIELD) {
-                std::thread::yield_now();
-            } else {
-                std::hint::spin_loop();
-            }
+            back_off(&mut spins);
         }
         let at = (head % r.slots) * r.stride;
         for (x, w) in msg.iter_mut().zip(&r.words[at..at + r.stride]) {

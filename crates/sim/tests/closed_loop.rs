@@ -2,7 +2,7 @@
 //! energy conservation, set-point convergence with a non-increasing V1, sampled control, divergence detection.
 
 use armctl_control::lyapunov::set_point_v1;
-use armctl_control::reference::JointSetPoint;
+use armctl_control::reference::{JointSetPoint, JointSinusoid};
 use armctl_control::{ControlLaw, Controller, Gains, RefSample, Reference};
 use armctl_dynamics::planar2::{Planar2, Planar2Params};
 use armctl_dynamics::Dynamics;
@@ -28,6 +28,30 @@ fn exact_loop<'a>(
     reference: &'a (dyn Reference<2> + 'static),
 ) -> ClosedLoop<'a, 2, Planar2> {
     ClosedLoop::exact(arm, Controller { law, gains }, reference)
+}
+
+/// A joint-space sinusoid the thesis arm tracks (both joints moving, at 4 and 5 rad/s).
+fn joint_sinusoid() -> JointSinusoid<2> {
+    JointSinusoid::new(
+        Vector2::new(0.3, 0.8),
+        Vector2::new(0.4, 0.3),
+        Vector2::new(4.0, 5.0),
+        Vector2::new(0.0, 0.4),
+    )
+    .unwrap()
+}
+
+/// Its start, off the reference, at rest.
+fn sinusoid_start() -> ArmState<2> {
+    ArmState {
+        q: Vector2::new(0.1, 0.2),
+        v: Vector2::zeros(),
+    }
+}
+
+/// The thesis gains (Table 5.1).
+fn thesis_gains() -> Gains<2> {
+    Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap()
 }
 
 #[test]
@@ -353,7 +377,6 @@ fn a_watched_run_reports_progress_and_stops_on_request_or_deadline() {
 /// other times is not used.
 #[test]
 fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
-    use armctl_control::reference::JointSinusoid;
     use armctl_sim::effects::{simulate_with_effects_recorded, Effects, Saturation};
     use armctl_sim::ReferenceGrid;
     let arm = Planar2::thesis();
@@ -423,23 +446,17 @@ fn a_reference_grid_gives_the_cold_run_bit_for_bit() {
 /// error, at the same time and state, for a run that diverges.
 #[test]
 fn parallel_recording_gives_the_sequential_run_bit_for_bit() {
-    use armctl_control::reference::JointSinusoid;
     use armctl_sim::effects::{simulate_with_effects_recorded, Effects, Saturation};
     use armctl_sim::{RunOptions, SimStats};
     let arm = Planar2::thesis();
-    let reference = JointSinusoid::new(
-        Vector2::new(0.3, 0.8),
-        Vector2::new(0.4, 0.3),
-        Vector2::new(4.0, 5.0),
-        Vector2::new(0.0, 0.4),
-    )
-    .unwrap();
-    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
-    let sys = exact_loop(&arm, ControlLaw::PdGravityTracking, gains, &reference);
-    let x0 = ArmState {
-        q: Vector2::new(0.1, 0.2),
-        v: Vector2::zeros(),
-    };
+    let reference = joint_sinusoid();
+    let sys = exact_loop(
+        &arm,
+        ControlLaw::PdGravityTracking,
+        thesis_gains(),
+        &reference,
+    );
+    let x0 = sinusoid_start();
     let saturated = Effects {
         saturation: Some(Saturation {
             torque_limit: Vector2::new(60.0, 25.0),
@@ -536,23 +553,18 @@ fn concurrent_runs_share_the_helper_and_each_gives_the_sequential_run() {
     use armctl_sim::effects::{simulate_with_effects_recorded, Effects};
     use armctl_sim::RunOptions;
     let arm = Planar2::thesis();
-    let reference = armctl_control::reference::JointSinusoid::new(
-        Vector2::new(0.3, 0.8),
-        Vector2::new(0.4, 0.3),
-        Vector2::new(4.0, 5.0),
-        Vector2::new(0.0, 0.4),
-    )
-    .unwrap();
-    let gains = Gains::diagonal(&Vector2::new(800.0, 600.0), &Vector2::new(140.0, 120.0)).unwrap();
-    let sys = exact_loop(&arm, ControlLaw::PdGravityTracking, gains, &reference);
+    let reference = joint_sinusoid();
+    let sys = exact_loop(
+        &arm,
+        ControlLaw::PdGravityTracking,
+        thesis_gains(),
+        &reference,
+    );
     let cfg = SimConfig {
         t_end: 0.5,
         ..SimConfig::default()
     };
-    let x0 = ArmState {
-        q: Vector2::new(0.1, 0.2),
-        v: Vector2::zeros(),
-    };
+    let x0 = sinusoid_start();
     let run = |parallel_recording: bool| {
         let mut out = Trajectory::default();
         let options = RunOptions {
