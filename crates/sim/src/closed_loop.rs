@@ -522,7 +522,7 @@ pub(crate) struct PlainWs<const N: usize, W> {
     ref_times: [f64; REF_CACHE],
     /// Those samples.
     ref_samples: [RefSample<N>; REF_CACHE],
-    /// The entry of `last_ref` the next new time replaces (the oldest).
+    /// The entry of `ref_times` and `ref_samples` the next new time replaces (the oldest).
     next_ref: usize,
 }
 
@@ -1281,6 +1281,13 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                     run_end: cfg.t_end,
                     fsal: &fsal,
                 };
+                // What the integrating side does with an accepted step on either path: the divergence check at its
+                // end, and the end torque when the right-hand side's last evaluation gave it.
+                let accepted = |step: &DenseStep<L::X>| {
+                    let t_end = step.t_end();
+                    check_state(t_end, &step.eval(t_end), L::arm, limit)?;
+                    Ok::<_, SimError>(fsal.get().then(|| last_tau.get()))
+                };
                 let helper = if held.is_none() && run.parallel_recording {
                     crate::helper::lease()
                 } else {
@@ -1288,9 +1295,7 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                 };
                 x = match helper {
                     None => segment.integrate(&mut rhs, t0, x, t1, |step| {
-                        let t_end = step.t_end();
-                        check_state(t_end, &step.eval(t_end), L::arm, limit)?;
-                        let tau_end = fsal.get().then(|| last_tau.get());
+                        let tau_end = accepted(step)?;
                         after.take(&mut rec, &mut torques, step, tau_end)
                     })?,
                     Some(lease) => {
@@ -1306,15 +1311,13 @@ pub(crate) fn run_loop<const N: usize, L: LoopSystem<N>>(
                                 let mut tx = tx;
                                 let mut msg = vec![0.0; step_words::<N>(dim)];
                                 segment.integrate(&mut rhs, t0, x, t1, |step| {
-                                    let t_end = step.t_end();
-                                    check_state(t_end, &step.eval(t_end), L::arm, limit)?;
-                                    write_step(&mut msg, step, fsal.get().then(|| last_tau.get()));
+                                    write_step(&mut msg, step, accepted(step)?);
                                     if tx.push(&msg) {
                                         Ok(())
                                     } else {
                                         // The recorder has stopped, with the error that ends the run.
                                         Err(SimError::Stopped {
-                                            t: t_end,
+                                            t: step.t_end(),
                                             reason: crate::watch::StopReason::Requested,
                                         })
                                     }
